@@ -1,0 +1,137 @@
+"""``drumrheo continuum ...`` commands (and ``drumrheo bench continuum``).
+
+This module only parses and prints; the numerics live in params / linear / response / periodic.
+Never imports ``harness``. Solver and sweep commands are registered by ``cli_solve`` and
+``cli_sweep`` when those modules are present.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import sys
+
+
+def _emit(obj) -> None:
+    print(json.dumps(obj), flush=True)
+
+
+def add_layer_args(p: argparse.ArgumentParser, theta_default: float | None = 23.0) -> None:
+    """The layer's parameters, shared by every continuum command (SI units, theta in deg)."""
+    g = p.add_argument_group("layer")
+    g.add_argument("--d", type=float, default=2e-3, help="grain diameter [m] (2e-3)")
+    g.add_argument("--theta", type=float, default=theta_default, help="inclination [deg] (23)")
+    g.add_argument("--h", type=float, default=10e-3, help="flowing-layer thickness [m] (10e-3)")
+    g.add_argument("--mu-s", type=float, default=0.38, help="static friction mu_s (0.38)")
+    g.add_argument("--mu-2", type=float, default=0.60, help="limiting friction mu_2 (0.60)")
+    g.add_argument("--i0", type=float, default=0.279, help="I0 of the mu(I) law (0.279)")
+    g.add_argument("--rho-p", type=float, default=2500.0, help="grain density [kg/m^3] (2500)")
+    g.add_argument("--phi", type=float, default=0.6,
+                   help="solid fraction in P = phi rho_p g z cos(theta) (0.6; 1 = the paper's convention)")
+    g.add_argument("--g", type=float, default=9.81, help="gravity [m/s^2] (9.81)")
+
+
+def layer_from_args(args):
+    from .params import LayerParams
+    return LayerParams(d=args.d, theta_deg=args.theta, h=args.h, mu_s=args.mu_s, mu_2=args.mu_2,
+                       i0=args.i0, rho_p=args.rho_p, phi=args.phi, g=args.g)
+
+
+# ---- continuum linear -----------------------------------------------------------------------
+def _cmd_linear(args) -> int:
+    import numpy as np
+    from . import linear
+    from .errors import InputError
+    taus = args.tau
+    for t in taus:
+        if not (math.isfinite(t) and t >= 0):
+            raise InputError("tau", t, "finite tau >= 0")
+    rows = []
+    for t in taus:
+        rows.append({"tau": t, "phase_lag_rad": float(linear.phase_lag(t)),
+                     "amplitude_ratio": float(linear.amplitude_ratio(t)),
+                     "linear_regime_rad": linear.linear_regime_slope() * t})
+    if args.json:
+        for r in rows:
+            _emit(r)
+    else:
+        print("exact linear response of the mu(I) layer (closed form, 1/0F1(;2/3;8 pi i tau/9))")
+        print(f"{'tau':>10} {'dphi [rad]':>12} {'|R|':>10} {'4 pi tau/3':>12}")
+        for r in rows:
+            print(f"{r['tau']:10.4g} {r['phase_lag_rad']:12.6f} {r['amplitude_ratio']:10.6f} "
+                  f"{r['linear_regime_rad']:12.6f}")
+    if args.plot:
+        _plot_linear(args.plot, np.asarray(taus, dtype=float))
+        print(f"plot: {args.plot}", file=sys.stderr)
+    return 0
+
+
+def _plot_linear(path: str, taus) -> None:
+    import os
+    import numpy as np
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from . import linear
+    t = np.logspace(-3, 1.5, 400)
+    fig, ax = plt.subplots(1, 3, figsize=(13, 4))
+    ax[0].loglog(t, linear.phase_lag(t), "k-", label="mu(I) layer (exact)")
+    ax[0].loglog(t, linear.linear_regime_slope() * t, "k--", label="linear regime 4 pi tau/3")
+    tl = t[t >= 0.3]
+    ax[0].loglog(tl, linear.large_tau_phase_lag(tl), "C1:", label="(4/3)sqrt(pi tau) - pi/24")
+    ax[0].set_xlabel("tau = t_eta / t_f"); ax[0].set_ylabel("phase lag [rad]"); ax[0].legend(fontsize=8)
+    ax[1].semilogx(t, linear.amplitude_ratio(t), "k-"); ax[1].set_xlabel("tau"); ax[1].set_ylabel("|R| surface/base")
+    s = np.linspace(0, 1, 201)
+    for tt in (taus if len(taus) else [0.1, 1.0]):
+        ax[2].plot(np.abs(linear.profile(s, tt)), s, label=f"|u_x|/U_b, tau={tt:g}")
+        ax[2].plot(linear.phase_lag_profile(s, tt) / np.pi, s, "--", label=f"lag/pi, tau={tt:g}")
+    ax[2].invert_yaxis(); ax[2].set_ylabel("s = z/h (0 = surface)"); ax[2].legend(fontsize=7)
+    fig.suptitle("linear response (independent of phi, d, h: depends on tau only)")
+    fig.tight_layout()
+    tmp = path + ".tmp.png"
+    fig.savefig(tmp, dpi=110); plt.close(fig)
+    os.replace(tmp, path)
+
+
+# ---- continuum steady -----------------------------------------------------------------------
+def _cmd_steady(args) -> int:
+    layer = layer_from_args(args)
+    out = layer.summary()
+    lo, hi = layer.admissible_theta_deg
+    out.update({"theta_min_deg": lo, "theta_max_deg": hi})
+    if args.json:
+        _emit(out)
+    else:
+        print(f"steady (Bagnold) state, phi = {layer.phi:g}")
+        for k, v in out.items():
+            print(f"  {k:>14} = {v:.6g}")
+    return 0
+
+
+def register(subparsers, bench_subparsers) -> None:
+    p = subparsers.add_parser("continuum", help="the mu(I) layer: steady state, linear response, solvers, sweep")
+    csub = p.add_subparsers(dest="continuum_command", metavar="SUBCOMMAND")
+    csub.required = True
+
+    pl = csub.add_parser("linear", help="exact small-amplitude response from the closed form")
+    pl.add_argument("--tau", type=float, nargs="+", required=True, help="tau = t_eta / t_f values")
+    pl.add_argument("--json", action="store_true", help="one JSON object per tau")
+    pl.add_argument("--plot", metavar="PNG", help="also write delta_phi(tau), |R|(tau) and the depth profiles")
+    pl.set_defaults(func=_cmd_linear)
+
+    ps = csub.add_parser("steady", help="steady Bagnold state: I*, C, u_top, t_eta, admissible theta")
+    add_layer_args(ps)
+    ps.add_argument("--json", action="store_true")
+    ps.set_defaults(func=_cmd_steady)
+
+    for name in ("continuum.cli_solve", "continuum.cli_sweep"):
+        try:
+            mod = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name:
+                continue
+            raise
+        import inspect
+        nargs = len(inspect.signature(mod.register).parameters)
+        mod.register(*(csub, bench_subparsers)[:max(1, min(nargs, 2))])
