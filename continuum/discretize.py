@@ -35,6 +35,8 @@ Unknowns: ``v`` array of shape (n, 2): v[i] = (v_y, v_x) at node i = 0..n-1 (nod
 ``block_solve(lo, di, up, rhs)``                     block-tridiagonal solve (numpy: banded LAPACK);
 ``block_solve_nb``                                   numba block Thomas (no pivoting: the matrices of
                                                      implicit steps are block diagonally dominant).
+``block_factor / block_factor_solve``                factor once, solve many (numpy: LAPACK dgbtrf/dgbtrs;
+                                                     numba kernels ``_block_factor_k``/``_block_subst_k``).
 
 Discretisation: vertex-centred finite volumes; on face j the gradient g = (v_{j+1}-v_j)/ds_j (both
 components), G = sqrt(g_y^2 + g_x^2 + eps^2), flux F_j = (3/2) m(r_j) sf_j g/G, r_j = (2/3)G/sqrt(sf_j);
@@ -53,7 +55,8 @@ import numpy as np
 from .errors import InputError
 
 __all__ = ["Grid", "Coeffs", "residual", "jacobian", "residual_nb", "jacobian_nb", "face_flux",
-           "bagnold_discrete", "steady_state", "linear_operator", "block_solve", "block_solve_nb"]
+           "bagnold_discrete", "steady_state", "linear_operator", "block_solve", "block_solve_nb",
+           "block_factor", "block_factor_solve"]
 
 
 class Grid:
@@ -238,6 +241,37 @@ def block_solve(lo, di, up, rhs):
     return x.reshape(np.asarray(rhs).shape)
 
 
+def _banded(lo, di, up):
+    n = di.shape[0]
+    N = 2 * n
+    ab = np.zeros((10, N))                # dgbtrf storage: kl extra rows; ab[6 + i - j, j] = A[i, j]
+    for a in range(2):
+        for c in range(2):
+            i = 2 * np.arange(n) + a
+            j = 2 * np.arange(n) + c
+            ab[6 + i - j, j] = di[:, a, c]
+            ab[6 + i[:-1] - j[1:], j[1:]] = up[:-1, a, c]
+            ab[6 + i[1:] - j[:-1], j[:-1]] = lo[1:, a, c]
+    return ab
+
+
+def block_factor(lo, di, up):
+    """LU factorisation (banded LAPACK dgbtrf) of the block-tridiagonal matrix, for repeated solves."""
+    from scipy.linalg import lapack
+    lu, piv, info = lapack.dgbtrf(_banded(lo, di, up), 3, 3)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"singular block-tridiagonal matrix (dgbtrf info = {info})")
+    return lu, piv
+
+
+def block_factor_solve(fac, rhs):
+    """Solve with a :func:`block_factor` result; rhs (n, 2) -> (n, 2)."""
+    from scipy.linalg import lapack
+    lu, piv = fac
+    x, info = lapack.dgbtrs(lu, 3, 3, np.asarray(rhs, float).reshape(-1, 1), piv)
+    return x.reshape(np.shape(rhs))
+
+
 # ---- numba twins -----------------------------------------------------------------------------
 import numba as _nb  # noqa: E402  (the kernels below are compiled lazily on first call, cache=True)
 
@@ -267,9 +301,19 @@ def _residual_k(v, b, sf, ds, vol, ms, dm, q, eps2, out):
     fy_prev = 0.0
     fx_prev = 0.0
     for j in range(n):
-        gy, gx, G, K, dKG = _face_k(v, b, j, n, sf, ds, ms, dm, q, eps2)
-        fy = K * gy
-        fx = K * gx
+        if j < n - 1:
+            dy = v[j + 1, 0] - v[j, 0]
+            dx = v[j + 1, 1] - v[j, 1]
+        else:
+            dy = -v[j, 0]
+            dx = b - v[j, 1]
+        # F = (3/2) sf m(r) g/G with g = d/ds_j: K g = 1.5 sf m / (G ds) * d, G ds = |d| (eps scaled)
+        Gd = math.sqrt(dy * dy + dx * dx + eps2 * ds[j] * ds[j])
+        r = (2.0 / 3.0) * Gd / (ds[j] * math.sqrt(sf[j]))
+        m = ms + dm * r / (r + q)
+        c = 1.5 * sf[j] * m / Gd
+        fy = c * dy
+        fx = c * dx
         out[j, 0] = (fy - fy_prev) / vol[j] + 1.5
         out[j, 1] = (fx - fx_prev) / vol[j]
         fy_prev = fy
@@ -347,6 +391,47 @@ def _block_solve_k(lo, di, up, x):
     for i in range(n - 2, -1, -1):
         x[i, 0] -= up[i, 0, 0] * x[i + 1, 0] + up[i, 0, 1] * x[i + 1, 1]
         x[i, 1] -= up[i, 1, 0] * x[i + 1, 0] + up[i, 1, 1] * x[i + 1, 1]
+
+
+@_nb.njit(cache=True, fastmath=False)
+def _block_factor_k(lo, di, up):
+    """In-place block Thomas factorisation: di -> inverse pivot blocks, up -> W = D'^-1 U."""
+    n = di.shape[0]
+    for i in range(n):
+        if i > 0:
+            l00 = lo[i, 0, 0]; l01 = lo[i, 0, 1]; l10 = lo[i, 1, 0]; l11 = lo[i, 1, 1]
+            w00 = up[i - 1, 0, 0]; w01 = up[i - 1, 0, 1]; w10 = up[i - 1, 1, 0]; w11 = up[i - 1, 1, 1]
+            di[i, 0, 0] -= l00 * w00 + l01 * w10
+            di[i, 0, 1] -= l00 * w01 + l01 * w11
+            di[i, 1, 0] -= l10 * w00 + l11 * w10
+            di[i, 1, 1] -= l10 * w01 + l11 * w11
+        d00 = di[i, 0, 0]; d01 = di[i, 0, 1]; d10 = di[i, 1, 0]; d11 = di[i, 1, 1]
+        det = d00 * d11 - d01 * d10
+        i00 = d11 / det; i01 = -d01 / det; i10 = -d10 / det; i11 = d00 / det
+        di[i, 0, 0] = i00; di[i, 0, 1] = i01; di[i, 1, 0] = i10; di[i, 1, 1] = i11
+        if i < n - 1:
+            u00 = up[i, 0, 0]; u01 = up[i, 0, 1]; u10 = up[i, 1, 0]; u11 = up[i, 1, 1]
+            up[i, 0, 0] = i00 * u00 + i01 * u10
+            up[i, 0, 1] = i00 * u01 + i01 * u11
+            up[i, 1, 0] = i10 * u00 + i11 * u10
+            up[i, 1, 1] = i10 * u01 + i11 * u11
+
+
+@_nb.njit(cache=True, fastmath=False)
+def _block_subst_k(lo, dinv, w, x):
+    """Solve in place with a _block_factor_k factorisation (lo unchanged, dinv, w)."""
+    n = dinv.shape[0]
+    for i in range(n):
+        x0 = x[i, 0]; x1 = x[i, 1]
+        if i > 0:
+            y0 = x[i - 1, 0]; y1 = x[i - 1, 1]
+            x0 -= lo[i, 0, 0] * y0 + lo[i, 0, 1] * y1
+            x1 -= lo[i, 1, 0] * y0 + lo[i, 1, 1] * y1
+        x[i, 0] = dinv[i, 0, 0] * x0 + dinv[i, 0, 1] * x1
+        x[i, 1] = dinv[i, 1, 0] * x0 + dinv[i, 1, 1] * x1
+    for i in range(n - 2, -1, -1):
+        x[i, 0] -= w[i, 0, 0] * x[i + 1, 0] + w[i, 0, 1] * x[i + 1, 1]
+        x[i, 1] -= w[i, 1, 0] * x[i + 1, 0] + w[i, 1, 1] * x[i + 1, 1]
 
 
 def residual_nb(v, b, grid, co):

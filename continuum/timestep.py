@@ -1,0 +1,470 @@
+"""Implicit BDF time stepping of the scaled layer to its periodic steady state, and harmonic analysis.
+
+    dv/dt' = R(v; b(t')),   b(t') = -a sin(w t' + phase)   (continuum.discretize; w = 2 pi tau)
+
+Method
+------
+* Fixed step dt = T/M (M steps per period T = 2 pi / w), BDF of order k <= 4:
+  v_n - sum_j alpha_kj v_{n-j} = beta_k dt R(v_n, t_n); Newton on the 2x2 block-tridiagonal
+  matrix I - beta dt dR/dv (numba block Thomas; numpy twin: banded LAPACK), predictor = polynomial
+  extrapolation of the history, stop when max|dv| < newton_rtol * min(a, 1) (scaled with the
+  amplitude, or the small-amplitude phase never settles). A step whose Newton does not converge in
+  ``newton_maxit`` iterations (or produces a non-finite value) raises SolverError: never a NaN.
+* Start (``start="linear"``, default): v_y = discrete steady (Bagnold) state; v_x and the BDF
+  history = the exact periodic solution of the BDF-discretised LINEARISED problem
+  (v_x,n = Re(X z^n), z = e^{i w dt}, (rho(z)/(beta dt) - J_xx) X = dR_x/db * B, B = i a e^{i phase}),
+  so the full order is used from the first step and, at small amplitude, the first period is
+  already periodic to O(a^2). ``start="rest"``: v_x = 0, orders 1, 2, 3, 4 on the first steps.
+* Each period the kernel accumulates the discrete Fourier coefficients c_k = (2/M) sum v_n e^{-ikwt_n}
+  (c_0 = mean) at every node; :func:`analyse` turns them into the phase lag (first harmonic,
+  unwrapped along depth from the base; lag positive), amplitude ratio, harmonic content and the
+  mean surface velocity.
+* Periodic steady state: the solver compares consecutive periods (phase lag, log amplitude ratio,
+  mean surface speed); with d_p the change at period p and rho = d_p/d_{p-1} (geometric decay of the
+  slowest mode: u_x ~ e^{-1.96 t'}, the mean flow much slower), the distance to the limit is
+  estimated as d_p/(1 - rho); converged when that is below the tolerance for every monitored
+  quantity (or d_p < tol/10 when no decay rate is measurable yet). ``max_periods`` reached:
+  ``on_fail="raise"`` -> SolverError, ``"warn"`` -> RuntimeWarning and converged=False.
+
+Public API: ``integrate_periodic(grid, co, a, omega, ...) -> PeriodicSolution``, ``analyse``,
+``SolverError``, ``BDF_ALPHA``, ``BDF_BETA``; ``linear_periodic_history`` (used also for starts).
+"""
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+import numba as nb
+
+from . import discretize as D
+from .discretize import _face_k
+
+BDF_ALPHA = np.array([[1.0, 0.0, 0.0, 0.0],
+                      [4.0 / 3.0, -1.0 / 3.0, 0.0, 0.0],
+                      [18.0 / 11.0, -9.0 / 11.0, 2.0 / 11.0, 0.0],
+                      [48.0 / 25.0, -36.0 / 25.0, 16.0 / 25.0, -3.0 / 25.0]])
+BDF_BETA = np.array([1.0, 2.0 / 3.0, 6.0 / 11.0, 12.0 / 25.0])
+# predictor: extrapolation from the last k values (k = 1..4)
+EXTRAP = np.array([[1.0, 0.0, 0.0, 0.0],
+                   [2.0, -1.0, 0.0, 0.0],
+                   [3.0, -3.0, 1.0, 0.0],
+                   [4.0, -6.0, 4.0, -1.0]])
+
+
+class SolverError(RuntimeError):
+    """The time-domain solver failed (Newton divergence, non-finite state, no periodic state)."""
+
+
+# ---- numba kernel: one period ---------------------------------------------------------------
+@nb.njit(cache=True)
+def _refresh_k(v, b, sf, ds, vol, ms, dm, q, eps2, bdt, lo, di, up, db):
+    """Jacobian at v -> factorised iteration matrix I - bdt dR/dv (in lo, di, up)."""
+    n = v.shape[0]
+    D._jacobian_k(v, b, sf, ds, vol, ms, dm, q, eps2, lo, di, up, db)
+    for i in range(n):
+        for a in range(2):
+            for c in range(2):
+                lo[i, a, c] = -bdt * lo[i, a, c]
+                up[i, a, c] = -bdt * up[i, a, c]
+                di[i, a, c] = -bdt * di[i, a, c]
+            di[i, a, a] += 1.0
+    D._block_factor_k(lo, di, up)
+
+
+@nb.njit(cache=True)
+def _period_k(hist, nhist, max_order, t0, dt, M, omega, amp, phase, sf, ds, vol,
+              ms, dm, q, eps2, tol, maxit, alpha, beta, extrap, lo, di, up, fstate, fc, fs):
+    """Advance M BDF steps from t0 (hist[0] = newest state). Returns (status, nhist, iters, maxits).
+
+    Newton with the factorised iteration matrix (lo, di, up) kept across steps and periods:
+    fstate[0] = the beta*dt it was built with (0 = none), fstate[1] counts refreshes. It is rebuilt
+    at the current iterate when beta*dt changes or the contraction rate exceeds 0.25.
+    status 0 = ok, k > 0 = Newton failed at step k. fc/fs (K+1, n+1, 2) receive
+    sum_n v_n cos(k w t_n), sum_n v_n sin(k w t_n) over the M new states (row n = the base).
+    """
+    n = hist.shape[1]
+    nh = fc.shape[0]
+    R = np.empty((n, 2))
+    db = np.empty((n, 2))
+    rhs = np.empty((n, 2))
+    v = np.empty((n, 2))
+    x = np.empty((n, 2))
+    fc[:] = 0.0
+    fs[:] = 0.0
+    iters = 0
+    maxits = 0
+    for step in range(1, M + 1):
+        t = t0 + step * dt
+        b = -amp * math.sin(omega * t + phase)
+        k = min(max_order, nhist)
+        ke = min(4, nhist)
+        bdt = beta[k - 1] * dt
+        for i in range(n):
+            for c in range(2):
+                s0 = 0.0
+                s1 = 0.0
+                for jj in range(k):
+                    s0 += alpha[k - 1, jj] * hist[jj, i, c]
+                for jj in range(ke):
+                    s1 += extrap[ke - 1, jj] * hist[jj, i, c]
+                rhs[i, c] = s0
+                v[i, c] = s1
+        fresh = False
+        if fstate[0] != bdt:
+            _refresh_k(v, b, sf, ds, vol, ms, dm, q, eps2, bdt, lo, di, up, db)
+            fstate[0] = bdt
+            fstate[1] += 1.0
+            fresh = True
+        ok = False
+        errp = 0.0
+        for it in range(maxit):
+            D._residual_k(v, b, sf, ds, vol, ms, dm, q, eps2, R)
+            for i in range(n):
+                for a in range(2):
+                    x[i, a] = v[i, a] - rhs[i, a] - bdt * R[i, a]
+            D._block_subst_k(lo, di, up, x)
+            err = 0.0
+            for i in range(n):
+                for a in range(2):
+                    v[i, a] -= x[i, a]
+                    e = abs(x[i, a])
+                    if not (e <= err):          # NaN-safe max
+                        err = e if e == e else 1e300
+            iters += 1
+            if err >= 1e300:
+                break
+            # converged: |dv| < tol, or the contraction-rate estimate of the remaining error is
+            th = err / errp if it > 0 else 1.0
+            if err < tol or (th < 0.5 and th / (1.0 - th) * err < tol):
+                ok = True
+                if it + 1 > maxits:
+                    maxits = it + 1
+                break
+            if it > 0 and err > 0.25 * errp and not fresh:
+                _refresh_k(v, b, sf, ds, vol, ms, dm, q, eps2, bdt, lo, di, up, db)
+                fstate[1] += 1.0
+                fresh = True
+            errp = err
+        if not ok:
+            fstate[0] = 0.0
+            return step, nhist, iters, maxit
+        for jj in range(3, 0, -1):
+            for i in range(n):
+                for c in range(2):
+                    hist[jj, i, c] = hist[jj - 1, i, c]
+        for i in range(n):
+            for c in range(2):
+                hist[0, i, c] = v[i, c]
+        nhist = min(nhist + 1, 4)
+        for kk in range(nh):
+            ck = math.cos(kk * (omega * t))
+            sk = math.sin(kk * (omega * t))
+            if kk < 2:          # mean and first harmonic at every node; higher ones at the surface
+                for i in range(n):
+                    for c in range(2):
+                        fc[kk, i, c] += v[i, c] * ck
+                        fs[kk, i, c] += v[i, c] * sk
+            else:
+                for c in range(2):
+                    fc[kk, 0, c] += v[0, c] * ck
+                    fs[kk, 0, c] += v[0, c] * sk
+            fc[kk, n, 1] += b * ck
+            fs[kk, n, 1] += b * sk
+    return 0, nhist, iters, maxits
+
+
+class _NpFactor:
+    """State of the numpy twin's iteration matrix (mirrors lo/di/up + fstate of the kernel)."""
+
+    def __init__(self):
+        self.fac = None
+        self.bdt = 0.0
+        self.refreshes = 0
+
+
+def _refresh_np(v, b, grid, co, bdt, st):
+    lo, di, up, _db = D.jacobian(v, b, grid, co)
+    st.fac = D.block_factor(-bdt * lo, np.eye(2)[None] - bdt * di, -bdt * up)
+    st.bdt = bdt
+    st.refreshes += 1
+
+
+def _period_np(hist, nhist, max_order, t0, dt, M, omega, amp, phase, grid, co, tol, maxit, st, fc, fs):
+    """numpy twin of _period_k: the same algorithm with the numpy residual/jacobian and LAPACK."""
+    n = grid.n
+    nh = fc.shape[0]
+    fc[:] = 0.0
+    fs[:] = 0.0
+    iters = 0
+    maxits = 0
+    for step in range(1, M + 1):
+        t = t0 + step * dt
+        b = -amp * math.sin(omega * t + phase)
+        k = min(max_order, nhist)
+        ke = min(4, nhist)
+        bdt = BDF_BETA[k - 1] * dt
+        rhs = np.tensordot(BDF_ALPHA[k - 1, :k], hist[:k], axes=1)
+        v = np.tensordot(EXTRAP[ke - 1, :ke], hist[:ke], axes=1)
+        fresh = False
+        if st.bdt != bdt:
+            _refresh_np(v, b, grid, co, bdt, st)
+            fresh = True
+        ok = False
+        errp = 0.0
+        for it in range(maxit):
+            R = D.residual(v, b, grid, co)
+            x = D.block_factor_solve(st.fac, v - rhs - bdt * R)
+            v = v - x
+            iters += 1
+            err = float(np.max(np.abs(x)))
+            if not np.isfinite(err):
+                break
+            th = err / errp if it > 0 else 1.0
+            if err < tol or (th < 0.5 and th / (1.0 - th) * err < tol):
+                ok = True
+                maxits = max(maxits, it + 1)
+                break
+            if it > 0 and err > 0.25 * errp and not fresh:
+                _refresh_np(v, b, grid, co, bdt, st)
+                fresh = True
+            errp = err
+        if not ok:
+            st.bdt = 0.0
+            return step, nhist, iters, maxit
+        hist[1:] = hist[:-1].copy()
+        hist[0] = v
+        nhist = min(nhist + 1, 4)
+        kk = np.arange(nh)
+        ck = np.cos(kk * (omega * t))
+        sk = np.sin(kk * (omega * t))
+        fc[:2, :n] += ck[:2, None, None] * v[None]
+        fs[:2, :n] += sk[:2, None, None] * v[None]
+        fc[2:, 0] += ck[2:, None] * v[0][None]
+        fs[2:, 0] += sk[2:, None] * v[0][None]
+        fc[:, n, 1] += b * ck
+        fs[:, n, 1] += b * sk
+    return 0, nhist, iters, maxits
+
+
+# ---- start -------------------------------------------------------------------------------------
+def linear_periodic_history(grid, co, vy_nodes, a, omega, phase, dt, order, mean_flow=True, rounds=2):
+    """History (4, n, 2) at t = 0, -dt, -2dt, -3dt: v_x the periodic solution of the BDF(order)-
+    discretised problem linearised about v_y (see module docstring); with ``mean_flow`` the v_y of the
+    history gets the second-order mean-flow correction J_yy dv_y = -<R_y(v_y, v_x(t))>_period (the
+    oscillation's shear speeds up the mean downhill flow), and v_x is recomputed about the corrected
+    v_y (``rounds`` times)."""
+    from scipy.linalg import solve_banded
+    n = grid.n
+    z = np.exp(1j * omega * dt)
+    k = order
+    rho = 1.0 - sum(BDF_ALPHA[k - 1, j] * z ** (-(j + 1)) for j in range(k))
+    sig = rho / (BDF_BETA[k - 1] * dt)
+    B = 1j * a * np.exp(1j * phase)
+    vy0 = np.asarray(vy_nodes, float)[:-1].copy()
+    vy = vy0.copy()
+    Mq = max(16, int(round(2 * math.pi / (omega * dt))))
+    ph = 2 * math.pi * np.arange(Mq) / Mq
+    for rnd in range(rounds if mean_flow else 1):
+        v0 = np.zeros((n, 2))
+        v0[:, 0] = vy
+        lo, di, up, db = D.jacobian(v0, 0.0, grid, co)
+        ab = np.zeros((3, n), dtype=complex)
+        ab[0, 1:] = -up[:-1, 1, 1]
+        ab[1] = sig - di[:, 1, 1]
+        ab[2, :-1] = -lo[1:, 1, 1]
+        X = solve_banded((1, 1), ab, db[:, 1] * B)
+        if not mean_flow:
+            break
+        # mean of R_y over one period of the oscillation, about the uncorrected steady state
+        lo0, di0, up0, _ = D.jacobian(np.column_stack([vy0, np.zeros(n)]), 0.0, grid, co)
+        Ry = np.zeros(n)
+        for m in range(Mq):
+            vv = np.empty((n, 2))
+            vv[:, 0] = vy
+            vv[:, 1] = np.real(X * np.exp(1j * ph[m]))
+            Ry += D.residual_nb(vv, float(np.real(B * np.exp(1j * ph[m]))), grid, co)[:, 0]
+        Ry /= Mq
+        aby = np.zeros((3, n))
+        aby[0, 1:] = up0[:-1, 0, 0]
+        aby[1] = di0[:, 0, 0]
+        aby[2, :-1] = lo0[1:, 0, 0]
+        vy = vy - solve_banded((1, 1), aby, Ry)
+    if mean_flow:        # v_x about the final v_y
+        v0 = np.zeros((n, 2))
+        v0[:, 0] = vy
+        lo, di, up, db = D.jacobian(v0, 0.0, grid, co)
+        ab = np.zeros((3, n), dtype=complex)
+        ab[0, 1:] = -up[:-1, 1, 1]
+        ab[1] = sig - di[:, 1, 1]
+        ab[2, :-1] = -lo[1:, 1, 1]
+        X = solve_banded((1, 1), ab, db[:, 1] * B)
+    hist = np.zeros((4, n, 2))
+    for j in range(4):
+        hist[j, :, 0] = vy
+        hist[j, :, 1] = np.real(X * z ** (-j))
+    return hist
+
+
+# ---- analysis ------------------------------------------------------------------------------
+def analyse(fc, fs, M, a):
+    """Fourier sums of one period -> dict of phase lag, amplitude ratio, harmonics, mean flow.
+
+    c_k = (2/M) sum v_n e^{-i k w t_n} (c_0: mean = (1/M) sum). Phase lag = arg c1_base - arg c1_surf
+    unwrapped node by node from the base; lag positive."""
+    c = (fc - 1j * fs) * (2.0 / M)
+    c[0] *= 0.5
+    cx1 = c[1, :, 1]
+    rel = cx1 / cx1[-1]
+    ph = np.unwrap(np.angle(rel[::-1]))[::-1]         # 0 at the base, continuous toward the surface
+    lagprof = -ph
+    surf_x1 = abs(cx1[0])
+    out = {
+        "phase_lag_rad": float(lagprof[0]),
+        "amplitude_ratio": float(abs(rel[0])),
+        "mean_vy_surface": float(np.real(c[0, 0, 0])),
+        "lag_profile": lagprof,
+        "amp_profile": np.abs(rel),
+        "cx": c[:, :, 1],
+        "cy": c[:, :, 0],
+    }
+    harm = {}
+    for kk in range(2, c.shape[0]):
+        harm[f"x{kk}_over_x1"] = float(abs(c[kk, 0, 1]) / surf_x1) if surf_x1 > 0 else float("nan")
+    for kk in range(1, min(c.shape[0], 4)):
+        harm[f"y{kk}_over_utop"] = float(abs(c[kk, 0, 0]))
+    out["harmonics"] = harm
+    return out
+
+
+@dataclass
+class PeriodicSolution:
+    phase_lag_rad: float
+    amplitude_ratio: float
+    mean_vy_surface: float            # scaled mean downhill surface velocity (steady discrete ~ 1)
+    vy_steady_surface: float          # discrete steady value (reference for the mean-flow change)
+    harmonics: dict
+    periods: int
+    converged: bool
+    newton_iters: int
+    max_newton_iters: int
+    steps: int
+    jacobian_updates: int
+    wall_s: float
+    history: list = field(default_factory=list)   # per period (phase_lag, amp_ratio, mean_vy)
+    lag_profile: np.ndarray | None = None
+    amp_profile: np.ndarray | None = None
+    final_state: np.ndarray | None = None
+
+    @property
+    def delta_u_top_rel(self) -> float:
+        return self.mean_vy_surface / self.vy_steady_surface - 1.0
+
+
+def _converged(hist_q, tol):
+    """Geometric-tail test on the sequence of per-period values of one quantity."""
+    if len(hist_q) < 2:
+        return False
+    d = [abs(hist_q[i] - hist_q[i - 1]) for i in range(1, len(hist_q))]
+    dp = d[-1]
+    if not math.isfinite(dp):
+        return False
+    if len(d) == 1:
+        return dp < 0.1 * tol
+    rho = dp / d[-2] if d[-2] > 0 else 0.0
+    if rho < 1.0:
+        return dp / (1.0 - rho) < tol
+    return dp < 0.1 * tol
+
+
+def integrate_periodic(grid, co, a, omega, phase=0.0, *, steps_per_period=50, order=4,
+                       start="linear", backend="numba", newton_rtol=1e-8, newton_maxit=12,
+                       tol_phase=1e-5, tol_amp=1e-5, tol_mean=None, min_periods=2,
+                       max_periods=2000, nharm=6, on_fail="raise", vy_start=None,
+                       progress=None) -> PeriodicSolution:
+    """Time-step the scaled layer (grid, co) forced at the base by b = -a sin(omega t' + phase)
+    until periodic. a = V/u_top > 0, omega = 2 pi tau. See the module docstring."""
+    t_wall = time.perf_counter()
+    a, omega, phase = float(a), float(omega), float(phase)
+    if not (a > 0 and math.isfinite(a)):
+        raise SolverError(f"amplitude a = {a!r} must be > 0 (the phase is undefined at zero amplitude)")
+    if order not in (1, 2, 3, 4):
+        raise ValueError(f"order = {order!r}; valid: 1..4")
+    M = int(steps_per_period)
+    T = 2.0 * math.pi / omega
+    dt = T / M
+    vy = D.steady_state(grid, co) if vy_start is None else np.asarray(vy_start, float)
+    if start == "linear":
+        hist = linear_periodic_history(grid, co, vy, a, omega, phase, dt, order)
+        nhist = 4
+    elif start == "rest":
+        hist = np.zeros((4, grid.n, 2))
+        hist[0, :, 0] = vy[:-1]
+        nhist = 1
+    else:
+        raise ValueError(f"start = {start!r}; valid: 'linear', 'rest'")
+    if tol_mean is None:       # the mean-flow change is ~4 a^2; d(dphi)/d(du_top/u_top) ~ 1
+        tol_mean = min(1e-5, max(1e-8, 0.05 * a * a))
+    tol_abs = newton_rtol * min(a, 1.0)
+    fc = np.zeros((nharm, grid.n + 1, 2))
+    fs = np.zeros_like(fc)
+    sf, ds, vol = grid.arrays()
+    ms, dm, q, eps2 = co.tuple()
+    flo = np.zeros((grid.n, 2, 2)); fdi = np.zeros((grid.n, 2, 2)); fup = np.zeros((grid.n, 2, 2))
+    fstate = np.zeros(2)
+    npf = _NpFactor()
+    rows = []
+    iters = maxits = 0
+    converged = False
+    res = None
+    for p in range(max_periods):
+        t0 = p * T
+        if backend == "numba":
+            st, nhist, it, mi = _period_k(hist, nhist, order, t0, dt, M, omega, a, phase, sf, ds, vol,
+                                          ms, dm, q, eps2, tol_abs, newton_maxit,
+                                          BDF_ALPHA, BDF_BETA, EXTRAP, flo, fdi, fup, fstate, fc, fs)
+        elif backend == "numpy":
+            st, nhist, it, mi = _period_np(hist, nhist, order, t0, dt, M, omega, a, phase, grid, co,
+                                           tol_abs, newton_maxit, npf, fc, fs)
+        else:
+            raise ValueError(f"backend = {backend!r}; valid: 'numba', 'numpy'")
+        iters += it
+        maxits = max(maxits, mi)
+        if st != 0:
+            raise SolverError(
+                f"Newton did not converge within {newton_maxit} iterations at step {st} of period "
+                f"{p + 1} (t' = {t0 + st * dt:.4g}, a = {a:g}, tau = {omega / 2 / math.pi:g}, "
+                f"{grid}); try more steps per period or a regularisation eps > 0")
+        if not np.all(np.isfinite(hist[0])):
+            raise SolverError(f"non-finite state in period {p + 1}")
+        res = analyse(fc, fs, M, a)
+        rows.append((res["phase_lag_rad"], math.log(res["amplitude_ratio"]), res["mean_vy_surface"]))
+        if progress is not None:
+            progress(p + 1, rows[-1])
+        if p + 1 >= min_periods:
+            qs = list(zip(*rows))
+            if (_converged(qs[0], tol_phase) and _converged(qs[1], tol_amp)
+                    and _converged(qs[2], tol_mean)):
+                converged = True
+                break
+    sol = PeriodicSolution(
+        phase_lag_rad=res["phase_lag_rad"], amplitude_ratio=res["amplitude_ratio"],
+        mean_vy_surface=res["mean_vy_surface"], vy_steady_surface=float(vy[0]),
+        harmonics=res["harmonics"], periods=len(rows), converged=converged, newton_iters=iters,
+        max_newton_iters=maxits, steps=len(rows) * M,
+        jacobian_updates=int(fstate[1]) if backend == "numba" else npf.refreshes, wall_s=time.perf_counter() - t_wall,
+        history=rows, lag_profile=res["lag_profile"], amp_profile=res["amp_profile"],
+        final_state=hist[0].copy())
+    if not converged:
+        last = ""
+        if len(rows) > 1:
+            last = "; last change per period (phase, log amp, mean v_y): " + ", ".join(
+                f"{abs(x1 - x0):.2e}" for x0, x1 in zip(rows[-2], rows[-1]))
+        msg = (f"no periodic steady state after max_periods = {max_periods} periods (tau = "
+               f"{omega / 2 / math.pi:g}, a = {a:g}){last}")
+        if on_fail == "raise":
+            raise SolverError(msg)
+        warnings.warn(msg, RuntimeWarning, stacklevel=2)
+    return sol
