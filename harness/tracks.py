@@ -251,8 +251,12 @@ def _meta_from_attrs(attrs) -> dict:
             v = v.decode()
         if isinstance(v, np.generic):
             v = v.item()
-        if k in ("camera", "source") and isinstance(v, str):
-            v = json.loads(v)
+        if isinstance(v, str) and (k in ("camera", "source") or v[:1] in "[{"):
+            try:
+                v = json.loads(v)
+            except ValueError:
+                if k in ("camera", "source"):
+                    raise
         m[k] = v
     return m
 
