@@ -34,9 +34,14 @@ def phase_reference_time(attrs: dict) -> float:
             pr = json.loads(pr)
         except ValueError:
             pr = {}
-    for k in ("t_ref", "t_ref_s", "time", "sim_time", "t0"):
-        if isinstance(pr, dict) and k in pr:
-            return float(pr[k])
+    if not isinstance(pr, dict):
+        return 0.0
+    for k in ("t0", "t_ref", "t_ref_s", "sim_time"):
+        v = pr.get(k)
+        if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
+            return float(v)
+    if isinstance(pr.get("osc_start_step"), int) and isinstance(pr.get("dt"), (int, float)):
+        return pr["osc_start_step"] * float(pr["dt"])
     return 0.0
 
 
