@@ -40,8 +40,11 @@ def phase_reference_time(attrs: dict) -> float:
         v = pr.get(k)
         if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
             return float(v)
-    if isinstance(pr.get("osc_start_step"), int) and isinstance(pr.get("dt"), (int, float)):
-        return pr["osc_start_step"] * float(pr["dt"])
+    dt = pr.get("dt")
+    for k in ("osc_start_step", "step"):          # the record-start step n0: t0 = n0 dt
+        n0 = pr.get(k)
+        if isinstance(n0, int) and not isinstance(n0, bool) and isinstance(dt, (int, float)):
+            return n0 * float(dt)
     return 0.0
 
 

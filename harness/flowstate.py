@@ -180,7 +180,7 @@ def dem_flow_state(frames) -> FlowState:
     surf = fit_surface(frames[-1]["pos"], frames[-1]["radius"])
     d = 2 * float(np.mean(rad))
     z, u, c = velocity_profile(pos, vel, surf, d=d)
-    h, how = layer_thickness(z, u, c, min_count=3 * len(frames))
+    h, how = layer_thickness(z, u, c, min_count=max(3, len(frames) // 2))
     top = (z < d) & (c > 0)
     u_top = float(np.nansum(u[top] * c[top]) / max(c[top].sum(), 1))
     return FlowState(surf.theta, h, u_top, d, how, surf.to_dict())
