@@ -1,0 +1,190 @@
+"""Parsers of LIGGGHTS output: ``dump custom`` text snapshots, ``dump mesh/stl`` and the
+thermo table of ``log.liggghts``.
+
+A ``dump custom`` file holds one or more snapshots::
+
+    ITEM: TIMESTEP / step / ITEM: NUMBER OF ATOMS / n / ITEM: BOX BOUNDS pp ff ff /
+    3 lines / ITEM: ATOMS id type radius x y z vx vy vz / n rows
+
+The rows of a snapshot are read in one block by ``pandas.read_csv`` (C engine), not line
+by line. Precision is what the deck asked for: LIGGGHTS' default ``%g`` keeps 6 digits;
+drumrheo's decks set ``dump_modify format`` to ``%.17g`` so that a dump is bitwise exact.
+"""
+from __future__ import annotations
+
+import io
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+STEP_RE = re.compile(r"\.(\d+)\.[A-Za-z0-9]+$")
+
+
+@dataclass
+class Snapshot:
+    step: int
+    box: np.ndarray            # (3, 2) lo, hi
+    columns: list[str]
+    data: dict                 # column -> 1-D array
+
+    @property
+    def natoms(self) -> int:
+        return len(next(iter(self.data.values()))) if self.data else 0
+
+
+def _read_block(text: str, ncols: int) -> np.ndarray:
+    import pandas as pd
+    if not text.strip():
+        return np.empty((0, ncols))
+    df = pd.read_csv(io.StringIO(text), sep=r"\s+", header=None, engine="c",
+                     dtype=np.float64, usecols=range(ncols))
+    return df.to_numpy()
+
+
+def read_dump(path: str | Path) -> list[Snapshot]:
+    """All snapshots of a ``dump custom`` text file."""
+    text = Path(path).read_text()
+    snaps: list[Snapshot] = []
+    pos = 0
+    while True:
+        i = text.find("ITEM: TIMESTEP", pos)
+        if i < 0:
+            break
+        lines_iter = iter(text[i:].split("\n", 9))
+        head = [next(lines_iter, "") for _ in range(9)]
+        rest_start = i + sum(len(h) + 1 for h in head)
+        step = int(head[1])
+        n = int(head[3])
+        box = np.array([[float(v) for v in head[k].split()[:2]] for k in (5, 6, 7)])
+        if not head[8].startswith("ITEM: ATOMS"):
+            raise ValueError(f"{path}: unexpected dump header line {head[8]!r}")
+        cols = head[8].split()[2:]
+        end = text.find("ITEM: TIMESTEP", rest_start)
+        end = len(text) if end < 0 else end
+        arr = _read_block(text[rest_start:end], len(cols))
+        if arr.shape[0] != n:
+            raise ValueError(f"{path}: {arr.shape[0]} rows, header says {n}")
+        snaps.append(Snapshot(step, box, cols, {c: arr[:, k] for k, c in enumerate(cols)}))
+        pos = end
+    return snaps
+
+
+def dump_files(folder: str | Path, pattern: str) -> list[tuple[int, Path]]:
+    """(step, path) of the files matching ``pattern`` (with ``*`` = step), sorted by step."""
+    out = []
+    for p in Path(folder).glob(pattern):
+        m = STEP_RE.search(p.name)
+        if m:
+            out.append((int(m.group(1)), p))
+    return sorted(out)
+
+
+def particles(snap: Snapshot) -> dict:
+    """id, type, radius, pos (n,3), vel (n,3) of a snapshot, sorted by id."""
+    d = snap.data
+    order = np.argsort(d["id"], kind="stable")
+    rad = d["radius"] if "radius" in d else (0.5 * d["diameter"] if "diameter" in d else
+                                             np.full(len(order), np.nan))
+    vel = (np.column_stack([d["vx"], d["vy"], d["vz"]]) if "vx" in d
+           else np.full((len(order), 3), np.nan))
+    return {"id": d["id"][order].astype(np.int64),
+            "type": d["type"][order].astype(np.int32),
+            "radius": rad[order],
+            "pos": np.column_stack([d["x"], d["y"], d["z"]])[order],
+            "vel": vel[order]}
+
+
+# ---- dump mesh/stl ---------------------------------------------------------------------
+def read_stl_vertices(path: str | Path) -> np.ndarray:
+    """(m, 3) vertices of an ASCII STL (as LIGGGHTS' ``dump mesh/stl`` writes them)."""
+    rows = [ln.split()[1:4] for ln in Path(path).read_text().splitlines()
+            if ln.lstrip().startswith("vertex")]
+    return np.asarray(rows, dtype=np.float64).reshape(-1, 3)
+
+
+def stl_print_bound(v: np.ndarray, digits: int = 6) -> np.ndarray:
+    """Half a unit in the last printed place of ``%g`` (``digits`` significant) values."""
+    a = np.abs(np.asarray(v, dtype=float))
+    e = np.floor(np.log10(np.where(a > 0, a, 1.0)))
+    return np.where(a > 0, 0.5 * 10.0 ** (e - (digits - 1)), 0.5 * 10.0 ** (-300))
+
+
+# ---- thermo ----------------------------------------------------------------------------
+def read_thermo(text: str) -> dict[str, np.ndarray]:
+    """The thermo table(s) of a LIGGGHTS log/screen: column -> array, rows of all runs.
+
+    Each ``run`` prints a header line starting with ``Step`` and rows until ``Loop time``.
+    Columns missing from a run's header are NaN there. A step printed twice (the last row
+    of one run and the first of the next) keeps its later row.
+    """
+    rows: list[dict] = []
+    cols: list[str] | None = None
+    for ln in text.splitlines():
+        s = ln.split()
+        if not s:
+            continue
+        if s[0] == "Step":
+            cols = _unique(s)
+            continue
+        if cols is None:
+            continue
+        if s[0] == "Loop" or s[0].startswith("ERROR"):
+            cols = None
+            continue
+        if len(s) != len(cols):
+            continue
+        try:
+            vals = [float(v) for v in s]
+        except ValueError:
+            continue
+        rows.append(dict(zip(cols, vals)))
+    return thermo_table(rows)
+
+
+def _unique(names: list[str]) -> list[str]:
+    """LIGGGHTS truncates long thermo names (``f_ts[1] f_ts[2]`` -> ``ts[ ts[``): number
+    repeated names ``name``, ``name_2``, ... in their order."""
+    out, seen = [], {}
+    for n in names:
+        n = n.rstrip("[")
+        seen[n] = seen.get(n, 0) + 1
+        out.append(n if seen[n] == 1 else f"{n}_{seen[n]}")
+    return out
+
+
+def thermo_table(rows: list[dict]) -> dict[str, np.ndarray]:
+    if not rows:
+        return {"step": np.empty(0, dtype=np.int64)}
+    by_step: dict[int, dict] = {}
+    for r in rows:
+        by_step[int(r["Step"])] = r
+    steps = sorted(by_step)
+    names = []
+    for r in rows:
+        for c in r:
+            if c != "Step" and c not in names:
+                names.append(c)
+    out = {"step": np.asarray(steps, dtype=np.int64)}
+    for c in names:
+        out[_col_name(c)] = np.asarray([by_step[s].get(c, np.nan) for s in steps])
+    return out
+
+
+def _col_name(c: str) -> str:
+    """HDF5-safe thermo column name (c_rke -> c_rke, v_x[1] -> v_x_1)."""
+    return re.sub(r"[^A-Za-z0-9_]+", "_", c).strip("_").lower() or "col"
+
+
+def thermo_progress(line: str, ncols_seen: list) -> int | None:
+    """The step of a thermo row seen on the screen (for the progress bar), else None."""
+    s = line.split()
+    if not s:
+        return None
+    if s[0] == "Step":
+        ncols_seen[:] = [len(s)]
+        return None
+    if ncols_seen and len(s) == ncols_seen[0] and s[0].isdigit():
+        return int(s[0])
+    return None
