@@ -22,7 +22,7 @@ import json
 import math
 import os
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from continuum.errors import InputError
@@ -48,6 +48,9 @@ class RenderedDeck:
     max_steps: int                  # upper bound of the steps the deck can run
     nominal_steps: int              # steps if the spin-up stops at its minimum
     extra: dict = field(default_factory=dict)
+    dump_pattern: str = "dump/dump.*.txt"         # relative to run_dir
+    mesh_dump_pattern: str | None = "dump/mesh.*.stl"   # drum only (engine's mesh)
+    scene_attrs: dict = field(default_factory=dict)
 
     @property
     def mesh(self) -> Path:
@@ -330,7 +333,9 @@ def _write(spec: Spec, out_dir, run_dir, resume: dict | None, name: str) -> Rend
         geometry = meshmod.write_layer_data(spec, out_dir / "base.data")
     if resume is not None:
         resume = dict(resume)
-        resume["file"] = os.path.relpath(Path(resume["file"]).resolve(), run_dir)
+        rf = Path(resume["file"])
+        rf = rf if rf.is_absolute() else run_dir / rf       # relative = to the run folder
+        resume["file"] = os.path.relpath(rf.resolve(), run_dir)
     variables = deck_variables(spec, _paths(spec, out_dir, run_dir, geometry), resume)
     text = header_text(spec, variables) + template_text(spec.scene.kind)
     inp = meshmod.write_atomic(out_dir / name, text)
@@ -344,7 +349,29 @@ def _write(spec: Spec, out_dir, run_dir, resume: dict | None, name: str) -> Rend
     return RenderedDeck(input=inp, geometry=geometry, variables=variables,
                         phase_reference=phase_reference(spec, n0), run_dir=run_dir,
                         scene=spec.scene.kind, max_steps=max_steps, nominal_steps=nominal,
-                        extra={"timestep": ts.report(spec), "n_grains": v["ngrains"]})
+                        extra={"timestep": ts.report(spec), "n_grains": v["ngrains"]},
+                        mesh_dump_pattern=("dump/mesh.*.stl" if v["mesh_dump"] else None),
+                        scene_attrs=scene_attrs(spec))
+
+
+def scene_attrs(spec: Spec) -> dict:
+    """Geometry, forcing, grain and wall parameters for results.h5 /scene (JSON-able)."""
+    sc, g = spec.scene, spec.grains
+    if sc.kind == "drum":
+        d = {"kind": "drum", "radius": sc.radius, "slab_length": spec.slab_length, "axis": "x",
+             "omega": sc.omega, "fill": sc.fill, "facets": sc.facets}
+    else:
+        d = {"kind": "layer", "theta": sc.theta, "h": sc.depth, "lx": spec.slab_length,
+             "ly": spec.layer_ly, "base_spacing": sc.base_spacing,
+             "base_jitter": sc.base_jitter}
+    d["forcing"] = [list(c) for c in spec.forcing.table()]
+    d["grains"] = {f.name: (list(getattr(g, f.name)) if isinstance(getattr(g, f.name), tuple)
+                            else getattr(g, f.name)) for f in fields(g)}
+    d["grains"]["softening"] = g.softening
+    d["numerics"] = {"dt": spec.dt, "skin": spec.skin, "contact": spec.numerics.contact_model,
+                     "tangential": spec.numerics.tangential_model,
+                     "rolling": spec.numerics.rolling_model}
+    return d
 
 
 def render_deck(spec: Spec, out_dir, run_dir=None) -> RenderedDeck:

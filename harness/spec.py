@@ -148,7 +148,7 @@ class DrumSlab:
                         lo_open=False, unit="m")
         check_range(f"{p}.fill", self.fill, 0.0, 1.0, hi_open=True)
         wmax = math.sqrt(G / self.radius)
-        check_range(f"{p}.omega", self.omega, 0.0, wmax, lo_open=False, hi_open=True,
+        check_range(f"{p}.omega", self.omega, 0.0, wmax, lo_open=True, hi_open=True,
                     unit="rad/s")
         check_range(f"{p}.packing_fraction", self.packing_fraction, 0.3, 0.74)
         if not isinstance(self.facets, int) or not 24 <= self.facets <= 2000:
