@@ -81,7 +81,8 @@ def _period_k(hist, nhist, max_order, t0, dt, M, omega, amp, phase, sf, ds, vol,
 
     Newton with the factorised iteration matrix (lo, di, up) kept across steps and periods:
     fstate[0] = the beta*dt it was built with (0 = none), fstate[1] counts refreshes. It is rebuilt
-    at the current iterate when beta*dt changes or the contraction rate exceeds 0.25.
+    at the current iterate when beta*dt changes or the contraction rate exceeds 0.1 (so a hard
+    step falls back to full Newton).
     status 0 = ok, k > 0 = Newton failed at step k. fc/fs (K+1, n+1, 2) receive
     sum_n v_n cos(k w t_n), sum_n v_n sin(k w t_n) over the M new states (row n = the base).
     """
@@ -92,6 +93,7 @@ def _period_k(hist, nhist, max_order, t0, dt, M, omega, amp, phase, sf, ds, vol,
     rhs = np.empty((n, 2))
     v = np.empty((n, 2))
     x = np.empty((n, 2))
+    xl = np.zeros((n, 2))
     fc[:] = 0.0
     fs[:] = 0.0
     iters = 0
@@ -112,41 +114,59 @@ def _period_k(hist, nhist, max_order, t0, dt, M, omega, amp, phase, sf, ds, vol,
                     s1 += extrap[ke - 1, jj] * hist[jj, i, c]
                 rhs[i, c] = s0
                 v[i, c] = s1
-        fresh = False
         if fstate[0] != bdt:
             _refresh_k(v, b, sf, ds, vol, ms, dm, q, eps2, bdt, lo, di, up, db)
             fstate[0] = bdt
             fstate[1] += 1.0
-            fresh = True
         ok = False
         errp = 0.0
-        for it in range(maxit):
+        gprev = 1e300
+        lam = 1.0
+        nback = 0
+        it = 0
+        while it < maxit:
             D._residual_k(v, b, sf, ds, vol, ms, dm, q, eps2, R)
+            gn = 0.0
             for i in range(n):
                 for a in range(2):
                     x[i, a] = v[i, a] - rhs[i, a] - bdt * R[i, a]
+                    e = abs(x[i, a])
+                    if not (e <= gn):
+                        gn = e if e == e else 1e300
+            if gn > gprev and nback < 8:
+                # the last update raised the nonlinear residual: halve it (backtracking)
+                lam *= 0.5
+                for i in range(n):
+                    for a in range(2):
+                        v[i, a] += lam * xl[i, a]
+                nback += 1
+                continue
+            gprev = gn
+            nback = 0
+            lam = 1.0
             D._block_subst_k(lo, di, up, x)
             err = 0.0
             for i in range(n):
                 for a in range(2):
                     v[i, a] -= x[i, a]
+                    xl[i, a] = x[i, a]
                     e = abs(x[i, a])
                     if not (e <= err):          # NaN-safe max
                         err = e if e == e else 1e300
             iters += 1
+            it += 1
             if err >= 1e300:
                 break
             # converged: |dv| < tol, or the contraction-rate estimate of the remaining error is
-            th = err / errp if it > 0 else 1.0
+            th = err / errp if it > 1 else 1.0
             if err < tol or (th < 0.5 and th / (1.0 - th) * err < tol):
                 ok = True
-                if it + 1 > maxits:
-                    maxits = it + 1
+                if it > maxits:
+                    maxits = it
                 break
-            if it > 0 and err > 0.25 * errp and not fresh:
+            if it > 1 and (err > 0.1 * errp or it >= 4):   # slow contraction: Jacobian at this iterate
                 _refresh_k(v, b, sf, ds, vol, ms, dm, q, eps2, bdt, lo, di, up, db)
                 fstate[1] += 1.0
-                fresh = True
             errp = err
         if not ok:
             fstate[0] = 0.0
@@ -208,28 +228,44 @@ def _period_np(hist, nhist, max_order, t0, dt, M, omega, amp, phase, grid, co, t
         bdt = BDF_BETA[k - 1] * dt
         rhs = np.tensordot(BDF_ALPHA[k - 1, :k], hist[:k], axes=1)
         v = np.tensordot(EXTRAP[ke - 1, :ke], hist[:ke], axes=1)
-        fresh = False
         if st.bdt != bdt:
             _refresh_np(v, b, grid, co, bdt, st)
-            fresh = True
         ok = False
         errp = 0.0
-        for it in range(maxit):
+        gprev = 1e300
+        lam = 1.0
+        nback = 0
+        it = 0
+        xl = np.zeros((n, 2))
+        while it < maxit:
             R = D.residual(v, b, grid, co)
-            x = D.block_factor_solve(st.fac, v - rhs - bdt * R)
+            G = v - rhs - bdt * R
+            gn = float(np.max(np.abs(G)))
+            if not np.isfinite(gn):
+                gn = 1e300
+            if gn > gprev and nback < 8:
+                lam *= 0.5
+                v = v + lam * xl
+                nback += 1
+                continue
+            gprev = gn
+            nback = 0
+            lam = 1.0
+            x = D.block_factor_solve(st.fac, G)
             v = v - x
+            xl = x
             iters += 1
+            it += 1
             err = float(np.max(np.abs(x)))
             if not np.isfinite(err):
                 break
-            th = err / errp if it > 0 else 1.0
+            th = err / errp if it > 1 else 1.0
             if err < tol or (th < 0.5 and th / (1.0 - th) * err < tol):
                 ok = True
-                maxits = max(maxits, it + 1)
+                maxits = max(maxits, it)
                 break
-            if it > 0 and err > 0.25 * errp and not fresh:
+            if it > 1 and (err > 0.1 * errp or it >= 4):
                 _refresh_np(v, b, grid, co, bdt, st)
-                fresh = True
             errp = err
         if not ok:
             st.bdt = 0.0
@@ -407,7 +443,7 @@ def integrate_periodic(grid, co, a, omega, phase=0.0, *, steps_per_period=50, or
         raise ValueError(f"start = {start!r}; valid: 'linear', 'rest'")
     if tol_mean is None:       # the mean-flow change is ~4 a^2; d(dphi)/d(du_top/u_top) ~ 1
         tol_mean = min(1e-5, max(1e-8, 0.05 * a * a))
-    tol_abs = newton_rtol * min(a, 1.0)
+    tol_abs = max(newton_rtol * min(a, 1.0), 2e-14)      # floor: round-off of O(1) v_y
     fc = np.zeros((nharm, grid.n + 1, 2))
     fs = np.zeros_like(fc)
     sf, ds, vol = grid.arrays()
