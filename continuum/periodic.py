@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+import numba
+
 from .errors import InputError, check_range
 
 GRADING = 4.0 / 3.0
@@ -175,137 +177,125 @@ def _newton_step_np(v, vb, D, grid, mu_s, mu_2, tan_t, q, eps):
 # ---------------------------------------------------------------------------------------------
 # numba kernel (same algebra, explicit loops)
 # ---------------------------------------------------------------------------------------------
-_NB = {}
+@numba.njit(cache=True)
+def _face_jac_k(g0, g1, sf, mu_s, mu_2, tan_t, q, eps):
+    nrm = math.sqrt(g0 * g0 + g1 * g1 + eps * eps)
+    rs = math.sqrt(sf)
+    r = (2.0 / 3.0) * nrm / rs
+    m = (mu_s + (mu_2 - mu_s) * r / (r + q)) / tan_t
+    mp = (mu_2 - mu_s) * q / ((r + q) * (r + q)) / tan_t * (2.0 / 3.0) / rs
+    c = 1.5 * sf
+    a_ = c * m / nrm
+    b_ = c * (mp - m / nrm)
+    h0 = g0 / nrm
+    h1 = g1 / nrm
+    return (a_ * g0, a_ * g1, a_ + b_ * h0 * h0, b_ * h0 * h1, a_ + b_ * h1 * h1)
 
-
-def _get_nb():
-    if "step" in _NB:
-        return _NB["step"]
-    import numba
-
-    @numba.njit(cache=True)
-    def face_jac(g0, g1, sf, mu_s, mu_2, tan_t, q, eps):
-        nrm = math.sqrt(g0 * g0 + g1 * g1 + eps * eps)
-        rs = math.sqrt(sf)
-        r = (2.0 / 3.0) * nrm / rs
-        m = (mu_s + (mu_2 - mu_s) * r / (r + q)) / tan_t
-        mp = (mu_2 - mu_s) * q / ((r + q) * (r + q)) / tan_t * (2.0 / 3.0) / rs
-        c = 1.5 * sf
-        a_ = c * m / nrm
-        b_ = c * (mp - m / nrm)
-        h0 = g0 / nrm
-        h1 = g1 / nrm
-        return (a_ * g0, a_ * g1, a_ + b_ * h0 * h0, b_ * h0 * h1, a_ + b_ * h1 * h1)
-
-    @numba.njit(cache=True)
-    def step(v, vb, D, hf, sf, vol, mu_s, mu_2, tan_t, q, eps):
-        n = v.shape[0]
-        nt = v.shape[2]
-        m2 = 2 * nt
-        F = np.zeros((n, 2, nt))
-        J = np.zeros((n, nt, 3))
-        for i in range(n):
+@numba.njit(cache=True)
+def _step_k(v, vb, D, hf, sf, vol, mu_s, mu_2, tan_t, q, eps):
+    n = v.shape[0]
+    nt = v.shape[2]
+    m2 = 2 * nt
+    F = np.zeros((n, 2, nt))
+    J = np.zeros((n, nt, 3))
+    for i in range(n):
+        for k in range(nt):
+            if i + 1 < n:
+                g0 = (v[i + 1, 0, k] - v[i, 0, k]) / hf[i]
+                g1 = (v[i + 1, 1, k] - v[i, 1, k]) / hf[i]
+            else:
+                g0 = (vb[0, k] - v[i, 0, k]) / hf[i]
+                g1 = (vb[1, k] - v[i, 1, k]) / hf[i]
+            f0, f1, j00, j01, j11 = _face_jac_k(g0, g1, sf[i], mu_s, mu_2, tan_t, q, eps)
+            F[i, 0, k] = f0
+            F[i, 1, k] = f1
+            J[i, k, 0] = j00 / hf[i]
+            J[i, k, 1] = j01 / hf[i]
+            J[i, k, 2] = j11 / hf[i]
+    rhs = np.zeros((n, m2))
+    rmax = 0.0
+    for i in range(n):
+        for c in range(2):
             for k in range(nt):
-                if i + 1 < n:
-                    g0 = (v[i + 1, 0, k] - v[i, 0, k]) / hf[i]
-                    g1 = (v[i + 1, 1, k] - v[i, 1, k]) / hf[i]
-                else:
-                    g0 = (vb[0, k] - v[i, 0, k]) / hf[i]
-                    g1 = (vb[1, k] - v[i, 1, k]) / hf[i]
-                f0, f1, j00, j01, j11 = face_jac(g0, g1, sf[i], mu_s, mu_2, tan_t, q, eps)
-                F[i, 0, k] = f0
-                F[i, 1, k] = f1
-                J[i, k, 0] = j00 / hf[i]
-                J[i, k, 1] = j01 / hf[i]
-                J[i, k, 2] = j11 / hf[i]
-        rhs = np.zeros((n, m2))
-        rmax = 0.0
-        for i in range(n):
-            for c in range(2):
-                for k in range(nt):
-                    acc = 0.0
-                    for l in range(nt):
-                        acc += D[k, l] * v[i, c, l]
-                    r = vol[i] * acc - F[i, c, k]
-                    if i > 0:
-                        r += F[i - 1, c, k]
-                    if c == 1:
-                        r -= 1.5 * vol[i]
-                    rhs[i, c * nt + k] = -r
-                    if abs(r) > rmax:
-                        rmax = abs(r)
-        Cp = np.zeros((n, m2, m2))
-        dp = np.zeros((n, m2))
-        M = np.zeros((m2, m2))
-        B = np.zeros((m2, m2 + 1))
-        for i in range(n):
-            M[:, :] = 0.0
-            B[:, :] = 0.0
-            for c in range(2):
-                for k in range(nt):
-                    for l in range(nt):
-                        M[c * nt + k, c * nt + l] = vol[i] * D[k, l]
+                acc = 0.0
+                for l in range(nt):
+                    acc += D[k, l] * v[i, c, l]
+                r = vol[i] * acc - F[i, c, k]
+                if i > 0:
+                    r += F[i - 1, c, k]
+                if c == 1:
+                    r -= 1.5 * vol[i]
+                rhs[i, c * nt + k] = -r
+                if abs(r) > rmax:
+                    rmax = abs(r)
+    Cp = np.zeros((n, m2, m2))
+    dp = np.zeros((n, m2))
+    M = np.zeros((m2, m2))
+    B = np.zeros((m2, m2 + 1))
+    for i in range(n):
+        M[:, :] = 0.0
+        B[:, :] = 0.0
+        for c in range(2):
             for k in range(nt):
-                j00 = J[i, k, 0]
-                j01 = J[i, k, 1]
-                j11 = J[i, k, 2]
-                M[k, k] += j00
-                M[k, nt + k] += j01
-                M[nt + k, k] += j01
-                M[nt + k, nt + k] += j11
-                B[k, k] = -j00
-                B[k, nt + k] = -j01
-                B[nt + k, k] = -j01
-                B[nt + k, nt + k] = -j11
-            for r_ in range(m2):
-                B[r_, m2] = rhs[i, r_]
-            if i > 0:
-                for k in range(nt):
-                    l00 = J[i - 1, k, 0]
-                    l01 = J[i - 1, k, 1]
-                    l11 = J[i - 1, k, 2]
-                    M[k, k] += l00
-                    M[k, nt + k] += l01
-                    M[nt + k, k] += l01
-                    M[nt + k, nt + k] += l11
-                    # M -= low @ Cp[i-1], low = -E(J_{i-1}); B[:, m2] -= low @ dp[i-1]
-                    for col in range(m2):
-                        x0 = Cp[i - 1, k, col]
-                        x1 = Cp[i - 1, nt + k, col]
-                        M[k, col] += l00 * x0 + l01 * x1
-                        M[nt + k, col] += l01 * x0 + l11 * x1
-                    x0 = dp[i - 1, k]
-                    x1 = dp[i - 1, nt + k]
-                    B[k, m2] += l00 * x0 + l01 * x1
-                    B[nt + k, m2] += l01 * x0 + l11 * x1
-            sol = np.linalg.solve(M, B)
-            for r_ in range(m2):
-                for col in range(m2):
-                    Cp[i, r_, col] = sol[r_, col]
-                dp[i, r_] = sol[r_, m2]
-        x = np.zeros((n, m2))
+                for l in range(nt):
+                    M[c * nt + k, c * nt + l] = vol[i] * D[k, l]
+        for k in range(nt):
+            j00 = J[i, k, 0]
+            j01 = J[i, k, 1]
+            j11 = J[i, k, 2]
+            M[k, k] += j00
+            M[k, nt + k] += j01
+            M[nt + k, k] += j01
+            M[nt + k, nt + k] += j11
+            B[k, k] = -j00
+            B[k, nt + k] = -j01
+            B[nt + k, k] = -j01
+            B[nt + k, nt + k] = -j11
         for r_ in range(m2):
-            x[n - 1, r_] = dp[n - 1, r_]
-        for i in range(n - 2, -1, -1):
-            for r_ in range(m2):
-                acc = dp[i, r_]
+            B[r_, m2] = rhs[i, r_]
+        if i > 0:
+            for k in range(nt):
+                l00 = J[i - 1, k, 0]
+                l01 = J[i - 1, k, 1]
+                l11 = J[i - 1, k, 2]
+                M[k, k] += l00
+                M[k, nt + k] += l01
+                M[nt + k, k] += l01
+                M[nt + k, nt + k] += l11
+                # M -= low @ Cp[i-1], low = -E(J_{i-1}); B[:, m2] -= low @ dp[i-1]
                 for col in range(m2):
-                    acc -= Cp[i, r_, col] * x[i + 1, col]
-                x[i, r_] = acc
-        out = np.zeros((n, 2, nt))
-        for i in range(n):
-            for c in range(2):
-                for k in range(nt):
-                    out[i, c, k] = x[i, c * nt + k]
-        return out, rmax
-
-    _NB["step"] = step
-    return step
+                    x0 = Cp[i - 1, k, col]
+                    x1 = Cp[i - 1, nt + k, col]
+                    M[k, col] += l00 * x0 + l01 * x1
+                    M[nt + k, col] += l01 * x0 + l11 * x1
+                x0 = dp[i - 1, k]
+                x1 = dp[i - 1, nt + k]
+                B[k, m2] += l00 * x0 + l01 * x1
+                B[nt + k, m2] += l01 * x0 + l11 * x1
+        sol = np.linalg.solve(M, B)
+        for r_ in range(m2):
+            for col in range(m2):
+                Cp[i, r_, col] = sol[r_, col]
+            dp[i, r_] = sol[r_, m2]
+    x = np.zeros((n, m2))
+    for r_ in range(m2):
+        x[n - 1, r_] = dp[n - 1, r_]
+    for i in range(n - 2, -1, -1):
+        for r_ in range(m2):
+            acc = dp[i, r_]
+            for col in range(m2):
+                acc -= Cp[i, r_, col] * x[i + 1, col]
+            x[i, r_] = acc
+    out = np.zeros((n, 2, nt))
+    for i in range(n):
+        for c in range(2):
+            for k in range(nt):
+                out[i, c, k] = x[i, c * nt + k]
+    return out, rmax
 
 
 def _newton_step_nb(v, vb, D, grid, mu_s, mu_2, tan_t, q, eps):
-    step = _get_nb()
-    return step(np.ascontiguousarray(v), np.ascontiguousarray(vb), D, grid.hf, grid.sf,
+    return _step_k(np.ascontiguousarray(v), np.ascontiguousarray(vb), D, grid.hf, grid.sf,
                 grid.vol, mu_s, mu_2, tan_t, q, eps)
 
 

@@ -1,0 +1,233 @@
+"""``drumrheo continuum sweep | collapse | fit | periodic`` and ``drumrheo bench continuum``.
+
+Registered by continuum/cli.py: ``register(continuum_subparsers, bench_subparsers)``.
+Only parsing and printing here; numerics in periodic / sweep / fit / collapse / bench.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+
+DEFAULT_OUT = os.path.join("runs", "continuum", "sweep")
+CASES = {"linear": "small amplitude (a -> 0)", "0.1": "A = 0.1 u_top",
+         "disp:1e-4": "fixed displacement A = 0.1 mm"}
+
+
+def _emit(obj) -> None:
+    print(json.dumps(obj, default=_default), flush=True)
+
+
+def _default(o):
+    import numpy as np
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
+
+
+def _tag(amplitude: str) -> str:
+    return "amp_" + str(amplitude).replace(":", "_").replace(".", "p")
+
+
+def _grid_from_args(args) -> dict | None:
+    if getattr(args, "quick", False):
+        return {"d": [2e-3], "theta_deg": [20.0, 23.0, 26.0], "h": [10e-3],
+                "mu_s": [0.33, 0.38], "mu_2": [0.6]}
+    return None
+
+
+def run_case(amplitude, args, out_dir):
+    """Plan + run (resumable) + write CSV for one amplitude case; returns (plan, result, csv)."""
+    from . import sweep as S
+    plan = S.plan_sweep(grid=_grid_from_args(args), freq_mode=args.freq_mode, n_freq=args.n_freq,
+                        amplitude=amplitude, phi=args.phi)
+    res = S.run_sweep(plan, n_cells=args.cells, nt=args.nt, workers=args.workers,
+                      dedup=args.dedup, out_dir=out_dir, progress=True)
+    csv = os.path.join(out_dir, _tag(amplitude) + ".csv")
+    meta = {**plan.settings, "n_cells": args.cells, "nt": args.nt, "dedup": args.dedup,
+            "drops": S.drop_summary(plan), "wall_s": res["wall_s"]}
+    S.write_table(csv, res["table"], meta)
+    return plan, res, csv
+
+
+def _cmd_sweep(args) -> int:
+    from . import sweep as S
+    from .collapse import collapse_stats
+    os.makedirs(args.out, exist_ok=True)
+    plan, res, csv = run_case(args.amplitude, args, args.out)
+    drops = S.drop_summary(plan)
+    st = collapse_stats(res["table"], res["columns"])
+    summary = {"amplitude": args.amplitude, "freq_mode": args.freq_mode, "curves": plan.n_curves,
+               "solved_curves": res["n_solved_curves"], "dropped": drops["dropped"],
+               "dropped_below_atan_mu_s": drops["below_atan_mu_s"],
+               "dropped_above_atan_mu_2": drops["above_atan_mu_2"], "combinations": drops["total"],
+               "points": int(res["table"].shape[0]), "failed_points": res["n_failed_points"],
+               "wall_s": res["wall_s"], "workers": args.workers, "resumed_chunks": res["resumed_chunks"],
+               "max_abs_dev_from_linear_rad": st["max_abs_dev_rad"], "csv": csv, "phi": args.phi}
+    if args.json:
+        _emit(summary)
+    else:
+        print(f"sweep ({args.amplitude}, {args.freq_mode} frequencies, phi = {args.phi:g}): "
+              f"{plan.n_curves} curves kept of {drops['total']} combinations; dropped "
+              f"{drops['dropped']} ({drops['below_atan_mu_s']} with theta <= atan mu_s, "
+              f"{drops['above_atan_mu_2']} with theta >= atan mu_2)")
+        print(f"  {summary['points']} points, {summary['failed_points']} failed, "
+              f"{res['wall_s']:.1f} s on {args.workers} workers (shared machine), "
+              f"max |dphi - linear| over tau 0.01-3: {st['max_abs_dev_rad']:.3g} rad")
+        print(f"  table: {csv}")
+    return 0 if res["n_failed_points"] == 0 else 1
+
+
+def _cmd_collapse(args) -> int:
+    from . import sweep as S
+    from .collapse import collapse_stats, plot_collapse
+    os.makedirs(args.out, exist_ok=True)
+    cases = []
+    rows = []
+    for amp in args.amplitudes:
+        csv = os.path.join(args.out, _tag(amp) + ".csv")
+        if os.path.exists(csv) and not args.recompute:
+            tab, cols, meta = S.read_table(csv)
+        else:
+            plan, res, csv = run_case(amp, args, args.out)
+            tab, cols = res["table"], res["columns"]
+        label = CASES.get(amp, f"amplitude {amp}")
+        cases.append((label, tab, cols))
+        st = collapse_stats(tab, cols)
+        rows.append({"amplitude": amp, "label": label, "curves": int(len(set(tab[:, 0]))), **st,
+                     "csv": csv})
+    png = args.png or os.path.join(args.out, "collapse.png")
+    plot_collapse(cases, png, phi=args.phi)
+    for r in rows:
+        r["png"] = png
+        if args.json:
+            _emit(r)
+        else:
+            print(f"{r['label']:>34}: {r['curves']} curves, max |dphi - closed form| over tau "
+                  f"0.01-3 = {r['max_abs_dev_rad']:.3g} rad (rel {r['max_rel_dev']:.3g}) at tau = "
+                  f"{r['tau_of_max_dev']:.3g}, {r['failed_points']} failed points")
+    if not args.json:
+        print(f"plot: {png}")
+    return 0
+
+
+def _cmd_fit(args) -> int:
+    import numpy as np
+    from .errors import InputError
+    from .fit import fit_mu
+    if args.csv:
+        d = np.loadtxt(args.csv, delimiter=",", ndmin=2, comments="#")
+        f, dphi, err = d[:, 0], d[:, 1], d[:, 2]
+    else:
+        if not (args.freq and args.dphi and args.dphi_err):
+            raise InputError("freq/dphi/dphi_err", None, "--freq, --dphi, --dphi-err (or --csv f,dphi,err)")
+        f, dphi = np.asarray(args.freq), np.asarray(args.dphi)
+        err = np.asarray(args.dphi_err if len(args.dphi_err) > 1 else args.dphi_err * len(f))
+    r = fit_mu(f, dphi, err, args.u_top, args.theta, g=args.g, model=args.model, rel_cut=args.rel_cut,
+               n_boot=args.n_boot)
+    out = r.as_dict()
+    if args.plot:
+        from .collapse import plot_fit
+        plot_fit(f, dphi, err, r, args.u_top, args.theta, args.plot)
+        out["png"] = args.plot
+    if args.json:
+        _emit(out)
+    else:
+        print(f"mu = {r.mu:.5f} +- {r.mu_err:.5f} ({r.model}; {r.n_used} points, tau <= {r.tau_max:.3g}, "
+              f"chi2_red = {r.chi2_red:.2f}, bootstrap +- {r.mu_err_boot if r.mu_err_boot else float('nan'):.5f})")
+    return 0
+
+
+def _cmd_periodic(args) -> int:
+    from .cli import layer_from_args
+    from .params import Forcing
+    from .periodic import periodic_response
+    layer = layer_from_args(args)
+    for f in args.freq:
+        fo = Forcing(f=f, ratio=args.amplitude_ratio)
+        d = periodic_response(layer, fo, n_cells=args.cells, nt=args.nt if args.nt == "auto" else int(args.nt))
+        if args.json:
+            _emit(d)
+        else:
+            print(f"f = {f:g} Hz  tau = {d['tau']:.4g}  dphi = {d['phase_lag_rad']:.6f} rad  "
+                  f"|R| = {d['amplitude_ratio']:.5f}  du_top/u_top = {d['du_top_rel']:.4g}  "
+                  f"3rd harmonic = {d['harmonic3_rel']:.3g}  (Nt = {d['nt']})")
+    return 0
+
+
+def _cmd_bench(args) -> int:
+    from .bench import run_bench
+    summary = run_bench(quick=args.quick, out_dir=args.out, workers=args.workers,
+                        verbose=not args.json)
+    if args.json:
+        _emit(summary)
+    return 0
+
+
+def _sweep_args(p, amplitude_default=True):
+    p.add_argument("--freq-mode", choices=("physical", "tau"), default="physical",
+                   help="physical: 10 log-spaced f in 0.5-4 Hz per curve (default); tau: 10 log-spaced "
+                        "tau in 0.01-3")
+    p.add_argument("--n-freq", type=int, default=10, help="frequencies per curve (10)")
+    p.add_argument("--cells", type=int, default=80, help="grid cells (80)")
+    p.add_argument("--nt", type=int, default=8, help="collocation times per period (8)")
+    p.add_argument("--workers", type=int, default=2, help="processes (2)")
+    p.add_argument("--dedup", action="store_true",
+                   help="solve each distinct scaled (theta, mu_s, mu_2, tau, a) point once")
+    p.add_argument("--phi", type=float, default=0.6, help="solid fraction in P (0.6)")
+    p.add_argument("--quick", action="store_true", help="a 6-curve grid (smoke test)")
+    p.add_argument("--out", default=DEFAULT_OUT, help=f"output folder ({DEFAULT_OUT})")
+    p.add_argument("--json", action="store_true", help="one JSON object per line")
+
+
+def register(subparsers, bench_subparsers=None) -> None:
+    p = subparsers.add_parser("sweep", help="the paper's parameter sweep of response curves (resumable)")
+    _sweep_args(p)
+    p.add_argument("--amplitude", default="linear",
+                   help="'linear' (a -> 0), a fraction of u_top (e.g. 0.1), or 'disp:<A in m>' (linear)")
+    p.set_defaults(func=_cmd_sweep)
+
+    p = subparsers.add_parser("collapse", help="collapse plot delta_phi vs t_eta/t_f (PNG)")
+    _sweep_args(p)
+    p.add_argument("--amplitudes", nargs="+", default=list(CASES),
+                   help="cases (default: linear 0.1 disp:1e-4)")
+    p.add_argument("--png", default=None, help="output PNG (<out>/collapse.png)")
+    p.add_argument("--recompute", action="store_true", help="ignore existing tables")
+    p.set_defaults(func=_cmd_collapse)
+
+    p = subparsers.add_parser("fit", help="fit mu from a measured delta_phi(f) (linear regime)")
+    p.add_argument("--freq", type=float, nargs="+", help="frequencies [Hz]")
+    p.add_argument("--dphi", type=float, nargs="+", help="phase lags [rad]")
+    p.add_argument("--dphi-err", type=float, nargs="+", help="errors [rad] (one value = all)")
+    p.add_argument("--csv", default=None, help="CSV with columns f, dphi, dphi_err (instead)")
+    p.add_argument("--u-top", type=float, required=True, help="surface speed u_top [m/s]")
+    p.add_argument("--theta", type=float, required=True, help="inclination [deg]")
+    p.add_argument("--g", type=float, default=9.81)
+    p.add_argument("--model", choices=("linear", "closed_form"), default="linear")
+    p.add_argument("--rel-cut", type=float, default=0.03,
+                   help="linear regime: tau where the closed form departs rel-cut from linear (0.03)")
+    p.add_argument("--n-boot", type=int, default=200, help="bootstrap resamples (200)")
+    p.add_argument("--plot", default=None, help="PNG of the fit")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_fit)
+
+    p = subparsers.add_parser("periodic", help="finite-amplitude periodic state (harmonic balance)")
+    from .cli import add_layer_args
+    add_layer_args(p)
+    p.add_argument("--freq", type=float, nargs="+", required=True, help="frequencies [Hz]")
+    p.add_argument("--amplitude-ratio", type=float, default=0.1, help="base velocity / u_top (0.1)")
+    p.add_argument("--cells", type=int, default=80)
+    p.add_argument("--nt", default="auto", help="collocation times (even) or 'auto' (default)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_periodic)
+
+    if bench_subparsers is not None:
+        b = bench_subparsers.add_parser("continuum", help="continuum solvers: work-precision and sweep times")
+        b.add_argument("--json", action="store_true", help="also print one summary JSON object")
+        b.add_argument("--quick", action="store_true", help="fewer repeats / configurations / sweep subset")
+        b.add_argument("--workers", type=int, default=2)
+        b.add_argument("--out", default=os.path.join("runs", "bench", "continuum"))
+        b.set_defaults(func=_cmd_bench)
