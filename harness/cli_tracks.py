@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 
 PHASE_KEYS = ("f", "phi_drum", "phi_grains", "phase_lag_rad", "ci_low", "ci_high", "u_top",
@@ -195,7 +194,8 @@ def plot_phase(tr, rows, png) -> Path:
         fitd += r["A_drum_px"] * np.cos(w * t + r["phi_drum"])
         fitg += -r["A_grains_px"] * w * np.sinc(r["f"] / tr.fps) * np.sin(w * vs.t + r["phi_grains"])
     ax[0].plot(t, fitd, "-", color="k", lw=1, label="fit")
-    ax[1].plot(vs.t, fitg + np.nanmean(ux), "-", color="k", lw=1, label="fit")
+    u0 = rows[0].get("u0_grains_px_s", float(np.nanmean(ux))) if rows else 0.0
+    ax[1].plot(vs.t, fitg + u0, "-", color="k", lw=1, label="fit")
     ax[0].set_ylabel("x_D - mean [px]")
     ax[1].set_ylabel("u_x [px/s]")
     ax[1].set_xlabel("t [s]")

@@ -73,7 +73,7 @@ def continuum_prediction(u_top, theta, f, mu=None, d=None, h=None) -> dict:
 
 
 def compare_run(run_dir, out_dir: Path, cam_args, n_boot=300, progress=True) -> dict:
-    from harness import dem_tracks, flowstate, phase
+    from harness import dem_tracks, flowstate
     from harness import tracks as T
     from harness.cli_tracks import camera_from_args, plot_phase, phase_rows
     from harness.store import load_results

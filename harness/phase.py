@@ -189,12 +189,11 @@ def fit_sinusoids(t, x, n=None, f_hint=None, rel=0.1):
         raise InputError("drum track", f"{t.size} frames", ">= 8 frames to fit a sinusoid")
     T = t[-1] - t[0] + np.median(np.diff(t))
     if f_hint is not None and len(f_hint):
-        freqs = [float(f) for f in f_hint]
+        freqs = _refine(t, x, [float(f) for f in f_hint], T)
     else:
-        freqs = _detect(t, x, n, rel, T)
+        freqs = _detect(t, x, n, rel, T)          # refined as they are found
     if not freqs:
         raise InputError("drum track", "flat", "an oscillating drum position")
-    freqs = _refine(t, x, freqs, T)
     X = _design(t, freqs)
     beta, *_ = np.linalg.lstsq(X, x, rcond=None)
     nf = len(freqs)
@@ -313,6 +312,41 @@ def fit_grains(vs: VelocitySet, freqs, fps: float, weights=None):
     return out, u0, s2
 
 
+def bootstrap_phases(vs: VelocitySet, freqs, rng, n_boot: int, chunk: int = 100,
+                     progress: bool = False) -> np.ndarray:
+    """Grain phases phi_P (n_boot, n_freq) of resampled track sets: particles drawn with
+    replacement (multinomial multiplicities), the ensemble mean and the WLS fit redone for
+    each resample; batched (normal equations of all resamples solved at once)."""
+    P = vs.particles.size
+    out = np.full((n_boot, len(freqs)), np.nan)
+    if n_boot <= 0:
+        return out
+    X = _design(vs.t, freqs)                                  # (K, p)
+    St, Nt = vs.S.T.tocsr(), vs.N.T.tocsr()                   # (K, P)
+    starts = range(0, n_boot, chunk)
+    if progress:
+        import sys
+        from tqdm import tqdm
+        starts = tqdm(starts, desc="bootstrap", unit="chunk", file=sys.stderr)
+    for b0 in starts:
+        nb = min(chunk, n_boot - b0)
+        W = np.stack([np.bincount(rng.integers(0, P, P), minlength=P) for _ in range(nb)],
+                     axis=1).astype(float)                    # (P, nb)
+        sx = St @ W                                           # (K, nb) sums of u_x
+        n = Nt @ W                                            # (K, nb) counts = weights
+        # WLS with weight n_k on the mean sx/n: X^T diag(n) X beta = X^T sx
+        A = np.einsum("kp,kb,kq->bpq", X, n, X)
+        rhs = (X.T @ sx).T                                    # (nb, p)
+        try:
+            beta = np.linalg.solve(A, rhs[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            continue
+        for j in range(len(freqs)):
+            a, b = beta[:, 2 * j], beta[:, 2 * j + 1]
+            out[b0:b0 + nb, j] = wrap_pi(np.arctan2(-b, a) - 0.5 * math.pi)
+    return out
+
+
 # --- the analysis -----------------------------------------------------------------------
 @dataclass
 class PhaseResult:
@@ -362,25 +396,15 @@ def analyse(tracks, n_boot: int = 300, ci: float = 0.95, seed: int = 0, n_freq=N
     freqs = [c.f for c in comps_d]
     fps = tracks.fps
     vs = velocities(tracks.features, fps, tracks.t0)
-    comps_p, _, _ = fit_grains(vs, freqs, fps)
+    comps_p, u0, _ = fit_grains(vs, freqs, fps)
     u_top = u_top_from_velocities(vs, tracks.meta)
     lags = np.array([wrap_lag(d.phi - p.phi) for d, p in zip(comps_d, comps_p)])
-    boots = np.full((n_boot, len(freqs)), np.nan)
     rng = np.random.default_rng(seed)
     P = vs.particles.size
-    it = range(n_boot)
-    if progress:
-        from tqdm import tqdm
-        it = tqdm(it, desc="bootstrap", unit="resample", file=__import__("sys").stderr)
-    for b in it:
-        w = np.bincount(rng.integers(0, P, P), minlength=P).astype(float)
-        try:
-            cb, _, _ = fit_grains(vs, freqs, fps, weights=w)
-        except np.linalg.LinAlgError:
-            continue
-        for j, (d, p) in enumerate(zip(comps_d, cb)):
-            # unwrap each sample around the estimate so the interval does not split at a wrap
-            boots[b, j] = lags[j] + wrap_pi((d.phi - p.phi) - lags[j])
+    phi_b = bootstrap_phases(vs, freqs, rng, n_boot, progress=progress)
+    phi_d = np.array([d.phi for d in comps_d])
+    # unwrap each sample around the estimate so the interval does not split at a wrap
+    boots = lags[None, :] + wrap_pi((phi_d[None, :] - phi_b) - lags[None, :])
     a = 0.5 * (1 - ci)
     out = []
     n_tracks = int(P)
@@ -392,5 +416,6 @@ def analyse(tracks, n_boot: int = 300, ci: float = 0.95, seed: int = 0, n_freq=N
             ci_low=float(lo), ci_high=float(hi), u_top=u_top, n_tracks=n_tracks,
             A_drum_px=float(d.A), A_grains_px=float(p.A), amplitude_ratio=float(p.A / d.A), se_f=d.se_f,
             se_phi_drum=d.se_phi, se_phi_grains=p.se_phi, ci_level=ci, n_boot=int(bj.size),
-            A_drum_m=d.A * tracks.mm_per_px * 1e-3))
+            A_drum_m=d.A * tracks.mm_per_px * 1e-3,
+            extra={"u0_grains_px_s": float(u0), "A_grains_m": p.A * tracks.mm_per_px * 1e-3}))
     return out

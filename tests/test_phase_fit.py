@@ -200,3 +200,18 @@ def test_bootstrap_interval_coverage_and_width():
         widths.append((r.ci_high - r.ci_low) / (2 * 1.645 * fl))
     assert 0.75 <= hits / M <= 1.0
     assert np.median(widths) == pytest.approx(1.0, rel=0.2)
+
+
+def test_batched_bootstrap_equals_per_resample_fit():
+    """The batched normal-equation bootstrap is the per-resample WLS fit (fit_grains)."""
+    comps = ((1.0, 3.0, 3.0, 2.0, -3.0), (2.5, 2.0, -1.0, 1.0, -1.5))
+    tr = synthetic(comps=comps, n_part=60, seed=9)
+    vs = P.velocities(tr.features, tr.fps, tr.t0)
+    freqs = [1.0, 2.5]
+    batch = P.bootstrap_phases(vs, freqs, np.random.default_rng(5), 7, chunk=3)
+    rng = np.random.default_rng(5)
+    Pn = vs.particles.size
+    for b in range(7):
+        w = np.bincount(rng.integers(0, Pn, Pn), minlength=Pn).astype(float)
+        cb, _, _ = P.fit_grains(vs, freqs, tr.fps, weights=w)
+        np.testing.assert_allclose(batch[b], [c.phi for c in cb], atol=1e-9)
