@@ -165,8 +165,8 @@ def curve_work_precision(cells=(40, 80, 120, 160, 320), steps=(25, 50, 100), met
     """Work-precision rows for one 10-frequency curve (tau = 0.02..2, log spaced) in the linear regime.
 
     Each row: cells, steps_per_period, method, backend, curve_ms (median of ``repeats`` wall times
-    of the whole curve, numba compile excluded by a warm-up), max_err_rad (max |dphi - closed form|),
-    periods (total over the curve). The numpy twin is run once per setting (repeats = 1) and only
+    of the whole curve, repeats interleaved over the settings; numba compile excluded by a warm-up),
+    max_err_rad (max |dphi - closed form|), periods (total over the curve). The numpy twin is run once per setting (repeats = 1) and only
     for cells <= numpy_max_cells (it is ~100x slower)."""
     from . import linear
     from .discretize import Coeffs, Grid
@@ -176,27 +176,33 @@ def curve_work_precision(cells=(40, 80, 120, 160, 320), steps=(25, 50, 100), met
     co = Coeffs.from_layer(layer)
     exact = linear.phase_lag(taus)
     integrate_periodic(Grid(16), co, a, 2 * math.pi * 0.5, steps_per_period=16)     # compile/warm up
+    settings = [(be, meth, int(n), int(M)) for be in backends for meth in methods for n in cells
+                for M in steps if not (be == "numpy" and n > numpy_max_cells)]
+    grids = {n: Grid(n) for (_b, _m, n, _M) in settings}
+    times = {k: [] for k in settings}
+    errs, pers = {}, {}
+    # repeats interleaved round-robin over the settings, so that a shared machine's load drifts
+    # affect every setting alike; the numpy twin runs once.
+    for rep in range(max(1, int(repeats))):
+        for key in settings:
+            be, meth, n, M = key
+            if be == "numpy" and rep > 0:
+                continue
+            t0 = time.perf_counter()
+            lag, per = [], 0
+            for tau in taus:
+                s = integrate_periodic(grids[n], co, a, 2 * math.pi * tau, steps_per_period=M,
+                                       order=METHODS[meth], backend=be)
+                lag.append(s.phase_lag_rad)
+                per += s.periods
+            times[key].append(time.perf_counter() - t0)
+            errs[key] = float(np.max(np.abs(np.asarray(lag) - exact)))
+            pers[key] = per
     rows = []
-    for be in backends:
-        for meth in methods:
-            for n in cells:
-                if be == "numpy" and n > numpy_max_cells:
-                    continue
-                g = Grid(int(n))
-                for M in steps:
-                    times, err, per = [], None, 0
-                    for _rep in range(1 if be == "numpy" else repeats):
-                        t0 = time.perf_counter()
-                        lag, per = [], 0
-                        for tau in taus:
-                            s = integrate_periodic(g, co, a, 2 * math.pi * tau, steps_per_period=int(M),
-                                                   order=METHODS[meth], backend=be)
-                            lag.append(s.phase_lag_rad)
-                            per += s.periods
-                        times.append(time.perf_counter() - t0)
-                        err = float(np.max(np.abs(np.asarray(lag) - exact)))
-                    rows.append({"cells": int(n), "steps_per_period": int(M), "method": meth,
-                                 "backend": be, "curve_ms": 1e3 * float(np.median(times)),
-                                 "max_err_rad": err, "periods": per, "repeats": len(times),
-                                 "tau_min": float(taus[0]), "tau_max": float(taus[-1]), "a": a})
+    for key in settings:
+        be, meth, n, M = key
+        rows.append({"cells": n, "steps_per_period": M, "method": meth, "backend": be,
+                     "curve_ms": 1e3 * float(np.median(times[key])), "max_err_rad": errs[key],
+                     "periods": pers[key], "repeats": len(times[key]),
+                     "tau_min": float(taus[0]), "tau_max": float(taus[-1]), "a": a})
     return rows
