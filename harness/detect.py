@@ -1,0 +1,547 @@
+"""Crocker-Grier feature detection, trackpy's algorithm and definitions, made fast.
+
+Steps (trackpy 0.7 ``locate``, ``refine_com``, ``grey_dilation``, ``measure_noise``):
+
+1. bandpass: Gaussian (sigma = ``noise_size``, truncate 4, zero border) minus boxcar
+   (square side ``smoothing_size`` = diameter, edge-replicated border), clipped below
+   ``threshold`` (1 for integer images, 1/255 for float) to 0;
+2. local maxima: pixels equal to the grey dilation of the bandpassed image with a square of
+   side int(2 separation / sqrt 2), brighter than the ``percentile`` of the non-zero pixels,
+   outside the margin max(radius, separation//2 - 1, smoothing_size//2);
+3. centroid: centre of brightness of the bandpassed image in the disk of radius
+   diameter//2, iterated (the disk moves by one pixel when the centroid is > 0.6 px off,
+   at most ``max_iterations``);
+4. characterisation on the final disk: mass = sum of bandpassed pixels, size = radius of
+   gyration sqrt(sum r^2 I / mass), ecc = |sum I e^{2i theta}| / (mass - I_centre + 1e-6),
+   signal = max bandpassed pixel, raw_mass = sum of raw pixels;
+5. duplicates closer than ``separation`` are dropped (the lower mass goes);
+   mass > minmass and size < maxsize filter;
+6. ep = noise / (raw_mass - N_disk * black_level) * noise_size * sqrt(sum x^2 in the disk),
+   black_level and noise the mean and std of the raw pixels outside the dilated
+   (disk) support of the bandpassed image.
+
+Differences from trackpy, on purpose: everything stays float32 (trackpy rescales the
+bandpassed image to the raw dtype, 8 bit for float input, before centroiding, which
+quantises it); the filters are OpenCV's separable filters; steps 2-6 are numba kernels
+(``engine="numba"``) with a plain-numpy twin (``engine="numpy"``) that the tests use as
+the reference. Output columns and definitions are trackpy's: y, x, mass, size, ecc,
+signal, raw_mass, ep (+ frame from ``batch``).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from continuum.errors import InputError
+
+COLUMNS = ["y", "x", "mass", "size", "ecc", "signal", "raw_mass", "ep"]
+_NB = {}
+
+
+# ---------------------------------------------------------------- masks (trackpy.masks)
+def disk_masks(radius: int):
+    """Pixel offsets (dy, dx) of trackpy's binary_mask, r^2, cos 2theta, sin 2theta on it."""
+    pts = np.arange(-radius, radius + 1)
+    yy, xx = np.meshgrid(pts, pts, indexing="ij")
+    inside = (yy / radius) ** 2 + (xx / radius) ** 2 <= 1
+    theta = np.arctan2(yy, xx)
+    dy, dx = np.nonzero(inside)
+    r2 = (yy ** 2 + xx ** 2)[inside].astype(np.float64)
+    return (dy.astype(np.int64), dx.astype(np.int64), r2,
+            np.cos(2 * theta)[inside], np.sin(2 * theta)[inside])
+
+
+def gaussian_kernel(sigma: float, truncate: float = 4.0) -> np.ndarray:
+    lw = int(truncate * sigma + 0.5)
+    x = np.arange(-lw, lw + 1)
+    k = np.exp(x ** 2 / (-2 * sigma ** 2))
+    return k / k.sum()
+
+
+# ---------------------------------------------------------------- bandpass
+def bandpass(image: np.ndarray, noise_size: float, smoothing_size: int,
+             threshold: float) -> np.ndarray:
+    """Gaussian(noise_size) - boxcar(smoothing_size), zero below threshold; float32 (OpenCV).
+
+    As in trackpy, the boxcar of an integer image is computed in the image's dtype: scipy's
+    uniform_filter1d truncates after each axis pass (rows first), so the background is
+    floor(floor(mean_y) mean_x); replicated here exactly (integer box sums are exact in
+    float32 and their correctly rounded quotient cannot cross an integer)."""
+    import cv2
+    raw = np.asarray(image)
+    img = raw.astype(np.float32)
+    if noise_size > 0:
+        k = gaussian_kernel(noise_size).astype(np.float32)
+        low = cv2.sepFilter2D(img, cv2.CV_32F, k, k, borderType=cv2.BORDER_CONSTANT)
+    else:
+        low = img.copy()
+    m = smoothing_size
+    if np.issubdtype(raw.dtype, np.integer):
+        b = cv2.boxFilter(img, cv2.CV_32F, (1, m), normalize=False,
+                          borderType=cv2.BORDER_REPLICATE)
+        b = np.floor(b / np.float32(m))
+        b = cv2.boxFilter(b, cv2.CV_32F, (m, 1), normalize=False,
+                          borderType=cv2.BORDER_REPLICATE)
+        back = np.floor(b / np.float32(m))
+    else:
+        back = cv2.blur(img, (m, m), borderType=cv2.BORDER_REPLICATE)
+    low -= back
+    # keep low >= threshold: THRESH_TOZERO keeps src > t, with t the float32 below threshold
+    t = float(np.nextafter(np.float32(threshold), np.float32(-np.inf)))
+    cv2.threshold(low, t, 0.0, cv2.THRESH_TOZERO, dst=low)
+    return low
+
+
+def bandpass_numpy(image, noise_size, smoothing_size, threshold):
+    """Reference bandpass with scipy.ndimage (float64), as trackpy.preprocessing.bandpass
+    (boxcar in the image's own dtype)."""
+    from scipy.ndimage import correlate1d, uniform_filter1d
+    raw = np.asarray(image)
+    low = raw.astype(np.float64)
+    if noise_size > 0:
+        k = gaussian_kernel(noise_size)
+        for ax in (0, 1):
+            correlate1d(low, k, ax, output=low, mode="constant", cval=0.0)
+    back = raw.copy()
+    for ax in (0, 1):
+        uniform_filter1d(back, smoothing_size, ax, output=back, mode="nearest")
+    low -= back
+    return np.where(low >= threshold, low, 0.0)
+
+
+# ---------------------------------------------------------------- numpy twin (reference)
+def maxima_numpy(bp, dil, thr, margin):
+    ok = (bp == dil) & (bp > thr)
+    ys, xs = np.nonzero(ok)
+    h, w = bp.shape
+    keep = (ys >= margin) & (xs >= margin) & (ys <= h - margin - 1) & (xs <= w - margin - 1)
+    return np.stack([ys[keep], xs[keep]], axis=1).astype(np.int64)
+
+
+def refine_numpy(raw, bp, radius, coords, max_iterations, shift_thresh=0.6):
+    """Reference of the numba refinement: one python loop per feature, numpy per window."""
+    dy, dx, r2, cm, sm = disk_masks(radius)
+    h, w = bp.shape
+    out = np.empty((len(coords), 7))
+    for f, (cy, cx) in enumerate(coords):
+        cy, cx = int(cy), int(cx)
+        for _ in range(max_iterations):
+            px = bp[cy - radius + dy, cx - radius + dx].astype(np.float64)
+            m = px.sum()
+            oy = (px * dy).sum() / m - radius
+            ox = (px * dx).sum() / m - radius
+            y, x = cy + oy, cx + ox
+            sy, sx = cy, cx
+            if abs(oy) < shift_thresh and abs(ox) < shift_thresh:
+                break
+            cy += 1 if oy > shift_thresh else (-1 if oy < -shift_thresh else 0)
+            cx += 1 if ox > shift_thresh else (-1 if ox < -shift_thresh else 0)
+            cy = min(max(cy, radius), h - radius - 1)
+            cx = min(max(cx, radius), w - radius - 1)
+        rawpx = raw[sy - radius + dy, sx - radius + dx].astype(np.float64)
+        ecc = math.hypot((cm * px).sum(), (sm * px).sum()) / (m - float(bp[sy, sx]) + 1e-6)
+        out[f] = (y, x, m, math.sqrt((r2 * px).sum() / m), ecc, px.max(), rawpx.sum())
+    return out
+
+
+def gauss_refine_numpy(bp, yx, radius, s, n_iter):
+    """Reference of the Gaussian-weighted centroid: weights exp(-|p - c|^2 / 2 s^2) centred on
+    the current sub-pixel estimate c, on the disk around round(c); fixed point = the centre
+    of a symmetric spot, without COM's flat-window noise and pixel bias."""
+    dy, dx = disk_masks(radius)[:2]
+    h, w = bp.shape
+    out = np.array(yx, dtype=np.float64, copy=True)
+    for f in range(len(out)):
+        y, x = out[f]
+        for _ in range(n_iter):
+            cy = min(max(int(np.floor(y + 0.5)), radius), h - radius - 1)
+            cx = min(max(int(np.floor(x + 0.5)), radius), w - radius - 1)
+            py = cy - radius + dy
+            px = cx - radius + dx
+            wgt = bp[py, px] * np.exp(-((py - y) ** 2 + (px - x) ** 2) / (2 * s * s))
+            m = wgt.sum()
+            if not m > 0:
+                break
+            y, x = (wgt * py).sum() / m, (wgt * px).sum() / m
+        out[f] = y, x
+    return out
+
+
+def drop_close_numpy(yx, mass, separation):
+    """Indices to keep: of two features closer than separation the lower mass goes (trackpy)."""
+    from scipy.spatial import cKDTree
+    if len(yx) < 2:
+        return np.arange(len(yx))
+    pairs = cKDTree(yx / separation, 30).query_pairs(1 - 1e-7, output_type="ndarray")
+    if len(pairs) == 0:
+        return np.arange(len(yx))
+    i, j = pairs[:, 0], pairs[:, 1]
+    tie = mass[i] == mass[j]
+    s = yx / separation
+    drop = np.where(mass[i] > mass[j], j, i)
+    drop[tie] = np.where(s[i[tie]].sum(1) > s[j[tie]].sum(1), j[tie], i[tie])
+    return np.setdiff1d(np.arange(len(yx)), np.unique(drop))
+
+
+def noise_numpy(raw, support):
+    bg = ~support
+    n = int(bg.sum())
+    if n == 0:
+        return np.nan, np.nan
+    v = raw[bg].astype(np.float64)
+    return v.mean(), (v.std() if n > 1 else np.nan)
+
+
+# ---------------------------------------------------------------- numba kernels
+def _kernels():
+    if _NB:
+        return _NB
+    import numba as nb
+
+    @nb.njit(cache=True, nogil=True)
+    def refine(raw, bp, radius, coords, max_iterations, shift_thresh, dy, dx, r2, cm, sm):
+        h, w = bp.shape
+        nm = dy.shape[0]
+        out = np.empty((coords.shape[0], 7))
+        for f in range(coords.shape[0]):
+            cy = coords[f, 0]
+            cx = coords[f, 1]
+            sy = cy
+            sx = cx
+            y = 0.0
+            x = 0.0
+            m = 0.0
+            for _ in range(max_iterations):
+                m = 0.0
+                my = 0.0
+                mx = 0.0
+                by = cy - radius
+                bx = cx - radius
+                for i in range(nm):
+                    p = np.float64(bp[by + dy[i], bx + dx[i]])
+                    m += p
+                    my += p * dy[i]
+                    mx += p * dx[i]
+                oy = my / m - radius
+                ox = mx / m - radius
+                y = cy + oy
+                x = cx + ox
+                sy = cy
+                sx = cx
+                if abs(oy) < shift_thresh and abs(ox) < shift_thresh:
+                    break
+                if oy > shift_thresh:
+                    cy += 1
+                elif oy < -shift_thresh:
+                    cy -= 1
+                if ox > shift_thresh:
+                    cx += 1
+                elif ox < -shift_thresh:
+                    cx -= 1
+                cy = min(max(cy, radius), h - radius - 1)
+                cx = min(max(cx, radius), w - radius - 1)
+            by = sy - radius
+            bx = sx - radius
+            rg = 0.0
+            e1 = 0.0
+            e2 = 0.0
+            sig = 0.0
+            rm = 0.0
+            for i in range(nm):
+                p = np.float64(bp[by + dy[i], bx + dx[i]])
+                rg += r2[i] * p
+                e1 += cm[i] * p
+                e2 += sm[i] * p
+                rm += np.float64(raw[by + dy[i], bx + dx[i]])
+                if p > sig:
+                    sig = p
+            out[f, 0] = y
+            out[f, 1] = x
+            out[f, 2] = m
+            out[f, 3] = np.sqrt(rg / m)
+            out[f, 4] = np.sqrt(e1 * e1 + e2 * e2) / (m - np.float64(bp[sy, sx]) + 1e-6)
+            out[f, 5] = sig
+            out[f, 6] = rm
+        return out
+
+    @nb.njit(cache=True, nogil=True)
+    def gauss_refine(bp, yx, radius, s, n_iter, dy, dx):
+        h, w = bp.shape
+        out = yx.copy()
+        inv = 1.0 / (2.0 * s * s)
+        for f in range(out.shape[0]):
+            y = out[f, 0]
+            x = out[f, 1]
+            for _ in range(n_iter):
+                cy = min(max(int(np.floor(y + 0.5)), radius), h - radius - 1)
+                cx = min(max(int(np.floor(x + 0.5)), radius), w - radius - 1)
+                m = 0.0
+                my = 0.0
+                mx = 0.0
+                for i in range(dy.shape[0]):
+                    py = cy - radius + dy[i]
+                    px = cx - radius + dx[i]
+                    wg = np.float64(bp[py, px]) * np.exp(-((py - y) ** 2 + (px - x) ** 2) * inv)
+                    m += wg
+                    my += wg * py
+                    mx += wg * px
+                if not m > 0:
+                    break
+                y = my / m
+                x = mx / m
+            out[f, 0] = y
+            out[f, 1] = x
+        return out
+
+    @nb.njit(cache=True, nogil=True)
+    def drop_close(yx, mass, sep):
+        n = yx.shape[0]
+        keep = np.ones(n, np.bool_)
+        order = np.argsort(yx[:, 0])
+        s2 = sep * sep * (1 - 1e-7) ** 2
+        for a in range(n):
+            i = order[a]
+            for b in range(a + 1, n):
+                j = order[b]
+                ddy = yx[j, 0] - yx[i, 0]
+                if ddy >= sep:
+                    break
+                ddx = yx[j, 1] - yx[i, 1]
+                if ddy * ddy + ddx * ddx < s2:
+                    if mass[i] > mass[j]:
+                        keep[j] = False
+                    elif mass[j] > mass[i]:
+                        keep[i] = False
+                    elif yx[i, 0] + yx[i, 1] > yx[j, 0] + yx[j, 1]:
+                        keep[j] = False
+                    else:
+                        keep[i] = False
+        return np.nonzero(keep)[0]
+
+    @nb.njit(cache=True, nogil=True)
+    def pct(bp, q, stride):
+        h, w = bp.shape
+        vmax = 0.0
+        n = 0
+        for y in range(0, h, stride):
+            for x in range(0, w, stride):
+                v = bp[y, x]
+                if v > 0:
+                    n += 1
+                    if v > vmax:
+                        vmax = v
+        if n == 0:
+            return np.nan
+        nb_ = 4096
+        hist = np.zeros(nb_ + 1, np.int64)
+        sc = nb_ / vmax
+        for y in range(0, h, stride):
+            for x in range(0, w, stride):
+                v = bp[y, x]
+                if v > 0:
+                    hist[int(v * sc)] += 1
+        r = q / 100.0 * (n - 1)          # rank (0-based), np.percentile's linear rule
+        c = 0
+        for i in range(nb_ + 1):
+            if c + hist[i] > r:
+                return (i + (r - c + 0.5) / hist[i]) / sc
+            c += hist[i]
+        return vmax
+
+    @nb.njit(cache=True, nogil=True)
+    def noise(raw, support):
+        h, w = raw.shape
+        n = 0
+        s = 0.0
+        s2 = 0.0
+        for y in range(h):
+            for x in range(w):
+                if support[y, x] == 0:
+                    v = np.float64(raw[y, x])
+                    n += 1
+                    s += v
+                    s2 += v * v
+        if n == 0:
+            return np.nan, np.nan
+        mean = s / n
+        if n == 1:
+            return mean, np.nan
+        return mean, np.sqrt(max(s2 / n - mean * mean, 0.0))
+
+    _NB.update(pct=pct, refine=refine, gauss_refine=gauss_refine, drop_close=drop_close, noise=noise)
+    return _NB
+
+
+# ---------------------------------------------------------------- locate
+class Locator:
+    """Parameters validated once; ``locate(image)`` -> (N, 8) array in COLUMNS order."""
+
+    def __init__(self, diameter, minmass=None, maxsize=None, separation=None, noise_size=1.0,
+                 smoothing_size=None, threshold=None, invert=False, percentile=64.0,
+                 topn=None, max_iterations=10, engine="numba", refine="com",
+                 gauss_sigma=None, gauss_iterations=4, quantize=False):
+        d = int(diameter)
+        if d != diameter or d < 3 or d % 2 == 0:
+            raise InputError("diameter", diameter, "an odd integer >= 3 [px]")
+        self.diameter, self.radius = d, d // 2
+        self.separation = float(d + 1 if separation is None else separation)
+        if self.separation < 0:
+            raise InputError("separation", separation, ">= 0 [px]")
+        self.smoothing_size = int(d if smoothing_size is None else smoothing_size)
+        if self.smoothing_size % 2 == 0:
+            raise InputError("smoothing_size", smoothing_size, "an odd integer [px]")
+        self.noise_size = float(noise_size)
+        if not 0 <= self.noise_size < self.smoothing_size:
+            raise InputError("noise_size", noise_size, f"0 <= noise_size < {self.smoothing_size}")
+        self.minmass = 0.0 if minmass is None else float(minmass)
+        self.maxsize = maxsize
+        self.threshold, self.invert, self.percentile = threshold, invert, float(percentile)
+        if not 0 <= self.percentile <= 100:
+            raise InputError("percentile", percentile, "0 <= percentile <= 100")
+        self.topn, self.max_iterations = topn, max(int(max_iterations), 1)
+        if engine not in ("numba", "numpy"):
+            raise InputError("engine", engine, "'numba' or 'numpy'")
+        self.engine = engine
+        if refine not in ("gauss", "com"):
+            raise InputError("refine", refine, "'gauss' or 'com'")
+        self.refine = refine
+        self.quantize = bool(quantize)
+        self.gauss_sigma = float(self.radius / 2 if gauss_sigma is None else gauss_sigma)
+        if not self.gauss_sigma > 0:
+            raise InputError("gauss_sigma", gauss_sigma, "> 0 [px]")
+        self.gauss_iterations = max(int(gauss_iterations), 1)
+        self.margin = int(max(self.radius, self.separation // 2 - 1, self.smoothing_size // 2))
+        self.dil_size = int(2 * self.separation / math.sqrt(2))
+        self.masks = disk_masks(self.radius)
+        self.n_disk = len(self.masks[0])
+        self.ep_factor = self.noise_size * math.sqrt(float((self.masks[1] - self.radius) @
+                                                           (self.masks[1] - self.radius)))
+        import cv2
+        self._cv2 = cv2
+        self._disk = (np.hypot(*np.mgrid[-self.radius:self.radius + 1,
+                                         -self.radius:self.radius + 1]) / self.radius <= 1
+                      ).astype(np.uint8)
+        if engine == "numba":
+            _kernels()
+
+    def _prepare(self, image):
+        raw = np.asarray(image)
+        if raw.ndim != 2:
+            raise InputError("image.ndim", raw.ndim, "2 (grey frames; convert colour first)")
+        is_int = np.issubdtype(raw.dtype, np.integer)
+        if self.invert:
+            raw = (np.iinfo(raw.dtype).max - raw).astype(raw.dtype) if is_int else 1 - raw
+        thr = self.threshold if self.threshold is not None else (1.0 if is_int else 1 / 255.)
+        return raw, thr
+
+    def locate(self, image) -> np.ndarray:
+        cv2 = self._cv2
+        raw, thr = self._prepare(image)
+        numba = self.engine == "numba"
+        if numba:
+            bp = bandpass(raw, self.noise_size, self.smoothing_size, thr)
+        else:
+            bp = bandpass_numpy(raw, self.noise_size, self.smoothing_size, thr)
+        scale = 1.0
+        if self.quantize:
+            # trackpy's convert_to_int: rescale to the raw dtype's range (uint8 for float
+            # input), truncate; masses and signals are divided by the scale at the end
+            imax = float(bp.max())
+            if imax > 0:
+                q = np.iinfo(raw.dtype if np.issubdtype(raw.dtype, np.integer)
+                             else np.uint8).max
+                scale = q / imax
+                bp = np.floor(bp * np.float32(scale))
+        pthr = percentile_threshold(bp, self.percentile, self.engine)
+        if not np.isfinite(pthr):
+            return np.empty((0, 8))
+        k = max(self.dil_size, 1)
+        m = self.margin
+        if numba:
+            kb = _NB
+            dil = cv2.dilate(bp, np.ones((k, k), np.uint8))
+            ok = cv2.compare(bp, dil, cv2.CMP_EQ) & cv2.compare(bp, float(pthr), cv2.CMP_GT)
+            ok[:m] = 0
+            ok[-m:] = 0
+            ok[:, :m] = 0
+            ok[:, -m:] = 0
+            nz = cv2.findNonZero(ok)
+            coords = (np.empty((0, 2), np.int64) if nz is None
+                      else np.ascontiguousarray(nz.reshape(-1, 2)[:, ::-1], dtype=np.int64))
+            dy, dx, r2, cm, sm = self.masks
+            ref = kb["refine"](raw, bp, self.radius, coords, self.max_iterations, 0.6,
+                               dy, dx, r2, cm, sm)
+        else:
+            from scipy import ndimage
+            dil = ndimage.grey_dilation(bp, (k, k), mode="constant")
+            coords = maxima_numpy(bp, dil, pthr, m)
+            ref = refine_numpy(raw, bp, self.radius, coords, self.max_iterations)
+        if len(ref) == 0:
+            return np.empty((0, 8))
+        if scale != 1.0:
+            ref[:, 2] /= scale
+            ref[:, 5] /= scale
+        if self.separation > 0:
+            keep = (kb["drop_close"](ref[:, :2].copy(), ref[:, 2].copy(), self.separation)
+                    if numba else drop_close_numpy(ref[:, :2], ref[:, 2], self.separation))
+            ref = ref[keep]
+        ok = ref[:, 2] > self.minmass
+        if self.maxsize is not None:
+            ok &= ref[:, 3] < self.maxsize
+        ref = ref[ok]
+        if self.topn is not None and len(ref) > self.topn:
+            ref = ref[np.argsort(ref[:, 2])[-self.topn:]]
+        if self.refine == "gauss" and len(ref):
+            yx = np.ascontiguousarray(ref[:, :2])
+            dy, dx = self.masks[:2]
+            ref[:, :2] = (kb["gauss_refine"](bp, yx, self.radius, self.gauss_sigma,
+                                             self.gauss_iterations, dy, dx) if numba else
+                          gauss_refine_numpy(bp, yx, self.radius, self.gauss_sigma,
+                                             self.gauss_iterations))
+        support = cv2.dilate(cv2.compare(bp, 0.0, cv2.CMP_GT), self._disk)
+        if numba:
+            black, noise = _NB["noise"](raw, support)
+        else:
+            black, noise = noise_numpy(raw, support.astype(bool))
+        ep = noise / (ref[:, 6] - self.n_disk * black) * self.ep_factor
+        return np.column_stack([ref, ep])
+
+
+def percentile_threshold(bp, percentile, engine="numba"):
+    """The percentile of the non-zero bandpassed pixels (trackpy's peak gate), on every other
+    row and column (a 1/4 sample: the gate only removes faint noise peaks). numba: from a
+    4096-bin histogram, linear inside the bin (resolution max/4096); numpy: np.percentile."""
+    if engine == "numba":
+        return float(_NB["pct"](bp, float(percentile), 2))
+    sub = bp[::2, ::2]
+    nz = sub[sub > 0]
+    if nz.size == 0:
+        return float("nan")
+    return float(np.percentile(nz, percentile))
+
+
+def locate(image, diameter, **kw):
+    """trackpy.locate's signature (2-D); returns a DataFrame with trackpy's columns."""
+    import pandas as pd
+    return pd.DataFrame(Locator(diameter, **kw).locate(image), columns=COLUMNS)
+
+
+def batch(frames, diameter, progress: bool = False, frame_numbers=None, **kw):
+    """Locate in every frame; a DataFrame with COLUMNS + frame (trackpy.batch's output)."""
+    import pandas as pd
+    loc = Locator(diameter, **kw)
+    it = frames
+    if progress:
+        from tqdm import tqdm
+        it = tqdm(frames, total=len(frames) if hasattr(frames, "__len__") else None,
+                  desc="locate", unit="frame", file=__import__("sys").stderr)
+    parts, fr = [], []
+    for k, img in enumerate(it):
+        a = loc.locate(img)
+        parts.append(a)
+        fr.append(np.full(len(a), k if frame_numbers is None else frame_numbers[k], np.int64))
+    arr = np.concatenate(parts) if parts else np.empty((0, 8))
+    df = pd.DataFrame(arr, columns=COLUMNS)
+    df["frame"] = np.concatenate(fr) if fr else np.empty(0, np.int64)
+    return df
