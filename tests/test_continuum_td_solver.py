@@ -132,3 +132,14 @@ def test_work_precision_rows_for_the_bench():
     assert abs(rows[0]["max_err_rad"] - rows[1]["max_err_rad"]) < 1e-9     # same algorithm
     for r in rows:
         assert r["curve_ms"] > 0 and r["max_err_rad"] < 5e-3
+
+
+def test_phase_lag_does_not_depend_on_the_forcing_phase():
+    f = LAYER.freq(0.7)
+    lags = [solve_response(LAYER, Forcing(f, ratio=1e-3, phase=ph), cells=60).phase_lag_rad
+            for ph in (0.0, 1.0, -2.5)]
+    assert max(lags) - min(lags) < 1e-6
+    r = solve_response(LAYER, Forcing(f, ratio=1e-3), cells=60)
+    # depth profile: 0 at the base, continuous (unwrapped) up to the surface value
+    assert abs(r.lag_profile[-1]) < 1e-15 and r.lag_profile[0] == r.phase_lag_rad
+    assert np.max(np.abs(np.diff(r.lag_profile))) < 0.2
