@@ -105,7 +105,7 @@ def compare_run(run_dir, out_dir: Path, cam_args, n_boot=300, progress=True) -> 
     u_top = rows[0]["u_top"]
     pred = continuum_prediction(u_top, theta, f, d=d, h=h)
     ci_w = np.array([max(r["ci_high"] - r["ci_low"], 1e-6) for r in rows])
-    fit = flowstate.fit_mu(f, dphi, u_top, theta, weights=1.0 / ci_w**2)
+    fit = flowstate.fit_mu(f, dphi, u_top, theta, dphi_err=ci_w / (2 * 1.96))
     pred_fit = continuum_prediction(u_top, theta, f, mu=fit["mu"])
     for j, r in enumerate(rows):
         r.update(run=name, tau_tan=pred["tau"][j], dphi_continuum=pred["dphi"][j],

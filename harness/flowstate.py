@@ -12,8 +12,8 @@
   solid-body-rotation interface); where it never reverses (inclined layer on a base), the
   depth where it falls to 5 % of its surface value.
 * ``t_eta = 3 u_top / (2 mu g cos theta)``, ``tau = t_eta f``.
-* ``mu`` from delta_phi(f) in the linear regime: ``continuum.fit`` when that module exists;
-  otherwise a one-parameter least-squares fit of ``continuum.linear.phase_lag(tau(mu))``.
+* ``mu`` from delta_phi(f) in the linear regime through ``continuum.fit.fit_mu`` (>= 2
+  frequencies); one frequency: the root of ``continuum.linear.phase_lag(tau(mu)) = delta_phi``.
 """
 from __future__ import annotations
 
@@ -187,32 +187,47 @@ def dem_flow_state(frames) -> FlowState:
 
 
 # --- mu from the linear regime ------------------------------------------------------------
-def fit_mu(f, dphi, u_top, theta_rad, g: float = G, weights=None) -> dict:
-    """Effective friction mu: delta_phi(f) fitted by the continuum's linear response.
-
-    Uses ``continuum.fit.fit_mu`` when it exists (the continuum helper's fitter), else a
-    1-parameter least squares of ``continuum.linear.phase_lag(3 u_top f / (2 mu g cos th))``.
-    """
-    f = np.asarray(f, float)
-    dphi = np.asarray(dphi, float)
+def fit_mu(f, dphi, u_top, theta_rad, dphi_err=None, g: float = G) -> dict:
+    """Effective friction mu from delta_phi(f): the continuum's fitter ``continuum.fit.fit_mu``
+    (the paper's linear-regime fit; its closed-form model when fewer than 2 points lie in the
+    linear regime). With a single frequency (the fitter needs >= 2) mu is the root of
+    ``continuum.linear.phase_lag(3 u_top f / (2 mu g cos theta)) = delta_phi`` instead.
+    ``dphi_err``: 1-sigma errors [rad] (default: equal weights)."""
+    f = np.atleast_1d(np.asarray(f, float))
+    dphi = np.atleast_1d(np.asarray(dphi, float))
+    err = np.full(f.shape, 0.01) if dphi_err is None else \
+        np.maximum(np.broadcast_to(np.asarray(dphi_err, float), f.shape), 1e-9)
+    th_deg = math.degrees(theta_rad)
     try:
-        from continuum import fit as cfit          # noqa: F401
-        fn = getattr(cfit, "fit_mu", None)
+        from continuum import fit as cfit
     except ImportError:
-        fn = None
-    if fn is not None:
-        try:
-            res = fn(f=f, dphi=dphi, u_top=u_top, theta=theta_rad, g=g)
-            if isinstance(res, dict) and "mu" in res:
-                res.setdefault("method", "continuum.fit.fit_mu")
-                return res
-            return {"mu": float(res), "method": "continuum.fit.fit_mu"}
-        except TypeError:
-            pass                                   # different signature: fall back
+        cfit = None
+    if cfit is not None and f.size >= 2:
+        for model in ("linear", "closed_form"):
+            try:
+                r = cfit.fit_mu(f, dphi, err, u_top, th_deg, g=g, model=model, n_boot=0)
+            except (cfit.FitError, InputError) as exc:
+                last = str(exc)
+                continue
+            d = r.as_dict()
+            d.update(se_mu=d["mu_err"], method=f"continuum.fit.fit_mu (model={model})",
+                     tau=(3.0 * u_top * f / (2.0 * r.mu * g * math.cos(theta_rad))).tolist(),
+                     used=np.asarray(r.used).tolist())
+            return d
+        note = f"continuum.fit.fit_mu failed ({last}); "
+    else:
+        note = "" if cfit is not None else "continuum.fit absent; "
+    return _fit_mu_closed_form(f, dphi, err, u_top, theta_rad, g, note)
+
+
+def _fit_mu_closed_form(f, dphi, err, u_top, theta_rad, g, note) -> dict:
     from scipy.optimize import minimize_scalar
     from continuum import linear
-    w = np.ones_like(f) if weights is None else np.asarray(weights, float)
+    w = 1.0 / err**2
     k = 3.0 * u_top / (2.0 * g * math.cos(theta_rad))
+    if not np.all(dphi > 0):
+        return {"mu": float("nan"), "se_mu": float("nan"),
+                "method": note + "no positive lag: mu not fitted"}
 
     def cost(logmu):
         return float(np.sum(w * (linear.phase_lag(k * f / math.exp(logmu)) - dphi) ** 2))
@@ -220,12 +235,12 @@ def fit_mu(f, dphi, u_top, theta_rad, g: float = G, weights=None) -> dict:
     r = minimize_scalar(cost, bounds=(math.log(1e-3), math.log(1e3)), method="bounded",
                         options={"xatol": 1e-10})
     mu = math.exp(r.x)
-    # linearised standard error from the residual
-    n = f.size
     eps = 1e-4
-    jac = (linear.phase_lag(k * f / (mu * (1 + eps))) - linear.phase_lag(k * f / (mu * (1 - eps)))) / (2 * eps * mu)
-    res = linear.phase_lag(k * f / mu) - dphi
-    s2 = float(np.sum(w * res**2) / max(n - 1, 1))
-    se = math.sqrt(s2 / max(float(np.sum(w * jac**2)), 1e-300)) if n > 1 else float("nan")
-    return {"mu": mu, "se_mu": se, "method": "continuum.linear.phase_lag 1-D least squares "
-            "(continuum.fit absent)", "tau": (k * f / mu).tolist()}
+    jac = (linear.phase_lag(k * f / (mu * (1 + eps)))
+           - linear.phase_lag(k * f / (mu * (1 - eps)))) / (2 * eps * mu)
+    # error propagated from the stated dphi errors (exact root for one point)
+    se = 1.0 / math.sqrt(max(float(np.sum(w * jac**2)), 1e-300))
+    return {"mu": mu, "se_mu": se, "mu_err": se,
+            "method": note + "root of continuum.linear.phase_lag(tau(mu)) = dphi "
+                             "(weighted least squares)",
+            "tau": (k * f / mu).tolist()}
