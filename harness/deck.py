@@ -157,7 +157,7 @@ def deck_variables(spec: Spec, paths: dict, resume: dict | None = None) -> dict:
         v["boxr"] = 1.1 * sc.radius
         v["rin"] = sc.radius - 0.1 * g.d_max
         zs = bed_surface_height(sc.radius, sc.fill)
-        v["zins"] = min(zs + g.d_max, 0.5 * sc.radius)
+        v["zins"] = min(zs + max(2 * g.d_max, 0.25 * sc.radius), 0.7 * sc.radius)
         v["omega"] = sc.omega
         v["rot_period"] = 2 * math.pi / sc.omega
     else:

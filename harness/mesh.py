@@ -36,8 +36,8 @@ def drum_triangles(radius: float, length: float, facets: int):
         p01 = (0.0, rv * math.cos(a1), rv * math.sin(a1))
         p11 = (length, rv * math.cos(a1), rv * math.sin(a1))
         n = (0.0, -math.cos(am), -math.sin(am))
-        tris.append((n, (p00, p11, p10)))
-        tris.append((n, (p00, p01, p11)))
+        tris.append((n, (p00, p10, p11)))
+        tris.append((n, (p00, p11, p01)))
     return tris
 
 
