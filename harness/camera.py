@@ -15,6 +15,8 @@ Pixel scale ``mm_per_px``, image size ``image_width`` x ``image_height`` px (the
 centred on ``center`` (lab metres; default: the middle of the slab and of the free-surface chord).
 Pixel coordinates follow trackpy: pixel i is centred at i, the image spans [-1/2, W - 1/2).
 
+For the inclined layer (gravity tilted, base at z = 0) "vertical" means along g.
+
 Visibility (occlusion seen from the camera, not a height cut)
 --------------------------------------------------------------
 Every grain is drawn as the disk of its radius into a z-buffer of pixel cells (cell size
@@ -22,7 +24,8 @@ Every grain is drawn as the disk of its radius into a z-buffer of pixel cells (c
 camera there (front depth = centre depth - sqrt(r^2 - rho^2)). A grain's visible fraction is
 the share of its disk's in-image cells it owns; it is *visible* when that share is at least
 ``min_visible`` (default 0.5) and its centre lies in the image. Periodic images along x
-(slab length ``period_x``) are drawn too, so grains across the periodic boundary occlude.
+(slab length ``period_x``; layer: also y) are drawn too, so grains across the periodic
+boundary occlude.
 The z-buffer kernel is numba (``cache=True``) with a plain-numpy twin used by the tests.
 """
 from __future__ import annotations
@@ -95,14 +98,17 @@ class Frame:
                 "theta_deg": math.degrees(self.theta)}
 
 
-def camera_axes(cam: Camera, downhill, normal, theta: float, center) -> Frame:
-    """Axes for a surface with unit ``downhill`` vector and upward ``normal`` (lab)."""
+def camera_axes(cam: Camera, downhill, normal, theta: float, center,
+                gravity=(0.0, 0.0, -1.0)) -> Frame:
+    """Axes for a surface with unit ``downhill`` vector and upward ``normal`` (lab);
+    ``gravity``: direction of g in the lab (drum: -z; inclined layer: (0, sin th, -cos th))."""
     ex = np.array([1.0, 0.0, 0.0])
     dh = np.asarray(downhill, float)
     nrm = np.asarray(normal, float)
     if cam.view == "vertical":
-        ey = np.array([0.0, math.copysign(1.0, dh[1]) if dh[1] != 0 else 1.0, 0.0])
-        ed = np.array([0.0, 0.0, -1.0])
+        ed = np.asarray(gravity, float) / np.linalg.norm(gravity)
+        ey = dh - (dh @ ed) * ed                      # horizontal part of downhill
+        ey = ey / np.linalg.norm(ey)
         scale = 1.0 / math.cos(theta)
     else:
         ey = dh / np.linalg.norm(dh)
@@ -214,31 +220,30 @@ class View:
 
 
 def observe(pos, radius, frame: Frame, cam: Camera, period_x: float | None = None,
-            use_numba: bool = True) -> View:
-    """Visible grains of one dump (positions (n,3) m, radii (n,) m)."""
+            use_numba: bool = True, period_y: float | None = None) -> View:
+    """Visible grains of one dump (positions (n,3) m, radii (n,) m). ``period_x``/``period_y``:
+    lengths of a periodic box along x / y (the periodic images are drawn as occluders)."""
     pos = np.asarray(pos, float)
     radius = np.asarray(radius, float)
     s = cam.mm_per_px * 1e-3
     o = int(cam.oversample)
     idx = np.arange(pos.shape[0])
-    if period_x:
-        # periodic images along x for grains within reach of the image's x edges
-        reach = 0.5 * cam.image_width * s + 2 * radius.max()
-        xs = pos[:, 0] - frame.center[0]
+    reach = 0.5 * math.hypot(cam.image_width, cam.image_height) * s + 2 * radius.max()
+    for axis, period in ((0, period_x), (1, period_y)):
+        if not period:
+            continue
+        rel = pos[:, axis] - frame.center[axis]
         extra_p, extra_i = [pos], [idx]
         for k in (-1, 1):
-            sh = xs + k * period_x
-            m = np.abs(sh) <= reach
+            m = np.abs(rel + k * period) <= reach + 0.5 * period * (axis == 1)
             if m.any():
                 q = pos[m].copy()
-                q[:, 0] += k * period_x
+                q[:, axis] += k * period
                 extra_p.append(q)
                 extra_i.append(idx[m])
         pos = np.concatenate(extra_p)
         idx = np.concatenate(extra_i)
-        radius_all = radius[idx]
-    else:
-        radius_all = radius
+    radius_all = radius[idx]
     u, v, dep = project(pos, frame, cam)
     rp = radius_all / s
     W, H = cam.image_width, cam.image_height

@@ -55,7 +55,8 @@ def add_camera_options(p) -> None:
     g.add_argument("--width", type=int, default=None,
                    help="image width [px] along the drum axis (default: 512, or 90%% of a "
                         "periodic slab)")
-    g.add_argument("--height", type=int, default=c.image_height, help="image height [px]")
+    g.add_argument("--height", type=int, default=None,
+                   help="image height [px] downhill (default: 512, or 90%% of a periodic layer)")
     g.add_argument("--min-visible", type=float, default=c.min_visible,
                    help="visible-fraction threshold (z-buffer)")
     g.add_argument("--oversample", type=int, default=c.oversample)
@@ -63,15 +64,18 @@ def add_camera_options(p) -> None:
                    help="sim time of frame 0 [s] (default: the last DURATION of the run)")
 
 
-def camera_from_args(args, period_x=None):
+def camera_from_args(args, period_x=None, period_y=None):
     from harness.camera import Camera
-    width = args.width
-    if width is None:
-        width = 512
-        if period_x:
-            width = min(width, int(0.9 * period_x / (args.mm_per_px * 1e-3)))
+
+    def size(given, period):
+        if given is not None:
+            return given
+        if period:
+            return min(512, int(0.9 * period / (args.mm_per_px * 1e-3)))
+        return 512
     return Camera(view=args.view, fps=args.fps, duration=args.duration,
-                  mm_per_px=args.mm_per_px, image_width=width, image_height=args.height,
+                  mm_per_px=args.mm_per_px, image_width=size(args.width, period_x),
+                  image_height=size(args.height, period_y),
                   min_visible=args.min_visible, oversample=args.oversample,
                   start=args.start).validate()
 
@@ -86,7 +90,7 @@ def cmd_tracks(args) -> int:
     except FileNotFoundError as exc:
         raise InputError("RUN_DIR", args.run_dir, "a finished run folder with results.h5",
                          str(exc)) from None
-    cam = camera_from_args(args, dem_tracks.period_x(res.scene))
+    cam = camera_from_args(args, *dem_tracks.periods(res))
     tr = dem_tracks.dem_to_tracks(res, cam, run_path=str(args.run_dir), progress=True)
     T.write_tracks(args.out, tr)
     if args.csv:

@@ -88,7 +88,7 @@ def compare_run(run_dir, out_dir: Path, cam_args, n_boot=300, progress=True) -> 
     if tpath.is_file() and tpath.stat().st_mtime >= res.path.stat().st_mtime:
         tr = T.read_tracks(tpath)                      # resume: tracks already made
     else:
-        cam = camera_from_args(cam_args, dem_tracks.period_x(res.scene))
+        cam = camera_from_args(cam_args, *dem_tracks.periods(res))
         tr = dem_tracks.dem_to_tracks(res, cam, run_path=str(run_dir), progress=progress)
         T.write_tracks(tpath, tr)
 

@@ -58,6 +58,13 @@ def period_x(scene: dict) -> float | None:
     return None
 
 
+def periods(results) -> tuple:
+    """(period along x, period along y or None) of the run's periodic box."""
+    scene = dict(results.scene or {})
+    layer = str(results.attrs.get("scene", scene.get("kind", ""))) == "layer"
+    return period_x(scene), (float(scene["ly"]) if layer and "ly" in scene else None)
+
+
 def camera_dumps(time: np.ndarray, cam: Camera) -> tuple[np.ndarray, float, str]:
     """Indices of the dumps on the camera's grid, the exact frame rate, and a note."""
     time = np.asarray(time, float)
@@ -99,7 +106,22 @@ def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
                          f"<= {int(L / s)} px (the periodic slab is {L * 1e3:g} mm long at "
                          f"{cam.mm_per_px:g} mm/px)", "a grain would be seen twice")
     first = results.dump(int(idx[0]))
-    surf = flowstate.fit_surface(first["pos"], first["radius"])
+    is_layer = str(results.attrs.get("scene", scene.get("kind", ""))) == "layer"
+    Ly = None
+    if is_layer:
+        if "theta" not in scene:
+            raise InputError("results scene.theta", "missing", "the layer inclination [rad]")
+        th = float(scene["theta"])
+        surf = flowstate.layer_surface(first["pos"], first["radius"], th)
+        gravity = (0.0, math.sin(th), -math.cos(th))
+        Ly = float(scene["ly"]) if "ly" in scene else None
+        if Ly is not None and cam.image_height * s > Ly:
+            raise InputError("camera.image_height", cam.image_height,
+                             f"<= {int(Ly / s)} px (the periodic layer is {Ly * 1e3:g} mm "
+                             f"long downhill)", "a grain would be seen twice")
+    else:
+        surf = flowstate.fit_surface(first["pos"], first["radius"])
+        gravity = (0.0, 0.0, -1.0)
     if cam.center is None:
         xc = (float(np.min(first["pos"][:, 0])) + float(np.max(first["pos"][:, 0]))) / 2
         if L is not None and "x_lo" in scene:
@@ -107,7 +129,7 @@ def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
         center = np.array([xc, surf.y_mid, surf.height(surf.y_mid)])
     else:
         center = np.asarray(cam.center, float)
-    frame = camera_axes(cam, surf.downhill, surf.normal, surf.theta, center)
+    frame = camera_axes(cam, surf.downhill, surf.normal, surf.theta, center, gravity=gravity)
     it = range(idx.size)
     if progress:
         from tqdm import tqdm
@@ -118,7 +140,8 @@ def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
     pick = set(np.linspace(0, idx.size - 1, min(10, idx.size)).astype(int).tolist())
     for k in it:
         d = first if k == 0 else results.dump(int(idx[k]))
-        view = observe(d["pos"], d["radius"], frame, cam, period_x=L, use_numba=use_numba)
+        view = observe(d["pos"], d["radius"], frame, cam, period_x=L, use_numba=use_numba,
+                       period_y=Ly)
         n = view.index.size
         cols["frame"].append(np.full(n, k, np.int64))
         cols["particle"].append(np.asarray(d["id"])[view.index].astype(np.int64))
@@ -135,13 +158,15 @@ def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
     df = pd.DataFrame({c: np.concatenate(v) if v else np.zeros(0) for c, v in cols.items()})
     df["ecc"] = 0.0
     df["ep"] = 0.0
-    flow = flowstate.dem_flow_state(flow_frames).to_dict()
+    flow = flowstate.dem_flow_state(flow_frames, surface=surf if is_layer else None,
+                                    h_scene=scene.get("h") if is_layer else None).to_dict()
     disp = np.asarray(results.drum_displacement, float)[idx]
     drum = pd.DataFrame({"frame": np.arange(idx.size), "x_drum": disp / s})
     t_ref = phase_reference_time(results.attrs)
     camd = cam.to_dict()
     camd.update(frame.to_dict())
     camd["period_x_m"] = L
+    camd["period_y_m"] = Ly
     source = {"kind": "dem", "path": str(run_path), "scene": results.attrs.get("scene", ""),
               "spec_digest": results.attrs.get("spec_digest", ""),
               "forcing": scene.get("forcing", []), "t_ref": t_ref,

@@ -113,6 +113,22 @@ def fit_surface(pos, radius, bin_width=None, central=0.6) -> Surface:
                    (0.0, ey, ez), normal)
 
 
+def layer_surface(pos, radius, theta: float) -> Surface:
+    """Inclined layer (base at z = 0, gravity (0, g sin th, -g cos th)): the surface is the
+    plane z = a, a = mean over y bins of the top of the highest grain; downhill +y."""
+    pos = np.asarray(pos, float)
+    r = np.asarray(radius, float)
+    d = 2 * float(np.mean(r))
+    y = pos[:, 1]
+    edges = np.arange(y.min(), y.max() + 2 * d, 2 * d)
+    idx = np.clip(np.digitize(y, edges) - 1, 0, max(edges.size - 2, 0))
+    zs = np.full(max(edges.size - 1, 1), -np.inf)
+    np.maximum.at(zs, idx, pos[:, 2] + r)
+    a = float(np.mean(zs[np.isfinite(zs)]))
+    return Surface(a, 0.0, float(theta), float(y.min()), float(y.max()), (0.0, 1.0, 0.0),
+                   (0.0, 0.0, 1.0))
+
+
 def velocity_profile(pos, vel, surface: Surface, half_width=None, bin_width=None, d=None):
     """Mean downhill velocity against depth below the surface, grains near the chord centre.
 
@@ -172,15 +188,21 @@ class FlowState:
         return out
 
 
-def dem_flow_state(frames) -> FlowState:
-    """Flow state from a list of DEM dumps (dicts with pos, vel, radius), pooled in time."""
+def dem_flow_state(frames, surface: Surface | None = None, h_scene=None) -> FlowState:
+    """Flow state from a list of DEM dumps (dicts with pos, vel, radius), pooled in time.
+    Inclined layer: pass its ``surface`` (:func:`layer_surface`); the whole layer then spans
+    the profile (``half_width`` = the box)."""
     pos = np.concatenate([f["pos"] for f in frames])
     vel = np.concatenate([f["vel"] for f in frames])
     rad = np.concatenate([f["radius"] for f in frames])
-    surf = fit_surface(frames[-1]["pos"], frames[-1]["radius"])
+    layer = surface is not None
+    surf = surface or fit_surface(frames[-1]["pos"], frames[-1]["radius"])
     d = 2 * float(np.mean(rad))
-    z, u, c = velocity_profile(pos, vel, surf, d=d)
+    z, u, c = velocity_profile(pos, vel, surf, d=d,
+                               half_width=np.inf if layer else None)
     h, how = layer_thickness(z, u, c, min_count=max(3, len(frames) // 2))
+    if layer and h_scene:
+        h, how = float(h_scene), "inclined layer: the spec's depth (flows down to the base)"
     top = (z < d) & (c > 0)
     u_top = float(np.nansum(u[top] * c[top]) / max(c[top].sum(), 1))
     return FlowState(surf.theta, h, u_top, d, how, surf.to_dict())
