@@ -47,8 +47,8 @@ def register(continuum_subparsers, bench_subparsers=None) -> None:
                    help="numba kernel or its plain-numpy twin (numba)")
     s.add_argument("--epsilon", type=float, default=0.0,
                    help="regularisation |gamma_dot| -> sqrt(|gamma_dot|^2 + eps^2) [1/s] (0: none)")
-    s.add_argument("--max-periods", type=int, default=2000,
-                   help="give up (exit 3, converged=false) after this many periods (2000)")
+    s.add_argument("--max-periods", type=int, default=5000,
+                   help="give up (exit 3, converged=false) after this many periods (5000)")
     p.add_argument("--json", action="store_true", help="one JSON object per frequency")
     p.add_argument("--profiles", action="store_true", help="with --json: add depth profiles of lag and amplitude")
     p.add_argument("--plot", metavar="PNG", help="also plot the lag/amplitude depth profiles")

@@ -286,7 +286,74 @@ def _period_np(hist, nhist, max_order, t0, dt, M, omega, amp, phase, grid, co, t
 
 
 # ---- start -------------------------------------------------------------------------------------
-def linear_periodic_history(grid, co, vy_nodes, a, omega, phase, dt, order, mean_flow=True, rounds=2):
+@nb.njit(cache=True)
+def _tri_c(lo, di, up, rhs):
+    """Scalar tridiagonal solve (complex): row i = lo[i] x[i-1] + di[i] x[i] + up[i] x[i+1]."""
+    n = di.shape[0]
+    c = np.empty(n, dtype=np.complex128)
+    x = np.empty(n, dtype=np.complex128)
+    piv = di[0]
+    c[0] = up[0] / piv
+    x[0] = rhs[0] / piv
+    for i in range(1, n):
+        piv = di[i] - lo[i] * c[i - 1]
+        c[i] = up[i] / piv if i < n - 1 else 0.0
+        x[i] = (rhs[i] - lo[i] * x[i - 1]) / piv
+    for i in range(n - 2, -1, -1):
+        x[i] -= c[i] * x[i + 1]
+    return x
+
+
+@nb.njit(cache=True)
+def _start_k(vy0, sig, B, Mq, sf, ds, vol, ms, dm, q, eps2, rounds, mean_flow):
+    """numba twin of the numpy path of linear_periodic_history: returns (v_y, X)."""
+    n = vy0.shape[0]
+    v0 = np.zeros((n, 2))
+    lo = np.zeros((n, 2, 2)); di = np.zeros((n, 2, 2)); up = np.zeros((n, 2, 2)); db = np.zeros((n, 2))
+    tl = np.empty(n, dtype=np.complex128); td = np.empty(n, dtype=np.complex128)
+    tu = np.empty(n, dtype=np.complex128); tr = np.empty(n, dtype=np.complex128)
+    yl = np.empty(n, dtype=np.complex128); yd = np.empty(n, dtype=np.complex128)
+    yu = np.empty(n, dtype=np.complex128)
+    for i in range(n):
+        v0[i, 0] = vy0[i]
+    D._jacobian_k(v0, 0.0, sf, ds, vol, ms, dm, q, eps2, lo, di, up, db)
+    for i in range(n):
+        yl[i] = lo[i, 0, 0]; yd[i] = di[i, 0, 0]; yu[i] = up[i, 0, 0]
+    vy = vy0.copy()
+    X = np.zeros(n, dtype=np.complex128)
+    R = np.empty((n, 2))
+    vv = np.empty((n, 2))
+    nr = rounds if mean_flow else 1
+    for rnd in range(nr + (1 if mean_flow else 0)):
+        for i in range(n):
+            v0[i, 0] = vy[i]
+            v0[i, 1] = 0.0
+        D._jacobian_k(v0, 0.0, sf, ds, vol, ms, dm, q, eps2, lo, di, up, db)
+        for i in range(n):
+            tl[i] = -lo[i, 1, 1]; td[i] = sig - di[i, 1, 1]; tu[i] = -up[i, 1, 1]
+            tr[i] = db[i, 1] * B
+        X = _tri_c(tl, td, tu, tr)
+        if (not mean_flow) or rnd == nr:
+            break
+        ry = np.zeros(n, dtype=np.complex128)
+        for m in range(Mq):
+            e = np.exp(1j * (2.0 * np.pi * m / Mq))
+            for i in range(n):
+                vv[i, 0] = vy[i]
+                vv[i, 1] = (X[i] * e).real
+            D._residual_k(vv, (B * e).real, sf, ds, vol, ms, dm, q, eps2, R)
+            for i in range(n):
+                ry[i] += R[i, 0]
+        for i in range(n):
+            ry[i] /= Mq
+        dv = _tri_c(yl, yd, yu, ry)
+        for i in range(n):
+            vy[i] -= dv[i].real
+    return vy, X
+
+
+def linear_periodic_history(grid, co, vy_nodes, a, omega, phase, dt, order, mean_flow=True, rounds=2,
+                            backend="numpy"):
     """History (4, n, 2) at t = 0, -dt, -2dt, -3dt: v_x the periodic solution of the BDF(order)-
     discretised problem linearised about v_y (see module docstring); with ``mean_flow`` the v_y of the
     history gets the second-order mean-flow correction J_yy dv_y = -<R_y(v_y, v_x(t))>_period (the
@@ -303,6 +370,15 @@ def linear_periodic_history(grid, co, vy_nodes, a, omega, phase, dt, order, mean
     vy = vy0.copy()
     Mq = max(16, int(round(2 * math.pi / (omega * dt))))
     ph = 2 * math.pi * np.arange(Mq) / Mq
+    if backend == "numba":
+        sf, ds, vol = grid.arrays()
+        vy, X = _start_k(vy0, complex(sig), complex(B), Mq, sf, ds, vol, *co.tuple(), int(rounds),
+                         bool(mean_flow))
+        hist = np.zeros((4, n, 2))
+        for j in range(4):
+            hist[j, :, 0] = vy
+            hist[j, :, 1] = np.real(X * z ** (-j))
+        return hist
     for rnd in range(rounds if mean_flow else 1):
         v0 = np.zeros((n, 2))
         v0[:, 0] = vy
@@ -321,7 +397,7 @@ def linear_periodic_history(grid, co, vy_nodes, a, omega, phase, dt, order, mean
             vv = np.empty((n, 2))
             vv[:, 0] = vy
             vv[:, 1] = np.real(X * np.exp(1j * ph[m]))
-            Ry += D.residual_nb(vv, float(np.real(B * np.exp(1j * ph[m]))), grid, co)[:, 0]
+            Ry += D.residual(vv, float(np.real(B * np.exp(1j * ph[m]))), grid, co)[:, 0]
         Ry /= Mq
         aby = np.zeros((3, n))
         aby[0, 1:] = up0[:-1, 0, 0]
@@ -345,6 +421,18 @@ def linear_periodic_history(grid, co, vy_nodes, a, omega, phase, dt, order, mean
 
 
 # ---- analysis ------------------------------------------------------------------------------
+def _quick(fc, fs, M, prev_lag):
+    """(phase lag, amplitude ratio, mean surface v_y) of one period, the lag continued from the
+    previous period's (exact while it changes by < pi per period)."""
+    c1s = complex(fc[1, 0, 1], -fs[1, 0, 1])
+    c1b = complex(fc[1, -1, 1], -fs[1, -1, 1])
+    rel = c1s / c1b
+    th = math.atan2(rel.imag, rel.real)                # wrapped -lag
+    d = th + prev_lag
+    d = (d + math.pi) % (2 * math.pi) - math.pi
+    return prev_lag - d, abs(rel), fc[0, 0, 0] / M
+
+
 def analyse(fc, fs, M, a):
     """Fourier sums of one period -> dict of phase lag, amplitude ratio, harmonics, mean flow.
 
@@ -433,7 +521,7 @@ def integrate_periodic(grid, co, a, omega, phase=0.0, *, steps_per_period=50, or
     dt = T / M
     vy = D.steady_state(grid, co) if vy_start is None else np.asarray(vy_start, float)
     if start == "linear":
-        hist = linear_periodic_history(grid, co, vy, a, omega, phase, dt, order)
+        hist = linear_periodic_history(grid, co, vy, a, omega, phase, dt, order, backend=backend)
         nhist = 4
     elif start == "rest":
         hist = np.zeros((4, grid.n, 2))
@@ -475,8 +563,14 @@ def integrate_periodic(grid, co, a, omega, phase=0.0, *, steps_per_period=50, or
                 f"{grid}); try more steps per period or a regularisation eps > 0")
         if not np.all(np.isfinite(hist[0])):
             raise SolverError(f"non-finite state in period {p + 1}")
-        res = analyse(fc, fs, M, a)
-        rows.append((res["phase_lag_rad"], math.log(res["amplitude_ratio"]), res["mean_vy_surface"]))
+        if not rows:
+            res = analyse(fc, fs, M, a)                   # unwrapped along depth from the base
+            q3 = (res["phase_lag_rad"], res["amplitude_ratio"], res["mean_vy_surface"])
+        else:
+            q3 = _quick(fc, fs, M, rows[-1][0])          # continued from the previous period
+        if not (q3[1] > 0 and all(math.isfinite(x) for x in q3)):
+            raise SolverError(f"non-finite or zero response in period {p + 1}")
+        rows.append((q3[0], math.log(q3[1]), q3[2]))
         if progress is not None:
             progress(p + 1, rows[-1])
         if p + 1 >= min_periods:
@@ -485,6 +579,10 @@ def integrate_periodic(grid, co, a, omega, phase=0.0, *, steps_per_period=50, or
                     and _converged(qs[2], tol_mean)):
                 converged = True
                 break
+    res = analyse(fc, fs, M, a)
+    # the depth-unwrapped lag of the last period, put on the branch continued over the periods
+    res["lag_profile"] += 2 * math.pi * round((rows[-1][0] - res["phase_lag_rad"]) / (2 * math.pi))
+    res["phase_lag_rad"] = float(res["lag_profile"][0])
     sol = PeriodicSolution(
         phase_lag_rad=res["phase_lag_rad"], amplitude_ratio=res["amplitude_ratio"],
         mean_vy_surface=res["mean_vy_surface"], vy_steady_surface=float(vy[0]),

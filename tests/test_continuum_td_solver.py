@@ -143,3 +143,18 @@ def test_phase_lag_does_not_depend_on_the_forcing_phase():
     # depth profile: 0 at the base, continuous (unwrapped) up to the surface value
     assert abs(r.lag_profile[-1]) < 1e-15 and r.lag_profile[0] == r.phase_lag_rad
     assert np.max(np.abs(np.diff(r.lag_profile))) < 0.2
+
+
+def test_start_history_numba_twin_equals_numpy():
+    g = D.Grid(45)
+    co = D.Coeffs.from_layer(LAYER)
+    vy = D.bagnold_discrete(g)
+    for a in (1e-3, 0.4):
+        h_np = T.linear_periodic_history(g, co, vy, a, 2 * math.pi * 0.8, 0.3, 1.25 / 50, 4, backend="numpy")
+        h_nb = T.linear_periodic_history(g, co, vy, a, 2 * math.pi * 0.8, 0.3, 1.25 / 50, 4, backend="numba")
+        assert np.max(np.abs(h_np - h_nb)) < 1e-12
+    # the linear start is the BDF-discrete periodic solution: at small amplitude the first two
+    # periods already agree to O(a^2)
+    s = T.integrate_periodic(g, co, 1e-4, 2 * math.pi * 0.8, min_periods=2, max_periods=2,
+                             tol_phase=1e-5, tol_amp=1e-5)
+    assert s.converged and s.periods == 2
