@@ -62,7 +62,10 @@ def periods(results) -> tuple:
     """(period along x, period along y or None) of the run's periodic box."""
     scene = dict(results.scene or {})
     layer = str(results.attrs.get("scene", scene.get("kind", ""))) == "layer"
-    return period_x(scene), (float(scene["ly"]) if layer and "ly" in scene else None)
+    if not (layer and "ly" in scene):
+        return period_x(scene), None
+    # the periodic length downhill as it appears in a camera along g: ly cos(theta)
+    return period_x(scene), float(scene["ly"]) * math.cos(float(scene.get("theta", 0.0)))
 
 
 def camera_dumps(time: np.ndarray, cam: Camera) -> tuple[np.ndarray, float, str]:
@@ -115,10 +118,6 @@ def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
         surf = flowstate.layer_surface(first["pos"], first["radius"], th)
         gravity = (0.0, math.sin(th), -math.cos(th))
         Ly = float(scene["ly"]) if "ly" in scene else None
-        if Ly is not None and cam.image_height * s > Ly:
-            raise InputError("camera.image_height", cam.image_height,
-                             f"<= {int(Ly / s)} px (the periodic layer is {Ly * 1e3:g} mm "
-                             f"long downhill)", "a grain would be seen twice")
     else:
         surf = flowstate.fit_surface(first["pos"], first["radius"])
         gravity = (0.0, 0.0, -1.0)
@@ -130,6 +129,11 @@ def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
     else:
         center = np.asarray(cam.center, float)
     frame = camera_axes(cam, surf.downhill, surf.normal, surf.theta, center, gravity=gravity)
+    if Ly is not None and cam.image_height * s > Ly * abs(frame.ey[1]):
+        raise InputError("camera.image_height", cam.image_height,
+                         f"<= {int(Ly * abs(frame.ey[1]) / s)} px (the periodic layer, "
+                         f"{Ly * 1e3:g} mm downhill, spans {Ly * abs(frame.ey[1]) * 1e3:.3g} mm "
+                         f"in this view)", "a grain would be seen twice")
     it = range(idx.size)
     if progress:
         from tqdm import tqdm
