@@ -235,7 +235,7 @@ def phase_reference(spec: Spec, osc_start_step: int | None = None) -> dict:
         "components": [{"amplitude": A, "frequency": f, "phase": p}
                        for A, f, p in spec.forcing.table()],
         "dt": dt,
-        "time": "t = step*dt (LIGGGHTS simulated time, constant dt)",
+        "time_axis": "t = step*dt (LIGGGHTS simulated time, constant dt)",
     }
     return ref
 
@@ -397,6 +397,11 @@ def render_resume(spec: Spec, out_dir, restart_file, restart_step: int | None = 
         info["osc_start_step"] = osc_start_step
     info["file"] = str(restart_file)
     return _write(spec, out_dir, run_dir, info, "in.resume.liggghts")
+
+
+def complete_phase_reference(spec: Spec, log_text: str) -> dict:
+    """The phase reference with n0 and t0 filled in from the engine log."""
+    return phase_reference(spec, parse_record_start(log_text))
 
 
 def phase_reference_json(spec: Spec, osc_start_step: int | None) -> str:

@@ -297,3 +297,75 @@ def test_wiggle_convention_is_sin_from_issue_step(tmp_path):
     assert e_discrete < 1e-9
     assert np.abs(x - naive).max() == pytest.approx(A * th, rel=0.02)
     assert np.abs(x - from_zero).max() > 1e-4
+
+
+def short_layer() -> Spec:
+    s = Spec.from_toml(EX / "tiny-layer.toml")
+    d = s.to_dict()
+    d["forcing"]["components"] = [{"frequency": 5.0, "amplitude": 4e-4, "phase": 1.1},
+                                  {"frequency": 13.0, "amplitude": 1e-4, "phase": -0.4}]
+    d["schedule"].update({"settle": 0.02, "spinup_chunk": 0.02, "spinup_min_chunks": 1,
+                          "spinup_max_chunks": 1, "record": 0.2})
+    d["output"]["checkpoint_interval"] = 0.1
+    return Spec.from_dict(d)
+
+
+def base_offsets(run_dir: Path, ref_x: np.ndarray | None, L: float):
+    """(steps, max-over-base x offsets) of the frozen base from dump/dump.<step>.txt."""
+    rows = []
+    for p in (run_dir / "dump").glob("dump.*.txt"):
+        a = np.loadtxt(p, skiprows=9, ndmin=2)
+        rows.append((int(p.name.split(".")[1]), a[a[:, 1] == 3][:, 3]))
+    rows.sort(key=lambda r: r[0])
+    ref = rows[0][1] if ref_x is None else ref_x
+    dx = np.array([(r[1] - ref + L / 2) % L - L / 2 for r in rows])
+    return np.array([r[0] for r in rows]), dx, ref
+
+
+@pytest.mark.engine
+@pytest.mark.timeout(60)
+def test_layer_base_follows_law_across_restart(tmp_path):
+    s = short_layer()
+    L = s.slab_length
+    run = tmp_path / "run"
+    r = deckmod.render_deck(s, run / "deck")
+    n0 = deckmod.parse_record_start(run_engine(run, r.input))
+    steps, dx, ref = base_offsets(run, None, L)
+    assert steps[0] == n0
+    law = deckmod.engine_offset(s, steps, n0)
+    err = np.abs(dx - law[:, None]).max()
+    assert err < 1e-12 and np.abs(law).max() > 4e-4
+    rst = sorted(p for p in (run / "restart").glob(f"record-{n0}.*.restart")
+                 if deckmod.restart_info(p)["step"] > n0)[0]
+    run2 = tmp_path / "resumed"
+    (run2 / "restart").mkdir(parents=True)
+    shutil.copy(rst, run2 / "restart" / rst.name)
+    r2 = deckmod.render_resume(s, run2 / "deck", f"restart/{rst.name}")
+    assert "DRUMRHEO resume phase 3" in run_engine(run2, r2.input)
+    steps2, dx2, _ = base_offsets(run2, ref, L)
+    assert steps2[0] == deckmod.restart_info(rst)["step"] and steps2[-1] == steps[-1]
+    err2 = np.abs(dx2 - deckmod.engine_offset(s, steps2, n0)[:, None]).max()
+    print(f"layer base vs law: {err:.2e} m; after restart at {steps2[0]}: {err2:.2e} m")
+    assert err2 < 1e-12
+
+
+def test_binary_mixture_variables(tmp_path):
+    d = Spec.from_toml(EX / "tiny-drum.toml").to_dict()
+    d["grains"].update({"diameters": [0.004, 0.006], "volume_fractions": [0.3, 0.7]})
+    d["scene"].pop("length")
+    d["scene"]["radius"] = 0.04
+    s = Spec.from_dict(d)
+    v = deckmod.render_deck(s, tmp_path / "deck").variables
+    assert (v["r1"], v["r2"], v["type2"]) == (0.002, 0.003, 2)
+    assert (v["frac1"], v["frac2"]) == (0.3, 0.7)           # mass = volume fractions
+    # count by volume: sum_i x_i V_s / V_i, with V_s = fill pi R^2 L phi
+    vs = 0.5 * math.pi * 0.04 ** 2 * s.slab_length * 0.6
+    n = 0.3 * vs / (math.pi * 0.004 ** 3 / 6) + 0.7 * vs / (math.pi * 0.006 ** 3 / 6)
+    assert v["ngrains"] == round(n)
+    assert s.slab_length == pytest.approx(10 * 0.006)       # the rule uses d_max
+    assert s.dt <= 0.15 * ts_rayleigh(s) * (1 + 1e-12)      # the smallest grain sets dt
+
+
+def ts_rayleigh(s):
+    from harness import timestep
+    return timestep.rayleigh_time_closed(0.002, 2500.0, 5e6, 0.25)
