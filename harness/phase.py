@@ -384,7 +384,11 @@ def drum_fit(tracks, n_freq=None, f_hint=None):
     if n_freq is None and f_hint is None:
         forcing = tracks.meta.get("source", {}).get("forcing")
         if forcing:
-            n_freq = len(forcing)
+            # DEM: the spec's frequencies start the fit (still refined by least squares)
+            try:
+                f_hint = [float(c[1]) for c in forcing]
+            except (TypeError, IndexError, ValueError):
+                n_freq = len(forcing)
     return fit_sinusoids(t, drum["x_drum"].to_numpy(), n=n_freq, f_hint=f_hint)
 
 
