@@ -191,3 +191,58 @@ def test_camera_rate_must_divide_dump_rate():
     with pytest.raises(InputError, match="camera.image_width"):
         dem_tracks.dem_to_tracks(pk, C.Camera(fps=250.0, mm_per_px=0.05, image_width=400),
                                  progress=False)
+
+
+class _Layer:
+    """A hand-built inclined layer (layer frame: base z = 0, downhill +y, gravity tilted by
+    theta): a square packing in a periodic lx x ly box, the top 2 layers sliding downhill at
+    u(depth), all grains oscillating along x. Dumps at 250 Hz."""
+
+    def __init__(self, theta=0.45, n_dumps=60):
+        self.theta = theta
+        sp = 2.02 * R
+        self.lx, self.ly = 8 * sp, 12 * sp
+        self.time = np.arange(n_dumps) / 250.0
+        self.drum_displacement = 0.3e-3 * np.cos(2 * np.pi * 5.0 * self.time + 0.2)
+        self.scene = {"kind": "layer", "theta": theta, "h": 5 * sp, "lx": self.lx,
+                      "ly": self.ly, "forcing": [[0.3e-3, 5.0, 0.2]]}
+        self.attrs = {"scene": "layer", "phase_reference": {"t0": 0.0}}
+        X, Y, Z = np.meshgrid(np.arange(8) * sp + R, np.arange(12) * sp + R,
+                              np.arange(5) * sp + R, indexing="ij")
+        self.x0, self.y0, self.z0 = X.ravel(), Y.ravel(), Z.ravel()
+        self.id = np.arange(self.x0.size) + 1
+        top = self.z0.max()
+        self.u = np.where(self.z0 > top - 1.5 * sp, 0.03 * (1 - (top - self.z0) / (2 * sp)), 0)
+
+    def dump(self, k):
+        t = self.time[k]
+        x = np.mod(self.x0 + 0.15e-3 * np.cos(2 * np.pi * 5.0 * t - 0.3), self.lx)
+        y = np.mod(self.y0 + self.u * t, self.ly)
+        vel = np.column_stack([np.zeros_like(x), self.u, np.zeros_like(x)])
+        return {"id": self.id, "radius": np.full(x.size, R), "pos": np.column_stack([x, y, self.z0]),
+                "vel": vel, "time": t, "step": k}
+
+
+def test_layer_tracks_vertical_and_normal_views_agree():
+    from harness import dem_tracks, phase
+    lay = _Layer()
+    cam = C.Camera(view="normal", fps=250.0, duration=0.24, mm_per_px=0.05, image_width=140,
+                   image_height=200)
+    Lx, Ly_seen = dem_tracks.periods(lay)
+    assert Ly_seen == pytest.approx(lay.ly * math.cos(lay.theta))
+    res = {}
+    for view in ("normal", "vertical"):
+        tr = dem_tracks.dem_to_tracks(lay, cam.with_(view=view), progress=False)
+        assert tr.meta["flow"]["theta"] == pytest.approx(lay.theta)
+        assert tr.meta["flow"]["h"] == pytest.approx(lay.scene["h"])
+        assert tr.features["depth_m"].max() < R * 1.01        # only the top layer is seen
+        (r,) = phase.analyse(tr, n_boot=0)
+        assert r.phase_lag_rad == pytest.approx(0.5, abs=1e-3)
+        res[view] = r.u_top
+    assert res["normal"] == pytest.approx(0.03, rel=1e-3)       # top layer speed
+    assert res["vertical"] == pytest.approx(0.03, rel=1e-3)     # after 1/cos(theta)
+    # a field of view longer than the periodic layer as seen along g is refused
+    too_tall = int(lay.ly * math.cos(lay.theta) / 0.05e-3) + 5
+    with pytest.raises(InputError, match="camera.image_height"):
+        dem_tracks.dem_to_tracks(lay, cam.with_(view="vertical", image_height=too_tall),
+                                 progress=False)
