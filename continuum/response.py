@@ -94,7 +94,7 @@ def _check_solver_args(cells, steps_per_period, method, backend, eps_phys, gradi
 def solve_response(layer: LayerParams, forcing: Forcing, *, cells="auto", steps_per_period=DEFAULT_STEPS,
                    method="bdf4", backend="numba", eps_phys=0.0, grading=4.0 / 3.0,
                    max_periods=5000, on_fail="raise", tol_phase=1e-5, tol_amp=1e-5, tol_mean=None,
-                   start="linear", newton_rtol=1e-8) -> Response:
+                   start="linear", newton_rtol=1e-7) -> Response:
     """Time-domain response of ``layer`` to the base oscillation ``forcing`` (see module docstring).
 
     Raises InputError (zero amplitude: the phase is undefined; bad solver options) before any work,

@@ -7,7 +7,7 @@ Method
 * Fixed step dt = T/M (M steps per period T = 2 pi / w), BDF of order k <= 4:
   v_n - sum_j alpha_kj v_{n-j} = beta_k dt R(v_n, t_n); Newton on the 2x2 block-tridiagonal
   matrix I - beta dt dR/dv (numba block Thomas; numpy twin: banded LAPACK), predictor = polynomial
-  extrapolation of the history, stop when max|dv| < newton_rtol * min(a, 1) (scaled with the
+  extrapolation of the history, stop when max|dv| < newton_rtol * min(a, 1) (1e-7) (scaled with the
   amplitude, or the small-amplitude phase never settles). A step whose Newton does not converge in
   ``newton_maxit`` iterations (or produces a non-finite value) raises SolverError: never a NaN.
 * Start (``start="linear"``, default): v_y = discrete steady (Bagnold) state; v_x and the BDF
@@ -75,6 +75,31 @@ def _refresh_k(v, b, sf, ds, vol, ms, dm, q, eps2, bdt, lo, di, up, db):
 
 
 @nb.njit(cache=True)
+def _residual_pre_k(v, b, cr, cf, iv, e2d, ms, dm, q, R):
+    """_residual_k with per-face factors precomputed: cr = (2/3)/(ds sqrt(sf)), cf = 1.5 sf,
+    iv = 1/vol, e2d = eps^2 ds^2 (same arithmetic up to round-off)."""
+    n = v.shape[0]
+    fy_prev = 0.0
+    fx_prev = 0.0
+    for j in range(n):
+        if j < n - 1:
+            dy = v[j + 1, 0] - v[j, 0]
+            dx = v[j + 1, 1] - v[j, 1]
+        else:
+            dy = -v[j, 0]
+            dx = b - v[j, 1]
+        Gd = math.sqrt(dy * dy + dx * dx + e2d[j])
+        r = cr[j] * Gd
+        c = cf[j] * (ms + dm * r / (r + q)) / Gd
+        fy = c * dy
+        fx = c * dx
+        R[j, 0] = (fy - fy_prev) * iv[j] + 1.5
+        R[j, 1] = (fx - fx_prev) * iv[j]
+        fy_prev = fy
+        fx_prev = fx
+
+
+@nb.njit(cache=True)
 def _period_k(hist, nhist, max_order, t0, dt, M, omega, amp, phase, sf, ds, vol,
               ms, dm, q, eps2, tol, maxit, alpha, beta, extrap, lo, di, up, fstate, fc, fs):
     """Advance M BDF steps from t0 (hist[0] = newest state). Returns (status, nhist, iters, maxits).
@@ -94,6 +119,12 @@ def _period_k(hist, nhist, max_order, t0, dt, M, omega, amp, phase, sf, ds, vol,
     v = np.empty((n, 2))
     x = np.empty((n, 2))
     xl = np.zeros((n, 2))
+    cr = np.empty(n); cf = np.empty(n); iv = np.empty(n); e2d = np.empty(n)
+    for j in range(n):
+        cr[j] = (2.0 / 3.0) / (ds[j] * math.sqrt(sf[j]))
+        cf[j] = 1.5 * sf[j]
+        iv[j] = 1.0 / vol[j]
+        e2d[j] = eps2 * ds[j] * ds[j]
     fc[:] = 0.0
     fs[:] = 0.0
     iters = 0
@@ -125,7 +156,7 @@ def _period_k(hist, nhist, max_order, t0, dt, M, omega, amp, phase, sf, ds, vol,
         nback = 0
         it = 0
         while it < maxit:
-            D._residual_k(v, b, sf, ds, vol, ms, dm, q, eps2, R)
+            _residual_pre_k(v, b, cr, cf, iv, e2d, ms, dm, q, R)
             gn = 0.0
             for i in range(n):
                 for a in range(2):
@@ -504,7 +535,7 @@ def _converged(hist_q, tol):
 
 
 def integrate_periodic(grid, co, a, omega, phase=0.0, *, steps_per_period=50, order=4,
-                       start="linear", backend="numba", newton_rtol=1e-8, newton_maxit=12,
+                       start="linear", backend="numba", newton_rtol=1e-7, newton_maxit=12,
                        tol_phase=1e-5, tol_amp=1e-5, tol_mean=None, min_periods=2,
                        max_periods=2000, nharm=6, on_fail="raise", vy_start=None,
                        progress=None) -> PeriodicSolution:
