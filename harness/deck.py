@@ -179,7 +179,7 @@ def deck_variables(spec: Spec, paths: dict, resume: dict | None = None) -> dict:
         v[f"w{k + 1}"] = 2 * math.pi * f * dt      # rad per step
         v[f"p{k + 1}"] = p
     v["thermo_every"] = _steps(out.thermo_interval, dt)
-    v["check_every"] = 10 * v["thermo_every"]
+    v["check_every"] = v["thermo_every"]          # thermo prints f_tscheck[1..3]
     v["frac_rayleigh"] = ts.RAYLEIGH_LIMIT
     v["frac_hertz"] = ts.HERTZ_LIMIT
     v["fill_chunk_steps"] = _steps(sch.fill_chunk, dt, de)
@@ -187,7 +187,6 @@ def deck_variables(spec: Spec, paths: dict, resume: dict | None = None) -> dict:
     v["settle_steps"] = _steps(sch.settle, dt, de) if sch.settle > 0 else 0
     v["spin_chunk_steps"] = spin_chunk
     v["ke_every"] = de
-    v["ke_repeat"] = spin_chunk // de
     v["spin_min_chunks"] = sch.spinup_min_chunks
     v["spin_max_chunks"] = sch.spinup_max_chunks
     v["spin_tol"] = sch.spinup_tol
@@ -342,7 +341,7 @@ def _write(spec: Spec, out_dir, run_dir, resume: dict | None, name: str) -> Rend
     v = variables
     pre = v["fill_chunk_steps"] * v["fill_max_chunks"] + v["settle_steps"]
     spin = v["spin_chunk_steps"]
-    max_steps = pre + spin * (v["spin_max_chunks"] + 1) + v["record_steps"]
+    max_steps = pre + spin * v["spin_max_chunks"] + v["record_steps"]
     nominal = (v["fill_chunk_steps"] * 3 + v["settle_steps"]
                + spin * (v["spin_min_chunks"] + v["spin_consecutive"]) + v["record_steps"])
     n0 = None if resume is None else resume.get("osc_start_step")
