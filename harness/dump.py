@@ -28,6 +28,7 @@ class Snapshot:
     box: np.ndarray            # (3, 2) lo, hi
     columns: list[str]
     data: dict                 # column -> 1-D array
+    periodic: tuple = (False, False, False)   # from "BOX BOUNDS pp ff ff"
 
     @property
     def natoms(self) -> int:
@@ -66,7 +67,10 @@ def read_dump(path: str | Path) -> list[Snapshot]:
         arr = _read_block(text[rest_start:end], len(cols))
         if arr.shape[0] != n:
             raise ValueError(f"{path}: {arr.shape[0]} rows, header says {n}")
-        snaps.append(Snapshot(step, box, cols, {c: arr[:, k] for k, c in enumerate(cols)}))
+        flags = head[4].split()[3:6]
+        periodic = tuple(f == "pp" for f in flags) + (False,) * (3 - len(flags))
+        snaps.append(Snapshot(step, box, cols, {c: arr[:, k] for k, c in enumerate(cols)},
+                              periodic))
         pos = end
     return snaps
 
@@ -81,8 +85,24 @@ def dump_files(folder: str | Path, pattern: str) -> list[tuple[int, Path]]:
     return sorted(out)
 
 
-def particles(snap: Snapshot) -> dict:
-    """id, type, radius, pos (n,3), vel (n,3) of a snapshot, sorted by id."""
+def wrap_periodic(pos: np.ndarray, box: np.ndarray, periodic) -> np.ndarray:
+    """Positions put into the periodic box exactly as LAMMPS' Domain::remap does
+    (x -= L if x >= hi, x += L if x < lo), so that a dump written before and one written
+    after the engine's own remap (e.g. at a run's setup) give the same numbers."""
+    pos = np.array(pos, dtype=np.float64, copy=True)
+    for k in range(3):
+        if periodic[k]:
+            lo, hi = float(box[k, 0]), float(box[k, 1])
+            prd = hi - lo
+            x = pos[:, k]
+            x[x >= hi] -= prd
+            x[x < lo] += prd
+    return pos
+
+
+def particles(snap: Snapshot, wrap: bool = True) -> dict:
+    """id, type, radius, pos (n,3), vel (n,3) of a snapshot, sorted by id; positions
+    wrapped into the periodic box (``wrap``)."""
     d = snap.data
     order = np.argsort(d["id"], kind="stable")
     rad = d["radius"] if "radius" in d else (0.5 * d["diameter"] if "diameter" in d else
@@ -92,7 +112,9 @@ def particles(snap: Snapshot) -> dict:
     return {"id": d["id"][order].astype(np.int64),
             "type": d["type"][order].astype(np.int32),
             "radius": rad[order],
-            "pos": np.column_stack([d["x"], d["y"], d["z"]])[order],
+            "pos": (wrap_periodic(np.column_stack([d["x"], d["y"], d["z"]]), snap.box,
+                                  snap.periodic) if wrap else
+                    np.column_stack([d["x"], d["y"], d["z"]]))[order],
             "vel": vel[order]}
 
 

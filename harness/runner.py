@@ -193,7 +193,12 @@ class _Converter:
                 continue
             if not final and i == len(files) - 1:
                 break          # the newest file may still be being written
-            snaps = dumpmod.read_dump(path)
+            try:
+                snaps = dumpmod.read_dump(path)
+            except (ValueError, IndexError):
+                if final:
+                    raise
+                break          # being (re)written by the engine: next poll
             if not snaps:
                 continue
             parts = dumpmod.particles(snaps[-1])
@@ -284,6 +289,11 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
     plan = renderer.render(spec, rd.deck)
 
     checkpoints = [c for c in rd.checkpoints() if c[1].stat().st_size > 0]
+    # the screen of a killed engine loses its last lines: resume from a checkpoint the
+    # stored thermo reaches, so that no thermo row is missing
+    seen = dumpmod.read_thermo("\n".join(p.read_text(errors="replace")
+                                         for p in _segment_screens(rd)))["step"]
+    checkpoints = [c for c in checkpoints if len(seen) and c[0] <= int(seen.max())]
     resuming = bool(checkpoints) and st.get("state") in ("running", "failed")
     if not resuming:       # fresh start: nothing before the first checkpoint is kept
         for d in (rd.post, rd.restart, rd.segments):
@@ -295,6 +305,8 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
     segments = list(st.get("segments", []))
     version = st.get("engine_version")
     plan.markers.update(st.get("markers", {}))
+    for scr in _segment_screens(rd):      # markers printed by the killed segments
+        plan.markers.update(parse_markers(scr.read_text(errors="replace")))
 
     while True:
         start_step, restart_file = 0, None
@@ -307,6 +319,11 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
             input_file = plan.input_file
         k = len(_segment_screens(rd))
         screen = rd.segments / f"screen.{k}.txt"
+        if restart_file is not None:      # stale dumps of the killed segment go: the
+            for pat in (plan.dump_pattern, plan.mesh_pattern):   # engine rewrites them
+                for stp, p in (dumpmod.dump_files(rd.path, pat) if pat else []):
+                    if stp > start_step:
+                        p.unlink()
         writer = ResultsWriter(rd)
         writer.truncate_after(start_step if restart_file else -1)
         conv = _Converter(rd, plan, writer)
@@ -373,6 +390,8 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
 def _finish(rd: RunDir, plan: Plan, writer: ResultsWriter, digest: str, version, wall,
             segments) -> dict:
     texts = [p.read_text(errors="replace") for p in _segment_screens(rd)]
+    for t in texts:
+        plan.markers.update(parse_markers(t))
     full = "".join(f"# ---- drumrheo: engine segment {i} ----\n{t}"
                    for i, t in enumerate(texts))
     atomic_write_text(rd.log, full)

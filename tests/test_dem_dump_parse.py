@@ -116,3 +116,16 @@ def test_dump_files_sorted_by_step(tmp_path):
     (tmp_path / "record-77.300.restart").write_text("x")
     assert [s for s, _ in dump.dump_files(tmp_path, "dump.*.txt")] == [2, 10, 100]
     assert [s for s, _ in dump.dump_files(tmp_path, "*.restart")] == [300]
+
+
+def test_wrap_periodic_like_the_engine():
+    box = np.array([[0.0, 0.004], [-0.021, 0.021], [-0.021, 0.021]])
+    pos = np.array([[0.0040000813028327215, 0.03, 0.0], [-1e-7, 0.0, 0.0], [0.002, 0, 0]])
+    w = dump.wrap_periodic(pos, box, (True, False, False))
+    assert w[0, 0] == 0.0040000813028327215 - 0.004          # the same operation as LAMMPS
+    assert w[1, 0] == -1e-7 + 0.004 and w[2, 0] == 0.002
+    assert w[0, 1] == 0.03                                    # fixed boundary: untouched
+    snap = dump.read_dump(DATA / "dump.1500.txt")[0]
+    assert snap.periodic == (True, False, False)
+    x = dump.particles(snap)["pos"][:, 0]
+    assert np.all((x >= 0) & (x < 0.004))

@@ -155,7 +155,9 @@ def test_kill9_then_resume_matches_uninterrupted(tmp_path):
     assert st["state"] == "done", st.get("error")
     assert len(st["segments"]) == 2
     resumed_from = st["segments"][1]["start_step"]
-    assert 5000 <= resumed_from < KILL_SPEC["end_step"]
+    # the last checkpoint, or the one before if the killed screen had not reached it
+    assert killed_at - KILL_SPEC["restart_every"] <= resumed_from <= killed_at
+    assert resumed_from >= 4000
     assert st["segments"][1]["restart_file"].startswith("restart/")
     a, b = load_results(tmp_path / "ref" / "k"), load_results(rd.path)
     np.testing.assert_array_equal(a.step, b.step)
