@@ -142,10 +142,16 @@ def _plot(path, results) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import numpy as np
+    from . import linear
     fig, ax = plt.subplots(1, 2, figsize=(10, 4.5), sharey=True)
-    for r in results:
-        ax[0].plot(r.lag_profile, r.s_nodes, label=f"f = {r.f:g} Hz, tau = {r.tau:.3g}")
-        ax[1].plot(r.amp_profile, r.s_nodes)
+    s = np.linspace(0.0, 1.0, 201)
+    for i, r in enumerate(results):
+        ax[0].plot(r.lag_profile, r.s_nodes, color=f"C{i % 10}", label=f"f = {r.f:g} Hz, tau = {r.tau:.3g}")
+        ax[1].plot(r.amp_profile, r.s_nodes, color=f"C{i % 10}")
+        ax[0].plot(linear.phase_lag_profile(s, r.tau), s, "k:", lw=1)
+        ax[1].plot(np.abs(linear.profile(s, r.tau)), s, "k:", lw=1)
+    ax[0].plot([], [], "k:", lw=1, label="closed form (linear)")
     ax[0].invert_yaxis()
     ax[0].set_xlabel("phase lag behind the base [rad]")
     ax[0].set_ylabel("s = z/h (0 = free surface)")

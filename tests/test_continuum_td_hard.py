@@ -134,3 +134,10 @@ def test_cli_non_convergence_is_loud(capsys):
     assert rc == 3
     assert json.loads(cap.out)["converged"] is False
     assert "no converged periodic state" in cap.err
+
+
+def test_cli_plot_writes_png(tmp_path, capsys):
+    png = tmp_path / "profiles.png"
+    assert main(MUST[:14] + ["--freq", "4", "16", "--cells", "40", "--plot", str(png)]) == 0
+    assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
+    assert not list(tmp_path.glob("*.tmp.png"))
