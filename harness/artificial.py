@@ -16,7 +16,8 @@ bottom (new particle id when a grain re-enters), oscillating along x with the dr
 x_D = A cos(2 pi f t + phi_D) with a depth-dependent lag and amplitude: the local layer
 depth h(y) = sin(pi (y - y0)/L) (thickest mid-slope) gives
 delta_phi(y) = dphi0 + dphi1 h(y) and A_g = A (1 - 0.35 h(y)); the grain velocity is the
-local response plus its own fluctuation (an Ornstein-Uhlenbeck velocity noise).
+local response (integrated exactly over each frame interval, so the positions sample a
+continuous trajectory) plus its own fluctuation (an Ornstein-Uhlenbeck velocity noise).
 """
 from __future__ import annotations
 
@@ -213,7 +214,11 @@ def synthetic_movie(n_frames=1048, shape=(512, 512), fps=500.0, f=4.0, A=2.5, ph
             rows.append(np.column_stack([np.full(n_per, k), ids, x.copy(), ypos, amp, dphi, ag,
                                          u * dt * exposure, np.full(n_per, v_lane[li] * exposure),
                                          vis]))
-            x = x + u * dt                          # position at the next frame
+            # position at the next frame: the exact integral of the local oscillation over
+            # the frame interval (so x(t) = x0 + A_g cos(2 pi f t + phi_D - dphi) + noise,
+            # a continuous trajectory sampled at the frames) plus the noise velocity
+            x = x + ag * (np.cos(om * (t[k] + dt) + phi_D - dphi) -
+                          np.cos(om * t[k] + phi_D - dphi)) + u_noise * dt
             u_noise = a_ou * u_noise + sigma_u * math.sqrt(1 - a_ou ** 2) * \
                 rng.standard_normal(n_per)
     arr = np.concatenate(rows)

@@ -20,11 +20,16 @@ Steps (trackpy 0.7 ``locate``, ``refine_com``, ``grey_dilation``, ``measure_nois
    black_level and noise the mean and std of the raw pixels outside the dilated
    (disk) support of the bandpassed image.
 
-Differences from trackpy, on purpose: everything stays float32 (trackpy rescales the
-bandpassed image to the raw dtype, 8 bit for float input, before centroiding, which
-quantises it); the filters are OpenCV's separable filters; steps 2-6 are numba kernels
+Differences from trackpy, on purpose: the bandpassed image stays float32 (trackpy rescales
+it to the raw dtype, 8 bit for float input, and truncates before centroiding;
+``quantize=True`` reproduces that exactly); the integer boxcar's truncation *is*
+reproduced (it shifts the background by ~1 grey level and decides which faint features
+pass the threshold); the percentile gate is taken from a 4096-bin histogram of every other
+row and column; the filters are OpenCV's separable filters; the hot parts (percentile,
+refinement and characterisation, duplicate removal, noise) are numba kernels
 (``engine="numba"``) with a plain-numpy twin (``engine="numpy"``) that the tests use as
-the reference. Output columns and definitions are trackpy's: y, x, mass, size, ecc,
+the reference. ``refine="gauss"`` adds a Gaussian-weighted centroid after the COM
+(an option; it did not beat COM under shot noise on the rendered frames, so COM is default). Output columns and definitions are trackpy's: y, x, mass, size, ecc,
 signal, raw_mass, ep (+ frame from ``batch``).
 """
 from __future__ import annotations

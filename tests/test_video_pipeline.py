@@ -91,8 +91,9 @@ def test_synthetic_movie_spec(small_movie):
     g = v[v.particle == v.particle.value_counts().idxmax()]
     u = np.diff(g.x.to_numpy()) * params["fps"]
     om = 2 * np.pi * params["f"]
-    law = -om * g.amp_true.to_numpy()[:-1] * np.sin(om * g.frame.to_numpy()[:-1] / params["fps"]
-                                                     + params["phi_D"] - g.dphi_true.to_numpy()[:-1])
+    tm = (g.frame.to_numpy()[:-1] + 0.5) / params["fps"]          # mid-interval
+    law = -om * g.amp_true.to_numpy()[:-1] * np.sin(om * tm + params["phi_D"]
+                                                     - g.dphi_true.to_numpy()[:-1])
     assert np.std(u - law) == pytest.approx(params["sigma_u"], rel=0.5)   # its own noise
 
 
