@@ -175,3 +175,28 @@ def test_layer_base_follows_the_law(layer):
         assert np.abs(base[:, 7:9]).max() == 0.0           # frozen in y and z
     print(f"tiny layer: base x offset vs law over {len(errs)} dumps: {max(errs):.2e} m")
     assert max(errs) < 1e-9
+
+
+def test_engine_timestep_check_agrees(drum):
+    """LIGGGHTS' own check/timestep/gran (thermo column f_tscheck[1] = dt / t_Rayleigh)
+    against harness.timestep's closed form; its Hertz fraction stays below our limit."""
+    from harness import timestep as ts
+    s = drum["spec"]
+    rows = []
+    cols = None
+    for ln in drum["screen"].splitlines():
+        w = ln.split()
+        if w[:2] == ["Step", "Atoms"]:
+            cols = w
+            continue
+        if cols and len(w) == len(cols) and w[0].isdigit() and int(w[1]) > 0:
+            rows.append([float(w[4]), float(w[5])])
+        elif w and w[0] == "Loop":
+            cols = None
+    a = np.array(rows)
+    ray, hertz = a[:, 0], a[:, 1]
+    ours = s.dt / ts.rayleigh_time(s)
+    print(f"dt/t_Rayleigh: LIGGGHTS {ray[ray > 0][0]:.8f}, harness.timestep {ours:.8f}; "
+          f"dt/t_Hertz (LIGGGHTS) max {hertz.max():.4f}")
+    assert np.allclose(ray[ray > 0], ours, rtol=1e-6)
+    assert 0 < hertz.max() < ts.HERTZ_LIMIT
