@@ -51,12 +51,13 @@ def plot_collapse(cases, path: str, phi: float, title_extra: str = "") -> str:
             o = np.argsort(rows[:, c["tau"]])
             t, p = rows[o, c["tau"]], rows[o, c["phase_lag_rad"]]
             pos = p > 0
-            ax.loglog(t[pos], p[pos], "-", color="0.35", lw=0.4, alpha=0.35)
-            bx.semilogx(t, p - phase_lag(t), "-", color="0.35", lw=0.4, alpha=0.35)
-        ax.loglog(tt, phase_lag(tt), "r-", lw=1.6, label="exact linear response (closed form)")
+            ax.loglog(t[pos], p[pos], "-", color="k", lw=0.6, alpha=0.4)
+            bx.semilogx(t, p - phase_lag(t), "-", color="k", lw=0.5, alpha=0.4)
+        ax.loglog(tt, phase_lag(tt), "r:", lw=1.3, zorder=5,
+                  label="exact linear response (closed form)")
         ax.loglog(tt, linear_regime_slope() * tt, "k--", lw=1.2,
                   label=r"linear regime $\delta\phi = 4\pi\tau/3$")
-        ax.plot([], [], "-", color="0.35", label=f"{len(curves)} sweep curves")
+        ax.plot([], [], "-", color="k", label=f"{len(curves)} sweep curves (model)")
         ax.set_xlim(1e-4, 20)
         ax.set_ylim(1e-4, 20)
         ax.set_xlabel(r"$\tau = t_\eta / t_f$")
@@ -65,7 +66,7 @@ def plot_collapse(cases, path: str, phi: float, title_extra: str = "") -> str:
         ax.set_title(f"{label}\nmax |dev| over tau 0.01-3: {st['max_abs_dev_rad']:.2g} rad", fontsize=9)
         ax.legend(fontsize=7, loc="upper left")
         ax.grid(True, which="both", lw=0.2)
-        bx.axhline(0, color="r", lw=1)
+        bx.axhline(0, color="r", ls=":", lw=1)
         bx.set_xlim(1e-4, 20)
         bx.set_xlabel(r"$\tau$")
         bx.set_ylabel(r"$\delta\phi - \delta\phi_{\rm linear}$ [rad]")

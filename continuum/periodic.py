@@ -294,6 +294,41 @@ def _step_k(v, vb, D, hf, sf, vol, mu_s, mu_2, tan_t, q, eps):
     return out, rmax
 
 
+@numba.njit(cache=True)
+def _merit_k(v, vb, D, hf, sf, vol, mu_s, mu_2, tan_t, q, eps, ax):
+    """max|R_x|/ax + max|R_y| of the collocation residual (inf if non-finite); numba twin of merit."""
+    n = v.shape[0]
+    nt = v.shape[2]
+    fprev = np.zeros((2, nt))
+    mx = 0.0
+    my = 0.0
+    for i in range(n):
+        for k in range(nt):
+            if i + 1 < n:
+                g0 = (v[i + 1, 0, k] - v[i, 0, k]) / hf[i]
+                g1 = (v[i + 1, 1, k] - v[i, 1, k]) / hf[i]
+            else:
+                g0 = (vb[0, k] - v[i, 0, k]) / hf[i]
+                g1 = (vb[1, k] - v[i, 1, k]) / hf[i]
+            f0, f1, j00, j01, j11 = _face_jac_k(g0, g1, sf[i], mu_s, mu_2, tan_t, q, eps)
+            a0 = 0.0
+            a1 = 0.0
+            for l in range(nt):
+                a0 += D[k, l] * v[i, 0, l]
+                a1 += D[k, l] * v[i, 1, l]
+            r0 = vol[i] * a0 - f0 + fprev[0, k]
+            r1 = vol[i] * a1 - f1 + fprev[1, k] - 1.5 * vol[i]
+            fprev[0, k] = f0
+            fprev[1, k] = f1
+            if not (abs(r0) < 1e300 and abs(r1) < 1e300):
+                return np.inf
+            if abs(r0) > mx:
+                mx = abs(r0)
+            if abs(r1) > my:
+                my = abs(r1)
+    return mx / ax + my
+
+
 def _newton_step_nb(v, vb, D, grid, mu_s, mu_2, tan_t, q, eps):
     return _step_k(np.ascontiguousarray(v), np.ascontiguousarray(vb), D, grid.hf, grid.sf,
                 grid.vol, mu_s, mu_2, tan_t, q, eps)
@@ -378,12 +413,16 @@ def _newton(v, vb, D, grid, law, a, rtol, max_iter, step_fn):
     ax = max(a, 1e-300)
 
     def merit(w):
+        if step_fn is _newton_step_nb:
+            return float(_merit_k(np.ascontiguousarray(w), vb, D, grid.hf, grid.sf, grid.vol,
+                                  mu_s, mu_2, tan_t, q, eps, ax))
         R, _ = _residual_np(w, vb, D, grid, mu_s, mu_2, tan_t, q, eps)
         if not np.all(np.isfinite(R)):
             return math.inf
         return float(np.max(np.abs(R[:, 0])) / ax + np.max(np.abs(R[:, 1])))
 
     f0 = merit(v)
+    e_prev = math.inf
     for it in range(1, max_iter + 1):
         dv, _ = step_fn(v, vb, D, grid, mu_s, mu_2, tan_t, q, eps)
         if not np.all(np.isfinite(dv)):
@@ -401,10 +440,12 @@ def _newton(v, vb, D, grid, law, a, rtol, max_iter, step_fn):
         else:
             return v, it, False
         v, f0 = w, f1
-        ex = lam * float(np.max(np.abs(dv[:, 0])))
-        ey = lam * float(np.max(np.abs(dv[:, 1])))
-        if lam == 1.0 and ex <= rtol * ax and ey <= rtol:
+        e = max(float(np.max(np.abs(dv[:, 0]))) / ax, float(np.max(np.abs(dv[:, 1]))))
+        # quadratic convergence: after a full step of size e the error is ~ e^2 (checked by the
+        # contraction of the previous step), so stop at e <= sqrt(rtol) once contraction is seen
+        if lam == 1.0 and (e <= rtol or (e <= math.sqrt(rtol) and e <= 0.1 * e_prev)):
             return v, it, True
+        e_prev = e if lam == 1.0 else math.inf
     return v, max_iter, False
 
 

@@ -133,7 +133,9 @@ def response_curve(layer, freqs, amplitude="linear", n_cells: int = 80, nt: int 
                    backend: str = "numba", tau_override=None) -> dict:
     """delta_phi(f) of one layer: arrays f, tau, a, phase_lag_rad, amplitude_ratio, du_top_rel, ...
 
-    Frequencies are solved in increasing tau with the previous periodic state as Newton's start.
+    Frequencies are solved in increasing tau; Newton starts from the linear periodic state at this
+    tau plus the nonlinear correction of the previous frequency (scaled by (a/a_prev)^3 for u_x and
+    (a/a_prev)^2 for u_y): ~2 Newton iterations per point.
     A point that fails raises periodic.ConvergenceError (the sweep records it as not ok).
     """
     from . import periodic as P
@@ -144,11 +146,20 @@ def response_curve(layer, freqs, amplitude="linear", n_cells: int = 80, nt: int 
     grid = P.make_grid(n_cells)
     out = {k: np.zeros(f.size) for k in ("phase_lag_rad", "amplitude_ratio", "du_top_rel",
                                           "harmonic3_rel", "newton_iters")}
-    guess = None
+    corr = None          # nonlinear correction (state - linear start) of the previous frequency
     for j in np.argsort(tau):
+        guess = None
+        if corr is not None and isinstance(nt, int) and a[j] > 0:
+            s_ = a[j] / a_prev       # predictor: linear start at this tau + the scaled correction
+            guess = P._initial_state(grid, float(tau[j]), float(a[j]), nt) + \
+                corr * np.array([s_ ** 3, s_ ** 2])[None, :, None]
         r = P.solve_periodic(layer.theta_deg, layer.mu_s, layer.mu_2, float(tau[j]), float(a[j]),
                              nt=nt, backend=backend, grid=grid, guess=guess)
-        guess = r.v if (r.v is not None and r.nt == (nt if isinstance(nt, int) else -1)) else None
+        if r.v is not None and isinstance(nt, int) and r.nt == nt:
+            corr = r.v - P._initial_state(grid, float(tau[j]), float(a[j]), nt)
+            a_prev = float(a[j])
+        else:
+            corr = None
         out["phase_lag_rad"][j] = r.phase_lag_rad
         out["amplitude_ratio"][j] = r.amplitude_ratio
         out["du_top_rel"][j] = r.du_top_rel

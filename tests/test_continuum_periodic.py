@@ -150,3 +150,34 @@ def test_bad_input_and_non_convergence_raise():
         P.solve_periodic(23.0, 0.38, 0.6, 1.0, 0.1, nt=7)
     with pytest.raises(P.ConvergenceError, match="did not converge"):
         P.solve_periodic(23.0, 0.38, 0.6, 1.0, 1.0, nt=16, max_iter=1)
+
+
+def test_numba_merit_equals_numpy_residual():
+    g = P.make_grid(25)
+    tan_t = math.tan(math.radians(24.0))
+    q = (0.6 - tan_t) / (tan_t - 0.38)
+    rng = np.random.default_rng(5)
+    v = P._initial_state(g, 0.4, 0.2, 8) * (1 + 0.01 * rng.standard_normal((25, 2, 8)))
+    D = P.fourier_diff_matrix(8, 1 / 0.4)
+    vb = P._base(0.2, 8)
+    R, _ = P._residual_np(v, vb, D, g, 0.38, 0.6, tan_t, q, 0.0)
+    m = P._merit_k(v, vb, D, g.hf, g.sf, g.vol, 0.38, 0.6, tan_t, q, 0.0, 0.2)
+    assert abs(m - (np.max(np.abs(R[:, 0])) / 0.2 + np.max(np.abs(R[:, 1])))) < 1e-12 * max(1.0, m)
+
+
+def test_near_static_friction_angle_at_two_u_top():
+    th = math.degrees(math.atan(0.38)) + 0.1
+    r = P.solve_periodic(th, 0.38, 0.6, 0.3, 2.0, nt=32)
+    assert np.isfinite(r.phase_lag_rad) and r.du_top_rel > 1.0 and r.spectral_tail < 1e-2
+
+
+def test_cli_periodic_json(capsys):
+    import json
+    from harness.cli import main
+    assert main(["continuum", "periodic", "--freq", "2", "--amplitude-ratio", "0.1", "--nt", "8",
+                 "--json"]) == 0
+    d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    from continuum.params import LayerParams
+    L = LayerParams()
+    assert abs(d["tau"] - L.tau(2.0)) < 1e-12 and d["phase_lag_rad"] > linear.phase_lag(d["tau"])
+    assert main(["continuum", "periodic", "--freq", "2", "--theta", "18"]) == 2
