@@ -127,7 +127,8 @@ def deck_variables(spec: Spec, paths: dict, resume: dict | None = None) -> dict:
     v: dict = {}
     v["resume_phase"] = int((resume or {}).get("phase", 0))
     v["restart_file"] = str((resume or {}).get("file", "none"))
-    v["osc_start_step"] = int((resume or {}).get("osc_start_step", -1))
+    n0 = (resume or {}).get("osc_start_step")
+    v["osc_start_step"] = -1 if n0 is None else int(n0)
     v.update(paths)
     v["dt"] = dt
     v["skin"] = spec.skin

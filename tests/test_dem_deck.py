@@ -146,6 +146,12 @@ def test_restart_names_and_resume_header(tmp_path):
     assert "variable restart_file string restart/record-25200.33600.restart" in hr
     assert res.phase_reference["osc_start_step"] == 25200
     assert res.phase_reference["t0"] == pytest.approx(25200 * s.dt)
+    # from the end of the settle phase: spin-up again, n0 decided by the resumed run
+    res2 = deckmod.render_resume(s, run / "deck", "restart/settle.18200.restart")
+    hr2, br2 = split(res2.input.read_text())
+    assert br2 == bf
+    assert "variable resume_phase equal 2" in hr2 and "variable osc_start_step equal -1" in hr2
+    assert res2.phase_reference["osc_start_step"] is None
 
 
 def test_engine_offset_equals_law_difference():
