@@ -47,6 +47,9 @@ def register(continuum_subparsers, bench_subparsers=None) -> None:
                    help="numba kernel or its plain-numpy twin (numba)")
     s.add_argument("--epsilon", type=float, default=0.0,
                    help="regularisation |gamma_dot| -> sqrt(|gamma_dot|^2 + eps^2) [1/s] (0: none)")
+    s.add_argument("--accelerate", action="store_true",
+                   help="extrapolate the slow mean-flow mode (3-10x fewer periods at finite amplitude; "
+                        "agrees with the plain run to ~5e-5 rad, see SOLVER.md)")
     s.add_argument("--max-periods", type=int, default=5000,
                    help="give up (exit 3, converged=false) after this many periods (5000)")
     p.add_argument("--json", action="store_true", help="one JSON object per frequency")
@@ -95,7 +98,8 @@ def _cmd_response(args) -> int:
             try:
                 r = solve_response(layer, fo, cells=args.cells, steps_per_period=args.steps_per_period,
                                    method=args.method, backend=args.backend, eps_phys=args.epsilon,
-                                   max_periods=args.max_periods, on_fail="warn")
+                                   max_periods=args.max_periods, on_fail="warn",
+                                   accelerate=args.accelerate)
             except SolverError as exc:
                 print(f"drumrheo: solver error at f = {fo.f:g} Hz: {exc}", file=sys.stderr)
                 failed.append(fo.f)

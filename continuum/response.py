@@ -94,7 +94,7 @@ def _check_solver_args(cells, steps_per_period, method, backend, eps_phys, gradi
 def solve_response(layer: LayerParams, forcing: Forcing, *, cells="auto", steps_per_period=DEFAULT_STEPS,
                    method="bdf4", backend="numba", eps_phys=0.0, grading=4.0 / 3.0,
                    max_periods=5000, on_fail="raise", tol_phase=1e-5, tol_amp=1e-5, tol_mean=None,
-                   start="linear", newton_rtol=1e-7) -> Response:
+                   start="linear", newton_rtol=1e-7, accelerate=False) -> Response:
     """Time-domain response of ``layer`` to the base oscillation ``forcing`` (see module docstring).
 
     Raises InputError (zero amplitude: the phase is undefined; bad solver options) before any work,
@@ -128,7 +128,7 @@ def solve_response(layer: LayerParams, forcing: Forcing, *, cells="auto", steps_
                              steps_per_period=int(steps_per_period), order=METHODS[method],
                              backend=backend, max_periods=max_periods, on_fail=on_fail,
                              tol_phase=tol_phase, tol_amp=tol_amp, tol_mean=tol_mean, start=start,
-                             newton_rtol=newton_rtol)
+                             newton_rtol=newton_rtol, accelerate=accelerate)
     wall = time.perf_counter() - t0
     return Response(
         f=float(forcing.f), tau=tau, phase_lag_rad=sol.phase_lag_rad,

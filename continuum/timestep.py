@@ -26,6 +26,13 @@ Method
   quantity (or d_p < tol/10 when no decay rate is measurable yet). ``max_periods`` reached:
   ``on_fail="raise"`` -> SolverError, ``"warn"`` -> RuntimeWarning and converged=False.
 
+* Slow mode: from three consecutive end-of-period states (the periodic part cancels) the decay
+  factor rho of a dominant slow mode is measured (collinear differences, cos > 0.999) and used as a
+  lower bound of the decay rate in the tail test. ``accelerate=True`` (opt-in) also jumps the whole
+  BDF history to the limit of that geometric tail once rho is stable, then judges periodicity on the
+  periods after the last jump only (>= 6, tolerances / 5): 3-10x fewer periods at finite amplitude,
+  agreement with the plain run / harmonic balance to <= 5e-5 rad on the cases of SOLVER.md.
+
 Public API: ``integrate_periodic(grid, co, a, omega, ...) -> PeriodicSolution``, ``analyse``,
 ``SolverError``, ``BDF_ALPHA``, ``BDF_BETA``; ``linear_periodic_history`` (used also for starts).
 """
@@ -508,6 +515,7 @@ class PeriodicSolution:
     steps: int
     jacobian_updates: int
     wall_s: float
+    accelerations: int = 0
     history: list = field(default_factory=list)   # per period (phase_lag, amp_ratio, mean_vy)
     lag_profile: np.ndarray | None = None
     amp_profile: np.ndarray | None = None
@@ -518,8 +526,9 @@ class PeriodicSolution:
         return self.mean_vy_surface / self.vy_steady_surface - 1.0
 
 
-def _converged(hist_q, tol):
-    """Geometric-tail test on the sequence of per-period values of one quantity."""
+def _converged(hist_q, tol, rho_min=0.0):
+    """Geometric-tail test on the sequence of per-period values of one quantity; the decay rate per
+    period is at least ``rho_min`` (the slow-mode rate measured on the whole state)."""
     if len(hist_q) < 2:
         return False
     d = [abs(hist_q[i] - hist_q[i - 1]) for i in range(1, len(hist_q))]
@@ -527,8 +536,8 @@ def _converged(hist_q, tol):
     if not math.isfinite(dp):
         return False
     if len(d) == 1:
-        return dp < 0.1 * tol
-    rho = dp / d[-2] if d[-2] > 0 else 0.0
+        return dp / (1.0 - rho_min) < 0.1 * tol
+    rho = max(dp / d[-2] if d[-2] > 0 else 0.0, rho_min)
     if rho < 1.0:
         return dp / (1.0 - rho) < tol
     return dp < 0.1 * tol
@@ -537,7 +546,7 @@ def _converged(hist_q, tol):
 def integrate_periodic(grid, co, a, omega, phase=0.0, *, steps_per_period=50, order=4,
                        start="linear", backend="numba", newton_rtol=1e-7, newton_maxit=12,
                        tol_phase=1e-5, tol_amp=1e-5, tol_mean=None, min_periods=2,
-                       max_periods=2000, nharm=6, on_fail="raise", vy_start=None,
+                       max_periods=2000, nharm=6, on_fail="raise", vy_start=None, accelerate=False,
                        progress=None) -> PeriodicSolution:
     """Time-step the scaled layer (grid, co) forced at the base by b = -a sin(omega t' + phase)
     until periodic. a = V/u_top > 0, omega = 2 pi tau. See the module docstring."""
@@ -571,6 +580,12 @@ def integrate_periodic(grid, co, a, omega, phase=0.0, *, steps_per_period=50, or
     fstate = np.zeros(2)
     npf = _NpFactor()
     rows = []
+    ends = []
+    last_jump = 0
+    conv_from = 0
+    jumps = 0
+    rho_slow = 0.0
+    rho_jump = 0.0
     iters = maxits = 0
     converged = False
     res = None
@@ -594,7 +609,7 @@ def integrate_periodic(grid, co, a, omega, phase=0.0, *, steps_per_period=50, or
                 f"{grid}); try more steps per period or a regularisation eps > 0")
         if not np.all(np.isfinite(hist[0])):
             raise SolverError(f"non-finite state in period {p + 1}")
-        if not rows:
+        if not rows or last_jump == p:
             res = analyse(fc, fs, M, a)                   # unwrapped along depth from the base
             q3 = (res["phase_lag_rad"], res["amplitude_ratio"], res["mean_vy_surface"])
         else:
@@ -604,20 +619,44 @@ def integrate_periodic(grid, co, a, omega, phase=0.0, *, steps_per_period=50, or
         rows.append((q3[0], math.log(q3[1]), q3[2]))
         if progress is not None:
             progress(p + 1, rows[-1])
-        if p + 1 >= min_periods:
-            qs = list(zip(*rows))
-            if (_converged(qs[0], tol_phase) and _converged(qs[1], tol_amp)
-                    and _converged(qs[2], tol_mean)):
+        # slow-mode rate from consecutive end-of-period states (the periodic part cancels)
+        ends.append(hist[0].copy())
+        if len(ends) > 3:
+            ends.pop(0)
+        if len(ends) == 3:
+            d1 = (ends[2] - ends[1]).ravel()
+            d0 = (ends[1] - ends[0]).ravel()
+            n0 = float(d0 @ d0)
+            n1 = float(d1 @ d1)
+            if n0 > 0 and n1 > 0:
+                rho = float(d1 @ d0) / n0
+                cos = float(d1 @ d0) / math.sqrt(n0 * n1)
+                if cos > 0.999 and 0.0 < rho < 1.0:
+                    stable = abs(rho - rho_slow) < 0.02 * (1.0 - rho)
+                    rho_slow = rho                      # one mode dominates: its decay per period
+                    if (accelerate and stable and p + 1 - last_jump >= 4 and 0.6 < rho < 0.999
+                            and math.sqrt(n1) > 1e-3 * tol_mean):
+                        rho_jump = rho
+                        # jump to the limit of its geometric tail (all BDF history levels alike)
+                        hist[:] += ((ends[2] - ends[1]) * (rho / (1.0 - rho)))[None]
+                        last_jump = p + 1
+                        conv_from = len(rows)          # periodicity is judged after the jump only
+                        ends.clear()
+                        jumps += 1
+        if p + 1 >= min_periods and len(rows) - conv_from >= (2 if jumps == 0 else 6):
+            rmin = max(rho_slow, rho_jump)
+            f = 1.0 if jumps == 0 else 0.2          # after a jump the tail is less regular: stricter
+            qs = list(zip(*rows[conv_from:]))
+            if (_converged(qs[0], f * tol_phase, rmin) and _converged(qs[1], f * tol_amp, rmin)
+                    and _converged(qs[2], f * tol_mean, rmin)):
                 converged = True
                 break
-    res = analyse(fc, fs, M, a)
-    # the depth-unwrapped lag of the last period, put on the branch continued over the periods
-    res["lag_profile"] += 2 * math.pi * round((rows[-1][0] - res["phase_lag_rad"]) / (2 * math.pi))
-    res["phase_lag_rad"] = float(res["lag_profile"][0])
+    res = analyse(fc, fs, M, a)                  # the reported lag: unwrapped along depth from the base
     sol = PeriodicSolution(
         phase_lag_rad=res["phase_lag_rad"], amplitude_ratio=res["amplitude_ratio"],
         mean_vy_surface=res["mean_vy_surface"], vy_steady_surface=float(vy[0]),
         harmonics=res["harmonics"], periods=len(rows), converged=converged, newton_iters=iters,
+        accelerations=jumps,
         max_newton_iters=maxits, steps=len(rows) * M,
         jacobian_updates=int(fstate[1]) if backend == "numba" else npf.refreshes, wall_s=time.perf_counter() - t_wall,
         history=rows, lag_profile=res["lag_profile"], amp_profile=res["amp_profile"],

@@ -158,3 +158,14 @@ def test_start_history_numba_twin_equals_numpy():
     s = T.integrate_periodic(g, co, 1e-4, 2 * math.pi * 0.8, min_periods=2, max_periods=2,
                              tol_phase=1e-5, tol_amp=1e-5)
     assert s.converged and s.periods == 2
+
+
+def test_accelerated_mean_flow_agrees_with_plain_time_stepping():
+    g = D.Grid(60)
+    co = D.Coeffs.from_layer(LAYER)
+    plain = T.integrate_periodic(g, co, 0.3, 2 * math.pi * 2.0)
+    acc = T.integrate_periodic(g, co, 0.3, 2 * math.pi * 2.0, accelerate=True)
+    assert acc.converged and acc.accelerations >= 1
+    assert acc.periods < plain.periods / 2
+    assert abs(acc.phase_lag_rad - plain.phase_lag_rad) < 5e-5
+    assert abs(acc.delta_u_top_rel - plain.delta_u_top_rel) < 5e-5
