@@ -192,6 +192,52 @@ def _face_jac_k(g0, g1, sf, mu_s, mu_2, tan_t, q, eps):
     return (a_ * g0, a_ * g1, a_ + b_ * h0 * h0, b_ * h0 * h1, a_ + b_ * h1 * h1)
 
 @numba.njit(cache=True)
+def _gauss_solve_k(M, B):
+    """In place: B <- M^{-1} B by Gaussian elimination with partial pivoting (M is destroyed).
+    A zero pivot puts inf in B (caught as non-finite by the caller: never a silent NaN)."""
+    m = M.shape[0]
+    nc = B.shape[1]
+    for k in range(m):
+        p = k
+        best = abs(M[k, k])
+        for i in range(k + 1, m):
+            if abs(M[i, k]) > best:
+                best = abs(M[i, k])
+                p = i
+        if p != k:
+            for j in range(k, m):
+                t = M[k, j]
+                M[k, j] = M[p, j]
+                M[p, j] = t
+            for j in range(nc):
+                t = B[k, j]
+                B[k, j] = B[p, j]
+                B[p, j] = t
+        piv = M[k, k]
+        if piv == 0.0:
+            for j in range(nc):
+                B[k, j] = np.inf
+            continue
+        inv = 1.0 / piv
+        for i in range(k + 1, m):
+            l = M[i, k] * inv
+            if l != 0.0:
+                for j in range(k + 1, m):
+                    M[i, j] -= l * M[k, j]
+                for j in range(nc):
+                    B[i, j] -= l * B[k, j]
+    for k in range(m - 1, -1, -1):
+        for i in range(k + 1, m):
+            l = M[k, i]
+            for j in range(nc):
+                B[k, j] -= l * B[i, j]
+        d = M[k, k]
+        inv = 1.0 / d if d != 0.0 else np.inf
+        for j in range(nc):
+            B[k, j] *= inv
+
+
+@numba.njit(cache=True)
 def _step_k(v, vb, D, hf, sf, vol, mu_s, mu_2, tan_t, q, eps):
     n = v.shape[0]
     nt = v.shape[2]
@@ -272,11 +318,14 @@ def _step_k(v, vb, D, hf, sf, vol, mu_s, mu_2, tan_t, q, eps):
                 x1 = dp[i - 1, nt + k]
                 B[k, m2] += l00 * x0 + l01 * x1
                 B[nt + k, m2] += l01 * x0 + l11 * x1
-        sol = np.linalg.solve(M, B)
+        if m2 <= 24:                        # small blocks: in-kernel elimination (no call overhead)
+            _gauss_solve_k(M, B)            # B <- M^{-1} B (partial pivoting, in place)
+        else:                               # large blocks: LAPACK (blocked) is faster
+            B[:, :] = np.linalg.solve(M, B)
         for r_ in range(m2):
             for col in range(m2):
-                Cp[i, r_, col] = sol[r_, col]
-            dp[i, r_] = sol[r_, m2]
+                Cp[i, r_, col] = B[r_, col]
+            dp[i, r_] = B[r_, m2]
     x = np.zeros((n, m2))
     for r_ in range(m2):
         x[n - 1, r_] = dp[n - 1, r_]
