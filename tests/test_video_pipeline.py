@@ -177,7 +177,8 @@ def test_bench_tracker_json(tmp_path, capsys):
                "--out-dir", str(tmp_path), "--json"])
     assert rc == 0
     lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.strip()]
-    obj = json.loads(lines[-1])
+    assert len(lines) == 1                                 # one JSON object, nothing else
+    obj = json.loads(lines[0])
     assert tuple(obj) == JSON_KEYS
     assert obj["rms_px_drumrheo"] < 0.06 and obj["recall_drumrheo"] > 0.98
     assert obj["rms_px_drumrheo"] <= obj["rms_px_trackpy"] * 1.02
