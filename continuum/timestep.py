@@ -23,9 +23,8 @@ Method
   mean surface speed); with d_p the change at period p and rho = d_p/d_{p-1} (geometric decay of the
   slowest mode: u_x ~ e^{-1.96 t'}, the mean flow much slower), the distance to the limit is
   estimated as d_p/(1 - rho); converged when that is below the tolerance for every monitored
-  quantity (or d_p < tol/10 when no decay rate is measurable yet). ``max_periods`` reached:
-  ``on_fail="raise"`` -> SolverError, ``"warn"`` -> RuntimeWarning and converged=False.
-
+  quantity (or d_p < tol/10 with no measurable decay). ``max_periods`` reached: ``on_fail="raise"``
+  -> SolverError, ``"warn"`` -> RuntimeWarning and converged=False.
 * Slow mode: from three consecutive end-of-period states (the periodic part cancels) the decay
   factor rho of a dominant slow mode is measured (collinear differences, cos > 0.999) and used as a
   lower bound of the decay rate in the tail test. ``accelerate=True`` (opt-in) also jumps the whole
@@ -34,7 +33,7 @@ Method
   agreement with the plain run / harmonic balance to <= 5e-5 rad on the cases of SOLVER.md.
 
 Public API: ``integrate_periodic(grid, co, a, omega, ...) -> PeriodicSolution``, ``analyse``,
-``SolverError``, ``BDF_ALPHA``, ``BDF_BETA``; ``linear_periodic_history`` (used also for starts).
+``SolverError``, ``BDF_ALPHA``, ``BDF_BETA``, ``linear_periodic_history``.
 """
 from __future__ import annotations
 
@@ -43,11 +42,10 @@ import time
 import warnings
 from dataclasses import dataclass, field
 
-import numpy as np
 import numba as nb
+import numpy as np
 
 from . import discretize as D
-from .discretize import _face_k
 
 BDF_ALPHA = np.array([[1.0, 0.0, 0.0, 0.0],
                       [4.0 / 3.0, -1.0 / 3.0, 0.0, 0.0],
@@ -236,7 +234,6 @@ def _period_k(hist, nhist, max_order, t0, dt, M, omega, amp, phase, sf, ds, vol,
 
 class _NpFactor:
     """State of the numpy twin's iteration matrix (mirrors lo/di/up + fstate of the kernel)."""
-
     def __init__(self):
         self.fac = None
         self.bdt = 0.0
@@ -252,17 +249,13 @@ def _refresh_np(v, b, grid, co, bdt, st):
 
 def _period_np(hist, nhist, max_order, t0, dt, M, omega, amp, phase, grid, co, tol, maxit, st, fc, fs):
     """numpy twin of _period_k: the same algorithm with the numpy residual/jacobian and LAPACK."""
-    n = grid.n
-    nh = fc.shape[0]
-    fc[:] = 0.0
-    fs[:] = 0.0
-    iters = 0
-    maxits = 0
+    n, nh = grid.n, fc.shape[0]
+    fc[:], fs[:] = 0.0, 0.0
+    iters = maxits = 0
     for step in range(1, M + 1):
         t = t0 + step * dt
         b = -amp * math.sin(omega * t + phase)
-        k = min(max_order, nhist)
-        ke = min(4, nhist)
+        k, ke = min(max_order, nhist), min(4, nhist)
         bdt = BDF_BETA[k - 1] * dt
         rhs = np.tensordot(BDF_ALPHA[k - 1, :k], hist[:k], axes=1)
         v = np.tensordot(EXTRAP[ke - 1, :ke], hist[:ke], axes=1)
@@ -395,62 +388,42 @@ def linear_periodic_history(grid, co, vy_nodes, a, omega, phase, dt, order, mean
     """History (4, n, 2) at t = 0, -dt, -2dt, -3dt: v_x the periodic solution of the BDF(order)-
     discretised problem linearised about v_y (see module docstring); with ``mean_flow`` the v_y of the
     history gets the second-order mean-flow correction J_yy dv_y = -<R_y(v_y, v_x(t))>_period (the
-    oscillation's shear speeds up the mean downhill flow), and v_x is recomputed about the corrected
-    v_y (``rounds`` times)."""
+    oscillation's shear speeds up the mean downhill flow), ``rounds`` times, and v_x is recomputed
+    about the corrected v_y. backend "numba" = kernel _start_k, "numpy" = this function's twin."""
     from scipy.linalg import solve_banded
     n = grid.n
     z = np.exp(1j * omega * dt)
     k = order
-    rho = 1.0 - sum(BDF_ALPHA[k - 1, j] * z ** (-(j + 1)) for j in range(k))
-    sig = rho / (BDF_BETA[k - 1] * dt)
+    sig = (1.0 - sum(BDF_ALPHA[k - 1, j] * z ** (-(j + 1)) for j in range(k))) / (BDF_BETA[k - 1] * dt)
     B = 1j * a * np.exp(1j * phase)
     vy0 = np.asarray(vy_nodes, float)[:-1].copy()
-    vy = vy0.copy()
     Mq = max(16, int(round(2 * math.pi / (omega * dt))))
-    ph = 2 * math.pi * np.arange(Mq) / Mq
     if backend == "numba":
         sf, ds, vol = grid.arrays()
         vy, X = _start_k(vy0, complex(sig), complex(B), Mq, sf, ds, vol, *co.tuple(), int(rounds),
                          bool(mean_flow))
-        hist = np.zeros((4, n, 2))
-        for j in range(4):
-            hist[j, :, 0] = vy
-            hist[j, :, 1] = np.real(X * z ** (-j))
-        return hist
-    for rnd in range(rounds if mean_flow else 1):
-        v0 = np.zeros((n, 2))
-        v0[:, 0] = vy
-        lo, di, up, db = D.jacobian(v0, 0.0, grid, co)
-        ab = np.zeros((3, n), dtype=complex)
-        ab[0, 1:] = -up[:-1, 1, 1]
-        ab[1] = sig - di[:, 1, 1]
-        ab[2, :-1] = -lo[1:, 1, 1]
-        X = solve_banded((1, 1), ab, db[:, 1] * B)
-        if not mean_flow:
-            break
-        # mean of R_y over one period of the oscillation, about the uncorrected steady state
-        lo0, di0, up0, _ = D.jacobian(np.column_stack([vy0, np.zeros(n)]), 0.0, grid, co)
-        Ry = np.zeros(n)
-        for m in range(Mq):
-            vv = np.empty((n, 2))
-            vv[:, 0] = vy
-            vv[:, 1] = np.real(X * np.exp(1j * ph[m]))
-            Ry += D.residual(vv, float(np.real(B * np.exp(1j * ph[m]))), grid, co)[:, 0]
-        Ry /= Mq
-        aby = np.zeros((3, n))
-        aby[0, 1:] = up0[:-1, 0, 0]
-        aby[1] = di0[:, 0, 0]
-        aby[2, :-1] = lo0[1:, 0, 0]
-        vy = vy - solve_banded((1, 1), aby, Ry)
-    if mean_flow:        # v_x about the final v_y
-        v0 = np.zeros((n, 2))
-        v0[:, 0] = vy
-        lo, di, up, db = D.jacobian(v0, 0.0, grid, co)
-        ab = np.zeros((3, n), dtype=complex)
-        ab[0, 1:] = -up[:-1, 1, 1]
-        ab[1] = sig - di[:, 1, 1]
-        ab[2, :-1] = -lo[1:, 1, 1]
-        X = solve_banded((1, 1), ab, db[:, 1] * B)
+    else:
+        def tri(lo, di, up, rhs):
+            ab = np.zeros((3, n), dtype=complex)
+            ab[0, 1:], ab[1], ab[2, :-1] = up[:-1], di, lo[1:]
+            return solve_banded((1, 1), ab, rhs)
+
+        def x_about(vy):
+            lo, di, up, db = D.jacobian(np.column_stack([vy, np.zeros(n)]), 0.0, grid, co)
+            return tri(-lo[:, 1, 1], sig - di[:, 1, 1], -up[:, 1, 1], db[:, 1] * B)
+
+        vy = vy0.copy()
+        X = x_about(vy)
+        if mean_flow:
+            lo0, di0, up0, _ = D.jacobian(np.column_stack([vy0, np.zeros(n)]), 0.0, grid, co)
+            for _rnd in range(rounds):
+                Ry = np.zeros(n)
+                for m in range(Mq):
+                    e = np.exp(2j * math.pi * m / Mq)
+                    Ry += D.residual(np.column_stack([vy, np.real(X * e)]), float(np.real(B * e)),
+                                     grid, co)[:, 0]
+                vy = vy - np.real(tri(lo0[:, 0, 0], di0[:, 0, 0], up0[:, 0, 0], Ry / Mq))
+                X = x_about(vy)
     hist = np.zeros((4, n, 2))
     for j in range(4):
         hist[j, :, 0] = vy
