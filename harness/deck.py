@@ -100,19 +100,26 @@ def bed_surface_height(radius: float, fill: float) -> float:
     return 0.5 * (lo + hi)
 
 
-def grain_count(spec: Spec, volume: float) -> int:
-    """Grains filling ``volume`` [m^3] at the scene's packing fraction, by volume fractions."""
+def grain_counts(spec: Spec, volume: float) -> tuple[int, int]:
+    """Grains of each species (types 1, 2) filling ``volume`` [m^3] at the scene's packing
+    fraction: N_i = x_i V_solid / V_i by volume fractions x_i (species 2: 0 if single)."""
     g = spec.grains
     vs = volume * spec.scene.packing_fraction
-    n = sum(x * vs / (math.pi * d ** 3 / 6) for d, x in zip(g.diameters, g.volume_fractions))
-    return max(1, int(round(n)))
+    n = [int(round(x * vs / (math.pi * d ** 3 / 6)))
+         for d, x in zip(g.diameters, g.volume_fractions)]
+    n[0] = max(1, n[0])
+    return (n[0], n[1] if len(n) == 2 else 0)
+
+
+def species_counts(spec: Spec) -> tuple[int, int]:
+    sc = spec.scene
+    if sc.kind == "drum":
+        return grain_counts(spec, sc.fill * math.pi * sc.radius ** 2 * spec.slab_length)
+    return grain_counts(spec, sc.depth * spec.slab_length * spec.layer_ly)
 
 
 def n_grains(spec: Spec) -> int:
-    sc = spec.scene
-    if sc.kind == "drum":
-        return grain_count(spec, sc.fill * math.pi * sc.radius ** 2 * spec.slab_length)
-    return grain_count(spec, sc.depth * spec.slab_length * spec.layer_ly)
+    return sum(species_counts(spec))
 
 
 # ----------------------------------------------------------------------------- variables
@@ -121,8 +128,10 @@ def deck_variables(spec: Spec, paths: dict, resume: dict | None = None) -> dict:
     g, sc, sch, out = spec.grains, spec.scene, spec.schedule, spec.output
     dt = spec.dt
     de = spec.dump_every
-    (d1, x1), (d2, x2) = g.species()
-    s1, s2, s3, s4 = _seeds(spec.numerics.seed)
+    s1, s2, s3, s4, s5, s6 = _seeds(spec.numerics.seed, 6)
+    counts = species_counts(spec)
+    d1 = g.diameters[0]
+    d2 = g.diameters[1] if len(g.diameters) == 2 else d1
     spin_chunk = _steps(sch.spinup_chunk, dt, de)
     v: dict = {}
     v["resume_phase"] = int((resume or {}).get("phase", 0))
@@ -147,10 +156,10 @@ def deck_variables(spec: Spec, paths: dict, resume: dict | None = None) -> dict:
     v["tangential"] = spec.numerics.tangential_model
     v["rolling"] = spec.numerics.rolling_model
     v["r1"], v["r2"] = d1 / 2, d2 / 2
-    v["type2"] = 1 if len(g.diameters) == 1 else 2
-    v["frac1"], v["frac2"] = x1, x2
-    v["seed1"], v["seed2"], v["seed3"], v["seed4"] = s1, s2, s3, s4
-    v["ngrains"] = n_grains(spec)
+    v["seed1"], v["seed2"], v["seed3"], v["seed4"], v["seed5"], v["seed6"] = (
+        s1, s2, s3, s4, s5, s6)
+    v["ngrains1"], v["ngrains2"] = counts
+    v["ngrains"] = sum(counts)
     L = spec.slab_length
     if sc.kind == "drum":
         v["L"] = L
@@ -183,7 +192,8 @@ def deck_variables(spec: Spec, paths: dict, resume: dict | None = None) -> dict:
     v["check_every"] = v["thermo_every"]          # thermo prints f_tscheck[1..3]
     v["frac_rayleigh"] = ts.RAYLEIGH_LIMIT
     v["frac_hertz"] = ts.HERTZ_LIMIT
-    v["fill_chunk_steps"] = _steps(sch.fill_chunk, dt, de)
+    v["fill_chunk_steps"] = 2 * _steps(0.5 * sch.fill_chunk, dt, de)
+    v["fill_half_steps"] = v["fill_chunk_steps"] // 2
     v["fill_max_chunks"] = sch.fill_max_chunks
     v["settle_steps"] = _steps(sch.settle, dt, de) if sch.settle > 0 else 0
     v["spin_chunk_steps"] = spin_chunk

@@ -120,7 +120,7 @@ class Grains:
         """Volume-weighted mean diameter."""
         return sum(d * x for d, x in zip(self.diameters, self.volume_fractions))
 
-    def species(self) -> list[tuple[float, float]]:
+    def species(self) -> list[tuple[float, float]]:  # noqa: D401 (kept for callers)
         """Always two (diameter, volume fraction) species for the deck (types 1 and 2);
         a single diameter is split 50/50 into two identical templates of type 1."""
         if len(self.diameters) == 1:

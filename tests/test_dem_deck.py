@@ -362,12 +362,12 @@ def test_binary_mixture_variables(tmp_path):
     d["scene"]["radius"] = 0.04
     s = Spec.from_dict(d)
     v = deckmod.render_deck(s, tmp_path / "deck").variables
-    assert (v["r1"], v["r2"], v["type2"]) == (0.002, 0.003, 2)
-    assert (v["frac1"], v["frac2"]) == (0.3, 0.7)           # mass = volume fractions
-    # count by volume: sum_i x_i V_s / V_i, with V_s = fill pi R^2 L phi
+    assert (v["r1"], v["r2"]) == (0.002, 0.003)
+    # counts by volume: x_i V_s / V_i, with V_s = fill pi R^2 L phi
     vs = 0.5 * math.pi * 0.04 ** 2 * s.slab_length * 0.6
-    n = 0.3 * vs / (math.pi * 0.004 ** 3 / 6) + 0.7 * vs / (math.pi * 0.006 ** 3 / 6)
-    assert v["ngrains"] == round(n)
+    n1, n2 = 0.3 * vs / (math.pi * 0.004 ** 3 / 6), 0.7 * vs / (math.pi * 0.006 ** 3 / 6)
+    assert (v["ngrains1"], v["ngrains2"]) == (round(n1), round(n2))
+    assert v["ngrains"] == round(n1) + round(n2)
     assert s.slab_length == pytest.approx(10 * 0.006)       # the rule uses d_max
     assert s.dt <= 0.15 * ts_rayleigh(s) * (1 + 1e-12)      # the smallest grain sets dt
 

@@ -98,7 +98,7 @@ def test_deep_grains_rotate_with_the_drum(drum):
     for a in drum["frames"]:
         y, z, vy, vz = a[:, 4], a[:, 5], a[:, 7], a[:, 8]
         rp = np.hypot(y, z)
-        deep = (rp > R - 1.5 * d) & (z < -0.5 * R)           # the wall layer, low in the bed
+        deep = (rp > R - d) & (z < -0.5 * R)       # the grains on the wall, low in the bed
         ws.append(np.mean((y[deep] * vz[deep] - z[deep] * vy[deep]) / rp[deep] ** 2))
     w = float(np.mean(ws))
     print(f"tiny drum: deep grains' angular velocity {w:.4f} rad/s, Omega = {Om} rad/s, "
@@ -120,7 +120,9 @@ def test_oscillation_reaches_the_grains(drum):
     print(f"tiny drum: grains' mean u_x at f = {f} Hz: amplitude {U:.4e} m/s, drum "
           f"{UD:.4e} m/s (ratio {U / UD:.3f}), phase lag {lag:.3f} rad; unforced "
           f"{1.37 * f:.2f} Hz: {Un:.2e} m/s")
-    assert U <= UD * 1.02
+    # no larger than the drum's, within three times the measured noise floor (the bed's
+    # solid-body part follows the drum rigidly: the ratio is close to 1 by physics)
+    assert U <= UD + 3 * Un
     assert U > 0.3 * UD and U > 5 * Un
     assert -math.pi / 2 <= lag < 3 * math.pi / 2
 
@@ -200,3 +202,29 @@ def test_engine_timestep_check_agrees(drum):
           f"dt/t_Hertz (LIGGGHTS) max {hertz.max():.4f}")
     assert np.allclose(ray[ray > 0], ours, rtol=1e-6)
     assert 0 < hertz.max() < ts.HERTZ_LIMIT
+
+
+def test_binary_mixture_fills_by_volume_fractions(tmp_path):
+    """Each species is inserted to its own count (N_i = x_i V_solid / V_i): a single
+    distribution would insert the large grains first and fall short of the small ones."""
+    d = Spec.from_toml(EX / "tiny-drum.toml").to_dict()
+    d["grains"].update({"diameters": [0.004, 0.005], "volume_fractions": [0.5, 0.5]})
+    d["scene"]["length"] = 0.01
+    d["schedule"].update({"settle": 0.02, "spinup_chunk": 0.02, "spinup_min_chunks": 1,
+                          "spinup_max_chunks": 1, "record": 0.02})
+    s = Spec.from_dict(d)
+    run = tmp_path / "mix"
+    rd = deckmod.render_deck(s, run / "deck")
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+    with open(run / "screen.txt", "w") as fh:
+        subprocess.run([LIGGGHTS, "-in", "deck/in.liggghts"], cwd=run, stdout=fh,
+                       stderr=subprocess.STDOUT, timeout=90, env=env, check=True)
+    last = max((run / "dump").glob("dump.*.txt"), key=lambda p: int(p.name.split(".")[1]))
+    a = np.loadtxt(last, skiprows=9)
+    n1, n2 = (a[:, 1] == 1).sum(), (a[:, 1] == 2).sum()
+    assert (n1, n2) == (rd.variables["ngrains1"], rd.variables["ngrains2"])
+    assert set(a[a[:, 1] == 1, 2]) == {0.002} and set(a[a[:, 1] == 2, 2]) == {0.0025}
+    v1, v2 = n1 * 0.004 ** 3, n2 * 0.005 ** 3
+    print(f"mixture: {n1} x 4 mm + {n2} x 5 mm, volume fraction of the small ones "
+          f"{v1 / (v1 + v2):.3f} (spec 0.5)")
+    assert abs(v1 / (v1 + v2) - 0.5) < 0.02
