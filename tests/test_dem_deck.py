@@ -369,7 +369,8 @@ def test_binary_mixture_variables(tmp_path):
     assert (v["ngrains1"], v["ngrains2"]) == (round(n1), round(n2))
     assert v["ngrains"] == round(n1) + round(n2)
     assert s.slab_length == pytest.approx(10 * 0.006)       # the rule uses d_max
-    assert s.dt <= 0.15 * ts_rayleigh(s) * (1 + 1e-12)      # the smallest grain sets dt
+    assert s.dt <= s.numerics.dt_safety * ts_rayleigh(s) * (1 + 1e-12)   # smallest grain sets dt
+    assert s.dt > 0.9 * s.numerics.dt_safety * ts_rayleigh(s)
 
 
 def ts_rayleigh(s):
