@@ -6,8 +6,7 @@ A ``dump custom`` file holds one or more snapshots::
     ITEM: TIMESTEP / step / ITEM: NUMBER OF ATOMS / n / ITEM: BOX BOUNDS pp ff ff /
     3 lines / ITEM: ATOMS id type radius x y z vx vy vz / n rows
 
-The rows of a snapshot are read in one block by ``pandas.read_csv`` (C engine), not line
-by line. Precision is what the deck asked for: LIGGGHTS' default ``%g`` keeps 6 digits;
+The rows of a snapshot are read in one block by numpy's C text parser, not line by line. Precision is what the deck asked for: LIGGGHTS' default ``%g`` keeps 6 digits;
 drumrheo's decks set ``dump_modify format`` to ``%.17g`` so that a dump is bitwise exact.
 """
 from __future__ import annotations
@@ -36,12 +35,19 @@ class Snapshot:
 
 
 def _read_block(text: str, ncols: int) -> np.ndarray:
-    import pandas as pd
+    """The rows of a snapshot in one C call (numpy's text parser, whitespace separated)."""
     if not text.strip():
         return np.empty((0, ncols))
-    df = pd.read_csv(io.StringIO(text), sep=r"\s+", header=None, engine="c",
-                     dtype=np.float64, usecols=range(ncols))
-    return df.to_numpy()
+    flat = np.fromstring(text, dtype=np.float64, sep=" ")
+    nrows = text.count("\n") + (0 if text.endswith("\n") else 1)
+    if flat.size != nrows * ncols:          # a torn or ragged block: the slow, strict way
+        import pandas as pd
+        df = pd.read_csv(io.StringIO(text), sep=r"\s+", header=None, engine="c",
+                         dtype=np.float64)
+        if df.shape[1] != ncols:
+            raise ValueError(f"{df.shape[1]} columns, header says {ncols}")
+        return df.to_numpy()
+    return flat.reshape(nrows, ncols)
 
 
 def read_dump(path: str | Path) -> list[Snapshot]:

@@ -236,12 +236,11 @@ def _timestep_check(full: str, thermo: dict) -> dict:
     fractions if the deck put its vector in the thermo (``f_<id>[1] f_<id>[2]``)."""
     out: dict = {"lines": _timestep_lines(full)}
     cols = [c for c in thermo if "tscheck" in c or "timestep" in c]
-    for c, label in zip(sorted(cols), ("dt_over_rayleigh_max", "dt_over_hertz_max",
-                                       "skin_ratio_min")):
+    for c, label in zip(sorted(cols), ("dt_over_rayleigh_max", "dt_over_hertz_max")):
         v = np.asarray(thermo[c], dtype=float)
-        v = v[np.isfinite(v) & (v > 0)]
+        v = v[np.isfinite(v)]
         if len(v):
-            out[label] = float(v.min() if label.endswith("min") else v.max())
+            out[label] = float(v.max())
     return out
 
 
@@ -296,8 +295,11 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
     checkpoints = [c for c in checkpoints if len(seen) and c[0] <= int(seen.max())]
     resuming = bool(checkpoints) and st.get("state") in ("running", "failed")
     if not resuming:       # fresh start: nothing before the first checkpoint is kept
-        for d in (rd.post, rd.restart, rd.segments):
+        for d in (rd.restart, rd.segments):
             for p in d.glob("*"):
+                p.unlink()
+        for pat in (plan.dump_pattern, plan.mesh_pattern):
+            for _, p in (dumpmod.dump_files(rd.path, pat) if pat else []):
                 p.unlink()
         rd.partial.unlink(missing_ok=True)
         checkpoints, st = [], {}
@@ -392,8 +394,15 @@ def _finish(rd: RunDir, plan: Plan, writer: ResultsWriter, digest: str, version,
     texts = [p.read_text(errors="replace") for p in _segment_screens(rd)]
     for t in texts:
         plan.markers.update(parse_markers(t))
+    # log.liggghts: the engine's own logs (they echo the input commands), one per segment;
+    # a killed segment's log may lack its last buffered lines: its screen is used then
+    logs = []
+    for i, scr in enumerate(_segment_screens(rd)):
+        lg = rd.segments / f"log.{scr.name.split('.')[1]}.liggghts"
+        t = lg.read_text(errors="replace") if lg.is_file() else ""
+        logs.append(t if "Total wall time" in t or "Loop time" in t[-4000:] else texts[i])
     full = "".join(f"# ---- drumrheo: engine segment {i} ----\n{t}"
-                   for i, t in enumerate(texts))
+                   for i, t in enumerate(logs))
     atomic_write_text(rd.log, full)
     thermo = dumpmod.read_thermo("\n".join(texts))
     last_step = int(thermo["step"][-1]) if len(thermo["step"]) else -1
@@ -411,8 +420,11 @@ def _finish(rd: RunDir, plan: Plan, writer: ResultsWriter, digest: str, version,
     writer.f["drum/velocity"][:] = u
     pref = dict(plan.phase_reference)
     if plan.law_origin() is not None:
-        pref.setdefault("time", plan.law_origin())
-        pref.setdefault("step", int(round(plan.law_origin() / plan.dt)))
+        t0 = plan.law_origin()
+        n0 = int(round(t0 / plan.dt))
+        for k, v in (("t0", t0), ("osc_start_step", n0), ("time", t0), ("step", n0)):
+            if pref.get(k) is None:
+                pref[k] = v
     attrs = {"spec_digest": digest, "scene": plan.scene, "engine_version": version or "",
              "dt": float(plan.dt), "phase_reference": pref,
              "drumrheo_commit": drumrheo_commit(), "spec_toml": rd.spec_toml.read_text(),
@@ -453,40 +465,34 @@ def _field(obj, *names, default=None):
 
 
 def plan_from_rendered(spec, rdk, deck_dir: Path) -> Plan:
-    """A Plan from dem-decks' RenderedDeck (tolerant to its field names; see RUNS.md)."""
+    """A Plan from dem-decks' ``RenderedDeck`` (harness/deck.py)."""
     from harness import deck as deckmod
-    variables = _field(rdk, "variables", default={}) or {}
-    pref = _field(rdk, "phase_reference", default={}) or {}
-    if not isinstance(pref, dict):
-        pref = {"text": str(pref)}
-
-    def var(*names):
-        v = _field(variables, *names)
-        return v if v is not None else _field(pref, *names)
-
-    rundir = Path(deck_dir).resolve().parent
-    end = var("end_step")
-    osc = var("oscillation_start_step", "osc_step", "start_step")
-    t_ref = _field(pref, "t_ref")
+    pref = dict(_field(rdk, "phase_reference", default={}) or {})
     forcing = [tuple(map(float, c)) for c in spec.forcing.table()]
-    mesh = _field(rdk, "mesh", "mesh_path", "mesh_file")
+    t0 = pref.get("t0")
+    n0 = pref.get("osc_start_step")
+    # the deck's mesh sits at its written position at n0: offset x_D(t) - x_D(t0)
+    x_off = (-sum(a * math.cos(p) for a, _, p in forcing)
+             if "x_D(t0)" in str(pref.get("engine_offset", "")) else 0.0)
+    run_dir = Path(_field(rdk, "run_dir", default=Path(deck_dir).parent)).resolve()
+    geom = _field(rdk, "geometry", "mesh")
+
+    def resume(restart_file: Path, step: int) -> Path:
+        r = deckmod.render_resume(spec, deck_dir, Path(restart_file).resolve(), step,
+                                  run_dir=run_dir)
+        return Path(r.input).resolve()
+
     return Plan(
-        input_file=Path(_field(rdk, "input", "input_path", "input_file")).resolve(),
-        dt=float(spec.dt), forcing=forcing, phase_reference=pref,
-        end_step=int(end) if end is not None else None,
-        max_steps=int(var("max_steps") or 0) or None,
-        t_ref=float(t_ref) if t_ref is not None else None,
-        oscillation_start_step=int(osc) if osc is not None else None,
-        scene=spec.scene.kind,
-        scene_attrs=_field(rdk, "scene_attrs", default=None) or _scene_attrs(spec),
-        dump_pattern=_field(rdk, "dump_pattern", default="post/dump.*.txt"),
-        mesh_pattern=_field(rdk, "mesh_dump_pattern", default="post/mesh.*.stl"),
-        mesh_file=Path(mesh).resolve() if mesh and spec.scene.kind == "drum" else None,
-        x_offset=float(_field(pref, "x_offset", "offset", default=0.0) or 0.0),
-        resume=lambda rf, step: Path(_field(
-            deckmod.render_resume(spec, deck_dir, Path(rf).resolve().relative_to(rundir)
-                                  if Path(rf).is_absolute() else rf, step),
-            "input", "input_path", "input_file")).resolve())
+        input_file=Path(rdk.input).resolve(), dt=float(spec.dt), forcing=forcing,
+        phase_reference=pref, max_steps=int(_field(rdk, "max_steps", default=0) or 0) or None,
+        t_ref=float(t0) if t0 is not None else None,
+        oscillation_start_step=int(n0) if n0 is not None else None,
+        scene=str(_field(rdk, "scene", default=spec.scene.kind)),
+        scene_attrs=dict(_field(rdk, "scene_attrs", default={}) or {}) or _scene_attrs(spec),
+        dump_pattern=_field(rdk, "dump_pattern", default="dump/dump.*.txt"),
+        mesh_pattern=_field(rdk, "mesh_dump_pattern", default=None),
+        mesh_file=(Path(geom).resolve() if geom and str(geom).endswith(".stl") else None),
+        x_offset=x_off, resume=resume)
 
 
 def _scene_attrs(spec) -> dict:

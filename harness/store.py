@@ -85,7 +85,7 @@ class RunDir:
     partial = property(lambda self: self.path / PARTIAL)
 
     def create(self) -> "RunDir":
-        for d in (self.path, self.deck, self.post, self.restart, self.segments):
+        for d in (self.path, self.deck, self.restart, self.segments):
             d.mkdir(parents=True, exist_ok=True)
         return self
 

@@ -107,12 +107,14 @@ class TinyRenderer:
 
     def _head(self) -> list[str]:
         return ["atom_style granular", "atom_modify map array sort 0 0", "boundary p f f",
-                "newton off", "communicate single vel yes", "units si"]
+                "newton off", "communicate single vel yes", "units si",
+                "processors * 1 1"]
 
     def render(self, spec: dict, deck_dir: Path) -> Plan:
         s = self.full(spec)
         deck_dir = Path(deck_dir)
         deck_dir.mkdir(parents=True, exist_ok=True)
+        (deck_dir.parent / "post").mkdir(exist_ok=True)
         L, R = s["length"], s["radius"]
         write_stl(deck_dir / "drum.stl", R, -0.25 * L, 1.25 * L, s["facets"])
         lines = self._head() + [
