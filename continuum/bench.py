@@ -67,7 +67,7 @@ def work_precision(quick=False, log=print):
     from . import periodic as P
     rows = []
     P.solve_periodic(tau=0.5, a=0.1, nt=8, **REF)            # numba load/compile outside the timing
-    cells_hb = (40, 80, 160) if quick else (40, 60, 80, 120, 160, 320)
+    cells_hb = (40, 120, 160) if quick else (40, 60, 80, 120, 160, 320)
     for n in cells_hb:
         for nt in ((8,) if quick else (4, 8)):
             rows.append(_hb_curve(n, nt, "numba", repeats=3 if quick else 5))
@@ -125,12 +125,12 @@ def sweep_times(quick=False, workers=2, log=print):
         if key == "finite":
             out["_finite_table"] = res["table"]
         log(f"  sweep {key}: {plan.n_curves} curves ({res['n_solved_curves']} solved), "
-            f"{statistics.median(walls):.1f} s median of {reps} on {workers} workers")
+            f"{statistics.median(walls):.1f} s median of {len(walls)} on {workers} workers")
     return out
 
 
 def finite_errors(table, quick=False, log=print):
-    """Sweep settings (N = 80, Nt = 8) vs BDF4 time stepping at convergence (same grid) on a sample."""
+    """Sweep settings (N = 120, Nt = 8) vs BDF4 time stepping at convergence (same grid) on a sample."""
     from . import discretize as DZ, periodic as P, timestep as TS
     from .params import LayerParams
     from .sweep import COLUMNS
@@ -146,11 +146,11 @@ def finite_errors(table, quick=False, log=print):
         th, ms, m2, tau, a = (float(table[i, c[k]]) for k in ("theta_deg", "mu_s", "mu_2", "tau", "a"))
         layer = LayerParams(theta_deg=th, mu_s=ms, mu_2=m2)
         t0 = time.perf_counter()
-        s = TS.integrate_periodic(DZ.Grid(80), DZ.Coeffs.from_layer(layer), a, 2 * math.pi * tau,
+        s = TS.integrate_periodic(DZ.Grid(120), DZ.Coeffs.from_layer(layer), a, 2 * math.pi * tau,
                                   steps_per_period=200, tol_phase=1e-7, tol_mean=1e-7, max_periods=5000,
                                   on_fail="warn")
         t_ts = time.perf_counter() - t0
-        fine = P.solve_periodic(th, ms, m2, tau, a, n_cells=320, nt="auto")
+        fine = P.solve_periodic(th, ms, m2, tau, a, n_cells=480, nt="auto")
         hb = float(table[i, c["phase_lag_rad"]])
         rows.append({"theta_deg": th, "mu_s": ms, "mu_2": m2, "tau": tau, "a": a,
                      "hb_rad": hb, "ts_rad": s.phase_lag_rad, "ts_periods": s.periods,
@@ -213,7 +213,7 @@ def run_bench(quick=False, out_dir=os.path.join("runs", "bench", "continuum"), w
     log("finite amplitude vs time stepping on a sample:")
     fe = finite_errors(sw.pop("_finite_table"), quick=quick, log=log)
     chosen = [r for r in wp if r["solver"] == "harmonic balance" and r["backend"] == "numba"
-              and r["cells"] == 80 and r["nt"] == 8][0]
+              and r["cells"] == 120 and r["nt"] == 8][0]
     summary = {"curve_ms": chosen["curve_ms"], "curve_max_err_rad": chosen["max_err_rad"],
                "sweep_curves": sw["finite"]["curves"], "sweep_linear_s": sw["linear"]["wall_s"],
                "sweep_finite_s": sw["finite"]["wall_s"],
@@ -238,7 +238,7 @@ def _markdown(rep) -> str:
          "", "## Summary", "", "| key | value |", "|---|---|"]
     for k, v in s.items():
         L.append(f"| {k} | {v:.4g} |" if isinstance(v, float) else f"| {k} | {v} |")
-    L += ["", "Chosen configuration for `curve_ms`: harmonic balance, numba, 80 cells, Nt = 8 "
+    L += ["", "Chosen configuration for `curve_ms`: harmonic balance, numba, 120 cells, Nt = 8 "
           "(the sweep's settings).", "",
           "## Work-precision: one 10-frequency curve, tau = 0.02..2, a = 1e-3 u_top, reference layer", "",
           "| solver | backend | cells | Nt or M | curve ms (wall, median) | CPU ms (median) | max err vs closed form [rad] | repeats |",
@@ -256,11 +256,16 @@ def _markdown(rep) -> str:
     L += ["", "`finite_tau_*`: the same grid with the same 10 tau in 0.01..3 for every curve, where the "
           "scaled problem (theta, mu_s, mu_2, tau, a) repeats and deduplication applies.", "",
           "## Finite amplitude (0.1 u_top): sweep settings vs BDF4 time stepping to convergence", "",
-          "| theta | mu_s | mu_2 | tau | HB [rad] | TS [rad] | TS periods | abs diff | vs 320-cell HB |",
+          "| theta | mu_s | mu_2 | tau | HB [rad] | TS [rad] | TS periods | abs diff | vs 480-cell HB |",
           "|---|---|---|---|---|---|---|---|---|"]
     for r in rep["finite_vs_time_stepping"]:
         L.append(f"| {r['theta_deg']:g} | {r['mu_s']:g} | {r['mu_2']:g} | {r['tau']:.3g} | {r['hb_rad']:.6f} | "
                  f"{r['ts_rad']:.6f} | {r['ts_periods']} | {r['err_vs_ts_rad']:.1e} | "
                  f"{r['err_vs_fine_hb_rad']:.1e} |")
+    fe = rep["finite_vs_time_stepping"]
+    if fe:
+        L += ["", f"Max |HB - TS| = {max(r['err_vs_ts_rad'] for r in fe):.2e} rad (same grid: the two "
+              f"solvers agree); max |HB(120 cells) - HB(480 cells, Nt auto)| = "
+              f"{max(r['err_vs_fine_hb_rad'] for r in fe):.2e} rad (the sweep's discretisation error)."]
     L += ["", f"Bench wall time: {rep['bench_wall_s']:.0f} s.", ""]
     return "\n".join(L)

@@ -172,7 +172,7 @@ def _sweep_args(p, amplitude_default=True):
                    help="physical: 10 log-spaced f in 0.5-4 Hz per curve (default); tau: 10 log-spaced "
                         "tau in 0.01-3")
     p.add_argument("--n-freq", type=int, default=10, help="frequencies per curve (10)")
-    p.add_argument("--cells", type=int, default=80, help="grid cells (80)")
+    p.add_argument("--cells", type=int, default=120, help="grid cells (120)")
     p.add_argument("--nt", type=int, default=8, help="collocation times per period (8)")
     p.add_argument("--workers", type=int, default=2, help="processes (2)")
     p.add_argument("--dedup", action="store_true",

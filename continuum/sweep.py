@@ -129,7 +129,16 @@ def plan_sweep(grid: dict | None = None, freq_mode: str = "physical", n_freq: in
 # ---------------------------------------------------------------------------------------------
 # one curve
 # ---------------------------------------------------------------------------------------------
-def response_curve(layer, freqs, amplitude="linear", n_cells: int = 80, nt: int | str = 8,
+def nt_for_amplitude(nt, a):
+    """Collocation times: ``nt`` is a minimum, raised to 16 for a > 0.3 and 32 for a > 1 (u_top),
+    where the higher harmonics grow (the starting values of periodic's nt="auto")."""
+    if nt == "auto":
+        return "auto"
+    nt = int(nt)
+    return max(nt, 32) if a > 1.0 else (max(nt, 16) if a > 0.3 else nt)
+
+
+def response_curve(layer, freqs, amplitude="linear", n_cells: int = 120, nt: int | str = 8,
                    backend: str = "numba", tau_override=None) -> dict:
     """delta_phi(f) of one layer: arrays f, tau, a, phase_lag_rad, amplitude_ratio, du_top_rel, ...
 
@@ -148,15 +157,16 @@ def response_curve(layer, freqs, amplitude="linear", n_cells: int = 80, nt: int 
                                           "harmonic3_rel", "newton_iters")}
     corr = None          # nonlinear correction (state - linear start) of the previous frequency
     for j in np.argsort(tau):
+        ntj = nt_for_amplitude(nt, a[j])
         guess = None
-        if corr is not None and isinstance(nt, int) and a[j] > 0:
+        if corr is not None and ntj != "auto" and a[j] > 0:
             s_ = a[j] / a_prev       # predictor: linear start at this tau + the scaled correction
-            guess = P._initial_state(grid, float(tau[j]), float(a[j]), nt) + \
-                corr * np.array([s_ ** 3, s_ ** 2])[None, :, None]
+            guess = P._initial_state(grid, float(tau[j]), float(a[j]), ntj) + \
+                P._resample(corr, ntj) * np.array([s_ ** 3, s_ ** 2])[None, :, None]
         r = P.solve_periodic(layer.theta_deg, layer.mu_s, layer.mu_2, float(tau[j]), float(a[j]),
-                             nt=nt, backend=backend, grid=grid, guess=guess)
-        if r.v is not None and isinstance(nt, int) and r.nt == nt:
-            corr = r.v - P._initial_state(grid, float(tau[j]), float(a[j]), nt)
+                             nt=ntj, backend=backend, grid=grid, guess=guess)
+        if r.v is not None and ntj != "auto":
+            corr = r.v - P._initial_state(grid, float(tau[j]), float(a[j]), r.nt)
             a_prev = float(a[j])
         else:
             corr = None
@@ -216,7 +226,7 @@ def _settings_digest(plan, n_cells, nt, dedup):
     return hashlib.sha256(s.encode()).hexdigest()[:12]
 
 
-def run_sweep(plan: SweepPlan, n_cells: int = 80, nt: int | str = 8, workers: int = 2,
+def run_sweep(plan: SweepPlan, n_cells: int = 120, nt: int | str = 8, workers: int = 2,
               backend: str = "numba", dedup: bool = False, out_dir: str | None = None,
               chunk_curves: int = 16, progress: bool = True) -> dict:
     """Solve every curve of the plan. Returns {'table': (rows, COLUMNS) array, 'wall_s', ...}."""

@@ -112,3 +112,15 @@ def test_cli_sweep_and_collapse(tmp_path, capsys):
     assert rows[0]["max_abs_dev_rad"] < 5e-4 < rows[1]["max_abs_dev_rad"]
     assert os.path.getsize(rows[0]["png"]) > 10000
     assert main(["continuum", "sweep", "--quick", "--amplitude", "-3", "--out", out]) == 2
+
+
+def test_fixed_displacement_curve_large_amplitude_matches_auto_nt():
+    """a up to ~2 u_top along a fixed-displacement curve: the raised Nt agrees with nt='auto'."""
+    from continuum import periodic as P
+    L = LayerParams(d=3e-3, theta_deg=20.0, h=7e-3, mu_s=0.36, mu_2=0.64)   # slowest layer
+    f = np.array([0.5, 2.0, 4.0])
+    c = S.response_curve(L, f, "disp:1e-4")
+    assert c["a"].max() > 1.0
+    for j in range(f.size):
+        r = P.solve_periodic(20.0, 0.36, 0.64, float(c["tau"][j]), float(c["a"][j]), nt="auto")
+        assert abs(c["phase_lag_rad"][j] - r.phase_lag_rad) < 1e-4
