@@ -35,6 +35,7 @@ HEADER_MARK = "# ---- end of variable header ----"
 RECORD_START_RE = re.compile(r"^DRUMRHEO record_start step (\d+)", re.M)
 RESTART_RE = re.compile(r"^(settle|record-(\d+))\.(\d+)\.restart$")
 LAW = "x_D(t) = sum_k A_k cos(2 pi f_k (t - t0) + phi_k)"
+THIN_SLAB_DIAMETERS = 6.0
 
 
 @dataclass(frozen=True)
@@ -141,6 +142,11 @@ def deck_variables(spec: Spec, paths: dict, resume: dict | None = None) -> dict:
     v.update(paths)
     v["dt"] = dt
     v["skin"] = spec.skin
+    # MPI split: along the periodic axis x (balanced bed), unless the slab is thinner than
+    # THIN_SLAB_DIAMETERS d_max: then insert/pack finds no place far enough from the
+    # sub-domain borders, so split across (y) instead; the layer splits x and y
+    thin = spec.slab_length < THIN_SLAB_DIAMETERS * g.d_max
+    v["px"], v["py"] = ("1", "*") if thin else ("*", "1" if sc.kind == "drum" else "*")
     v["g"] = ts.G
     v["E"] = g.youngs_modulus
     v["E_real"] = g.youngs_modulus_real
