@@ -1,7 +1,8 @@
 """``drumrheo bench dem``: LIGGGHTS speed on the drum slab, and drumrheo's overhead.
 
-The case is the paper's drum (R = 5 cm, 2 mm glass beads, fill 0.5) in a 4 mm periodic
-slab (~2,250 beads; demo-drum.toml's geometry) with a short schedule. It is prepared once
+The case is the paper's drum (R = 5 cm, 2 mm glass beads, fill 0.5) in a 12 mm periodic
+slab (~6,750 beads, demo-drum.toml's grains; 6 d is the thinnest slab the deck splits
+along the periodic x axis for 2 ranks) with a short schedule. It is prepared once
 with ``drumrheo run`` (fill, settle, one spin-up chunk; cached in
 ``runs/bench/dem/prep/``); every measurement then runs the same record phase of
 ``--steps`` steps from the record-start checkpoint, with the deck's dumps (500 fps) on:
@@ -28,7 +29,7 @@ from pathlib import Path
 
 BENCH_SPEC = {
     "name": "bench-drum-slab",
-    "scene.length": 0.004,
+    "scene.length": 0.012,             # 6 d: the deck splits 2 ranks along x (facts)
     "schedule.fill_chunk": 0.1, "schedule.fill_max_chunks": 12,
     "schedule.settle": 0.05, "schedule.spinup_chunk": 0.05,
     "schedule.spinup_min_chunks": 1, "schedule.spinup_max_chunks": 1,
@@ -66,17 +67,17 @@ def main(args) -> int:
     from harness.runner import run_spec
     from harness.store import RunDir, load_results
 
-    out = Path(args.out)
+    out = Path(args.out).absolute()
     out.mkdir(parents=True, exist_ok=True)
     spec, steps = bench_spec(int(args.steps))
     engine = Engine.find()
     say = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     say(f"bench dem: preparing {spec.name} (cached in {out / 'prep'}) ...")
     t0 = time.monotonic()
-    st = run_spec(spec, out / "prep", name="slab", progress=not args.json)
+    st = run_spec(spec, out / "prep", name=f"slab-{spec.digest()[:8]}", progress=not args.json)
     if st.get("state") != "done":
         raise RuntimeError(f"bench preparation failed: {st.get('error')}")
-    prep = out / "prep" / "slab"
+    prep = out / "prep" / f"slab-{spec.digest()[:8]}"
     n0 = int(st["markers"]["oscillation_start_step"])
     ck = next(p for s, p in RunDir(prep).checkpoints() if s == n0 and "record" in p.name)
     res = load_results(prep)
@@ -86,6 +87,7 @@ def main(args) -> int:
 
     cases = out / "cases"
     times = {(np_, kind): [] for np_ in (1, 2) for kind in ("bare", "drumrheo")}
+    driver = {1: [], 2: []}
     for rep in range(int(args.repeats)):
         for np_ in (1, 2):
             # bare engine on the same resume deck
@@ -108,6 +110,7 @@ def main(args) -> int:
             td = time.monotonic() - td
             if s2.get("state") != "done":
                 raise RuntimeError(f"drumrheo run failed in {ddir}: {s2.get('error')}")
+            driver[np_].append(s2.get("driver_s", {}))
             times[(np_, "bare")].append(tb)
             times[(np_, "drumrheo")].append(td)
             say(f"  repeat {rep + 1}, {np_} rank(s): bare {tb:.2f} s, drumrheo {td:.2f} s")
@@ -123,10 +126,14 @@ def main(args) -> int:
                      "particle_steps_per_s": natoms * steps / b,
                      "overhead_ratio": d / b, "overhead_ratio_median_of_pairs":
                          statistics.median(ratios),
+                     "driver_before_engine_s": statistics.median(
+                         x.get("before_engine", float("nan")) for x in driver[np_]),
+                     "driver_after_engine_s": statistics.median(
+                         x.get("after_engine", float("nan")) for x in driver[np_]),
                      "bare_all_s": times[(np_, "bare")],
                      "drumrheo_all_s": times[(np_, "drumrheo")]})
     summary = {
-        "bench": "dem", "case": "drum slab R=5cm L=4mm d=2mm fill 0.5 (demo-drum geometry)",
+        "bench": "dem", "case": "drum slab R=5cm L=12mm d=2mm fill 0.5 (demo-drum grains)",
         "grains": natoms, "steps": steps, "dt": spec.dt, "repeats": int(args.repeats),
         "dt_over_rayleigh": st["timestep_check"].get("dt_over_rayleigh_max"),
         "drum_law_vs_engine_max_m": law_err,
@@ -158,11 +165,13 @@ def _markdown(path: Path, s: dict) -> None:
              f"drum law vs engine mesh: max {s['drum_law_vs_engine_max_m']:.2e} m. "
              f"Medians of {s['repeats']} interleaved repeats. Shared machine: load average "
              f"{', '.join(f'{x:.1f}' for x in s['load_average'])} on {s['cpus']} CPUs.\n",
-             "| ranks | bare liggghts [s] | drumrheo [s] | drumrheo / bare | particle-steps/s |",
-             "|---:|---:|---:|---:|---:|"]
+             "| ranks | bare liggghts [s] | drumrheo [s] | drumrheo / bare | particle-steps/s "
+             "| drumrheo before / after the engine [s] |",
+             "|---:|---:|---:|---:|---:|---:|"]
     for r in s["rows"]:
         lines.append(f"| {r['ranks']} | {r['bare_wall_s']:.2f} | {r['drumrheo_wall_s']:.2f} | "
-                     f"{r['overhead_ratio']:.3f} | {r['particle_steps_per_s']:.3g} |")
+                     f"{r['overhead_ratio']:.3f} | {r['particle_steps_per_s']:.3g} | "
+                     f"{r['driver_before_engine_s']:.2f} / {r['driver_after_engine_s']:.2f} |")
     lines.append(f"\n2-rank speed-up: {s['speedup_2ranks']:.2f}; overhead target <= "
                  f"{s['overhead_target']}.\n")
     path.write_text("\n".join(lines) + "\n")

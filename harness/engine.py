@@ -165,13 +165,14 @@ class EngineProcess:
 
     def wait(self, poll: Callable[[], None] | None = None, interval: float = 0.5) -> int:
         """Wait for the engine; ``poll()`` is called every ``interval`` s meanwhile."""
-        while True:
+        while poll is not None:
             try:
                 rc = self.proc.wait(timeout=interval)
                 break
             except subprocess.TimeoutExpired:
-                if poll is not None:
-                    poll()
+                poll()
+        else:
+            rc = self.proc.wait()
         if self._thread is not None:
             self._thread.join(timeout=10)
         return rc

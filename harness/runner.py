@@ -18,6 +18,7 @@ import math
 import os
 import re
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -244,6 +245,39 @@ def _timestep_check(full: str, thermo: dict) -> dict:
     return out
 
 
+def _wait_converting(proc, poll: Callable[[], None], interval: float = 0.5) -> int:
+    """Wait for the engine while a low-priority thread converts dumps (``poll``).
+
+    The converter thread is niced to 19 (Linux: per thread), so that on a machine whose
+    cores are all running engine ranks it takes only idle time; what it has not done by
+    the end is done by the final poll, at normal priority.
+    """
+    stop = threading.Event()
+    failure: list = []
+
+    def loop():
+        try:
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 19)
+        except (OSError, AttributeError):
+            pass
+        while not stop.wait(interval):
+            try:
+                poll()
+            except Exception as exc:   # a conversion error must not kill the engine run
+                failure.append(exc)
+                return
+    th = threading.Thread(target=loop, name="drumrheo-convert", daemon=True)
+    th.start()
+    try:
+        rc = proc.wait()
+    finally:
+        stop.set()
+        th.join()
+    if failure:
+        raise failure[0]
+    return rc
+
+
 # ---- running ---------------------------------------------------------------------------
 def run_spec(spec: Any, runs_dir: str | Path = "runs", name: str | None = None,
              nprocs: int = 1, renderer: Renderer | None = None, engine: Engine | None = None,
@@ -273,6 +307,7 @@ def default_name(spec: Any, digest: str) -> str:
 
 def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
                 engine: Engine, progress: bool) -> dict:
+    t_call = time.monotonic()
     st = rd.status()
     if rd.is_done(digest):
         st["redone"] = False
@@ -285,6 +320,9 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
     stop_stale_engine(st.get("engine_pid"), rd.path)
     if not rd.spec_toml.exists():
         atomic_write_text(rd.spec_toml, renderer.spec_text(spec))
+    if not st:
+        rd.write_status(state="pending", name=rd.path.name, spec_digest=digest, np=nprocs,
+                        created_at=now_iso())
     plan = renderer.render(spec, rd.deck)
 
     checkpoints = [c for c in rd.checkpoints() if c[1].stat().st_size > 0]
@@ -332,11 +370,13 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
         bar = _progress_bar(plan.get("end_step") or plan.max_steps, start_step, progress,
                             rd.path.name)
         cols: list = []
+        mlock = threading.Lock()
 
         def on_line(line: str, bar=bar, cols=cols):
             mk = parse_marker_line(line)
             if mk:
-                plan.markers.update(mk)
+                with mlock:
+                    plan.markers.update(mk)
                 if "end_step" in mk:
                     bar.total = int(mk["end_step"])
                     bar.refresh()
@@ -359,11 +399,13 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
 
         def poll():
             conv.poll()
-            if plan.markers != last_marker_save[0]:       # keep markers for a resume
-                last_marker_save[0] = dict(plan.markers)
-                rd.write_status(markers=plan.markers)
+            with mlock:
+                now = dict(plan.markers)
+            if now != last_marker_save[0]:                # keep markers for a resume
+                last_marker_save[0] = now
+                rd.write_status(markers=now)
 
-        rc = proc.wait(poll=poll)
+        rc = _wait_converting(proc, poll)
         dtw = time.monotonic() - t0
         bar.close()
         wall += dtw
@@ -386,7 +428,13 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
                         markers=plan.markers,
                         error=(errors[0] if errors else f"engine exit code {rc}"))
         return rd.status()
-    return _finish(rd, plan, writer, digest, version, wall, segments)
+    t_engine_end = time.monotonic()
+    out = _finish(rd, plan, writer, digest, version, wall, segments)
+    # drumrheo's own time around the engine (the bench reports it)
+    return rd.write_status(driver_s={"before_engine": t0 - t_call,
+                                     "after_engine": time.monotonic() - t_engine_end,
+                                     "total": time.monotonic() - t_call}) \
+        if out.get("state") == "done" else out
 
 
 def _finish(rd: RunDir, plan: Plan, writer: ResultsWriter, digest: str, version, wall,

@@ -72,7 +72,7 @@ class RunDir:
     path: Path
 
     def __post_init__(self):
-        object.__setattr__(self, "path", Path(self.path))
+        object.__setattr__(self, "path", Path(self.path).absolute())
 
     spec_toml = property(lambda self: self.path / "spec.toml")
     deck = property(lambda self: self.path / "deck")

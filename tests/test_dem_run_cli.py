@@ -144,10 +144,11 @@ def test_kill9_drumrheo_run_then_run_again(reference_run, tmp_path):
     spec_path, ref_dir, *_ = reference_run
     runs = tmp_path / "runs"
     rd = RunDir(runs / "k")
-    argv = DRUMRHEO + ["run", str(spec_path), "--runs-dir", str(runs), "--name", "k",
+    # relative --runs-dir, started elsewhere than the repository
+    argv = DRUMRHEO + ["run", str(spec_path), "--runs-dir", "runs", "--name", "k",
                        "--no-progress"]
-    p = subprocess.Popen(argv, cwd=REPO, start_new_session=True, stdout=subprocess.DEVNULL,
-                         stderr=subprocess.DEVNULL)
+    p = subprocess.Popen(argv, cwd=tmp_path, start_new_session=True,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     killed = False
     t_end = time.monotonic() + 60
     while time.monotonic() < t_end and p.poll() is None:
@@ -161,7 +162,7 @@ def test_kill9_drumrheo_run_then_run_again(reference_run, tmp_path):
     p.wait()
     assert killed, "the run ended before it could be killed"
     assert rd.status()["state"] == "running" and not rd.results.exists()
-    out = subprocess.run(argv + ["--json"], cwd=REPO, capture_output=True, text=True,
+    out = subprocess.run(argv + ["--json"], cwd=tmp_path, capture_output=True, text=True,
                          timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     st = rd.status()
