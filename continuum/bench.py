@@ -96,6 +96,48 @@ def work_precision(quick=False, log=print):
     return rows
 
 
+def finite_curve(quick=False, log=print):
+    """Side by side: one 10-frequency curve at a = 0.1 u_top (tau = 0.02..2, reference layer, 120
+    cells): harmonic balance vs BDF4 time stepping to its periodic state (the mean flow relaxes
+    slowly, so time stepping needs many periods at large tau)."""
+    from . import discretize as DZ, periodic as P, sweep as S, timestep as TS
+    from .params import LayerParams
+    layer = LayerParams(**{"theta_deg": 23.0, "mu_s": 0.38, "mu_2": 0.60})
+    f = layer.freq(TAUS)
+    rows = []
+    times = []
+    S.response_curve(layer, f[:2], 0.1, n_cells=120, nt=8)            # warm-up (numba load)
+    TS.integrate_periodic(DZ.Grid(16), DZ.Coeffs.from_layer(layer), 0.1, 1.0, steps_per_period=16)
+    for _ in range(1 if quick else 3):
+        t0 = time.perf_counter()
+        c = S.response_curve(layer, f, 0.1, n_cells=120, nt=8)
+        times.append(time.perf_counter() - t0)
+    hb = c["phase_lag_rad"]
+    fine = np.array([P.solve_periodic(tau=float(t), a=0.1, n_cells=480, nt="auto", **REF).phase_lag_rad
+                     for t in TAUS])
+    rows.append({"solver": "harmonic balance (numba, Nt 8)", "cells": 120, "curve_ms": 1e3 * statistics.median(times),
+                 "max_diff_vs_hb_rad": 0.0, "max_err_vs_480_rad": float(np.max(np.abs(hb - fine))),
+                 "periods": 0, "repeats": len(times)})
+    grid, co = DZ.Grid(120), DZ.Coeffs.from_layer(layer)
+    for M in ((100,) if quick else (50, 100, 200)):
+        t0 = time.perf_counter()
+        lag, per = [], 0
+        for tau in TAUS:
+            sol = TS.integrate_periodic(grid, co, 0.1, 2 * math.pi * float(tau), steps_per_period=M,
+                                        tol_phase=1e-7, tol_mean=1e-7, max_periods=5000)
+            lag.append(sol.phase_lag_rad)
+            per += sol.periods
+        lag = np.asarray(lag)
+        rows.append({"solver": f"time stepping BDF4 (numba, M {M})", "cells": 120,
+                     "curve_ms": 1e3 * (time.perf_counter() - t0),
+                     "max_diff_vs_hb_rad": float(np.max(np.abs(lag - hb))),
+                     "max_err_vs_480_rad": float(np.max(np.abs(lag - fine))), "periods": per, "repeats": 1})
+    for r in rows:
+        log(f"  {r['solver']}: {r['curve_ms']:.0f} ms, |vs HB| {r['max_diff_vs_hb_rad']:.1e}, "
+            f"|vs 480-cell HB| {r['max_err_vs_480_rad']:.1e}, periods {r['periods']}")
+    return rows
+
+
 def sweep_times(quick=False, workers=2, log=print):
     from . import sweep as S
     out = {}
@@ -208,6 +250,8 @@ def run_bench(quick=False, out_dir=os.path.join("runs", "bench", "continuum"), w
     t_start = time.perf_counter()
     log("work-precision (one 10-frequency curve):")
     wp = work_precision(quick=quick, log=log)
+    log("finite-amplitude curve (a = 0.1 u_top), side by side:")
+    fc = finite_curve(quick=quick, log=log)
     log("sweeps:")
     sw = sweep_times(quick=quick, workers=workers, log=log)
     log("finite amplitude vs time stepping on a sample:")
@@ -218,7 +262,7 @@ def run_bench(quick=False, out_dir=os.path.join("runs", "bench", "continuum"), w
                "sweep_curves": sw["finite"]["curves"], "sweep_linear_s": sw["linear"]["wall_s"],
                "sweep_finite_s": sw["finite"]["wall_s"],
                "sweep_finite_max_err_rad": max(r["err_vs_ts_rad"] for r in fe)}
-    report = {"summary": summary, "quick": quick, "work_precision": wp, "sweeps": sw,
+    report = {"summary": summary, "quick": quick, "work_precision": wp, "finite_curve": fc, "sweeps": sw,
               "finite_vs_time_stepping": fe, "chosen_curve_config": chosen,
               "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
                           "note": "shared with other helpers' jobs while measured"},
@@ -247,6 +291,12 @@ def _markdown(rep) -> str:
         cpu = f"{r['cpu_ms']:.1f}" if "cpu_ms" in r else "-"
         L.append(f"| {r['solver']} | {r['backend']} | {r['cells']} | {r['nt']} | {r['curve_ms']:.1f} | {cpu} | "
                  f"{r['max_err_rad']:.2e} | {r['repeats']} |")
+    L += ["", "## Finite amplitude a = 0.1 u_top: one 10-frequency curve (tau = 0.02..2), 120 cells, side by side", "",
+          "| solver | curve ms | max abs diff vs HB [rad] | max abs err vs 480-cell HB [rad] | periods stepped | repeats |",
+          "|---|---|---|---|---|---|"]
+    for r in rep["finite_curve"]:
+        L.append(f"| {r['solver']} | {r['curve_ms']:.0f} | {r['max_diff_vs_hb_rad']:.1e} | "
+                 f"{r['max_err_vs_480_rad']:.1e} | {r['periods']} | {r['repeats']} |")
     L += ["", "## Sweep (default grid, physical f = 0.5..4 Hz, 10 per curve)", "",
           "| case | curves | solved curves | points | failed | wall s (median) | walls | workers |",
           "|---|---|---|---|---|---|---|---|"]
