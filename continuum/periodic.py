@@ -318,10 +318,10 @@ def _step_k(v, vb, D, hf, sf, vol, mu_s, mu_2, tan_t, q, eps):
                 x1 = dp[i - 1, nt + k]
                 B[k, m2] += l00 * x0 + l01 * x1
                 B[nt + k, m2] += l01 * x0 + l11 * x1
-        if m2 <= 24:                        # small blocks: in-kernel elimination (no call overhead)
-            _gauss_solve_k(M, B)            # B <- M^{-1} B (partial pivoting, in place)
-        else:                               # large blocks: LAPACK (blocked) is faster
-            B[:, :] = np.linalg.solve(M, B)
+        # B <- M^{-1} B, in-kernel pivoted elimination for every block size: no LAPACK call
+        # overhead for small blocks, and no multithreaded BLAS spinning on a loaded machine
+        # (measured: 128x128 blocks through np.linalg.solve took ~7 s a step under load).
+        _gauss_solve_k(M, B)
         for r_ in range(m2):
             for col in range(m2):
                 Cp[i, r_, col] = B[r_, col]
