@@ -42,7 +42,7 @@ def register(subparsers, bench_subparsers) -> None:
     b = bench_subparsers.add_parser("dem", help="DEM particle-steps/s at 1 and 2 ranks; "
                                                  "drumrheo overhead over a bare engine run")
     b.add_argument("--json", action="store_true", help="one JSON summary object")
-    b.add_argument("--repeats", type=int, default=3, help="repeats per case (median)")
+    b.add_argument("--repeats", type=int, default=5, help="repeats per case (median)")
     b.add_argument("--steps", type=int, default=3000, help="engine steps per case")
     b.add_argument("--out", type=Path, default=Path("runs/bench/dem"))
     b.set_defaults(func=cmd_bench)

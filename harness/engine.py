@@ -36,7 +36,9 @@ BANNER_RE = re.compile(r"LIGGGHTS \(Version ([^)]*)\)")
 MPI_ENV = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
            # keep OpenMPI from binding both ranks of two side-by-side jobs to one core
            "OMPI_MCA_hwloc_base_binding_policy": "none",
-           "OMPI_MCA_rmaps_base_oversubscribe": "1"}
+           "OMPI_MCA_rmaps_base_oversubscribe": "1",
+           # a rank waiting for its peer yields its core (the machine is often shared)
+           "OMPI_MCA_mpi_yield_when_idle": "1"}
 ERROR_RE = re.compile(r"^(ERROR.*)$", re.M)
 
 

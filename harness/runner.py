@@ -281,8 +281,11 @@ def _wait_converting(proc, poll: Callable[[], None], interval: float = 0.5) -> i
 # ---- running ---------------------------------------------------------------------------
 def run_spec(spec: Any, runs_dir: str | Path = "runs", name: str | None = None,
              nprocs: int = 1, renderer: Renderer | None = None, engine: Engine | None = None,
-             progress: bool = True) -> dict:
+             progress: bool = True, convert_during: bool | None = None) -> dict:
     """Run ``spec`` in ``runs_dir/name`` (default name: the spec's name or digest).
+
+    ``convert_during``: convert dumps while the engine runs (default: when the engine's
+    ranks leave a core free, i.e. nprocs < cpu count; else after the engine ends).
 
     Returns the final status dict (``state`` done | failed). Raises InputError before the
     engine starts if the spec or the options are bad.
@@ -295,7 +298,10 @@ def run_spec(spec: Any, runs_dir: str | Path = "runs", name: str | None = None,
     rd = RunDir(Path(runs_dir) / (name or default_name(spec, digest)))
     lockfd = rd.lock()
     try:
-        return _run_locked(spec, rd, digest, int(nprocs), renderer, engine, progress)
+        if convert_during is None:
+            convert_during = int(nprocs) < (os.cpu_count() or 1)
+        return _run_locked(spec, rd, digest, int(nprocs), renderer, engine, progress,
+                           convert_during)
     finally:
         os.close(lockfd)
 
@@ -306,7 +312,7 @@ def default_name(spec: Any, digest: str) -> str:
 
 
 def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
-                engine: Engine, progress: bool) -> dict:
+                engine: Engine, progress: bool, convert_during: bool = True) -> dict:
     t_call = time.monotonic()
     st = rd.status()
     if rd.is_done(digest):
@@ -398,7 +404,8 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
         last_marker_save = [dict(plan.markers)]
 
         def poll():
-            conv.poll()
+            if convert_during:
+                conv.poll()
             with mlock:
                 now = dict(plan.markers)
             if now != last_marker_save[0]:                # keep markers for a resume
