@@ -60,16 +60,16 @@ def cmd_deck(args) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     rdk = deckmod.render_deck(spec, args.out)
     info = {"spec": str(args.spec), "digest": spec.digest(), "out": str(args.out),
-            "input": str(getattr(rdk, "input", getattr(rdk, "input_path", ""))),
-            "mesh": str(getattr(rdk, "mesh", getattr(rdk, "mesh_path", "")) or ""),
+            "input": str(rdk.input), "geometry": str(rdk.geometry),
+            "mesh": str(rdk.geometry) if spec.scene.kind == "drum" else "",
+            "max_steps": getattr(rdk, "max_steps", None),
             "phase_reference": getattr(rdk, "phase_reference", None)}
     if args.json:
         emit_json(info)
     else:
         print(f"deck for {args.spec} (digest {info['digest'][:12]}) in {args.out}")
         print(f"  input: {info['input']}")
-        if info["mesh"]:
-            print(f"  mesh:  {info['mesh']}")
+        print(f"  geometry: {info['geometry']}")
     return 0
 
 
