@@ -175,13 +175,27 @@ def test_kill9_drumrheo_run_then_run_again(reference_run, tmp_path):
     np.testing.assert_array_equal(a.drum_displacement, b.drum_displacement)
     np.testing.assert_array_equal(a.drum_measured, b.drum_measured)
     assert k0 > a.step[0]
-    before = a.step <= k0
-    for k in np.flatnonzero(before):
-        np.testing.assert_array_equal(a.dump(k)["pos"], b.dump(k)["pos"])
-    # after the checkpoint: the deck's periodic `restart` stores LIGGGHTS' contact history
-    # as of the last neighbour build (see harness/RUNS.md), so the resumed grains are not
-    # bitwise. Measured here: max |dx| <= 2e-4 m (5 % of d) over the 0.1 s record.
+    # every dump, before and after the checkpoint: bitwise. The deck writes exact
+    # checkpoints (`run 0 post no` then write_restart, see harness/RUNS.md) and dumps
+    # positions and velocities with %.17g, so the resumed run is the uninterrupted one.
+    after = a.step > k0
+    assert after.sum() >= 5
+    for k in range(len(a)):
+        da, db = a.dump(k), b.dump(k)
+        for key in ("id", "type", "radius", "pos", "vel"):
+            np.testing.assert_array_equal(da[key], db[key], err_msg=f"dump {k} {key}")
     dmax = max(np.abs(a.dump(k)["pos"] - b.dump(k)["pos"]).max()
-               for k in np.flatnonzero(~before))
-    print(f"resume difference after step {k0}: max |dx| = {dmax:.3e} m")
-    assert dmax <= 2e-4
+               for k in np.flatnonzero(after))
+    print(f"resume difference after step {k0}: max |dx| = {dmax:.3e} m "
+          f"over {after.sum()} dumps")
+    assert dmax == 0.0
+    # the thermo rows too (kinetic energies after the restart)
+    np.testing.assert_array_equal(a.thermo["step"], b.thermo["step"])
+    cols = [c for c in a.thermo if c not in ("step", "cpu")]
+    assert "kineng" in cols and "rke" in cols
+    # check/timestep/gran's vector (tscheck*) is 0 in the resumed segment's first row:
+    # the fix has not evaluated yet after read_restart (a diagnostic, not the state)
+    fresh = a.thermo["step"] == k0
+    for col in cols:
+        sel = ~fresh if col.startswith("tscheck") else slice(None)
+        np.testing.assert_array_equal(a.thermo[col][sel], b.thermo[col][sel], err_msg=col)
