@@ -52,20 +52,27 @@ def register(subparsers, bench_subparsers) -> None:
 
 
 # --- the comparison of one run -------------------------------------------------------------
-def continuum_prediction(u_top, theta, f, mu=None, d=None, h=None) -> dict:
-    """Linear continuum response at the DEM's flow state (mu default tan theta)."""
+PHI_CONTINUUM = 0.6   # solid fraction of the Bagnold reference (continuum.params.LayerParams.phi)
+
+
+def continuum_prediction(u_top, theta, f, mu=None, d=None, h=None, phi=PHI_CONTINUUM) -> dict:
+    """Linear continuum response at the DEM's flow state (mu default tan theta).
+
+    tau = 3 u_top f / (2 mu g cos theta) uses the DEM's measured u_top, so the delta_phi and
+    amplitude-ratio curves do not involve the solid fraction phi; phi enters only the steady
+    Bagnold reference (its u_top and t_eta from (d, theta, h): C = I* sqrt(phi g cos theta)/d)."""
     from continuum import linear
     mu = math.tan(theta) if mu is None else mu
     tau = 3.0 * u_top * np.asarray(f, float) / (2.0 * mu * G * math.cos(theta))
-    out = {"mu": mu, "tau": tau.tolist(), "dphi": linear.phase_lag(tau).tolist(),
+    out = {"mu": mu, "phi": phi, "tau": tau.tolist(), "dphi": linear.phase_lag(tau).tolist(),
            "amplitude_ratio": linear.amplitude_ratio(tau).tolist()}
     if d is not None and h is not None and h > 0:
         try:
             from continuum.params import LayerParams
-            lp = LayerParams(d=d, theta_deg=math.degrees(theta), h=h)
+            lp = LayerParams(d=d, theta_deg=math.degrees(theta), h=h, phi=phi)
             out["bagnold"] = {"u_top": lp.u_top, "t_eta": lp.t_eta,
                               "tau": np.atleast_1d(lp.tau(np.asarray(f, float))).tolist(),
-                              "params": {"d": d, "theta_deg": math.degrees(theta), "h": h,
+                              "params": {"d": d, "theta_deg": math.degrees(theta), "h": h, "phi": phi,
                                          "mu_s": lp.mu_s, "mu_2": lp.mu_2, "i0": lp.i0}}
         except InputError as exc:
             out["bagnold"] = {"error": str(exc)}
@@ -104,19 +111,27 @@ def compare_run(run_dir, out_dir: Path, cam_args, n_boot=300, progress=True) -> 
     dphi = np.array([r["phase_lag_rad"] for r in rows])
     u_top = rows[0]["u_top"]
     pred = continuum_prediction(u_top, theta, f, d=d, h=h)
-    ci_w = np.array([max(r["ci_high"] - r["ci_low"], 1e-6) for r in rows])
-    fit = flowstate.fit_mu(f, dphi, u_top, theta, dphi_err=ci_w / (2 * 1.96))
+    # the error of each delta_phi: the larger of the bootstrap over tracks and the noise floor
+    # at unforced frequencies (the bootstrap misses noise the surface grains share)
+    err = np.array([max((r["ci_high"] - r["ci_low"]) / (2 * 1.96) if np.isfinite(r["ci_high"] - r["ci_low"])
+                        else 0.0, r.get("se_phi_noise", 0.0), 1e-6) for r in rows])
+    fit = flowstate.fit_mu(f, dphi, u_top, theta, dphi_err=err)
     pred_fit = continuum_prediction(u_top, theta, f, mu=fit["mu"])
     for j, r in enumerate(rows):
         r.update(run=name, tau_tan=pred["tau"][j], dphi_continuum=pred["dphi"][j],
                  amplitude_ratio_continuum=pred["amplitude_ratio"][j],
-                 tau_fit=pred_fit["tau"][j], mu_fit=fit["mu"])
+                 tau_fit=pred_fit["tau"][j], mu_fit=fit["mu"], se_phi_used=float(err[j]))
     forcing = tr.meta["source"].get("forcing", [])
     return {"run": name, "run_dir": str(run_dir), "tracks": str(tpath), "rows": rows,
             "theta_deg": math.degrees(theta), "tan_theta": math.tan(theta), "h": h, "d": d,
             "u_top": u_top, "u_top_dem": flow.get("u_top_dem"), "h_method": flow.get("h_method"),
             "mu_fit": fit, "continuum": pred, "forcing": forcing,
             "n_tracks": rows[0]["n_tracks"] if rows else 0,
+            "n_frames": int(len(tr.drum)), "record_s": len(tr.drum) / tr.fps, "fps": tr.fps,
+            "grains_per_frame": float(tr.features.groupby("frame").size().mean()),
+            "noise_probe_f": rows[0].get("noise_probe_f", []) if rows else [],
+            "noise_probe_m_s": rows[0].get("noise_probe_m_s", []) if rows else [],
+            "phi_continuum": pred["phi"],
             "record_note": tr.meta["source"].get("record_note", "")}
 
 
@@ -130,6 +145,15 @@ def _save(fig, path: Path):
     return path
 
 
+def _phi_note(results) -> str:
+    phi = results[0].get("phi_continuum", PHI_CONTINUUM) if results else PHI_CONTINUUM
+    r = results[0] if results else {}
+    rec = (f"\nrecord {r['record_s']:.3f} s ({r['n_frames']} frames), {r['n_tracks']} tracks"
+           if "record_s" in r else "")
+    return (f"continuum: linear μ(I) layer at the DEM's u_top (τ does not involve φ);\n"
+            f"solid fraction φ = {phi:g} in the Bagnold reference (P = φ ρ_p g z cosθ){rec}")
+
+
 def figures(results: list[dict], out: Path) -> dict:
     import matplotlib
     matplotlib.use("Agg")
@@ -137,7 +161,7 @@ def figures(results: list[dict], out: Path) -> dict:
     from continuum import linear
     paths = {}
     # delta_phi(f)
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = plt.subplots(figsize=(7, 5))
     for i, r in enumerate(results):
         c = f"C{i % 10}"
         f = np.array([x["f"] for x in r["rows"]])
@@ -145,8 +169,11 @@ def figures(results: list[dict], out: Path) -> dict:
         lo = y - np.array([x["ci_low"] for x in r["rows"]])
         hi = np.array([x["ci_high"] for x in r["rows"]]) - y
         lo, hi = np.nan_to_num(lo), np.nan_to_num(hi)
+        en = 1.96 * np.array([x.get("se_phi_noise", np.nan) for x in r["rows"]])
+        ax.errorbar(f, y, yerr=np.nan_to_num(np.minimum(en, 3.0)), fmt="none", color=c, alpha=0.35,
+                    lw=6, label="95 % from the noise floor (unforced frequencies)")
         ax.errorbar(f, y, yerr=[np.maximum(lo, 0), np.maximum(hi, 0)], fmt="o", color=c, capsize=3,
-                    label=f"DEM {r['run']} (θ={r['theta_deg']:.1f}°)")
+                    label=f"DEM {r['run']} (θ={r['theta_deg']:.1f}°), 95 % bootstrap over tracks")
         fg = np.linspace(0, max(4.5, f.max() * 1.15), 200)
         th = math.radians(r["theta_deg"])
         k = 3 * r["u_top"] / (2 * G * math.cos(th))
@@ -158,11 +185,12 @@ def figures(results: list[dict], out: Path) -> dict:
     ax.set_xlabel("f [Hz]")
     ax.set_ylabel("δφ = φ_D − φ_P [rad]")
     ax.set_title("phase lag of the surface grains: DEM against the μ(I) continuum")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
+    ax.legend(fontsize=7, loc="upper left")
+    fig.text(0.01, 0.01, _phi_note(results), fontsize=7, va="bottom")
+    fig.tight_layout(rect=(0, 0.09, 1, 1))
     paths["dphi_vs_f"] = str(_save(fig, out / "dphi_vs_f.png"))
     # collapse
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    fig, ax = plt.subplots(figsize=(6.5, 5))
     allt = [t for r in results for t in (x["tau_tan"] for x in r["rows"])]
     tmax = max(0.3, 1.2 * max(allt + [x["tau_fit"] for r in results for x in r["rows"]]))
     tg = np.linspace(0, tmax, 300)
@@ -181,8 +209,9 @@ def figures(results: list[dict], out: Path) -> dict:
     ax.set_xlabel("τ = t_η / t_f = 3 u_top f / (2 μ g cosθ)")
     ax.set_ylabel("δφ [rad]")
     ax.set_title("collapse")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
+    ax.legend(fontsize=7, loc="upper left")
+    fig.text(0.01, 0.01, _phi_note(results), fontsize=7, va="bottom")
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
     paths["collapse"] = str(_save(fig, out / "collapse.png"))
     # mu against tan theta
     fig, ax = plt.subplots(figsize=(5, 4.5))
@@ -213,6 +242,17 @@ def markdown(results: list[dict], paths: dict) -> str:
               f"{(r['d'] or float('nan')) * 1e3:.2f} mm",
               f"- u_top = {r['u_top']:.4f} m/s (camera tracks); DEM surface layer "
               f"{(r['u_top_dem'] or float('nan')):.4f} m/s; {r['n_tracks']} tracks",
+              f"- record: {r.get('record_s', float('nan')):.3f} s, {r.get('n_frames', 0)} frames at "
+              f"{r.get('fps', float('nan')):g} fps, {r.get('grains_per_frame', float('nan')):.1f} "
+              f"visible grains per frame",
+              f"- noise floor (rms fitted u_x amplitude at unforced frequencies k/T, "
+              f"{_fmt_band(r.get('noise_probe_f', []))}): " + ", ".join(
+                  f"{x.get('noise_floor_m_s', float('nan')) * 1e3:.2f} mm/s at {x['f']:.3f} Hz"
+                  for x in r["rows"]) + "; forced grain velocity amplitudes " + ", ".join(
+                  f"{x.get('A_grains_m', float('nan')) * 2 * math.pi * x['f'] * 1e3:.2f}"
+                  for x in r["rows"]) + " mm/s",
+              f"- continuum curves: τ from the DEM's u_top (no φ); Bagnold reference with "
+              f"solid fraction φ = {r.get('phi_continuum', PHI_CONTINUUM):g}",
               f"- fitted μ = {r['mu_fit']['mu']:.3f} ± {r['mu_fit'].get('se_mu', float('nan')):.3f}"
               f" ({r['mu_fit'].get('method', '')})"]
         bag = r["continuum"].get("bagnold", {})
@@ -223,17 +263,31 @@ def markdown(results: list[dict], paths: dict) -> str:
             L.append(f"- Bagnold steady state: {bag['error']}")
         if r.get("record_note"):
             L.append(f"- note: {r['record_note']}")
-        L += ["", "| f [Hz] | δφ DEM [rad] | 95 % CI | τ (μ=tanθ) | δφ continuum | "
-                  "A_P/A_D DEM | A_P/A_D continuum |", "|---|---|---|---|---|---|---|"]
+        L += ["", "| f [Hz] | δφ DEM [rad] | 95 % CI (bootstrap) | 95 % CI (noise floor) | SNR | "
+                  "τ (μ=tanθ) | δφ continuum | A_P/A_D DEM | A_P/A_D continuum |",
+              "|---|---|---|---|---|---|---|---|---|"]
+        nan = float("nan")
         for x in r["rows"]:
             L.append(f"| {x['f']:.3f} | {x['phase_lag_rad']:.4f} | [{x['ci_low']:.4f}, "
-                     f"{x['ci_high']:.4f}] | {x['tau_tan']:.4f} | {x['dphi_continuum']:.4f} | "
-                     f"{x['amplitude_ratio']:.3f} | {x['amplitude_ratio_continuum']:.3f} |")
+                     f"{x['ci_high']:.4f}] | [{x.get('ci_noise_low', nan):.3f}, "
+                     f"{x.get('ci_noise_high', nan):.3f}] | {x.get('snr', nan):.1f} | "
+                     f"{x['tau_tan']:.4f} | {x['dphi_continuum']:.4f} | "
+                     f"{x['amplitude_ratio']:.3f} ± {1.96 * x.get('se_ratio_noise', nan):.3f} | "
+                     f"{x['amplitude_ratio_continuum']:.3f} |")
+        L += ["", "SNR = grain velocity amplitude / noise floor; the noise-floor interval is "
+                  "δφ ± 1.96 σ_V/(√2 V) and the A_P/A_D error ± 1.96 σ_V/(√2 V_D) (harness/phase.py); "
+                  "the μ fit weights each δφ by the larger of the two errors."]
         L.append("")
     L += ["## Figures", ""] + [f"- `{Path(p).name}`" for p in paths.values()] + [""]
     L += [f"![δφ(f)]({Path(paths['dphi_vs_f']).name})", "",
           f"![collapse]({Path(paths['collapse']).name})", ""]
     return "\n".join(L)
+
+
+def _fmt_band(fs) -> str:
+    if not len(fs):
+        return "none"
+    return f"{len(fs)} probes {min(fs):.2f}-{max(fs):.2f} Hz"
 
 
 def run_compare(runs, out, cam_args, n_boot=300, progress=True) -> dict:
@@ -284,10 +338,17 @@ def print_table(s: dict) -> None:
         print(f"{r['run']}: θ = {r['theta_deg']:.2f}°, h = {(r['h'] or float('nan')) * 1e3:.2f} mm,"
               f" u_top = {r['u_top']:.4f} m/s, fitted μ = {r['mu_fit']['mu']:.3f} "
               f"(tanθ = {r['tan_theta']:.3f})")
-        print(f"  {'f [Hz]':>8} {'dphi DEM':>9} {'95% CI':>21} {'tau':>7} {'dphi cont':>9}")
+        print(f"  record {r.get('record_s', float('nan')):.3f} s ({r.get('n_frames', 0)} frames), "
+              f"{r['n_tracks']} tracks")
+        print(f"  {'f [Hz]':>8} {'dphi DEM':>9} {'95% CI bootstrap':>21} {'95% CI noise':>17} "
+              f"{'SNR':>5} {'tau':>7} {'dphi cont':>9} {'A_P/A_D':>8} {'cont':>6}")
+        nan = float("nan")
         for x in r["rows"]:
             print(f"  {x['f']:8.3f} {x['phase_lag_rad']:9.4f} [{x['ci_low']:8.4f}, "
-                  f"{x['ci_high']:8.4f}] {x['tau_tan']:7.4f} {x['dphi_continuum']:9.4f}")
+                  f"{x['ci_high']:8.4f}] [{x.get('ci_noise_low', nan):7.3f}, "
+                  f"{x.get('ci_noise_high', nan):7.3f}] {x.get('snr', nan):5.1f} "
+                  f"{x['tau_tan']:7.4f} {x['dphi_continuum']:9.4f} {x['amplitude_ratio']:8.3f} "
+                  f"{x['amplitude_ratio_continuum']:6.3f}")
     print(f"report: {s['report']}/summary.md")
     for k, p in s["figures"].items():
         print(f"  {k}: {p}")

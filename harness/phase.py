@@ -15,6 +15,17 @@ Phase lag
 Interval
     bootstrap over tracks: particles are resampled with replacement and the whole grain fit
     repeated; the percentile interval of delta_phi (samples unwrapped around the estimate).
+Noise floor
+    the bootstrap over tracks misses noise that the surface grains share (the whole flowing
+    layer's velocity fluctuates together), which dominates in a small slab. The noise floor is
+    measured instead at UNFORCED probe frequencies k/T (T the record length: orthogonal to each
+    other and, for commensurate forcing, to the forced ones), away from the forced frequencies
+    and their second-order combinations (2 f_i, f_i +- f_j): the grain fit is repeated with the
+    probes added, and the rms fitted velocity amplitude sigma_V of the probes nearest each forced
+    frequency is its floor (:func:`noise_floor`). A complex noise of rms modulus sigma_V on a
+    response of velocity amplitude V moves the phase by sigma_V/(sqrt 2 V) (1 sd) and the
+    amplitude by sigma_V/sqrt 2: ``se_phi_noise``, ``ci_noise_low/high`` (+-1.96 sd),
+    ``se_ratio_noise``, ``snr`` = V/sigma_V.
 """
 from __future__ import annotations
 
@@ -312,6 +323,48 @@ def fit_grains(vs: VelocitySet, freqs, fps: float, weights=None):
     return out, u0, s2
 
 
+def probe_frequencies(freqs, T: float, f_max: float, n_probe: int = 16) -> list[float]:
+    """Unforced probe frequencies k/T (k >= 1, <= f_max), more than 0.75/T away from every
+    forced frequency and its second-order combinations; the n_probe nearest the forced band."""
+    fs = [float(f) for f in freqs]
+    avoid = fs + [2 * f for f in fs] + [a + b for i, a in enumerate(fs) for b in fs[i + 1:]] \
+        + [abs(a - b) for i, a in enumerate(fs) for b in fs[i + 1:]]
+    cand = [k / T for k in range(1, int(f_max * T) + 1)]
+    cand = [c for c in cand if all(abs(c - a) > 0.75 / T for a in avoid)]
+    lo, hi = min(fs), max(fs)
+    cand.sort(key=lambda c: 0.0 if lo <= c <= hi else min(abs(c - lo), abs(c - hi)))
+    return sorted(cand[:n_probe])
+
+
+def noise_floor(vs: VelocitySet, freqs, fps: float, n_probe: int = 16, n_local: int = 4,
+                f_max=None, weights=None) -> dict:
+    """Velocity noise floor of the ensemble-mean u_x at unforced probe frequencies.
+
+    The WLS grain fit is redone with the probes added to the forced frequencies; returns
+    ``probe_f`` [Hz], ``probe_amp`` (fitted velocity amplitudes at the probes, px/s),
+    ``rms`` (all probes) and ``local`` (per forced frequency: rms of the ``n_local`` probes
+    nearest it, px/s: the floor for that component; the noise is coloured).
+    """
+    ux, _, n = vs.mean(weights)
+    m = n > 0
+    t = vs.t[m]
+    T = float(t[-1] - t[0]) + 1.0 / fps
+    fmax = f_max if f_max is not None else 0.25 * fps
+    probes = probe_frequencies(freqs, T, fmax, n_probe)
+    if not probes:
+        return {"probe_f": [], "probe_amp": [], "rms": float("nan"),
+                "local": [float("nan")] * len(freqs), "T": T}
+    comps, _, _ = fit_linear(t, ux[m], list(freqs) + probes, weights=n[m])
+    amp = np.array([c.A for c in comps[len(freqs):]])
+    pf = np.array(probes)
+    local = []
+    for f in freqs:
+        near = np.argsort(np.abs(pf - f))[:n_local]
+        local.append(float(np.sqrt(np.mean(amp[near] ** 2))))
+    return {"probe_f": pf.tolist(), "probe_amp": amp.tolist(),
+            "rms": float(np.sqrt(np.mean(amp ** 2))), "local": local, "T": T}
+
+
 def bootstrap_phases(vs: VelocitySet, freqs, rng, n_boot: int, chunk: int = 100,
                      progress: bool = False) -> np.ndarray:
     """Grain phases phi_P (n_boot, n_freq) of resampled track sets: particles drawn with
@@ -345,6 +398,11 @@ def bootstrap_phases(vs: VelocitySet, freqs, rng, n_boot: int, chunk: int = 100,
             a, b = beta[:, 2 * j], beta[:, 2 * j + 1]
             out[b0:b0 + nb, j] = wrap_pi(np.arctan2(-b, a) - 0.5 * math.pi)
     return out
+
+
+def _norm_ppf(q: float) -> float:
+    from scipy.stats import norm
+    return float(norm.ppf(q))
 
 
 # --- the analysis -----------------------------------------------------------------------
@@ -410,16 +468,31 @@ def analyse(tracks, n_boot: int = 300, ci: float = 0.95, seed: int = 0, n_freq=N
     # unwrap each sample around the estimate so the interval does not split at a wrap
     boots = lags[None, :] + wrap_pi((phi_d[None, :] - phi_b) - lags[None, :])
     a = 0.5 * (1 - ci)
+    z = _norm_ppf(1 - a)
+    nf = noise_floor(vs, freqs, fps)
     out = []
     n_tracks = int(P)
     for j, (d, p) in enumerate(zip(comps_d, comps_p)):
         bj = boots[:, j][np.isfinite(boots[:, j])]
         lo, hi = (np.quantile(bj, [a, 1 - a]) if bj.size >= 10 else (np.nan, np.nan))
+        sig = nf["local"][j]                                   # px/s
+        v_p = p.A * TWO_PI * p.f * np.sinc(p.f / fps)          # grain velocity amplitude, px/s
+        v_d = d.A * TWO_PI * d.f * np.sinc(p.f / fps)
+        se_n = sig / (math.sqrt(2.0) * v_p) if v_p > 0 else float("inf")
+        noise = {"noise_floor_px_s": sig, "noise_floor_m_s": sig * tracks.mm_per_px * 1e-3,
+                 "snr": v_p / sig if sig > 0 else float("inf"),
+                 "se_phi_noise": se_n, "ci_noise_low": float(lags[j] - z * se_n),
+                 "ci_noise_high": float(lags[j] + z * se_n),
+                 "se_ratio_noise": sig / (math.sqrt(2.0) * v_d),
+                 "record_s": nf["T"], "n_frames": int(len(tracks.drum)),
+                 "noise_probe_f": nf["probe_f"], "noise_probe_m_s":
+                     [x * tracks.mm_per_px * 1e-3 for x in nf["probe_amp"]]}
         out.append(PhaseResult(
             f=d.f, phi_drum=d.phi, phi_grains=p.phi, phase_lag_rad=float(lags[j]),
             ci_low=float(lo), ci_high=float(hi), u_top=u_top, n_tracks=n_tracks,
             A_drum_px=float(d.A), A_grains_px=float(p.A), amplitude_ratio=float(p.A / d.A), se_f=d.se_f,
             se_phi_drum=d.se_phi, se_phi_grains=p.se_phi, ci_level=ci, n_boot=int(bj.size),
             A_drum_m=d.A * tracks.mm_per_px * 1e-3,
-            extra={"u0_grains_px_s": float(u0), "A_grains_m": p.A * tracks.mm_per_px * 1e-3}))
+            extra={"u0_grains_px_s": float(u0), "A_grains_m": p.A * tracks.mm_per_px * 1e-3,
+                   **noise}))
     return out

@@ -61,6 +61,12 @@ def test_compare_report(tmp_path, capsys):
         assert (out / p.split("/")[-1]).stat().st_size > 10_000
     md = (out / "summary.md").read_text()
     assert "fitted μ = 0.4" in md and "collapse.png" in md
+    # the report states the record (0.5 s at 250 fps = 125 frames), the tracks, the noise floor
+    # and the solid fraction of the continuum reference
+    assert "125 frames at 250 fps" in md and "noise floor" in md and "φ = 0.6" in md
+    for row in rows:
+        assert row["n_frames"] == 125 and row["noise_floor_m_s"] > 0 and row["snr"] > 0
+        assert row["ci_noise_low"] < row["phase_lag_rad"] < row["ci_noise_high"]
     js = json.loads((out / "summary.json").read_text())
     assert len(js["runs"]) == 2 and js["runs"][0]["continuum"]["mu"] == pytest.approx(
         math.tan(th), rel=0.03)
