@@ -28,6 +28,17 @@ def _default(o):
     return str(o)
 
 
+def _cells(text):
+    """--cells: an integer or 'auto' (the grid chosen per point from tau)."""
+    if text == "auto":
+        return "auto"
+    try:
+        return int(text)
+    except ValueError:
+        import argparse
+        raise argparse.ArgumentTypeError(f"cells must be an integer or 'auto', got {text!r}") from None
+
+
 def _tag(amplitude: str) -> str:
     return "amp_" + str(amplitude).replace(":", "_").replace(".", "p")
 
@@ -172,7 +183,9 @@ def _sweep_args(p, amplitude_default=True):
                    help="physical: 10 log-spaced f in 0.5-4 Hz per curve (default); tau: 10 log-spaced "
                         "tau in 0.01-3")
     p.add_argument("--n-freq", type=int, default=10, help="frequencies per curve (10)")
-    p.add_argument("--cells", type=int, default=120, help="grid cells (120)")
+    p.add_argument("--cells", type=_cells, default="auto",
+                   help="grid cells, or 'auto' (default): per point from tau, 120 up to tau = 3, "
+                        "120 (tau/3)^0.75 above (the time-domain solver's rule)")
     p.add_argument("--nt", type=int, default=8, help="collocation times per period (8)")
     p.add_argument("--workers", type=int, default=2, help="processes (2)")
     p.add_argument("--dedup", action="store_true",
@@ -219,7 +232,8 @@ def register(subparsers, bench_subparsers=None) -> None:
     add_layer_args(p)
     p.add_argument("--freq", type=float, nargs="+", required=True, help="frequencies [Hz]")
     p.add_argument("--amplitude-ratio", type=float, default=0.1, help="base velocity / u_top (0.1)")
-    p.add_argument("--cells", type=int, default=80)
+    p.add_argument("--cells", type=_cells, default="auto",
+                   help="grid cells, or 'auto' (default: 120 up to tau = 3, 120 (tau/3)^0.75 above)")
     p.add_argument("--nt", default="auto", help="collocation times (even) or 'auto' (default)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_periodic)

@@ -52,6 +52,26 @@ class Grid:
     vol: np.ndarray      # (N,) control volumes of the unknown nodes 0..N-1
 
 
+def cells_for_tau(tau: float) -> int:
+    """The default grid, the time-domain solver's rule (continuum.response.auto_cells): 120 cells up
+    to tau = 3, 120 (tau/3)^{3/4} above. The phase error of this scheme grows like tau^{1.6}/N^{2.2}
+    (cont-td's measurement), so N ~ tau^{3/4} keeps it roughly constant: measured here (harmonic
+    balance, no time error) < 5e-4 rad against the closed form up to tau = 11 (see SWEEP.md)."""
+    from .response import auto_cells
+    # rounded: tau = t_eta * (tau/t_eta) may land 1e-16 above 3 (the tau window's top), and the
+    # same scaled point must get the same grid in every curve (dedup relies on it)
+    return auto_cells(round(float(tau), 9))
+
+
+def resolve_cells(n_cells, tau: float) -> int:
+    """``n_cells`` = an integer or "auto" (-> cells_for_tau(tau))."""
+    if isinstance(n_cells, str):
+        if n_cells != "auto":
+            raise InputError("n_cells", n_cells, "an integer 4 <= n_cells <= 100000, or 'auto'")
+        return cells_for_tau(tau)
+    return n_cells
+
+
 def make_grid(n_cells: int, grading: float = GRADING) -> Grid:
     """The grid of continuum.discretize (same nodes, faces, volumes), in this module's names."""
     from .discretize import Grid as _DGrid
@@ -72,11 +92,23 @@ def fourier_diff_matrix(nt: int, period: float) -> np.ndarray:
     return np.real(np.fft.ifft(ik[:, None] * np.fft.fft(eye, axis=0), axis=0))
 
 
+_BAGNOLD_CACHE: dict = {}
+
+
 def bagnold(grid: Grid) -> np.ndarray:
-    """Exact discrete steady state: face shear v_y,s = -(3/2) sqrt(s_f) (m = 1 on every face)."""
-    from .discretize import Grid as _DGrid, bagnold_discrete
-    return bagnold_discrete(_DGrid(grid.n_cells, GRADING)) if _is_std(grid) else \
-        np.concatenate([np.cumsum((1.5 * np.sqrt(grid.sf) * grid.hf)[::-1])[::-1], [0.0]])
+    """Exact discrete steady state: face shear v_y,s = -(3/2) sqrt(s_f) (m = 1 on every face).
+    Cached per grid (called for every start and every sweep point); a read-only array."""
+    key = (grid.n_cells, float(grid.s[1]), float(grid.s[grid.n_cells // 2]))
+    out = _BAGNOLD_CACHE.get(key)
+    if out is None:
+        from .discretize import Grid as _DGrid, bagnold_discrete
+        out = bagnold_discrete(_DGrid(grid.n_cells, GRADING)) if _is_std(grid) else \
+            np.concatenate([np.cumsum((1.5 * np.sqrt(grid.sf) * grid.hf)[::-1])[::-1], [0.0]])
+        out = np.array(out, dtype=float)
+        out.setflags(write=False)
+        if len(_BAGNOLD_CACHE) < 64:
+            _BAGNOLD_CACHE[key] = out
+    return out
 
 
 def _is_std(grid):
@@ -515,13 +547,15 @@ def _postprocess(v, grid, tau, a, nt, iters):
 
 
 def solve_periodic(theta_deg: float, mu_s: float, mu_2: float, tau: float, a: float,
-                   n_cells: int = 80, nt: int | str = 8, backend: str = "numba",
+                   n_cells: int | str = "auto", nt: int | str = 8, backend: str = "numba",
                    rtol: float = 1e-9, max_iter: int = 40, guess: np.ndarray | None = None,
                    phase_tol: float = 1e-5, eps: float = 1e-12,
                    grid: Grid | None = None) -> PeriodicResult:
     """Periodic state of the scaled problem (depends on theta, mu_s, mu_2, tau, a only).
 
     tau = t_eta f (0 < tau <= 100), a = base velocity amplitude / u_top (0 <= a <= 10).
+    n_cells: grid cells, or "auto" (default: cells_for_tau(tau), the time-domain solver's rule;
+    ignored when ``grid`` is given).
     nt: collocation times per period (even) or "auto" (double until delta_phi changes
     < phase_tol or the spectral tail < 1e-7). backend "numba" | "numpy" (the twin). Raises ConvergenceError (never NaN).
     """
@@ -530,7 +564,7 @@ def solve_periodic(theta_deg: float, mu_s: float, mu_2: float, tau: float, a: fl
     tan_t, q = _scaled_law(theta_deg, mu_s, mu_2)
     if backend not in ("numba", "numpy"):
         raise InputError("backend", backend, "'numba' or 'numpy'")
-    grid = grid or make_grid(n_cells)
+    grid = grid or make_grid(resolve_cells(n_cells, tau))
     if a == 0.0:
         from .linear import phase_lag
         U0 = linear_periodic(grid, tau)[0]
@@ -590,7 +624,7 @@ def solve_periodic(theta_deg: float, mu_s: float, mu_2: float, tau: float, a: fl
     return res
 
 
-def periodic_response(layer, forcing, n_cells: int = 80, nt: int | str = 8,
+def periodic_response(layer, forcing, n_cells: int | str = "auto", nt: int | str = 8,
                       backend: str = "numba", **kw) -> dict:
     """Physical front end: LayerParams + Forcing -> dict with f, tau, phase_lag_rad, ..."""
     tau = float(layer.tau(forcing.f))

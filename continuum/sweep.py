@@ -14,6 +14,10 @@ Amplitude (``amplitude``): "linear" (the exact a -> 0 limit: discrete linear sol
 fraction of u_top (e.g. 0.1), or "disp:<A in m>" = a fixed physical displacement A (base velocity
 2 pi f A, so a = 2 pi f A / u_top varies from curve to curve and collapse fails where a is large).
 
+Grid: per point from tau (``n_cells="auto"``, the time-domain solver's rule response.auto_cells:
+120 cells up to tau = 3, 120 (tau/3)^{3/4} above; 318 cells at the sweep's largest tau = 11.2), so
+every point is within 5e-4 rad of the closed form at small amplitude; column ``n_cells``.
+
 The scaled problem depends only on (theta, mu_s, mu_2, tau, a). ``dedup=True`` solves each distinct
 scaled point once (exact matches of the key; effective in "tau" mode, useless in "physical" mode
 where tau differs from curve to curve); the full un-deduplicated sweep is the default.
@@ -47,7 +51,8 @@ F_PHYSICAL = (0.5, 4.0)
 TAU_WINDOW = (0.01, 3.0)
 N_FREQ = 10
 COLUMNS = ["curve", "d", "theta_deg", "h", "mu_s", "mu_2", "t_eta", "u_top", "f", "tau", "a",
-           "phase_lag_rad", "amplitude_ratio", "du_top_rel", "harmonic3_rel", "newton_iters", "ok"]
+           "phase_lag_rad", "amplitude_ratio", "du_top_rel", "harmonic3_rel", "newton_iters", "ok",
+           "n_cells"]
 
 
 @dataclass
@@ -138,13 +143,29 @@ def nt_for_amplitude(nt, a):
     return max(nt, 32) if a > 1.0 else (max(nt, 16) if a > 0.3 else nt)
 
 
-def response_curve(layer, freqs, amplitude="linear", n_cells: int = 120, nt: int | str = 8,
+def _regrid(w, old, new):
+    """Node values (N_old, 2, nt) of a correction that vanishes at the base (s = 1) -> the nodes of
+    ``new`` (linear interpolation in s); identity when the grids are the same."""
+    if old.n_cells == new.n_cells:
+        return w
+    out = np.empty((new.n_cells, w.shape[1], w.shape[2]))
+    for c in range(w.shape[1]):
+        for k in range(w.shape[2]):
+            out[:, c, k] = np.interp(new.s[:-1], old.s, np.append(w[:, c, k], 0.0))
+    return out
+
+
+def response_curve(layer, freqs, amplitude="linear", n_cells: int | str = "auto", nt: int | str = 8,
                    backend: str = "numba", tau_override=None) -> dict:
     """delta_phi(f) of one layer: arrays f, tau, a, phase_lag_rad, amplitude_ratio, du_top_rel, ...
 
+    n_cells: "auto" (default) chooses the grid per point from tau with the time-domain solver's rule
+    (periodic.cells_for_tau = response.auto_cells: 120 cells up to tau = 3, 120 (tau/3)^{3/4}
+    above), so every point stays within 5e-4 rad of the closed form at small amplitude up to the
+    sweep's tau ~ 11; an integer fixes the grid for the whole curve.
     Frequencies are solved in increasing tau; Newton starts from the linear periodic state at this
     tau plus the nonlinear correction of the previous frequency (scaled by (a/a_prev)^3 for u_x and
-    (a/a_prev)^2 for u_y): ~2 Newton iterations per point.
+    (a/a_prev)^2 for u_y; interpolated in s when the grid changes): ~2 Newton iterations per point.
     A point that fails raises periodic.ConvergenceError (the sweep records it as not ok).
     """
     from . import periodic as P
@@ -152,21 +173,31 @@ def response_curve(layer, freqs, amplitude="linear", n_cells: int = 120, nt: int
     f = np.asarray(freqs, dtype=float)
     tau = np.asarray(layer.tau(f) if tau_override is None else tau_override, dtype=float)
     a = amplitude_ratio(amp, layer, f)
-    grid = P.make_grid(n_cells)
+    grids = {}
+
+    def grid_for(t):
+        n = P.resolve_cells(n_cells, t)
+        if n not in grids:
+            grids[n] = P.make_grid(n)
+        return grids[n]
     out = {k: np.zeros(f.size) for k in ("phase_lag_rad", "amplitude_ratio", "du_top_rel",
-                                          "harmonic3_rel", "newton_iters")}
+                                          "harmonic3_rel", "newton_iters", "n_cells")}
     corr = None          # nonlinear correction (state - linear start) of the previous frequency
     for j in np.argsort(tau):
         ntj = nt_for_amplitude(nt, a[j])
+        grid = grid_for(float(tau[j]))
         guess = None
-        if corr is not None and ntj != "auto" and a[j] > 0:
+        lin = P._initial_state(grid, float(tau[j]), float(a[j]), ntj) \
+            if ntj != "auto" and a[j] > 0 else None
+        if corr is not None and lin is not None:
             s_ = a[j] / a_prev       # predictor: linear start at this tau + the scaled correction
-            guess = P._initial_state(grid, float(tau[j]), float(a[j]), ntj) + \
-                P._resample(corr, ntj) * np.array([s_ ** 3, s_ ** 2])[None, :, None]
+            guess = lin + _regrid(P._resample(corr, ntj), corr_grid, grid) * \
+                np.array([s_ ** 3, s_ ** 2])[None, :, None]
         r = P.solve_periodic(layer.theta_deg, layer.mu_s, layer.mu_2, float(tau[j]), float(a[j]),
                              nt=ntj, backend=backend, grid=grid, guess=guess)
-        if r.v is not None and ntj != "auto":
-            corr = r.v - P._initial_state(grid, float(tau[j]), float(a[j]), r.nt)
+        if r.v is not None and lin is not None and r.nt == ntj:
+            corr = r.v - lin
+            corr_grid = grid
             a_prev = float(a[j])
         else:
             corr = None
@@ -175,6 +206,7 @@ def response_curve(layer, freqs, amplitude="linear", n_cells: int = 120, nt: int
         out["du_top_rel"][j] = r.du_top_rel
         out["harmonic3_rel"][j] = r.harmonics[2] if r.harmonics.size > 2 else 0.0
         out["newton_iters"][j] = r.newton_iters
+        out["n_cells"][j] = grid.n_cells
     out.update(f=f, tau=tau, a=a, t_eta=layer.t_eta, u_top=layer.u_top)
     return out
 
@@ -188,6 +220,8 @@ def _curve_rows(idx, layer, freqs, amp, n_cells, nt, backend):
         f = np.asarray(freqs, float)
         c = {k: np.full(f.size, np.nan) for k in ("phase_lag_rad", "amplitude_ratio", "du_top_rel",
                                                    "harmonic3_rel", "newton_iters")}
+        from .periodic import resolve_cells
+        c["n_cells"] = np.array([resolve_cells(n_cells, t) for t in layer.tau(f)], float)
         ok = np.zeros(f.size)
         for j in range(f.size):
             try:
@@ -204,20 +238,21 @@ def _curve_rows(idx, layer, freqs, amp, n_cells, nt, backend):
     for j in range(n):
         rows[j] = base + [c["f"][j], c["tau"][j], c["a"][j], c["phase_lag_rad"][j],
                           c["amplitude_ratio"][j], c["du_top_rel"][j], c["harmonic3_rel"][j],
-                          c["newton_iters"][j], ok[j]]
+                          c["newton_iters"][j], ok[j], c["n_cells"][j]]
     return rows
 
 
 def _run_chunk(args):
     items, amp, n_cells, nt, backend, path = args
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     rows = np.concatenate([_curve_rows(i, L, f, amp, n_cells, nt, backend) for i, L, f in items])
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0      # all threads of this worker: cpu/wall > 1 = threads spinning
     if path is not None:
         tmp = path + ".tmp.npz"
-        np.savez(tmp, rows=rows, wall=wall)
+        np.savez(tmp, rows=rows, wall=wall, cpu=cpu)
         os.replace(tmp, path)
-    return rows, wall
+    return rows, wall, cpu
 
 
 def _settings_digest(plan, n_cells, nt, dedup):
@@ -226,7 +261,7 @@ def _settings_digest(plan, n_cells, nt, dedup):
     return hashlib.sha256(s.encode()).hexdigest()[:12]
 
 
-def run_sweep(plan: SweepPlan, n_cells: int = 120, nt: int | str = 8, workers: int = 2,
+def run_sweep(plan: SweepPlan, n_cells: int | str = "auto", nt: int | str = 8, workers: int = 2,
               backend: str = "numba", dedup: bool = False, out_dir: str | None = None,
               chunk_curves: int = 16, progress: bool = True) -> dict:
     """Solve every curve of the plan. Returns {'table': (rows, COLUMNS) array, 'wall_s', ...}."""
@@ -259,7 +294,7 @@ def run_sweep(plan: SweepPlan, n_cells: int = 120, nt: int | str = 8, workers: i
         path = None if chunk_dir is None else os.path.join(chunk_dir, f"chunk_{ci:05d}.npz")
         if path is not None and os.path.exists(path):
             with np.load(path) as z:
-                results[ci] = (z["rows"], float(z["wall"]))
+                results[ci] = (z["rows"], float(z["wall"]), float(z["cpu"]) if "cpu" in z else math.nan)
         else:
             todo.append((ci, (ch, plan.amplitude, n_cells, nt, backend, path)))
     resumed = len(chunks) - len(todo)
@@ -291,7 +326,11 @@ def run_sweep(plan: SweepPlan, n_cells: int = 120, nt: int | str = 8, workers: i
     return {"table": table, "columns": COLUMNS, "wall_s": time.perf_counter() - t0,
             "n_curves": plan.n_curves, "n_solved_curves": len(solve_items),
             "n_dropped": len(plan.dropped), "resumed_chunks": resumed,
-            "n_failed_points": int(np.sum(table[:, COLUMNS.index("ok")] == 0))}
+            "n_failed_points": int(np.sum(table[:, COLUMNS.index("ok")] == 0)),
+            # summed over chunks (resumed ones included): the workers' CPU time over their wall
+            # time; ~1 means no BLAS/OpenMP threads spinning beside the numba kernels
+            "chunk_wall_s": float(sum(r[1] for r in results)),
+            "chunk_cpu_s": float(sum(r[2] for r in results))}
 
 
 def write_table(path: str, table: np.ndarray, meta: dict | None = None) -> None:

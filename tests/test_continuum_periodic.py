@@ -28,6 +28,20 @@ def test_small_amplitude_matches_closed_form():
         assert r.newton_iters <= 6
 
 
+def test_default_grid_follows_tau_above_3():
+    """n_cells='auto' (default) = the time-domain rule: 120 cells to tau = 3, 120 (tau/3)^0.75 above;
+    < 5e-4 rad from the closed form at tau = 10 where 120 cells err by ~2.6e-3."""
+    assert P.cells_for_tau(3.0) == P.cells_for_tau(3.0 + 1e-14) == 120
+    for tau in (5.0, 10.0):
+        r = P.solve_periodic(tau=tau, a=1e-4, **REF)
+        assert r.n_cells == P.cells_for_tau(tau) > 120
+        assert abs(r.phase_lag_rad - linear.phase_lag(tau)) < 5e-4, tau
+    r120 = P.solve_periodic(tau=10.0, a=0.0, n_cells=120, **REF)
+    assert abs(r120.phase_lag_rad - linear.phase_lag(10.0)) > 1.5e-3
+    with pytest.raises(InputError, match="n_cells"):
+        P.solve_periodic(tau=1.0, a=0.1, n_cells="fine", **REF)
+
+
 def test_zero_amplitude_is_the_linear_limit():
     r0 = P.solve_periodic(tau=1.0, a=0.0, **REF)
     r1 = P.solve_periodic(tau=1.0, a=1e-4, **REF)

@@ -54,8 +54,7 @@ def test_linear_sweep_collapses_onto_closed_form():
     tau = tab[:, c["tau"]]
     assert np.all(tab[:, c["ok"]] == 1)
     err = np.abs(tab[:, c["phase_lag_rad"]] - linear.phase_lag(tau))
-    assert np.max(err[tau <= 3]) < 5e-4
-    assert np.max(err) < 1e-2                       # tau up to ~10 at 80 cells
+    assert np.max(err) < 5e-4       # this grid reaches tau ~ 0.66; tau ~ 11: the test below
 
 
 def test_finite_amplitude_curve_against_small_amplitude():
@@ -124,3 +123,24 @@ def test_fixed_displacement_curve_large_amplitude_matches_auto_nt():
     for j in range(f.size):
         r = P.solve_periodic(20.0, 0.36, 0.64, float(c["tau"][j]), float(c["a"][j]), nt="auto")
         assert abs(c["phase_lag_rad"][j] - r.phase_lag_rad) < 1e-4
+
+
+def test_worst_physical_sweep_point_within_5e4_of_closed_form():
+    """The physical-frequency sweep reaches tau ~ 11 (slowest layer at 4 Hz). With the per-point
+    grid (n_cells='auto', the time-domain rule 120 (tau/3)^0.75 above tau = 3) every point of that
+    curve is within 5e-4 rad of the closed form at small amplitude, in the a -> 0 limit and through
+    the nonlinear harmonic-balance Newton at a = 1e-4; the old fixed 120-cell grid is not (the
+    check can fail: 2.6e-3 rad at tau = 11)."""
+    plan = S.plan_sweep(amplitude="linear")
+    k = int(np.argmax([L.t_eta for L in plan.layers]))
+    L, f = plan.layers[k], plan.freqs[k]
+    tau = L.tau(f)
+    assert tau.max() > 10.0                                   # the sweep's worst point is here
+    exact = linear.phase_lag(tau)
+    for amp in ("linear", 1e-4):
+        c = S.response_curve(L, f, amp)
+        err = np.abs(c["phase_lag_rad"] - exact)
+        assert np.max(err) < 5e-4, (amp, err)
+        assert c["n_cells"][np.argmax(tau)] > 300 and c["n_cells"][np.argmin(tau)] == 120
+    fixed = S.response_curve(L, f, "linear", n_cells=120)
+    assert np.max(np.abs(fixed["phase_lag_rad"] - exact)) > 2e-3
