@@ -134,13 +134,20 @@ def plan_sweep(grid: dict | None = None, freq_mode: str = "physical", n_freq: in
 # ---------------------------------------------------------------------------------------------
 # one curve
 # ---------------------------------------------------------------------------------------------
-def nt_for_amplitude(nt, a):
+def nt_for_amplitude(nt, a, tau=0.0):
     """Collocation times: ``nt`` is a minimum, raised to 16 for a > 0.3 and 32 for a > 1 (u_top),
-    where the higher harmonics grow (the starting values of periodic's nt="auto")."""
+    where the higher harmonics grow (the starting values of periodic's nt="auto"), and to 16 for
+    tau > 3 at a > 0.01: at a = 0.1 the Nt = 8 truncation error of delta_phi grows with tau
+    (vs Nt = 32: 1.7e-5 rad at tau = 3, 5.2e-5 at 5, 1.2e-4 at 8, 1.9e-4 at 11.2; Nt = 16: < 1e-9;
+    at a = 0.01 Nt = 8 is within 2e-9)."""
     if nt == "auto":
         return "auto"
     nt = int(nt)
-    return max(nt, 32) if a > 1.0 else (max(nt, 16) if a > 0.3 else nt)
+    if a > 1.0:
+        return max(nt, 32)
+    if a > 0.3 or (round(float(tau), 9) > 3.0 and a > 0.01):     # rounded: see cells_for_tau
+        return max(nt, 16)
+    return nt
 
 
 def _regrid(w, old, new):
@@ -184,7 +191,7 @@ def response_curve(layer, freqs, amplitude="linear", n_cells: int | str = "auto"
                                           "harmonic3_rel", "newton_iters", "n_cells")}
     corr = None          # nonlinear correction (state - linear start) of the previous frequency
     for j in np.argsort(tau):
-        ntj = nt_for_amplitude(nt, a[j])
+        ntj = nt_for_amplitude(nt, a[j], tau[j])
         grid = grid_for(float(tau[j]))
         guess = None
         lin = P._initial_state(grid, float(tau[j]), float(a[j]), ntj) \

@@ -144,3 +144,8 @@ def test_worst_physical_sweep_point_within_5e4_of_closed_form():
         assert c["n_cells"][np.argmax(tau)] > 300 and c["n_cells"][np.argmin(tau)] == 120
     fixed = S.response_curve(L, f, "linear", n_cells=120)
     assert np.max(np.abs(fixed["phase_lag_rad"] - exact)) > 2e-3
+    # finite amplitude at the same point: the sweep's Nt (16 above tau = 3) equals nt="auto"
+    from continuum import periodic as P
+    c = S.response_curve(L, f[-2:], 0.1)
+    r = P.solve_periodic(L.theta_deg, L.mu_s, L.mu_2, float(c["tau"][-1]), 0.1, nt="auto")
+    assert abs(c["phase_lag_rad"][-1] - r.phase_lag_rad) < 1e-6
