@@ -132,6 +132,8 @@ def compare_run(run_dir, out_dir: Path, cam_args, n_boot=300, progress=True) -> 
             "noise_probe_f": rows[0].get("noise_probe_f", []) if rows else [],
             "noise_probe_m_s": rows[0].get("noise_probe_m_s", []) if rows else [],
             "phi_continuum": pred["phi"],
+            "theta_sd_deg": math.degrees(float(flow.get("theta_sd", 0.0) or 0.0)),
+            "theta_frames": int(flow.get("n_frames", 1) or 1),
             "record_note": tr.meta["source"].get("record_note", "")}
 
 
@@ -237,7 +239,8 @@ def markdown(results: list[dict], paths: dict) -> str:
          "`continuum.linear.phase_lag(τ)`.", ""]
     for r in results:
         L += [f"## {r['run']}", "",
-              f"- θ = {r['theta_deg']:.2f}° (tanθ = {r['tan_theta']:.3f}), h = "
+              f"- θ = {r['theta_deg']:.2f}° (tanθ = {r['tan_theta']:.3f}; mean surface line of "
+              f"{r.get('theta_frames', 1)} frames, per-frame sd {r.get('theta_sd_deg', 0.0):.1f}°), h = "
               f"{(r['h'] or float('nan')) * 1e3:.2f} mm ({r['h_method']}), d = "
               f"{(r['d'] or float('nan')) * 1e3:.2f} mm",
               f"- u_top = {r['u_top']:.4f} m/s (camera tracks); DEM surface layer "

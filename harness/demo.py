@@ -65,9 +65,12 @@ def main(args) -> int:
         r = s["runs"][0]
         emit_json({"report": str(out), "summary_md": str(out / "summary.md"),
                    "figures": s["figures"], "run_dir": str(run_dir),
-                   "phase_lags": [{k: x[k] for k in ("f", "phase_lag_rad", "ci_low", "ci_high",
-                                                    "tau_tan", "dphi_continuum")}
-                                  for x in r["rows"]],
+                   "phase_lags": [{k: x.get(k) for k in (
+                       "f", "phase_lag_rad", "ci_low", "ci_high", "ci_noise_low", "ci_noise_high",
+                       "snr", "noise_floor_m_s", "tau_tan", "dphi_continuum", "amplitude_ratio",
+                       "se_ratio_noise", "amplitude_ratio_continuum")} for x in r["rows"]],
+                   "record_s": r.get("record_s"), "n_frames": r.get("n_frames"),
+                   "n_tracks": r.get("n_tracks"), "phi_continuum": r.get("phi_continuum"),
                    "mu_fit": r["mu_fit"]["mu"], "tan_theta": r["tan_theta"],
                    "wall_time_s": time.monotonic() - t0})
     else:

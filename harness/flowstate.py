@@ -181,6 +181,8 @@ class FlowState:
     d: float                     # m, mean grain diameter
     h_method: str
     surface: dict
+    theta_sd: float = 0.0        # rad, spread of the per-frame surface inclination
+    n_frames: int = 1            # frames pooled for the flow state
 
     def to_dict(self) -> dict:
         out = asdict(self)
@@ -196,7 +198,15 @@ def dem_flow_state(frames, surface: Surface | None = None, h_scene=None) -> Flow
     vel = np.concatenate([f["vel"] for f in frames])
     rad = np.concatenate([f["radius"] for f in frames])
     layer = surface is not None
-    surf = surface or fit_surface(frames[-1]["pos"], frames[-1]["radius"])
+    theta_sd = 0.0
+    if layer:
+        surf = surface
+    else:
+        # the free surface of one frame of a thin slab fluctuates by several degrees (sd 3 deg
+        # over a 2.1 s demo record): the flow state's surface is the mean line of all frames
+        fits = [fit_surface(f["pos"], f["radius"]) for f in frames]
+        surf = _mean_surface(fits)
+        theta_sd = float(np.std([s_.theta for s_ in fits]))
     d = 2 * float(np.mean(rad))
     z, u, c = velocity_profile(pos, vel, surf, d=d,
                                half_width=np.inf if layer else None)
@@ -205,7 +215,18 @@ def dem_flow_state(frames, surface: Surface | None = None, h_scene=None) -> Flow
         h, how = float(h_scene), "inclined layer: the spec's depth (flows down to the base)"
     top = (z < d) & (c > 0)
     u_top = float(np.nansum(u[top] * c[top]) / max(c[top].sum(), 1))
-    return FlowState(surf.theta, h, u_top, d, how, surf.to_dict())
+    return FlowState(surf.theta, h, u_top, d, how, surf.to_dict(), theta_sd, len(frames))
+
+
+def _mean_surface(fits: list) -> Surface:
+    """The mean line z = <a> + <b> y of several surface fits (same chord part as the last)."""
+    a = float(np.mean([s_.a for s_ in fits]))
+    b = float(np.mean([s_.b for s_ in fits]))
+    nrm = math.hypot(1.0, b)
+    ey, ez = (1.0 / nrm, b / nrm) if b < 0 else (-1.0 / nrm, -b / nrm)
+    last = fits[-1]
+    return Surface(a, b, math.atan(abs(b)), last.y_lo, last.y_hi, (0.0, ey, ez),
+                   (0.0, -b / nrm, 1.0 / nrm))
 
 
 # --- mu from the linear regime ------------------------------------------------------------
