@@ -22,7 +22,8 @@ The scaled problem depends only on (theta, mu_s, mu_2, tau, a). ``dedup=True`` s
 scaled point once (exact matches of the key; effective in "tau" mode, useless in "physical" mode
 where tau differs from curve to curve); the full un-deduplicated sweep is the default.
 
-Parallel: a process pool (``workers``, default 2) over chunks of curves, tqdm bar on stderr.
+Parallel: a process pool (``workers``, default 2) over chunks of curves, tqdm bar on stderr;
+each worker is limited to one BLAS thread (``_limit_blas_threads``).
 Resumable: each finished chunk is written atomically to ``<out>/chunks/chunk_XXXXX.npz``; a rerun
 with the same settings skips finished chunks (the settings digest is part of the chunk folder).
 """
@@ -249,6 +250,24 @@ def _curve_rows(idx, layer, freqs, amp, n_cells, nt, backend):
     return rows
 
 
+_BLAS_LIMIT = None
+
+
+def _limit_blas_threads():
+    """Process-pool initializer: one BLAS/LAPACK thread per worker (the pool already has one worker
+    per core). The numba kernels call no BLAS, but the numpy twin (backend="numpy") and large-Nt
+    points (nt="auto" retries reach Nt = 64..128) call np.linalg.solve on 2Nt x 2Nt blocks, where
+    multithreaded OpenBLAS in 2 workers on 2 cores spins: measured (8 curves x 2 f, numpy backend,
+    Nt = 64, 2 workers, shared machine) 108 s and 178 s with OpenBLAS' default 2 threads per worker
+    vs 9.9 s with 1. Only the workers are limited (threadpoolctl), never the parent or the tests."""
+    global _BLAS_LIMIT
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:                       # pragma: no cover - a dependency in pyproject.toml
+        return
+    _BLAS_LIMIT = threadpool_limits(limits=1, user_api="blas")
+
+
 def _run_chunk(args):
     items, amp, n_cells, nt, backend, path = args
     t0, c0 = time.perf_counter(), time.process_time()
@@ -312,7 +331,7 @@ def run_sweep(plan: SweepPlan, n_cells: int | str = "auto", nt: int | str = 8, w
             results[ci] = _run_chunk(a)
             bar.update(1)
     else:
-        with ProcessPoolExecutor(max_workers=workers) as ex:
+        with ProcessPoolExecutor(max_workers=workers, initializer=_limit_blas_threads) as ex:
             futs = {ex.submit(_run_chunk, a): ci for ci, a in todo}
             from concurrent.futures import as_completed
             for fu in as_completed(futs):

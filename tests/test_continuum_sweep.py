@@ -149,3 +149,20 @@ def test_worst_physical_sweep_point_within_5e4_of_closed_form():
     c = S.response_curve(L, f[-2:], 0.1)
     r = P.solve_periodic(L.theta_deg, L.mu_s, L.mu_2, float(c["tau"][-1]), 0.1, nt="auto")
     assert abs(c["phase_lag_rad"][-1] - r.phase_lag_rad) < 1e-6
+
+
+def _blas_threads():
+    from threadpoolctl import threadpool_info
+    return [d["num_threads"] for d in threadpool_info() if d["user_api"] == "blas"]
+
+
+def test_pool_workers_use_one_blas_thread_parent_untouched():
+    """The sweep's pool initializer limits BLAS to 1 thread in each worker (2 workers x OpenBLAS'
+    default threads spun on 2 cores in the numpy twin at large Nt), and leaves the parent alone."""
+    from concurrent.futures import ProcessPoolExecutor
+    pytest.importorskip("threadpoolctl")
+    before = _blas_threads()
+    with ProcessPoolExecutor(max_workers=1, initializer=S._limit_blas_threads) as ex:
+        inside = ex.submit(_blas_threads).result()
+    assert inside and all(n == 1 for n in inside)
+    assert _blas_threads() == before
