@@ -16,6 +16,12 @@ Cases are interleaved (bare, drumrheo, bare, drumrheo, ...) for 1 and 2 ranks, `
 times; the figures are medians. Particle-steps/s = grains x steps / bare wall time.
 Writes runs/bench/dem/bench_dem.json, BENCH_DEM.md, bench_dem.png. The machine may be
 shared: the load average is recorded next to the timings.
+
+Conversion costs, side by side on the run's own dumps (``conversion_costs``): the binary
+``dump custom`` the decks write vs the same snapshots as ``%.17g`` text (written here from
+the binary values, the deck's former text format) read three ways (drumrheo's numpy block
+parser, ``np.loadtxt``, pandas' C parser), all checked bitwise against the binary values;
+the mesh STL; one HDF5 append per dump vs one batch.
 """
 from __future__ import annotations
 
@@ -105,16 +111,18 @@ def main(args) -> int:
             _copy_case(prep, ddir, ck, with_segments=True)
             RunDir(ddir).write_status(state="running", spec_digest=spec.digest(),
                                       markers=st["markers"], segments=[])
-            td = time.monotonic()
+            td, cpu0 = time.monotonic(), _self_cpu()
             s2 = run_spec(spec, cases, name=ddir.name, nprocs=np_, progress=False)
-            td = time.monotonic() - td
+            td, cpu = time.monotonic() - td, _self_cpu() - cpu0
             if s2.get("state") != "done":
                 raise RuntimeError(f"drumrheo run failed in {ddir}: {s2.get('error')}")
-            driver[np_].append(s2.get("driver_s", {}))
+            driver[np_].append(dict(s2.get("driver_s", {}), cpu=cpu))
             times[(np_, "bare")].append(tb)
             times[(np_, "drumrheo")].append(td)
             say(f"  repeat {rep + 1}, {np_} rank(s): bare {tb:.2f} s, drumrheo {td:.2f} s")
 
+    say("  conversion costs (parsers side by side) ...")
+    conv = conversion_costs(cases / "np1-drumrheo", out / "parse")
     load = os.getloadavg()
     rows = []
     for np_ in (1, 2):
@@ -130,6 +138,11 @@ def main(args) -> int:
                          x.get("before_engine", float("nan")) for x in driver[np_]),
                      "driver_after_engine_s": statistics.median(
                          x.get("after_engine", float("nan")) for x in driver[np_]),
+                     "driver_cpu_s": statistics.median(x["cpu"] for x in driver[np_]),
+                     # contention-robust: drumrheo's own CPU time (all its threads:
+                     # conversion, pty reader, status) added to the bare wall time
+                     "overhead_ratio_cpu_bound": 1.0 + statistics.median(
+                         x["cpu"] for x in driver[np_]) / b,
                      "bare_all_s": times[(np_, "bare")],
                      "drumrheo_all_s": times[(np_, "drumrheo")]})
     summary = {
@@ -142,11 +155,16 @@ def main(args) -> int:
         "speedup_2ranks": rows[1]["particle_steps_per_s"] / rows[0]["particle_steps_per_s"],
         "overhead_ratio_1rank": rows[0]["overhead_ratio"],
         "overhead_ratio_2ranks": rows[1]["overhead_ratio"],
+        "overhead_ratio_pairs_1rank": rows[0]["overhead_ratio_median_of_pairs"],
+        "overhead_ratio_pairs_2ranks": rows[1]["overhead_ratio_median_of_pairs"],
+        "overhead_ratio_cpu_bound_1rank": rows[0]["overhead_ratio_cpu_bound"],
+        "overhead_ratio_cpu_bound_2ranks": rows[1]["overhead_ratio_cpu_bound"],
         "overhead_target": 1.02,
         "load_average": list(load), "cpus": os.cpu_count(),
         "note": "medians of interleaved repeats; the machine is shared with other jobs "
                 "(load average above): absolute speeds are lower bounds",
         "engine_version": st.get("engine_version"), "rows": rows,
+        "conversion_ms_per_dump": conv,
     }
     (out / "bench_dem.json").write_text(json.dumps(summary, indent=2) + "\n")
     _markdown(out / "BENCH_DEM.md", summary)
@@ -158,6 +176,13 @@ def main(args) -> int:
     return 0
 
 
+def _self_cpu() -> float:
+    """CPU seconds (user + system) of this process, all threads (not the engine's)."""
+    import resource
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
 def _markdown(path: Path, s: dict) -> None:
     lines = [f"# drumrheo bench dem\n",
              f"{s['case']}: {s['grains']} grains, {s['steps']} steps of dt = {s['dt']:.4g} s "
@@ -165,15 +190,26 @@ def _markdown(path: Path, s: dict) -> None:
              f"drum law vs engine mesh: max {s['drum_law_vs_engine_max_m']:.2e} m. "
              f"Medians of {s['repeats']} interleaved repeats. Shared machine: load average "
              f"{', '.join(f'{x:.1f}' for x in s['load_average'])} on {s['cpus']} CPUs.\n",
-             "| ranks | bare liggghts [s] | drumrheo [s] | drumrheo / bare | particle-steps/s "
-             "| drumrheo before / after the engine [s] |",
-             "|---:|---:|---:|---:|---:|---:|"]
+             "| ranks | bare liggghts [s] | drumrheo [s] | drumrheo / bare (medians) "
+             "| median of pair ratios | 1 + driver CPU / bare | particle-steps/s "
+             "| drumrheo before / after the engine [s] | driver CPU [s] |",
+             "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in s["rows"]:
         lines.append(f"| {r['ranks']} | {r['bare_wall_s']:.2f} | {r['drumrheo_wall_s']:.2f} | "
-                     f"{r['overhead_ratio']:.3f} | {r['particle_steps_per_s']:.3g} | "
-                     f"{r['driver_before_engine_s']:.2f} / {r['driver_after_engine_s']:.2f} |")
+                     f"{r['overhead_ratio']:.3f} | {r['overhead_ratio_median_of_pairs']:.3f} | "
+                     f"{r['overhead_ratio_cpu_bound']:.3f} | {r['particle_steps_per_s']:.3g} | "
+                     f"{r['driver_before_engine_s']:.2f} / {r['driver_after_engine_s']:.2f} | "
+                     f"{r['driver_cpu_s']:.2f} |")
     lines.append(f"\n2-rank speed-up: {s['speedup_2ranks']:.2f}; overhead target <= "
                  f"{s['overhead_target']}.\n")
+    c = s.get("conversion_ms_per_dump")
+    if c:
+        lines += [f"Conversion of one {s['grains']}-grain dump, median of {c['repeats']} reads of "
+                  f"{c['dumps']} dumps [ms] (all text readers bitwise equal to the binary):\n",
+                  "| step | ms |", "|---|---:|"]
+        for k, label in CONVERSION_LABELS:
+            lines.append(f"| {label} | {c[k]:.2f} |")
+        lines.append("")
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -202,3 +238,115 @@ def _plot(path: Path, s: dict) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+CONVERSION_LABELS = (
+    ("binary_read_dump", "binary dump custom, harness.dump.read_dump (np.frombuffer)"),
+    ("text17_read_dump", "%.17g text, harness.dump.read_dump (pandas C parser block)"),
+    ("text17_np_fromstring", "%.17g text, np.fromstring block (the former parser)"),
+    ("text17_np_loadtxt", "%.17g text, np.loadtxt(skiprows=9)"),
+    ("text17_pandas_c", "%.17g text, pandas.read_csv(engine='c')"),
+    ("particles_sort_wrap", "dump.particles (sort by id, periodic wrap)"),
+    ("mesh_stl", "dump mesh/stl vertices (regex)"),
+    ("h5_append_each", "results.h5: one append + flush per dump"),
+    ("h5_append_batch", "results.h5: append_many of all dumps, per dump"),
+)
+
+
+def _text17(snap) -> str:
+    """The snapshot as LIGGGHTS' text ``dump custom`` with ``%.17g`` (ids/types %d)."""
+    import numpy as np
+    cols = snap.columns
+    arr = np.column_stack([snap.data[c] for c in cols])
+    fmt = " ".join("%d" if c in ("id", "type") else "%.17g" for c in cols)
+    b = snap.box
+    head = (f"ITEM: TIMESTEP\n{snap.step}\nITEM: NUMBER OF ATOMS\n{len(arr)}\n"
+            f"ITEM: BOX BOUNDS pp ff ff\n" + "".join(f"{float(lo)!r} {float(hi)!r}\n" for lo, hi in b) +
+            "ITEM: ATOMS " + " ".join(cols) + "\n")
+    body = "".join(fmt % tuple(r) + " \n" for r in arr)     # LIGGGHTS ends rows with " "
+    return head + body
+
+
+def conversion_costs(case: Path, scratch: Path, ndumps: int = 8, repeats: int = 5) -> dict:
+    """Per-dump conversion costs [ms] on ``case``'s dumps (medians), readers side by side."""
+    import numpy as np
+    import pandas as pd
+    from harness import dump as dumpmod
+    from harness.store import ResultsWriter, RunDir
+    scratch.mkdir(parents=True, exist_ok=True)
+    bins = dumpmod.dump_files(case, "dump/dump.*.bin")[:ndumps]
+    meshes = dumpmod.dump_files(case, "dump/mesh.*.stl")[:ndumps]
+    if not bins:
+        return {}
+    texts = []
+    for step, p in bins:
+        snap = dumpmod.read_dump(p)[0]
+        q = scratch / f"dump.{step}.txt"
+        q.write_text(_text17(snap))
+        texts.append((snap, q))
+    names = texts[0][0].columns
+
+    def binary(k):
+        return dumpmod.read_dump(bins[k][1])[0]
+
+    def ours(k):
+        return dumpmod.read_dump(texts[k][1])[0]
+
+    def fromstring(k):          # drumrheo's former block parser
+        text = texts[k][1].read_text()
+        body = text.split("\n", 9)[9]
+        return np.fromstring(body, dtype=np.float64, sep=" ").reshape(-1, len(names))
+
+    def loadtxt(k):
+        return np.loadtxt(texts[k][1], skiprows=9, ndmin=2)
+
+    def pandas_c(k):
+        return pd.read_csv(texts[k][1], sep=r"\s+", header=None, skiprows=9, engine="c",
+                           dtype=np.float64).to_numpy()
+
+    def as_array(x):
+        return np.column_stack([x.data[c] for c in names]) if isinstance(x, dumpmod.Snapshot) else x
+
+    def particles(k):
+        return dumpmod.particles(texts[k][0])
+
+    def mesh(k):
+        return dumpmod.read_stl_vertices(meshes[k % len(meshes)][1]) if meshes else None
+
+    out: dict = {"dumps": len(bins), "repeats": repeats}
+    for key, fn in (("binary_read_dump", binary), ("text17_read_dump", ours),
+                    ("text17_np_fromstring", fromstring), ("text17_np_loadtxt", loadtxt),
+                    ("text17_pandas_c", pandas_c),
+                    ("particles_sort_wrap", particles), ("mesh_stl", mesh)):
+        per = []
+        for _ in range(repeats):
+            for k in range(len(bins)):
+                t0 = time.perf_counter()
+                r = fn(k)
+                per.append(time.perf_counter() - t0)
+                if key.startswith("text17") or key == "binary_read_dump":
+                    ref = as_array(texts[k][0])
+                    if not np.array_equal(as_array(r), ref):
+                        raise RuntimeError(f"{key}: dump {bins[k][0]} differs from binary")
+        out[key] = 1e3 * statistics.median(per)
+    parts = [dumpmod.particles(s) for s, _ in texts]
+    for key, batch in (("h5_append_each", False), ("h5_append_batch", True)):
+        per = []
+        for _ in range(repeats):
+            d = scratch / "h5" / key
+            shutil.rmtree(d, ignore_errors=True)
+            d.mkdir(parents=True)
+            w = ResultsWriter(RunDir(d))
+            rows = [(s, s * 1e-5, p, 0.0, 0.0, 0.0, 0.0) for s, p in
+                    zip(range(1, len(parts) + 1), parts)]
+            t0 = time.perf_counter()
+            if batch:
+                w.append_many(rows)
+            else:
+                for r in rows:
+                    w.append(*r)
+            per.append((time.perf_counter() - t0) / len(rows))
+            w.close()
+        out[key] = 1e3 * statistics.median(per)
+    out["binary_speedup_over_text"] = out["text17_read_dump"] / out["binary_read_dump"]
+    return out

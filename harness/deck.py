@@ -49,7 +49,7 @@ class RenderedDeck:
     max_steps: int                  # upper bound of the steps the deck can run
     nominal_steps: int              # steps if the spin-up stops at its minimum
     extra: dict = field(default_factory=dict)
-    dump_pattern: str = "dump/dump.*.txt"         # relative to run_dir
+    dump_pattern: str = "dump/dump.*.bin"         # relative to run_dir (binary dump custom)
     mesh_dump_pattern: str | None = "dump/mesh.*.stl"   # drum only (engine's mesh)
     scene_attrs: dict = field(default_factory=dict)
 

@@ -6,8 +6,21 @@ A ``dump custom`` file holds one or more snapshots::
     ITEM: TIMESTEP / step / ITEM: NUMBER OF ATOMS / n / ITEM: BOX BOUNDS pp ff ff /
     3 lines / ITEM: ATOMS id type radius x y z vx vy vz / n rows
 
-The rows of a snapshot are read in one block by numpy's C text parser, not line by line. Precision is what the deck asked for: LIGGGHTS' default ``%g`` keeps 6 digits;
-drumrheo's decks set ``dump_modify format`` to ``%.17g`` so that a dump is bitwise exact.
+The rows of a snapshot are read in one block by pandas' C text parser, not line by line.
+Precision is what the deck asked for: LIGGGHTS' default ``%g`` keeps 6 digits; ``%.17g``
+is bitwise exact.
+
+drumrheo's decks write ``dump custom`` in LIGGGHTS' **binary** form (a file name ending in
+``.bin``): raw doubles, bitwise exact and ~40x cheaper to read than the text (measured in
+harness/RUNS.md). The binary layout of LIGGGHTS 3.8 (LAMMPS' DumpCustom::header_binary /
+write_binary, native little-endian), per snapshot::
+
+    int64 step, int64 natoms, int32 triclinic, int32 boundary[3][2] (0 p, 1 f, 2 s, 3 m),
+    float64 xlo xhi ylo yhi zlo zhi (+ xy xz yz if triclinic), int32 size_one,
+    int32 nchunks, then nchunks x (int32 n, float64 values[n]), rows of size_one values
+
+The column names are not in the file: ``read_dump(path, columns=...)`` (default: the
+decks' ``id type radius x y z vx vy vz``).
 """
 from __future__ import annotations
 
@@ -19,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 STEP_RE = re.compile(r"\.(\d+)\.[A-Za-z0-9]+$")
+_VERTEX_RE = re.compile(r"vertex\s+(\S+)\s+(\S+)\s+(\S+)")
 
 
 @dataclass
@@ -35,22 +49,77 @@ class Snapshot:
 
 
 def _read_block(text: str, ncols: int) -> np.ndarray:
-    """The rows of a snapshot in one C call (numpy's text parser, whitespace separated)."""
+    """The rows of a snapshot in one C call: pandas' C parser with its correctly rounded
+    ("high") float conversion; measured 6x faster than numpy's ``fromstring`` and 4x faster
+    than ``np.loadtxt`` on 6,750-grain ``%.17g`` dumps, bitwise equal (harness/RUNS.md)."""
     if not text.strip():
         return np.empty((0, ncols))
-    flat = np.fromstring(text, dtype=np.float64, sep=" ")
-    nrows = text.count("\n") + (0 if text.endswith("\n") else 1)
-    if flat.size != nrows * ncols:          # a torn or ragged block: the slow, strict way
-        import pandas as pd
-        df = pd.read_csv(io.StringIO(text), sep=r"\s+", header=None, engine="c",
-                         dtype=np.float64)
-        if df.shape[1] != ncols:
-            raise ValueError(f"{df.shape[1]} columns, header says {ncols}")
-        return df.to_numpy()
-    return flat.reshape(nrows, ncols)
+    import pandas as pd
+    df = pd.read_csv(io.StringIO(text), sep=r"\s+", header=None, engine="c",
+                     dtype=np.float64)
+    if df.shape[1] != ncols:
+        raise ValueError(f"{df.shape[1]} columns, header says {ncols}")
+    return df.to_numpy()
 
 
-def read_dump(path: str | Path) -> list[Snapshot]:
+DECK_COLUMNS = ("id", "type", "radius", "x", "y", "z", "vx", "vy", "vz")
+_BOUNDARY = {0: "p", 1: "f", 2: "s", 3: "m"}
+
+
+def read_dump_binary(path: str | Path, columns=DECK_COLUMNS) -> list[Snapshot]:
+    """All snapshots of a binary ``dump custom`` file (``*.bin``, layout in the module doc).
+
+    Raises ValueError for a torn or inconsistent file (a dump the engine is still writing).
+    """
+    buf = Path(path).read_bytes()
+    cols = list(columns)
+    snaps: list[Snapshot] = []
+    pos, size = 0, len(buf)
+    i8, i4, f8 = np.dtype("<i8"), np.dtype("<i4"), np.dtype("<f8")
+    while pos < size:
+        if size - pos < 100:
+            raise ValueError(f"{path}: torn binary header at byte {pos}")
+        step, natoms = np.frombuffer(buf, i8, 2, pos)
+        tri = int(np.frombuffer(buf, i4, 1, pos + 16)[0])
+        bnd = np.frombuffer(buf, i4, 6, pos + 20)
+        pos += 44
+        nbox = 9 if tri else 6
+        box = np.frombuffer(buf, f8, nbox, pos)[:6].reshape(3, 2).copy()
+        pos += 8 * nbox
+        size_one, nchunks = (int(v) for v in np.frombuffer(buf, i4, 2, pos))
+        pos += 8
+        if size_one != len(cols):
+            raise ValueError(f"{path}: {size_one} values per atom, expected {len(cols)} "
+                             f"columns {cols}")
+        parts = []
+        for _ in range(nchunks):
+            if size - pos < 4:
+                raise ValueError(f"{path}: torn binary chunk at byte {pos}")
+            n = int(np.frombuffer(buf, i4, 1, pos)[0])
+            pos += 4
+            if n < 0 or n % size_one or size - pos < 8 * n:
+                raise ValueError(f"{path}: torn binary chunk of {n} values at byte {pos}")
+            parts.append(np.frombuffer(buf, f8, n, pos))
+            pos += 8 * n
+        arr = (np.concatenate(parts) if len(parts) != 1 else parts[0].copy()) \
+            .reshape(-1, size_one) if parts else np.empty((0, size_one))
+        if arr.shape[0] != int(natoms):
+            raise ValueError(f"{path}: {arr.shape[0]} rows, header says {int(natoms)}")
+        periodic = tuple(_BOUNDARY.get(int(bnd[2 * k]), "?") == "p" for k in range(3))
+        snaps.append(Snapshot(int(step), box, cols,
+                              {c: arr[:, k] for k, c in enumerate(cols)}, periodic))
+    return snaps
+
+
+def read_dump(path: str | Path, columns=DECK_COLUMNS) -> list[Snapshot]:
+    """All snapshots of a ``dump custom`` file: text, or binary if the name ends in ``.bin``
+    (``columns`` names the binary values; a text file names its own)."""
+    if str(path).endswith(".bin"):
+        return read_dump_binary(path, columns)
+    return read_dump_text(path)
+
+
+def read_dump_text(path: str | Path) -> list[Snapshot]:
     """All snapshots of a ``dump custom`` text file."""
     text = Path(path).read_text()
     snaps: list[Snapshot] = []
@@ -127,9 +196,8 @@ def particles(snap: Snapshot, wrap: bool = True) -> dict:
 # ---- dump mesh/stl ---------------------------------------------------------------------
 def read_stl_vertices(path: str | Path) -> np.ndarray:
     """(m, 3) vertices of an ASCII STL (as LIGGGHTS' ``dump mesh/stl`` writes them)."""
-    rows = [ln.split()[1:4] for ln in Path(path).read_text().splitlines()
-            if ln.lstrip().startswith("vertex")]
-    return np.asarray(rows, dtype=np.float64).reshape(-1, 3)
+    rows = _VERTEX_RE.findall(Path(path).read_text())     # one C regex pass (0.7 ms for
+    return np.asarray(rows, dtype=np.float64).reshape(-1, 3)   # 240 facets vs 0.9 by lines)
 
 
 def stl_print_bound(v: np.ndarray, digits: int = 6) -> np.ndarray:

@@ -184,7 +184,16 @@ class _Converter:
         self.rest_x = (dumpmod.read_stl_vertices(mf)[:, 0]
                        if mf and Path(mf).is_file() else None)
 
+    BATCH = 32           # dumps per HDF5 write (one resize/write/flush per batch)
+
     def poll(self, final: bool = False) -> int:
+        rows: list = []
+        try:
+            return self._poll(final, rows)
+        finally:
+            self.w.append_many(rows)     # what was read, also if a later dump failed
+
+    def _poll(self, final: bool, rows: list) -> int:
         files = dumpmod.dump_files(self.rd.path, self.plan.dump_pattern)
         meshes = dict(dumpmod.dump_files(self.rd.path, self.plan.mesh_pattern)) \
             if self.plan.mesh_pattern else {}
@@ -210,7 +219,10 @@ class _Converter:
                 vx = dumpmod.read_stl_vertices(meshes[step])[:, 0]
                 if len(vx) == len(self.rest_x):
                     meas, bound = measured_displacement(self.rest_x, vx)
-            self.w.append(step, t, parts, float(x[0]), float(u[0]), meas, bound)
+            rows.append((step, t, parts, float(x[0]), float(u[0]), meas, bound))
+            if len(rows) >= self.BATCH:
+                self.w.append_many(rows)
+                rows.clear()
             self.last = step
             n += 1
         return n
@@ -544,7 +556,7 @@ def plan_from_rendered(spec, rdk, deck_dir: Path) -> Plan:
         oscillation_start_step=int(n0) if n0 is not None else None,
         scene=str(_field(rdk, "scene", default=spec.scene.kind)),
         scene_attrs=dict(_field(rdk, "scene_attrs", default={}) or {}) or _scene_attrs(spec),
-        dump_pattern=_field(rdk, "dump_pattern", default="dump/dump.*.txt"),
+        dump_pattern=_field(rdk, "dump_pattern", default="dump/dump.*.bin"),
         mesh_pattern=_field(rdk, "mesh_dump_pattern", default=None),
         mesh_file=(Path(geom).resolve() if geom and str(geom).endswith(".stl") else None),
         x_offset=x_off, resume=resume)

@@ -197,25 +197,38 @@ class ResultsWriter:
 
     def append(self, step: int, time: float, parts: dict, disp: float, vel: float,
                measured: float = np.nan, bound: float = np.nan) -> None:
+        self.append_many([(step, time, parts, disp, vel, measured, bound)])
+
+    def append_many(self, rows: list) -> None:
+        """Append dumps ``(step, time, parts, disp, vel, measured, bound)`` in step order:
+        one resize and one write per dataset for the whole batch, one flush (cheaper than
+        a dump at a time: HDF5's per-call cost dominates for a few thousand grains)."""
+        if not rows:
+            return
         f = self.f
         k = f["dumps/step"].shape[0]
-        if k and step <= int(f["dumps/step"][k - 1]):
-            raise ValueError(f"dump step {step} not after {int(f['dumps/step'][k - 1])}")
+        prev = int(f["dumps/step"][k - 1]) if k else None
+        for r in rows:
+            if prev is not None and int(r[0]) <= prev:
+                raise ValueError(f"dump step {r[0]} not after {prev}")
+            prev = int(r[0])
         m0 = int(f["particles/offsets"][k])
-        n = len(parts["id"])
-        for name, _, tail in _PARTICLE_SETS:
+        ns = np.array([len(r[2]["id"]) for r in rows], dtype=np.int64)
+        m1 = m0 + int(ns.sum())
+        for name, dt, tail in _PARTICLE_SETS:
             ds = f[f"particles/{name}"]
-            ds.resize((m0 + n, *tail))
-            ds[m0:m0 + n] = parts[name]
+            ds.resize((m1, *tail))
+            ds[m0:m1] = (np.asarray(rows[0][2][name], dtype=dt) if len(rows) == 1 else
+                         np.concatenate([np.asarray(r[2][name], dtype=dt) for r in rows]))
         off = f["particles/offsets"]
-        off.resize((k + 2,))
-        off[k + 1] = m0 + n
-        for name, val in (("dumps/time", time), ("dumps/step", step),
-                          ("drum/displacement", disp), ("drum/velocity", vel),
-                          ("drum/measured_displacement", measured),
-                          ("drum/measured_bound", bound)):
-            f[name].resize((k + 1,))
-            f[name][k] = val
+        off.resize((k + 1 + len(rows),))
+        off[k + 1:] = m0 + np.cumsum(ns)
+        for j, name in ((0, "dumps/step"), (1, "dumps/time"), (3, "drum/displacement"),
+                        (4, "drum/velocity"), (5, "drum/measured_displacement"),
+                        (6, "drum/measured_bound")):
+            col = [r[j] for r in rows]
+            f[name].resize((k + len(rows),))
+            f[name][k:] = np.asarray(col, dtype=f[name].dtype)
         f.flush()
 
     def finalize(self, attrs: dict, scene: dict, thermo: dict) -> Path:

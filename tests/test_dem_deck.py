@@ -317,11 +317,12 @@ def short_layer() -> Spec:
 
 
 def base_offsets(run_dir: Path, ref_x: np.ndarray | None, L: float):
-    """(steps, max-over-base x offsets) of the frozen base from dump/dump.<step>.txt."""
+    """(steps, max-over-base x offsets) of the frozen base from dump/dump.<step>.bin."""
+    from harness.dump import dump_files, read_dump
     rows = []
-    for p in (run_dir / "dump").glob("dump.*.txt"):
-        a = np.loadtxt(p, skiprows=9, ndmin=2)
-        rows.append((int(p.name.split(".")[1]), a[a[:, 1] == 3][:, 3]))
+    for step, p in dump_files(run_dir, "dump/dump.*.bin"):
+        d = read_dump(p)[0].data
+        rows.append((step, d["x"][d["type"] == 3]))
     rows.sort(key=lambda r: r[0])
     ref = rows[0][1] if ref_x is None else ref_x
     dx = np.array([(r[1] - ref + L / 2) % L - L / 2 for r in rows])

@@ -129,3 +129,39 @@ def test_wrap_periodic_like_the_engine():
     assert snap.periodic == (True, False, False)
     x = dump.particles(snap)["pos"][:, 0]
     assert np.all((x >= 0) & (x < 0.004))
+
+
+# ---- binary dump custom (the decks' form) ---------------------------------------------
+@pytest.mark.parametrize("bin_name,txt_name,nchunks", [
+    ("dump.1500.bin", "dump.1500.txt", 1),              # 1 rank: one chunk
+    ("dump_np2.1500.bin", "dump_np2.1500.txt", 2)])     # mpirun -np 2: one chunk per rank
+def test_binary_dump_equals_the_17_digit_text_of_the_same_step(bin_name, txt_name, nchunks):
+    """LIGGGHTS wrote both files at the same step of one run (README): the binary values are
+    bitwise the %.17g text, read by the independent line-by-line reference."""
+    raw = (DATA / bin_name).read_bytes()
+    assert int(np.frombuffer(raw, "<i4", 1, 96)[0]) == nchunks   # the header's chunk count
+    (snap,) = dump.read_dump(DATA / bin_name)
+    cols, rows = _naive(DATA / txt_name)[1500]
+    assert snap.step == 1500 and snap.columns == cols and snap.natoms == len(rows) == 40
+    for k, c in enumerate(cols):
+        np.testing.assert_array_equal(snap.data[c], [r[k] for r in rows])
+    np.testing.assert_array_equal(snap.box, [[0, 0.004], [-0.021, 0.021], [-0.021, 0.021]])
+    assert snap.periodic == (True, False, False)
+    a = dump.particles(snap)
+    b = dump.particles(dump.read_dump(DATA / txt_name)[0])
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key])
+
+
+def test_binary_dump_torn_or_wrong_columns_is_an_error(tmp_path):
+    raw = (DATA / "dump.1500.bin").read_bytes()
+    for cut in (50, 104, len(raw) - 8):                 # header, chunk size, values
+        p = tmp_path / f"dump.{cut}.bin"
+        p.write_bytes(raw[:cut])
+        with pytest.raises(ValueError, match="torn"):
+            dump.read_dump(p)
+    with pytest.raises(ValueError, match="values per atom"):
+        dump.read_dump(DATA / "dump.1500.bin", columns=("id", "type", "x"))
+    two = tmp_path / "dump.2.bin"                        # two snapshots in one file
+    two.write_bytes(raw + raw)
+    assert [s.step for s in dump.read_dump(two)] == [1500, 1500]

@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 from harness import deck as deckmod
+from harness.dump import dump_files, read_dump
 from harness.spec import Spec
 
 REPO = Path(__file__).resolve().parents[1]
@@ -40,10 +41,9 @@ def run_case(name: str, root: Path) -> dict:
                        check=True)
     screen = (run / "screen.txt").read_text()
     frames = []
-    for p in (run / "dump").glob("dump.*.txt"):
-        step = int(p.name.split(".")[1])
-        a = np.loadtxt(p, skiprows=9, ndmin=2)
-        frames.append((step, a))
+    for step, p in dump_files(run, rd.dump_pattern):      # binary dump custom
+        snap = read_dump(p)[0]
+        frames.append((step, np.column_stack([snap.data[c] for c in snap.columns])))
     frames.sort(key=lambda f: f[0])
     return {"spec": spec, "run": run, "rendered": rd, "screen": screen,
             "steps": np.array([f[0] for f in frames]), "frames": [f[1] for f in frames],
@@ -219,8 +219,8 @@ def test_binary_mixture_fills_by_volume_fractions(tmp_path):
     with open(run / "screen.txt", "w") as fh:
         subprocess.run([LIGGGHTS, "-in", "deck/in.liggghts"], cwd=run, stdout=fh,
                        stderr=subprocess.STDOUT, timeout=90, env=env, check=True)
-    last = max((run / "dump").glob("dump.*.txt"), key=lambda p: int(p.name.split(".")[1]))
-    a = np.loadtxt(last, skiprows=9)
+    snap = read_dump(dump_files(run, rd.dump_pattern)[-1][1])[0]
+    a = np.column_stack([snap.data[c] for c in snap.columns])
     n1, n2 = (a[:, 1] == 1).sum(), (a[:, 1] == 2).sum()
     assert (n1, n2) == (rd.variables["ngrains1"], rd.variables["ngrains2"])
     assert set(a[a[:, 1] == 1, 2]) == {0.002} and set(a[a[:, 1] == 2, 2]) == {0.0025}

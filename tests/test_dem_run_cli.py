@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from harness.cli import main
+from harness.dump import read_thermo
 from harness.store import RunDir, load_results
 
 REPO = Path(__file__).resolve().parents[1]
@@ -154,7 +155,11 @@ def test_kill9_drumrheo_run_then_run_again(reference_run, tmp_path):
     while time.monotonic() < t_end and p.poll() is None:
         recs = [s for s, f in rd.checkpoints() if f.name.startswith("record-")] \
             if rd.restart.is_dir() else []
-        if len(recs) >= 3:
+        scr = rd.segments / "screen.0.txt"
+        seen = read_thermo(scr.read_text(errors="replace"))["step"] \
+            if len(recs) >= 3 and scr.is_file() else []
+        # kill once the screen (what the runner resumes from) is past a mid-record checkpoint
+        if len(seen) and int(seen.max()) > sorted(recs)[1]:
             os.killpg(p.pid, signal.SIGKILL)
             killed = True
             break
