@@ -134,7 +134,21 @@ def compare_run(run_dir, out_dir: Path, cam_args, n_boot=300, progress=True) -> 
             "phi_continuum": pred["phi"],
             "theta_sd_deg": math.degrees(float(flow.get("theta_sd", 0.0) or 0.0)),
             "theta_frames": int(flow.get("n_frames", 1) or 1),
-            "record_note": tr.meta["source"].get("record_note", "")}
+            "record_note": tr.meta["source"].get("record_note", ""),
+            "spinup": spinup_state(run_dir)}
+
+
+def spinup_state(run_dir) -> dict:
+    """What the run's own steady-flow detection decided (markers the deck prints, kept in
+    status.json): steady or not, chunks used, the last relative change of the mean KE."""
+    try:
+        m = json.loads((Path(run_dir) / "status.json").read_text()).get("markers", {})
+    except (OSError, ValueError):
+        return {}
+    if "spinup_result.steady" not in m:
+        return {}
+    return {"steady": bool(int(m["spinup_result.steady"])), "chunks": int(m.get("spinup_result.chunks", 0)),
+            "last_rel_change": float(m.get("spinup.rel_change", float("nan")))}
 
 
 # --- figures ---------------------------------------------------------------------------------
@@ -266,6 +280,13 @@ def markdown(results: list[dict], paths: dict) -> str:
             L.append(f"- Bagnold steady state: {bag['error']}")
         if r.get("record_note"):
             L.append(f"- note: {r['record_note']}")
+        sp = r.get("spinup") or {}
+        if sp and sp["steady"]:
+            L.append(f"- spin-up: steady flow detected in the run after {sp['chunks']} chunks")
+        elif sp:
+            L.append(f"- **warning: spin-up not steady** after its maximum of {sp['chunks']} chunks "
+                     f"(last relative change of the mean kinetic energy {sp['last_rel_change']:.2f}): "
+                     f"the record starts while the flow still changes; read the lags with that in mind")
         L += ["", "| f [Hz] | δφ DEM [rad] | 95 % CI (bootstrap) | 95 % CI (noise floor) | SNR | "
                   "τ (μ=tanθ) | δφ continuum | A_P/A_D DEM | A_P/A_D continuum |",
               "|---|---|---|---|---|---|---|---|---|"]

@@ -94,3 +94,16 @@ def test_fit_mu_goes_through_continuum_fitter():
     assert r["mu"] == pytest.approx(0.45, rel=0.02)
     one = fit_mu(f[:1], linear.phase_lag(tau[:1]), u, th, dphi_err=0.01)
     assert one["mu"] == pytest.approx(0.45, rel=1e-6) and "root" in one["method"]
+
+
+def test_spinup_state_reads_the_runs_own_decision(tmp_path):
+    """The report surfaces the deck's steady-flow decision (markers kept in status.json)."""
+    from harness.compare import spinup_state
+    (tmp_path / "status.json").write_text(json.dumps({"markers": {
+        "spinup_result.steady": 0, "spinup_result.chunks": 4, "spinup.rel_change": 0.311}}))
+    assert spinup_state(tmp_path) == {"steady": False, "chunks": 4, "last_rel_change": 0.311}
+    (tmp_path / "status.json").write_text(json.dumps({"markers": {
+        "spinup_result.steady": 1, "spinup_result.chunks": 3, "spinup.rel_change": 0.02}}))
+    assert spinup_state(tmp_path)["steady"] is True
+    (tmp_path / "status.json").write_text(json.dumps({"markers": {}}))
+    assert spinup_state(tmp_path) == {}
