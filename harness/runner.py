@@ -435,7 +435,10 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
         seg.update(rc=rc, wall_time_s=dtw, finished_at=now_iso())
         segments.append(seg)
         if rc == 0 and not errors:
+            t_engine_end = t0 + dtw           # what follows is drumrheo's own time
+            tc = time.monotonic()
             conv.poll(final=True)
+            t_convert = time.monotonic() - tc
             break
         writer.close()
         if restart_file is not None and any("restart" in e.lower() for e in errors):
@@ -447,11 +450,11 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
                         markers=plan.markers,
                         error=(errors[0] if errors else f"engine exit code {rc}"))
         return rd.status()
-    t_engine_end = time.monotonic()
     out = _finish(rd, plan, writer, digest, version, wall, segments)
     # drumrheo's own time around the engine (the bench reports it)
     return rd.write_status(driver_s={"before_engine": t0 - t_call,
                                      "after_engine": time.monotonic() - t_engine_end,
+                                     "convert_after_engine": t_convert,
                                      "total": time.monotonic() - t_call}) \
         if out.get("state") == "done" else out
 
