@@ -204,3 +204,53 @@ def test_kill9_drumrheo_run_then_run_again(reference_run, tmp_path):
     for col in cols:
         sel = ~fresh if col.startswith("tscheck") else slice(None)
         np.testing.assert_array_equal(a.thermo[col][sel], b.thermo[col][sel], err_msg=col)
+
+
+@pytest.mark.engine
+def test_kill9_resume_on_two_ranks_measured_not_bitwise(tmp_path):
+    """The same kill -9 / run-again on 2 MPI ranks. Two uninterrupted 2-rank runs are
+    bitwise equal to each other, but the resumed one is not: measured 2026-12-13 (resumed
+    ~1,300 steps before the end) max |dx| = 1.8e-7 m, max |dv| = 7e-4 m/s. Cause not
+    established; the likely one is the atoms' per-rank order after read_restart (it sets
+    the order of the neighbour lists and so of the force sums). Bound: 1e-5 m (0.25 % of d,
+    ~50x the measurement); the drum law stays exact."""
+    spec_path = short_spec(tmp_path / "s.toml")
+    base = DRUMRHEO + ["run", str(spec_path), "--runs-dir", str(tmp_path / "runs"),
+                       "--np", "2", "--no-progress"]
+    out = subprocess.run(base + ["--name", "ref"], capture_output=True, text=True, cwd=REPO,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    rd = RunDir(tmp_path / "runs" / "k")
+    p = subprocess.Popen(base + ["--name", "k"], cwd=REPO, start_new_session=True,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    killed, t_end = False, time.monotonic() + 60
+    while time.monotonic() < t_end and p.poll() is None:
+        recs = sorted(s for s, f in rd.checkpoints() if f.name.startswith("record-")) \
+            if rd.restart.is_dir() else []
+        scr = rd.segments / "screen.0.txt"
+        seen = read_thermo(scr.read_text(errors="replace"))["step"] \
+            if len(recs) >= 3 and scr.is_file() else []
+        if len(seen) and int(seen.max()) > recs[1]:
+            os.killpg(p.pid, signal.SIGKILL)
+            killed = True
+            break
+        time.sleep(0.05)
+    p.wait()
+    assert killed, "the run ended before it could be killed"
+    out = subprocess.run(base + ["--name", "k"], capture_output=True, text=True, cwd=REPO,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    st = rd.status()
+    assert st["state"] == "done" and len(st["segments"]) == 2
+    k0 = st["segments"][1]["start_step"]
+    a, b = load_results(tmp_path / "runs" / "ref"), load_results(rd.path)
+    np.testing.assert_array_equal(a.step, b.step)
+    np.testing.assert_array_equal(a.drum_displacement, b.drum_displacement)
+    assert np.abs(b.drum_measured - b.drum_displacement).max() <= 1e-9
+    for k in np.flatnonzero(a.step <= k0):                  # before the checkpoint: equal
+        np.testing.assert_array_equal(a.dump(k)["pos"], b.dump(k)["pos"])
+    after = np.flatnonzero(a.step > k0)
+    assert len(after) >= 5
+    dmax = max(np.abs(a.dump(k)["pos"] - b.dump(k)["pos"]).max() for k in after)
+    print(f"2 ranks: resume at {k0}, max |dx| after = {dmax:.3e} m over {len(after)} dumps")
+    assert dmax <= 1e-5
