@@ -30,6 +30,8 @@ import time
 
 import numpy as np
 
+from .figures import save_png
+
 TAUS = np.geomspace(0.02, 2.0, 10)
 REF = dict(theta_deg=23.0, mu_s=0.38, mu_2=0.60)
 
@@ -259,10 +261,7 @@ def _plot(rows, path):
     ax.legend(fontsize=7)
     ax.grid(True, which="both", lw=0.2)
     fig.tight_layout()
-    tmp = path[:-4] + ".tmp.png"
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, path)
+    save_png(fig, path)
 
 
 def _atomic_write(path, text):

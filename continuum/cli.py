@@ -12,6 +12,8 @@ import json
 import math
 import sys
 
+from .figures import save_png
+
 
 def _emit(obj) -> None:
     print(json.dumps(obj), flush=True)
@@ -68,7 +70,6 @@ def _cmd_linear(args) -> int:
 
 
 def _plot_linear(path: str, taus) -> None:
-    import os
     import numpy as np
     import matplotlib
     matplotlib.use("Agg")
@@ -89,9 +90,7 @@ def _plot_linear(path: str, taus) -> None:
     ax[2].invert_yaxis(); ax[2].set_ylabel("s = z/h (0 = surface)"); ax[2].legend(fontsize=7)
     fig.suptitle("linear response (independent of phi, d, h: depends on tau only)")
     fig.tight_layout()
-    tmp = path + ".tmp.png"
-    fig.savefig(tmp, dpi=110); plt.close(fig)
-    os.replace(tmp, path)
+    save_png(fig, path)
 
 
 # ---- continuum steady -----------------------------------------------------------------------

@@ -11,6 +11,8 @@ import argparse
 import json
 import sys
 
+from .figures import save_png
+
 
 def _cells(text: str):
     if text == "auto":
@@ -142,7 +144,6 @@ def _print_table(layer, results) -> None:
 
 
 def _plot(path, results) -> None:
-    import os
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -163,7 +164,4 @@ def _plot(path, results) -> None:
     ax[0].legend(fontsize=7)
     fig.suptitle("time-domain solver: depth profiles of the x response")
     fig.tight_layout()
-    tmp = path + ".tmp.png"
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, path)
+    save_png(fig, path)

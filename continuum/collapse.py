@@ -9,9 +9,10 @@ Every figure states phi (the solid fraction in P) and the sweep's ranges.
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
+
+from .figures import save_png
 
 
 def collapse_stats(table, columns, tau_lo=0.01, tau_hi=3.0) -> dict:
@@ -74,11 +75,7 @@ def plot_collapse(cases, path: str, phi: float, title_extra: str = "") -> str:
     fig.suptitle(f"mu(I) layer sweep: delta_phi vs t_eta/t_f   (solid fraction phi = {phi:g} in "
                  f"P = phi rho_p g z cos theta){title_extra}", fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 0.95))
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = path[:-4] + ".tmp.png"
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, path)
+    save_png(fig, path)
     return path
 
 
@@ -110,8 +107,5 @@ def plot_fit(f, dphi, dphi_err, result, u_top, theta_deg, path, phi=None, g=9.81
     ax.legend(fontsize=8)
     ax.grid(True, which="both", lw=0.2)
     fig.tight_layout()
-    tmp = path[:-4] + ".tmp.png"
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, path)
+    save_png(fig, path)
     return path

@@ -33,6 +33,8 @@ import sys
 import time
 from pathlib import Path
 
+from continuum.figures import save_png
+
 BENCH_SPEC = {
     "name": "bench-drum-slab",
     "scene.length": 0.012,             # 6 d: the deck splits 2 ranks along x (facts)
@@ -236,8 +238,7 @@ def _plot(path: Path, s: dict) -> None:
     a2.set_title("same deck, side by side")
     a2.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_png(fig, path)
 
 
 CONVERSION_LABELS = (

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from continuum.figures import save_png
+
 DEFAULTS = dict(diameter=11, minmass=500.0, search_range=8.0, memory=3, n_bins=4)
 JSON_KEYS = ("fps_drumrheo", "fps_trackpy", "rms_px_drumrheo", "rms_px_trackpy",
              "recall_drumrheo", "recall_trackpy", "lock_drumrheo", "lock_trackpy",
@@ -222,7 +224,4 @@ def write_report(out, extra, res, out_dir):
     fig.suptitle(f"drumrheo {out['fps_drumrheo']:.0f} vs trackpy {out['fps_trackpy']:.0f} "
                  f"frames/s (x{extra['speed_ratio']:.1f}, shared machine)")
     fig.tight_layout()
-    tmp = d / f".tracker.png.tmp{os.getpid()}.png"
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, d / "tracker.png")
+    save_png(fig, d / "tracker.png")

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from continuum.figures import save_png
+
 PHASE_KEYS = ("f", "phi_drum", "phi_grains", "phase_lag_rad", "ci_low", "ci_high", "u_top",
               "n_tracks")
 
@@ -178,7 +180,6 @@ def cmd_phase(args) -> int:
 
 def plot_phase(tr, rows, png) -> Path:
     """Drum displacement and ensemble-mean grain u_x, each with its fitted sinusoids."""
-    import os
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -208,10 +209,4 @@ def plot_phase(tr, rows, png) -> Path:
     for a in ax:
         a.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
-    png = Path(png)
-    png.parent.mkdir(parents=True, exist_ok=True)
-    tmp = png.with_name(f".{png.stem}.tmp{os.getpid()}.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, png)
-    return png
+    return save_png(fig, png)

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from continuum.errors import InputError
+from continuum.figures import save_png
 
 G = 9.81
 
@@ -153,12 +154,7 @@ def spinup_state(run_dir) -> dict:
 
 # --- figures ---------------------------------------------------------------------------------
 def _save(fig, path: Path):
-    import matplotlib.pyplot as plt
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
+    return save_png(fig, path)
 
 
 def _phi_note(results) -> str:
