@@ -6,9 +6,7 @@ Only parsing and printing here; numerics in periodic / sweep / fit / collapse / 
 from __future__ import annotations
 
 import json
-import math
 import os
-import sys
 
 DEFAULT_OUT = os.path.join("runs", "continuum", "sweep")
 CASES = {"linear": "small amplitude (a -> 0)", "0.1": "A = 0.1 u_top",

@@ -23,7 +23,7 @@ So the scaled problem depends on (theta, mu_s, mu_2) only: d, h, I0, phi, g, rho
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 

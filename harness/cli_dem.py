@@ -10,7 +10,6 @@ InputError message (harness.cli prints it).
 """
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 

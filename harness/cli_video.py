@@ -1,7 +1,6 @@
 """CLI: ``drumrheo track VIDEO --out tracks.h5`` and ``drumrheo bench tracker``."""
 from __future__ import annotations
 
-import json
 import sys
 
 
