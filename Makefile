@@ -15,7 +15,7 @@ deb:
 	@if ! command -v liggghts >/dev/null || ! command -v mpirun >/dev/null; then \
 	  echo "installing Debian packages: $(DEB_PACKAGES)"; \
 	  $(SUDO) apt-get update -qq && \
-	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $(DEB_PACKAGES); \
+	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $(DEB_PACKAGES); \
 	fi
 
 venv: $(VENV)/.installed

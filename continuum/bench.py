@@ -8,7 +8,7 @@ Writes ``runs/bench/continuum/`` (report.md, report.json, work_precision.png):
     - the discrete linear limit a -> 0 (one complex tridiagonal solve per frequency);
     every solver includes its default row: 120 cells (the default grid, cells="auto", is 120 cells
     over this curve's tau <= 2), BDF4 with 50 steps per period, HB with Nt = 8;
-  * the full sweep (continuum.sweep default grid, physical f = 0.5..4 Hz, 10 per curve, the grid
+  * the full sweep (continuum.param_sweep default grid, physical f = 0.5..4 Hz, 10 per curve, the grid
     chosen per point from tau), linear and at a = 0.1 u_top, on ``workers`` processes:
     un-deduplicated, and deduplicated over the scaled key in tau mode (the same tau list for every
     curve) for comparison; wall and the workers' CPU time (CPU/wall ~ 1 per worker on an idle
@@ -109,7 +109,7 @@ def finite_curve(quick=False, log=print):
     """Side by side: one 10-frequency curve at a = 0.1 u_top (tau = 0.02..2, reference layer, 120
     cells): harmonic balance vs BDF4 time stepping to its periodic state (the mean flow relaxes
     slowly, so time stepping needs many periods at large tau)."""
-    from . import discretize as DZ, periodic as P, sweep as S, timestep as TS
+    from . import discretize as DZ, periodic as P, param_sweep as S, bdf as TS
     from .params import LayerParams
     layer = LayerParams(**{"theta_deg": 23.0, "mu_s": 0.38, "mu_2": 0.60})
     f = layer.freq(TAUS)
@@ -148,7 +148,7 @@ def finite_curve(quick=False, log=print):
 
 
 def sweep_times(quick=False, workers=2, log=print):
-    from . import linear, sweep as S
+    from . import linear, param_sweep as S
     out = {}
     plan_lin = S.plan_sweep(amplitude="linear")
     plan_fin = S.plan_sweep(amplitude=0.1)
@@ -196,9 +196,9 @@ def finite_errors(table, quick=False, log=print):
     """Sweep settings (the point's grid: 120 cells to tau = 3, more above; Nt = 8) vs BDF4 time
     stepping at convergence on the same grid, on a random sample plus the largest-tau point <= 5
     (so that one point on a grid finer than 120 cells is always checked)."""
-    from . import discretize as DZ, periodic as P, timestep as TS
+    from . import discretize as DZ, periodic as P, bdf as TS
     from .params import LayerParams
-    from .sweep import COLUMNS
+    from .param_sweep import COLUMNS
     c = {k: i for i, k in enumerate(COLUMNS)}
     rng = np.random.default_rng(0)
     n = 4 if quick else 12

@@ -91,7 +91,7 @@ def _cmd_response(args) -> int:
                              f"(1e-4 <= tau <= 100, t_eta = {layer.t_eta:.4g} s)")
 
     from tqdm import tqdm
-    from .timestep import SolverError
+    from .bdf import SolverError
     results, failed = [], []
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RuntimeWarning)

@@ -50,7 +50,7 @@ def _grid_from_args(args) -> dict | None:
 
 def run_case(amplitude, args, out_dir):
     """Plan + run (resumable) + write CSV for one amplitude case; returns (plan, result, csv)."""
-    from . import sweep as S
+    from . import param_sweep as S
     plan = S.plan_sweep(grid=_grid_from_args(args), freq_mode=args.freq_mode, n_freq=args.n_freq,
                         amplitude=amplitude, phi=args.phi)
     res = S.run_sweep(plan, n_cells=args.cells, nt=args.nt, workers=args.workers,
@@ -63,7 +63,7 @@ def run_case(amplitude, args, out_dir):
 
 
 def _cmd_sweep(args) -> int:
-    from . import sweep as S
+    from . import param_sweep as S
     from .collapse import collapse_stats
     os.makedirs(args.out, exist_ok=True)
     plan, res, csv = run_case(args.amplitude, args, args.out)
@@ -91,7 +91,7 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_collapse(args) -> int:
-    from . import sweep as S
+    from . import param_sweep as S
     from .collapse import collapse_stats, plot_collapse
     os.makedirs(args.out, exist_ok=True)
     cases = []

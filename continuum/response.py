@@ -1,7 +1,7 @@
 """Response of the oscillated mu(I) layer from the nonlinear time-domain solver (physical units in/out).
 
 ``solve_response(layer, forcing, ...) -> Response``: scales the problem (s = z/h, t' = t/t_eta,
-v = u/u_top; continuum.params), time-steps it to its periodic steady state (continuum.timestep:
+v = u/u_top; continuum.params), time-steps it to its periodic steady state (continuum.bdf:
 BDF4 + Newton on the graded finite-volume grid of continuum.discretize) and reports
 
     f, tau = t_eta f, phase_lag_rad (surface behind base, first harmonic, unwrapped along depth from
@@ -98,11 +98,11 @@ def solve_response(layer: LayerParams, forcing: Forcing, *, cells="auto", steps_
     """Time-domain response of ``layer`` to the base oscillation ``forcing`` (see module docstring).
 
     Raises InputError (zero amplitude: the phase is undefined; bad solver options) before any work,
-    continuum.timestep.SolverError if Newton fails or (``on_fail="raise"``) no periodic state is
+    continuum.bdf.SolverError if Newton fails or (``on_fail="raise"``) no periodic state is
     reached within ``max_periods`` (``on_fail="warn"``: RuntimeWarning and converged=False)."""
     from . import discretize as D
     from . import linear
-    from .timestep import integrate_periodic
+    from .bdf import integrate_periodic
 
     if not isinstance(layer, LayerParams):
         raise InputError("layer", type(layer).__name__, "a continuum.params.LayerParams")
@@ -170,7 +170,7 @@ def curve_work_precision(cells=(40, 80, 120, 160, 320), steps=(25, 50, 100), met
     for cells <= numpy_max_cells (it is ~100x slower)."""
     from . import linear
     from .discretize import Coeffs, Grid
-    from .timestep import integrate_periodic
+    from .bdf import integrate_periodic
     layer = layer or LayerParams()
     taus = np.geomspace(0.02, 2.0, 10) if taus is None else np.asarray(taus, float)
     co = Coeffs.from_layer(layer)

@@ -6,12 +6,17 @@ never skipped silently: if the binary is missing the test fails.
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = (REPO / ".." / "shared").resolve()
+DATA = REPO / "tests" / "data"
+
+# tests/<package>/ mirror the packages; a few test modules share fixtures by plain import
+for _d in sorted(p for p in (REPO / "tests").iterdir() if p.is_dir() and p.name != "data"):
+    sys.path.insert(0, str(_d))
 
 # mpirun as root (CI runs as root)
 os.environ.setdefault("OMPI_ALLOW_RUN_AS_ROOT", "1")
@@ -20,10 +25,10 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 
 @pytest.fixture(scope="session")
-def shared_dir() -> Path:
-    if not SHARED.is_dir():
-        pytest.fail(f"../shared not found at {SHARED}")
-    return SHARED
+def data_dir() -> Path:
+    """Real recordings kept in the repository (tests/data/*/LICENSE): Photron MRAW/CIHX files
+    from pyMRAW's tests (MIT) and 24 colloid frames from trackpy-examples (BSD / CC-BY)."""
+    return DATA
 
 
 @pytest.fixture(scope="session")

@@ -1,0 +1,79 @@
+"""The ``drumrheo`` command line.
+
+Each layer owns its subcommands: a module listed in ``COMMAND_MODULES`` exposes
+``register(subparsers, bench_subparsers)`` and sets ``func`` on the parsers it adds.
+``func(args)`` returns an exit code (or None for 0). Every command that prints figures
+takes ``--json`` (one JSON object per line on stdout).
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+
+from continuum.errors import InputError
+
+# Order = order in --help. Modules are imported lazily-but-eagerly here; keep their
+# top-level imports light (import numba / LIGGGHTS helpers inside func).
+COMMAND_MODULES = [
+    "continuum.cli",        # drumrheo continuum ...; drumrheo bench continuum
+    "harness.cli.dem",      # drumrheo deck / run / sweep; drumrheo bench dem
+    "harness.cli.tracks",   # drumrheo tracks / phase / compare / demo
+    "harness.cli.video",    # drumrheo track; drumrheo bench tracker
+]
+
+
+def emit_json(obj) -> None:
+    """Print one JSON object on one line (the --json contract)."""
+    print(json.dumps(obj, sort_keys=False, default=_json_default), flush=True)
+
+
+def _json_default(o):
+    try:
+        import numpy as np
+        if isinstance(o, np.generic):
+            return o.item()
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+    except ImportError:  # pragma: no cover
+        pass
+    return str(o)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="drumrheo",
+        description="Rheology of flowing granular matter: DEM, video tracking, mu(I) continuum.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    bench = sub.add_parser("bench", help="measured speed against error; reports under runs/bench/")
+    bench_sub = bench.add_subparsers(dest="target", metavar="TARGET")
+    bench_sub.required = True
+    for name in COMMAND_MODULES:
+        try:
+            mod = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name:   # that layer has not landed yet
+                continue
+            raise
+        mod.register(sub, bench_sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        rc = args.func(args)
+    except InputError as exc:
+        print(f"drumrheo: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("drumrheo: interrupted", file=sys.stderr)
+        return 130
+    return int(rc or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

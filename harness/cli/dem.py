@@ -1,0 +1,128 @@
+"""``drumrheo deck | run | sweep`` and ``drumrheo bench dem``.
+
+    drumrheo deck SPEC.toml --out DIR
+    drumrheo run SPEC.toml [--np N] [--runs-dir DIR] [--name NAME] [--json]
+    drumrheo sweep SWEEP.toml --jobs J [--runs-dir DIR] [--np N] [--json]
+    drumrheo bench dem [--json] [--repeats R]
+
+Every spec is loaded and validated before any engine starts: a bad spec exits 2 with the
+InputError message (harness.cli prints it).
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+
+def register(subparsers, bench_subparsers) -> None:
+    p = subparsers.add_parser("deck", help="render a spec into a LIGGGHTS deck (no run)")
+    p.add_argument("spec", type=Path, help="SPEC.toml")
+    p.add_argument("--out", type=Path, required=True, help="folder for the deck")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.set_defaults(func=cmd_deck)
+
+    p = subparsers.add_parser("run", help="run a spec with LIGGGHTS into runs/<name>/")
+    p.add_argument("spec", type=Path, help="SPEC.toml")
+    p.add_argument("--np", type=int, default=1, help="MPI ranks (default 1)")
+    p.add_argument("--runs-dir", type=Path, default=Path("runs"), help="default runs/")
+    p.add_argument("--name", default=None, help="run folder name (default: spec name-digest)")
+    p.add_argument("--json", action="store_true", help="print the final status as JSON")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_run)
+
+    p = subparsers.add_parser("sweep", help="run a grid of specs (SWEEP.toml), resumable")
+    p.add_argument("sweep", type=Path, help="SWEEP.toml")
+    p.add_argument("--jobs", "-j", type=int, default=1, help="runs side by side (default 1)")
+    p.add_argument("--np", type=int, default=1, help="MPI ranks per run (default 1)")
+    p.add_argument("--runs-dir", type=Path, default=Path("runs"), help="default runs/")
+    p.add_argument("--json", action="store_true", help="one JSON object per run + summary")
+    p.set_defaults(func=cmd_sweep)
+
+    b = bench_subparsers.add_parser("dem", help="DEM particle-steps/s at 1 and 2 ranks; "
+                                                 "drumrheo overhead over a bare engine run")
+    b.add_argument("--json", action="store_true", help="one JSON summary object")
+    b.add_argument("--repeats", type=int, default=5, help="repeats per case (median)")
+    b.add_argument("--steps", type=int, default=3000, help="engine steps per case")
+    b.add_argument("--out", type=Path, default=Path("runs/bench/dem"))
+    b.set_defaults(func=cmd_bench)
+
+
+def _load(path: Path):
+    from harness.dem.spec import load_spec
+    return load_spec(path)
+
+
+def cmd_deck(args) -> int:
+    from harness.dem import deck as deckmod
+    from harness.cli import emit_json
+    spec = _load(args.spec)
+    args.out.mkdir(parents=True, exist_ok=True)
+    rdk = deckmod.render_deck(spec, args.out)
+    info = {"spec": str(args.spec), "digest": spec.digest(), "out": str(args.out),
+            "input": str(rdk.input), "geometry": str(rdk.geometry),
+            "mesh": str(rdk.geometry) if spec.scene.kind == "drum" else "",
+            "max_steps": getattr(rdk, "max_steps", None),
+            "phase_reference": getattr(rdk, "phase_reference", None)}
+    if args.json:
+        emit_json(info)
+    else:
+        print(f"deck for {args.spec} (digest {info['digest'][:12]}) in {args.out}")
+        print(f"  input: {info['input']}")
+        print(f"  geometry: {info['geometry']}")
+    return 0
+
+
+def cmd_run(args) -> int:
+    from continuum.errors import InputError
+    from harness.cli import emit_json
+    from harness.dem.runner import run_spec
+    if args.np < 1:
+        raise InputError("--np", args.np, "an integer >= 1")
+    spec = _load(args.spec)                     # raises InputError before any engine
+    st = run_spec(spec, args.runs_dir, name=args.name, nprocs=args.np,
+                  progress=not args.no_progress and not args.json)
+    summary = _summary(args.runs_dir, st)
+    if args.json:
+        emit_json(summary)
+    else:
+        print(f"{summary['run_dir']}: {summary['state']}"
+              + ("" if st.get("redone", True) else " (finished before; not redone)")
+              + f", {summary['n_dumps']} dumps, wall {summary['wall_time_s']:.1f} s")
+        if st.get("state") == "failed":
+            print(f"  error: {st.get('error')}\n  see {summary['run_dir']}/status.json",
+                  file=sys.stderr)
+    return 0 if st.get("state") == "done" else 1
+
+
+def _summary(runs_dir: Path, st: dict) -> dict:
+    return {"run_dir": str(Path(runs_dir) / st.get("name", "")), "state": st.get("state"),
+            "spec_digest": st.get("spec_digest"), "engine_version": st.get("engine_version"),
+            "np": st.get("np"), "wall_time_s": float(st.get("wall_time_s") or 0.0),
+            "n_dumps": int(st.get("n_dumps") or 0), "segments": len(st.get("segments", [])),
+            "redone": st.get("redone", True), "error": st.get("error")}
+
+
+def cmd_sweep(args) -> int:
+    from continuum.errors import InputError
+    from harness.cli import emit_json
+    from harness.dem import sweep as sw
+    if args.jobs < 1:
+        raise InputError("--jobs", args.jobs, "an integer >= 1")
+    swp = sw.load_sweep(args.sweep)               # validates every run's spec first
+    res = sw.run_sweep(swp, args.runs_dir, jobs=args.jobs, nprocs=args.np,
+                       progress=not args.json)
+    if args.json:
+        for r in res["runs"]:
+            emit_json(r)
+        emit_json({k: v for k, v in res.items() if k != "runs"})
+    else:
+        for r in res["runs"]:
+            print(f"{r['name']:40s} {r['state']:8s} {r['action']}")
+        print(f"sweep {res['sweep']}: {res['n_done']}/{res['n_runs']} done, "
+              f"{res['n_ran']} ran now, {res['n_skipped']} finished before")
+    return 0 if res["n_done"] == res["n_runs"] else 1
+
+
+def cmd_bench(args) -> int:
+    from harness.bench import dem as bench_dem
+    return bench_dem.main(args)

@@ -1,0 +1,575 @@
+"""Execute one spec: render -> run the engine -> convert dumps to results.h5 -> status.
+
+* A finished run (status ``done``, results.h5 present, same spec digest) is not redone.
+* A killed run resumes from its last readable checkpoint (``restart/*.restart``): the deck's
+  resume form re-reads it, re-issues every fix under the same ID (LIGGGHTS then restores
+  the ``move/mesh`` state, so the drum law continues without a phase jump: tested), and
+  runs ``upto`` the end step. Dumps after the checkpoint are forgotten and written again.
+* Dumps are converted into ``results.partial.h5`` while the engine runs (a dump file is
+  complete once a later one exists); the file is renamed ``results.h5`` when the run ends.
+* Progress: a tqdm bar on stderr fed by the thermo rows of the engine's screen.
+
+The deck side is reached through a *renderer* (:class:`Plan` is what the runner needs
+from it); :class:`SpecRenderer` adapts ``harness.dem.spec`` / ``harness.dem.deck`` (dem-decks).
+"""
+from __future__ import annotations
+
+import math
+import os
+import re
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+from continuum.errors import InputError
+from harness.dem import dump as dumpmod
+from harness.dem.engine import Engine, engine_errors, parse_version, stop_stale_engine
+from harness.dem.store import (ResultsWriter, RunDir, atomic_write_text, drumrheo_commit,
+                           log_tail, now_iso)
+
+
+@dataclass
+class Plan:
+    """What the runner needs to know about a rendered deck.
+
+    Quantities only known while the engine runs (the spin-up length is detected in the
+    run) come from marker lines the deck prints, ``drumrheo: <key> = <value>``:
+    ``oscillation_start_step`` (the step the move/mesh oscillation fixes are issued, the
+    law's t = 0 unless ``t_ref`` is given) and ``end_step``.
+    """
+    input_file: Path                      # the deck's main input (absolute)
+    dt: float                             # time step (s), constant over the run
+    forcing: list                         # [(A m, f Hz, phase rad), ...]
+    phase_reference: dict                 # logged as is (JSON) in results.h5
+    end_step: int | None = None           # last step; None: from the marker
+    max_steps: int | None = None          # progress-bar total while end_step is unknown
+    t_ref: float | None = None            # sim time (s) of t = 0 of the law; None: marker
+    oscillation_start_step: int | None = None   # None: from the marker
+    scene: str = "drum"
+    scene_attrs: dict = field(default_factory=dict)
+    dump_pattern: str = "post/dump.*.txt"
+    mesh_pattern: str | None = "post/mesh.*.stl"
+    mesh_file: Path | None = None         # the mesh at rest (the deck's STL)
+    x_offset: float = 0.0                 # law constant: x_mesh - x_rest = offset + sum(...)
+    resume: Callable[[Path, int], Path] | None = None
+    markers: dict = field(default_factory=dict)
+
+    def get(self, key: str):
+        v = getattr(self, key, None)
+        return v if v is not None else self.markers.get(key)
+
+    def law_origin(self) -> float | None:
+        if self.t_ref is not None:
+            return float(self.t_ref)
+        s = self.get("oscillation_start_step")
+        return None if s is None else int(s) * self.dt
+
+
+class Renderer(Protocol):
+    def digest(self, spec: Any) -> str: ...
+    def spec_text(self, spec: Any) -> str: ...
+    def render(self, spec: Any, deck_dir: Path) -> Plan: ...
+
+
+MARKER_RE = re.compile(r"^\s*drumrheo:\s*([A-Za-z_][A-Za-z0-9_]*)\s*=\s*(\S+)")
+EVENT_RE = re.compile(r"^\s*DRUMRHEO\s+(\w+)\s*(.*)$")
+
+
+def parse_marker_line(line: str) -> dict:
+    """Markers of one screen line.
+
+    Two forms: ``drumrheo: key = value`` and ``DRUMRHEO <event> key value key value ...``
+    (the deck templates' form; ``DRUMRHEO record_start step N ... end_step M`` gives
+    ``oscillation_start_step`` = N and ``end_step`` = M; ``mesh_x_offset=x_D(t)-x_D(t0)``
+    on that line says the mesh offset is measured from the law's value at t0).
+    """
+    m = MARKER_RE.match(line)
+    if m:
+        return {m.group(1): _number(m.group(2))}
+    m = EVENT_RE.match(line)
+    if not m:
+        return {}
+    ev, toks = m.group(1), m.group(2).split()
+    out = {}
+    for k, v in zip(toks[0::2], toks[1::2]):
+        if re.fullmatch(r"[A-Za-z_]\w*", k):
+            out[f"{ev}.{k}"] = _number(v)
+    if ev == "record_start":
+        if "record_start.step" in out:
+            out["oscillation_start_step"] = out["record_start.step"]
+        if "record_start.end_step" in out:
+            out["end_step"] = out["record_start.end_step"]
+        if "mesh_x_offset=x_D(t)-x_D(t0)" in m.group(2):
+            out["x_offset_from_t0"] = 1
+    return out
+
+
+def parse_markers(text: str) -> dict:
+    """All markers of an engine screen (later ones win)."""
+    out: dict = {}
+    for ln in text.splitlines():
+        out.update(parse_marker_line(ln))
+    return out
+
+
+def _number(v: str):
+    for conv in (int, float):
+        try:
+            return conv(v)
+        except ValueError:
+            pass
+    return v
+
+
+# ---- the drum law and the engine's drum ------------------------------------------------
+def drum_law(plan: Plan, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Drum displacement and velocity along x at times ``t`` from the spec's law.
+
+    x(t) = offset + sum_k A_k cos(2 pi f_k (t - t_ref) + phase_k) once the oscillation is on
+    (t >= t_ref); the rest position 0 before.
+    """
+    t = np.asarray(t, dtype=float)
+    t_ref = plan.law_origin()
+    if t_ref is None:                     # not started yet: the drum is at rest
+        return np.zeros(t.shape), np.zeros(t.shape)
+    off = float(plan.x_offset)
+    if plan.markers.get("x_offset_from_t0"):
+        off = -sum(float(a) * math.cos(float(ph)) for a, _, ph in plan.forcing)
+    x = np.full(t.shape, off)
+    u = np.zeros(t.shape)
+    tau = t - t_ref
+    for a, f, ph in plan.forcing:
+        w = 2.0 * math.pi * float(f)
+        x += float(a) * np.cos(w * tau + float(ph))
+        u -= float(a) * w * np.sin(w * tau + float(ph))
+    on = tau >= -0.5 * plan.dt
+    return np.where(on, x, 0.0), np.where(on, u, 0.0)
+
+
+def measured_displacement(rest_x: np.ndarray, dumped_x: np.ndarray) -> tuple[float, float]:
+    """The mesh's axial displacement in a ``dump mesh/stl`` file, and its print bound.
+
+    x is unchanged by the rotation about the x axis, so every vertex moved by the same d.
+    Vertices are grouped by their rest x; the group printed with the finest absolute
+    precision (nearest x = 0; LIGGGHTS prints 6 significant digits) gives d. The bound is
+    the mean half-unit of the last printed digit of that group.
+    """
+    rx = np.unique(np.round(rest_x, 12))
+    d_est = float(dumped_x.mean() - rest_x.mean())
+    gap = float(np.diff(rx).min()) if len(rx) > 1 else 1.0
+    best = (float("nan"), float("inf"))
+    for c in rx:
+        sel = np.abs(dumped_x - (c + d_est)) < 0.25 * gap
+        if not sel.any():
+            continue
+        bound = float(dumpmod.stl_print_bound(dumped_x[sel]).mean())
+        if bound < best[1]:
+            best = (float(dumped_x[sel].mean() - c), bound)
+    return best
+
+
+class _Converter:
+    """Turns complete dump files into rows of results.partial.h5, in step order."""
+
+    def __init__(self, rd: RunDir, plan: Plan, writer: ResultsWriter):
+        self.rd, self.plan, self.w = rd, plan, writer
+        st = writer.steps
+        self.last = int(st[-1]) if len(st) else -1
+        mf = plan.mesh_file
+        self.rest_x = (dumpmod.read_stl_vertices(mf)[:, 0]
+                       if mf and Path(mf).is_file() else None)
+
+    BATCH = 32           # dumps per HDF5 write (one resize/write/flush per batch)
+
+    def poll(self, final: bool = False) -> int:
+        rows: list = []
+        try:
+            return self._poll(final, rows)
+        finally:
+            self.w.append_many(rows)     # what was read, also if a later dump failed
+
+    def _poll(self, final: bool, rows: list) -> int:
+        files = dumpmod.dump_files(self.rd.path, self.plan.dump_pattern)
+        meshes = dict(dumpmod.dump_files(self.rd.path, self.plan.mesh_pattern)) \
+            if self.plan.mesh_pattern else {}
+        n = 0
+        for i, (step, path) in enumerate(files):
+            if step <= self.last:
+                continue
+            if not final and i == len(files) - 1:
+                break          # the newest file may still be being written
+            try:
+                snaps = dumpmod.read_dump(path)
+            except (ValueError, IndexError):
+                if final:
+                    raise
+                break          # being (re)written by the engine: next poll
+            if not snaps:
+                continue
+            parts = dumpmod.particles(snaps[-1])
+            t = step * self.plan.dt
+            x, u = drum_law(self.plan, np.array([t]))
+            meas, bound = float("nan"), float("nan")
+            if step in meshes and self.rest_x is not None:
+                vx = dumpmod.read_stl_vertices(meshes[step])[:, 0]
+                if len(vx) == len(self.rest_x):
+                    meas, bound = measured_displacement(self.rest_x, vx)
+            rows.append((step, t, parts, float(x[0]), float(u[0]), meas, bound))
+            if len(rows) >= self.BATCH:
+                self.w.append_many(rows)
+                rows.clear()
+            self.last = step
+            n += 1
+        return n
+
+
+def _progress_bar(total: int | None, initial: int, enabled: bool, desc: str):
+    from tqdm import tqdm
+    return tqdm(total=total, initial=initial, unit="step", file=sys.stderr, desc=desc,
+                disable=not enabled, dynamic_ncols=True, mininterval=0.5)
+
+
+def _segment_screens(rd: RunDir) -> list[Path]:
+    return sorted(rd.segments.glob("screen.*.txt"), key=lambda p: int(p.name.split(".")[1]))
+
+
+def _timestep_lines(text: str) -> list[str]:
+    """LIGGGHTS' check/timestep/gran report lines (kept in status.json too)."""
+    keys = ("rayleigh", "hertz time", "timestep/gran")
+    return [ln.strip() for ln in text.splitlines() if any(k in ln.lower() for k in keys)][:20]
+
+
+def _timestep_check(full: str, thermo: dict) -> dict:
+    """check/timestep/gran: its warnings, and the largest dt / (Rayleigh, Hertz) time
+    fractions if the deck put its vector in the thermo (``f_<id>[1] f_<id>[2]``)."""
+    out: dict = {"lines": _timestep_lines(full)}
+    cols = [c for c in thermo if "tscheck" in c or "timestep" in c]
+    for c, label in zip(sorted(cols), ("dt_over_rayleigh_max", "dt_over_hertz_max")):
+        v = np.asarray(thermo[c], dtype=float)
+        v = v[np.isfinite(v)]
+        if len(v):
+            out[label] = float(v.max())
+    return out
+
+
+def _wait_converting(proc, poll: Callable[[], None], interval: float = 0.5) -> int:
+    """Wait for the engine while a low-priority thread converts dumps (``poll``).
+
+    The converter thread is niced to 19 (Linux: per thread), so that on a machine whose
+    cores are all running engine ranks it takes only idle time; what it has not done by
+    the end is done by the final poll, at normal priority.
+    """
+    stop = threading.Event()
+    failure: list = []
+
+    def loop():
+        try:
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 19)
+        except (OSError, AttributeError):
+            pass
+        while not stop.wait(interval):
+            try:
+                poll()
+            except Exception as exc:   # a conversion error must not kill the engine run
+                failure.append(exc)
+                return
+    th = threading.Thread(target=loop, name="drumrheo-convert", daemon=True)
+    th.start()
+    try:
+        rc = proc.wait()
+    finally:
+        stop.set()
+        th.join()
+    if failure:
+        raise failure[0]
+    return rc
+
+
+# ---- running ---------------------------------------------------------------------------
+def run_spec(spec: Any, runs_dir: str | Path = "runs", name: str | None = None,
+             nprocs: int = 1, renderer: Renderer | None = None, engine: Engine | None = None,
+             progress: bool = True, convert_during: bool | None = None) -> dict:
+    """Run ``spec`` in ``runs_dir/name`` (default name: the spec's name or digest).
+
+    ``convert_during``: convert dumps while the engine runs (default: when the engine's
+    ranks leave a core free, i.e. nprocs < cpu count; else after the engine ends).
+
+    Returns the final status dict (``state`` done | failed). Raises InputError before the
+    engine starts if the spec or the options are bad.
+    """
+    renderer = renderer or SpecRenderer()
+    digest = renderer.digest(spec)       # the spec was validated when it was built
+    if int(nprocs) < 1:
+        raise InputError("np", nprocs, "an integer >= 1")
+    engine = engine or Engine.find()
+    rd = RunDir(Path(runs_dir) / (name or default_name(spec, digest)))
+    lockfd = rd.lock()
+    try:
+        if convert_during is None:
+            convert_during = int(nprocs) < (os.cpu_count() or 1)
+        return _run_locked(spec, rd, digest, int(nprocs), renderer, engine, progress,
+                           convert_during)
+    finally:
+        os.close(lockfd)
+
+
+def default_name(spec: Any, digest: str) -> str:
+    n = getattr(spec, "name", None)
+    return f"{n}-{digest[:8]}" if n and n != "unnamed" else digest[:16]
+
+
+def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
+                engine: Engine, progress: bool, convert_during: bool = True) -> dict:
+    t_call = time.monotonic()
+    st = rd.status()
+    if rd.is_done(digest):
+        st["redone"] = False
+        return st
+    if st.get("spec_digest") not in (None, digest):
+        raise InputError("name", rd.path.name, "a run folder holding the same spec "
+                         f"(digest {str(st.get('spec_digest'))[:12]}) or a new name",
+                         f"this spec's digest is {digest[:12]}")
+    rd.create()
+    stop_stale_engine(st.get("engine_pid"), rd.path)
+    if not rd.spec_toml.exists():
+        atomic_write_text(rd.spec_toml, renderer.spec_text(spec))
+    if not st:
+        rd.write_status(state="pending", name=rd.path.name, spec_digest=digest, np=nprocs,
+                        created_at=now_iso())
+    plan = renderer.render(spec, rd.deck)
+
+    checkpoints = [c for c in rd.checkpoints() if c[1].stat().st_size > 0]
+    # the screen of a killed engine loses its last lines: resume from a checkpoint the
+    # stored thermo reaches, so that no thermo row is missing
+    seen = dumpmod.read_thermo("\n".join(p.read_text(errors="replace")
+                                         for p in _segment_screens(rd)))["step"]
+    checkpoints = [c for c in checkpoints if len(seen) and c[0] <= int(seen.max())]
+    resuming = bool(checkpoints) and st.get("state") in ("running", "failed")
+    if not resuming:       # fresh start: nothing before the first checkpoint is kept
+        for d in (rd.restart, rd.segments):
+            for p in d.glob("*"):
+                p.unlink()
+        for pat in (plan.dump_pattern, plan.mesh_pattern):
+            for _, p in (dumpmod.dump_files(rd.path, pat) if pat else []):
+                p.unlink()
+        rd.partial.unlink(missing_ok=True)
+        checkpoints, st = [], {}
+    wall = float(st.get("wall_time_s", 0.0))
+    segments = list(st.get("segments", []))
+    version = st.get("engine_version")
+    plan.markers.update(st.get("markers", {}))
+    for scr in _segment_screens(rd):      # markers printed by the killed segments
+        plan.markers.update(parse_markers(scr.read_text(errors="replace")))
+
+    while True:
+        start_step, restart_file = 0, None
+        if checkpoints:
+            start_step, restart_file = checkpoints[-1]
+            if plan.resume is None:
+                raise InputError("deck", "resume", "a deck with a resume form")
+            input_file = plan.resume(restart_file, start_step)
+        else:
+            input_file = plan.input_file
+        k = len(_segment_screens(rd))
+        screen = rd.segments / f"screen.{k}.txt"
+        if restart_file is not None:      # stale dumps of the killed segment go: the
+            for pat in (plan.dump_pattern, plan.mesh_pattern):   # engine rewrites them
+                for stp, p in (dumpmod.dump_files(rd.path, pat) if pat else []):
+                    if stp > start_step:
+                        p.unlink()
+        writer = ResultsWriter(rd)
+        writer.truncate_after(start_step if restart_file else -1)
+        conv = _Converter(rd, plan, writer)
+        bar = _progress_bar(plan.get("end_step") or plan.max_steps, start_step, progress,
+                            rd.path.name)
+        cols: list = []
+        mlock = threading.Lock()
+
+        def on_line(line: str, bar=bar, cols=cols):
+            mk = parse_marker_line(line)
+            if mk:
+                with mlock:
+                    plan.markers.update(mk)
+                if "end_step" in mk:
+                    bar.total = int(mk["end_step"])
+                    bar.refresh()
+                return
+            s = dumpmod.thermo_progress(line, cols)
+            if s is not None and s > bar.n:
+                bar.update(s - bar.n)
+
+        t0 = time.monotonic()
+        proc = engine.launch(input_file, rd.path, screen, rd.segments / f"log.{k}.liggghts",
+                             nprocs, on_line=on_line)
+        seg = {"index": k, "start_step": start_step,
+               "restart_file": str(restart_file.relative_to(rd.path)) if restart_file else None,
+               "np": nprocs, "argv": proc.argv, "started_at": now_iso()}
+        rd.write_status(state="running", name=rd.path.name, spec_digest=digest, np=nprocs,
+                        engine_pid=proc.pid, drumrheo_commit=drumrheo_commit(),
+                        started_at=st.get("started_at") or now_iso(),
+                        segments=segments + [seg], wall_time_s=wall, markers=plan.markers)
+        last_marker_save = [dict(plan.markers)]
+
+        def poll():
+            if convert_during:
+                conv.poll()
+            with mlock:
+                now = dict(plan.markers)
+            if now != last_marker_save[0]:                # keep markers for a resume
+                last_marker_save[0] = now
+                rd.write_status(markers=now)
+
+        rc = _wait_converting(proc, poll)
+        dtw = time.monotonic() - t0
+        bar.close()
+        wall += dtw
+        text = screen.read_text(errors="replace") if screen.exists() else ""
+        version = parse_version(text) or version
+        plan.markers.update(parse_markers(text))
+        errors = engine_errors(text)
+        seg.update(rc=rc, wall_time_s=dtw, finished_at=now_iso())
+        segments.append(seg)
+        if rc == 0 and not errors:
+            t_engine_end = t0 + dtw           # what follows is drumrheo's own time
+            tc = time.monotonic()
+            conv.poll(final=True)
+            t_convert = time.monotonic() - tc
+            break
+        writer.close()
+        if restart_file is not None and any("restart" in e.lower() for e in errors):
+            restart_file.unlink()              # an unreadable (half-written) checkpoint
+            checkpoints = checkpoints[:-1]
+            continue
+        rd.write_status(state="failed", engine_version=version, wall_time_s=wall,
+                        segments=segments, engine_pid=None, log_tail=log_tail(screen),
+                        markers=plan.markers,
+                        error=(errors[0] if errors else f"engine exit code {rc}"))
+        return rd.status()
+    out = _finish(rd, plan, writer, digest, version, wall, segments)
+    # drumrheo's own time around the engine (the bench reports it)
+    return rd.write_status(driver_s={"before_engine": t0 - t_call,
+                                     "after_engine": time.monotonic() - t_engine_end,
+                                     "convert_after_engine": t_convert,
+                                     "total": time.monotonic() - t_call}) \
+        if out.get("state") == "done" else out
+
+
+def _finish(rd: RunDir, plan: Plan, writer: ResultsWriter, digest: str, version, wall,
+            segments) -> dict:
+    texts = [p.read_text(errors="replace") for p in _segment_screens(rd)]
+    for t in texts:
+        plan.markers.update(parse_markers(t))
+    # log.liggghts: the engine's own logs (they echo the input commands), one per segment;
+    # a killed segment's log may lack its last buffered lines: its screen is used then
+    logs = []
+    for i, scr in enumerate(_segment_screens(rd)):
+        lg = rd.segments / f"log.{scr.name.split('.')[1]}.liggghts"
+        t = lg.read_text(errors="replace") if lg.is_file() else ""
+        logs.append(t if "Total wall time" in t or "Loop time" in t[-4000:] else texts[i])
+    full = "".join(f"# ---- drumrheo: engine segment {i} ----\n{t}"
+                   for i, t in enumerate(logs))
+    atomic_write_text(rd.log, full)
+    thermo = dumpmod.read_thermo("\n".join(texts))
+    last_step = int(thermo["step"][-1]) if len(thermo["step"]) else -1
+    end_step = plan.get("end_step")
+    if end_step is not None and last_step < int(end_step):
+        writer.close()
+        rd.write_status(state="failed", engine_version=version, wall_time_s=wall,
+                        segments=segments, engine_pid=None, log_tail=log_tail(rd.log),
+                        error=f"engine stopped at step {last_step} < end_step {end_step}")
+        return rd.status()
+    # the law from the final markers (a dump converted before a marker was read is redone)
+    t = writer.f["dumps/time"][:]
+    x, u = drum_law(plan, t)
+    writer.f["drum/displacement"][:] = x
+    writer.f["drum/velocity"][:] = u
+    pref = dict(plan.phase_reference)
+    if plan.law_origin() is not None:
+        t0 = plan.law_origin()
+        n0 = int(round(t0 / plan.dt))
+        for k, v in (("t0", t0), ("osc_start_step", n0), ("time", t0), ("step", n0)):
+            if pref.get(k) is None:
+                pref[k] = v
+    attrs = {"spec_digest": digest, "scene": plan.scene, "engine_version": version or "",
+             "dt": float(plan.dt), "phase_reference": pref,
+             "drumrheo_commit": drumrheo_commit(), "spec_toml": rd.spec_toml.read_text(),
+             "markers": plan.markers}
+    scene = dict(plan.scene_attrs)
+    scene["forcing"] = [list(map(float, c)) for c in plan.forcing]
+    n = len(t)
+    writer.finalize(attrs, scene, thermo)
+    return rd.write_status(state="done", engine_version=version, wall_time_s=wall,
+                           segments=segments, engine_pid=None, finished_at=now_iso(),
+                           n_dumps=n, timestep_check=_timestep_check(full, thermo),
+                           markers=plan.markers, log_tail=None, error=None)
+
+
+# ---- the adapter to the deck layer (harness.dem.spec / harness.dem.deck) -----------------------
+class SpecRenderer:
+    """Renderer over dem-decks' ``Spec`` and ``render_deck``/``render_resume``."""
+
+    def digest(self, spec) -> str:
+        return spec.digest()
+
+    def spec_text(self, spec) -> str:
+        return spec.to_toml()
+
+    def render(self, spec, deck_dir: Path) -> Plan:
+        from harness.dem import deck as deckmod
+        rdk = deckmod.render_deck(spec, deck_dir)
+        return plan_from_rendered(spec, rdk, deck_dir)
+
+
+def _field(obj, *names, default=None):
+    for n in names:
+        if isinstance(obj, dict) and n in obj:
+            return obj[n]
+        if hasattr(obj, n):
+            return getattr(obj, n)
+    return default
+
+
+def plan_from_rendered(spec, rdk, deck_dir: Path) -> Plan:
+    """A Plan from dem-decks' ``RenderedDeck`` (harness/deck.py)."""
+    from harness.dem import deck as deckmod
+    pref = dict(_field(rdk, "phase_reference", default={}) or {})
+    forcing = [tuple(map(float, c)) for c in spec.forcing.table()]
+    t0 = pref.get("t0")
+    n0 = pref.get("osc_start_step")
+    # the deck's mesh sits at its written position at n0: offset x_D(t) - x_D(t0)
+    x_off = (-sum(a * math.cos(p) for a, _, p in forcing)
+             if "x_D(t0)" in str(pref.get("engine_offset", "")) else 0.0)
+    run_dir = Path(_field(rdk, "run_dir", default=Path(deck_dir).parent)).resolve()
+    geom = _field(rdk, "geometry", "mesh")
+
+    def resume(restart_file: Path, step: int) -> Path:
+        r = deckmod.render_resume(spec, deck_dir, Path(restart_file).resolve(), step,
+                                  run_dir=run_dir)
+        return Path(r.input).resolve()
+
+    return Plan(
+        input_file=Path(rdk.input).resolve(), dt=float(spec.dt), forcing=forcing,
+        phase_reference=pref, max_steps=int(_field(rdk, "max_steps", default=0) or 0) or None,
+        t_ref=float(t0) if t0 is not None else None,
+        oscillation_start_step=int(n0) if n0 is not None else None,
+        scene=str(_field(rdk, "scene", default=spec.scene.kind)),
+        scene_attrs=dict(_field(rdk, "scene_attrs", default={}) or {}) or _scene_attrs(spec),
+        dump_pattern=_field(rdk, "dump_pattern", default="dump/dump.*.bin"),
+        mesh_pattern=_field(rdk, "mesh_dump_pattern", default=None),
+        mesh_file=(Path(geom).resolve() if geom and str(geom).endswith(".stl") else None),
+        x_offset=x_off, resume=resume)
+
+
+def _scene_attrs(spec) -> dict:
+    sc = spec.scene
+    if sc.kind == "drum":
+        return {"radius": float(sc.radius), "slab_length": float(spec.slab_length),
+                "axis": "x", "omega": float(getattr(sc, "omega", 0.0))}
+    return {"theta": float(getattr(sc, "theta", 0.0)), "h": float(getattr(sc, "depth", 0.0)
+                                                                    or getattr(sc, "h", 0.0)),
+            "lx": float(spec.slab_length), "ly": float(spec.layer_ly)}

@@ -1,0 +1,321 @@
+"""The run store (Contract A): the run folder, its ``status.json`` and ``results.h5``.
+
+Layout of ``runs/<name>/``::
+
+    spec.toml        the spec as run (its digest names nothing; the folder name does)
+    deck/            the rendered deck, the mesh STL (and resume decks deck/resume-<step>.in)
+    post/            raw engine dumps (dump custom text, dump mesh/stl)
+    restart/         engine checkpoints
+    segments/        per engine segment: log.<k>.liggghts, screen.<k>.txt
+    log.liggghts     the engine log of all segments, concatenated (written when done)
+    status.json      pending | running | done | failed (+ engine version, wall time, commit)
+    results.h5       written as results.partial.h5 while running, renamed when complete
+
+Nothing half-written looks complete: status.json and results.h5 are written to a temp
+name in the same folder and ``os.replace``-d.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+STATES = ("pending", "running", "done", "failed")
+RESULTS = "results.h5"
+PARTIAL = "results.partial.h5"
+REPO = Path(__file__).resolve().parents[2]
+
+
+# ---- small utilities -------------------------------------------------------------------
+def now_iso() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "w") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+_COMMIT: str | None = None
+
+
+def drumrheo_commit() -> str:
+    """``git rev-parse HEAD`` of the drumrheo checkout (+ ``-dirty`` if harness/ changed)."""
+    global _COMMIT
+    if _COMMIT is None:
+        try:
+            head = subprocess.run(["git", "-C", str(REPO), "rev-parse", "HEAD"],
+                                  capture_output=True, text=True, timeout=20).stdout.strip()
+            dirty = subprocess.run(["git", "-C", str(REPO), "status", "--porcelain", "--",
+                                    "harness", "dem_inputs"], capture_output=True, text=True,
+                                   timeout=20).stdout.strip()
+            _COMMIT = (head or "unknown") + ("-dirty" if dirty else "")
+        except (OSError, subprocess.SubprocessError):
+            _COMMIT = "unknown"
+    return _COMMIT
+
+
+# ---- the run folder --------------------------------------------------------------------
+@dataclass(frozen=True)
+class RunDir:
+    path: Path
+
+    def __post_init__(self):
+        object.__setattr__(self, "path", Path(self.path).absolute())
+
+    spec_toml = property(lambda self: self.path / "spec.toml")
+    deck = property(lambda self: self.path / "deck")
+    post = property(lambda self: self.path / "post")
+    restart = property(lambda self: self.path / "restart")
+    segments = property(lambda self: self.path / "segments")
+    log = property(lambda self: self.path / "log.liggghts")
+    status_file = property(lambda self: self.path / "status.json")
+    results = property(lambda self: self.path / RESULTS)
+    partial = property(lambda self: self.path / PARTIAL)
+
+    def create(self) -> "RunDir":
+        for d in (self.path, self.deck, self.restart, self.segments):
+            d.mkdir(parents=True, exist_ok=True)
+        return self
+
+    # status -------------------------------------------------------------------------
+    def status(self) -> dict:
+        try:
+            return json.loads(self.status_file.read_text())
+        except (OSError, ValueError):
+            return {}
+
+    def write_status(self, **fields: Any) -> dict:
+        st = self.status()
+        st.update(fields)
+        if st.get("state") not in STATES:
+            raise ValueError(f"bad run state {st.get('state')!r}")
+        st["updated_at"] = now_iso()
+        atomic_write_text(self.status_file, json.dumps(st, indent=2, default=str) + "\n")
+        return st
+
+    def is_done(self, digest: str | None = None) -> bool:
+        st = self.status()
+        if st.get("state") != "done" or not self.results.is_file():
+            return False
+        return digest is None or st.get("spec_digest") == digest
+
+    def lock(self):
+        """An exclusive ``flock`` on the folder (released by the kernel if we are killed)."""
+        import fcntl
+        self.path.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path / ".lock", os.O_CREAT | os.O_RDWR, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise RuntimeError(f"run {self.path} is being run by another process") from None
+        return fd
+
+    def checkpoints(self) -> list[tuple[int, Path]]:
+        from harness.dem.dump import dump_files
+        return dump_files(self.restart, "*.restart")
+
+
+def log_tail(path: str | Path, nlines: int = 40) -> str:
+    try:
+        lines = Path(path).read_text(errors="replace").splitlines()
+    except OSError:
+        return ""
+    return "\n".join(lines[-nlines:])
+
+
+# ---- results.h5 writer -----------------------------------------------------------------
+_PARTICLE_SETS = (("id", np.int64, ()), ("type", np.int32, ()), ("radius", np.float64, ()),
+                  ("pos", np.float64, (3,)), ("vel", np.float64, (3,)))
+_DUMP_SETS = (("dumps/time", np.float64), ("dumps/step", np.int64),
+              ("drum/displacement", np.float64), ("drum/velocity", np.float64),
+              ("drum/measured_displacement", np.float64),
+              ("drum/measured_bound", np.float64))
+
+
+class ResultsWriter:
+    """Appends dumps to ``results.partial.h5``; :meth:`finalize` renames it ``results.h5``.
+
+    If the partial file is unreadable (the driver was killed inside an HDF5 write), it is
+    discarded and rebuilt from the raw dumps, which are kept in ``post/``.
+    """
+
+    def __init__(self, run_dir: RunDir):
+        import h5py
+        self.rd = run_dir
+        self._h5py = h5py
+        try:
+            self.f = h5py.File(run_dir.partial, "a")
+            self._ensure()
+        except (OSError, KeyError, ValueError):
+            run_dir.partial.unlink(missing_ok=True)
+            self.f = h5py.File(run_dir.partial, "a")
+            self._ensure()
+
+    def _ensure(self) -> None:
+        f = self.f
+        if "particles/offsets" in f:
+            return
+        for name, dt in _DUMP_SETS:
+            f.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dt, chunks=(1024,))
+        f.create_dataset("particles/offsets", data=np.zeros(1, np.int64), maxshape=(None,),
+                         chunks=(1024,))
+        for name, dt, tail in _PARTICLE_SETS:
+            f.create_dataset(f"particles/{name}", shape=(0, *tail), maxshape=(None, *tail),
+                             dtype=dt, chunks=(16384, *tail))
+
+    @property
+    def steps(self) -> np.ndarray:
+        return self.f["dumps/step"][:]
+
+    def truncate_after(self, step: int) -> None:
+        """Forget dumps after ``step`` (the resumed engine writes them again)."""
+        steps = self.steps
+        keep = int(np.searchsorted(steps, step, side="right"))
+        if keep == len(steps):
+            return
+        f = self.f
+        m = int(f["particles/offsets"][keep])
+        for name, _ in _DUMP_SETS:
+            f[name].resize((keep,))
+        f["particles/offsets"].resize((keep + 1,))
+        for name, _, _ in _PARTICLE_SETS:
+            f[f"particles/{name}"].resize((m, *f[f"particles/{name}"].shape[1:]))
+        f.flush()
+
+    def append(self, step: int, time: float, parts: dict, disp: float, vel: float,
+               measured: float = np.nan, bound: float = np.nan) -> None:
+        self.append_many([(step, time, parts, disp, vel, measured, bound)])
+
+    def append_many(self, rows: list) -> None:
+        """Append dumps ``(step, time, parts, disp, vel, measured, bound)`` in step order:
+        one resize and one write per dataset for the whole batch, one flush (cheaper than
+        a dump at a time: HDF5's per-call cost dominates for a few thousand grains)."""
+        if not rows:
+            return
+        f = self.f
+        k = f["dumps/step"].shape[0]
+        prev = int(f["dumps/step"][k - 1]) if k else None
+        for r in rows:
+            if prev is not None and int(r[0]) <= prev:
+                raise ValueError(f"dump step {r[0]} not after {prev}")
+            prev = int(r[0])
+        m0 = int(f["particles/offsets"][k])
+        ns = np.array([len(r[2]["id"]) for r in rows], dtype=np.int64)
+        m1 = m0 + int(ns.sum())
+        for name, dt, tail in _PARTICLE_SETS:
+            ds = f[f"particles/{name}"]
+            ds.resize((m1, *tail))
+            ds[m0:m1] = (np.asarray(rows[0][2][name], dtype=dt) if len(rows) == 1 else
+                         np.concatenate([np.asarray(r[2][name], dtype=dt) for r in rows]))
+        off = f["particles/offsets"]
+        off.resize((k + 1 + len(rows),))
+        off[k + 1:] = m0 + np.cumsum(ns)
+        for j, name in ((0, "dumps/step"), (1, "dumps/time"), (3, "drum/displacement"),
+                        (4, "drum/velocity"), (5, "drum/measured_displacement"),
+                        (6, "drum/measured_bound")):
+            col = [r[j] for r in rows]
+            f[name].resize((k + len(rows),))
+            f[name][k:] = np.asarray(col, dtype=f[name].dtype)
+        f.flush()
+
+    def finalize(self, attrs: dict, scene: dict, thermo: dict) -> Path:
+        f = self.f
+        for k, v in attrs.items():
+            f.attrs[k] = v if not isinstance(v, (dict, list)) else json.dumps(v)
+        g = f.require_group("scene")
+        for k, v in scene.items():
+            g.attrs[k] = json.dumps(v) if isinstance(v, (dict, list, tuple)) else v
+        if "thermo" in f:
+            del f["thermo"]
+        t = f.create_group("thermo")
+        for k, v in thermo.items():
+            t.create_dataset(k, data=np.asarray(v))
+        f.close()
+        os.replace(self.rd.partial, self.rd.results)
+        return self.rd.results
+
+    def close(self) -> None:
+        try:
+            self.f.close()
+        except Exception:  # pragma: no cover
+            pass
+
+
+# ---- results.h5 reader -----------------------------------------------------------------
+def _attr(v):
+    if isinstance(v, bytes):
+        v = v.decode()
+    if isinstance(v, np.generic):
+        v = v.item()
+    if isinstance(v, str) and v[:1] in "[{":
+        try:
+            return json.loads(v)
+        except ValueError:
+            return v
+    return v
+
+
+class Results:
+    """A finished run's ``results.h5`` (arrays are loaded on access, per dump)."""
+
+    def __init__(self, path: str | Path):
+        import h5py
+        self.path = Path(path)
+        with h5py.File(self.path, "r") as f:
+            self.attrs = {k: _attr(v) for k, v in f.attrs.items()}
+            self.scene = {k: _attr(v) for k, v in f["scene"].attrs.items()} \
+                if "scene" in f else {}
+            self.time = f["dumps/time"][:]
+            self.step = f["dumps/step"][:]
+            self.offsets = f["particles/offsets"][:]
+            self.drum_displacement = f["drum/displacement"][:]
+            self.drum_velocity = f["drum/velocity"][:]
+            self.drum_measured = f["drum/measured_displacement"][:] \
+                if "drum/measured_displacement" in f else None
+            self.drum_measured_bound = f["drum/measured_bound"][:] \
+                if "drum/measured_bound" in f else None
+            self.thermo = {k: f["thermo"][k][:] for k in f["thermo"]} if "thermo" in f else {}
+
+    def __len__(self) -> int:
+        return len(self.time)
+
+    @property
+    def spec_digest(self) -> str:
+        return self.attrs.get("spec_digest", "")
+
+    def dump(self, k: int) -> dict:
+        import h5py
+        if not -len(self) <= k < len(self):
+            raise IndexError(f"dump {k} of {len(self)}")
+        k %= len(self)
+        a, b = int(self.offsets[k]), int(self.offsets[k + 1])
+        with h5py.File(self.path, "r") as f:
+            out = {n: f[f"particles/{n}"][a:b] for n, _, _ in _PARTICLE_SETS}
+        out["time"], out["step"] = float(self.time[k]), int(self.step[k])
+        return out
+
+    def frames(self) -> Iterator[dict]:
+        for k in range(len(self)):
+            yield self.dump(k)
+
+
+def load_results(run_dir: str | Path) -> Results:
+    """``Results`` of ``run_dir`` (a run folder or a results.h5 path); only finished runs."""
+    p = Path(run_dir)
+    p = p if p.suffix == ".h5" else p / RESULTS
+    if not p.is_file():
+        raise FileNotFoundError(f"{p}: no results (run not finished?)")
+    return Results(p)

@@ -1,0 +1,249 @@
+"""Sweeps: a base spec and grids over any spec field -> a list of runs with stable names.
+
+SWEEP.toml::
+
+    name = "omega-scan"                  # the sweep folder: <runs-dir>/<name>/
+    base = "../examples/tiny-drum.toml"  # a spec file (relative to SWEEP.toml) ...
+    # [base] ...                         # ... or the spec inline as a table
+    [grid]                               # the cartesian product of these lists, in order
+    "scene.omega" = [0.5, 1.0]
+    "forcing.components[0].frequency" = [2.0, 4.0]
+
+Run k of the product is named ``<k:03d>-<leaf><value>-...`` (e.g. ``001-omega0.5-
+frequency4``): the name depends only on the sweep file, so running the same sweep again
+finds the same folders. Every run's spec is built and validated before anything starts.
+
+Execution goes through an :class:`Executor`: a task is one ``drumrheo run`` command line
+(spec file, runs dir, name, ranks), so a cluster back end only has to launch command lines
+(Slurm: one ``sbatch --wrap``; Dask: ``client.submit(subprocess.run, argv)``).
+:class:`LocalExecutor` runs J of them side by side (two 1-rank jobs beat one 2-rank job
+here). A killed sweep is resumed by running it again: finished runs (status ``done``, same
+digest) are skipped, a run killed half way resumes from its checkpoint.
+"""
+from __future__ import annotations
+
+import itertools
+import json
+import re
+import signal
+import subprocess
+import sys
+import threading
+import tomllib
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Protocol
+
+from continuum.errors import InputError
+from harness.dem.store import RunDir, atomic_write_text, now_iso
+
+
+@dataclass(frozen=True)
+class SweepRun:
+    name: str
+    overrides: dict
+    spec: Any
+
+
+@dataclass(frozen=True)
+class Sweep:
+    name: str
+    source: Path
+    runs: tuple[SweepRun, ...]
+
+
+# ---- building --------------------------------------------------------------------------
+_INDEX_RE = re.compile(r"^(\w+)\[(\d+)\]$")
+
+
+def set_dotted(d: dict, key: str, value) -> None:
+    """``d["a"]["b"][0]["c"] = value`` for key ``a.b[0].c`` (creating tables as needed)."""
+    parts = key.split(".")
+    cur: Any = d
+    for i, part in enumerate(parts):
+        last = i == len(parts) - 1
+        m = _INDEX_RE.match(part)
+        if m:
+            name, idx = m.group(1), int(m.group(2))
+            lst = cur.setdefault(name, [])
+            if not isinstance(lst, list) or idx >= len(lst):
+                raise InputError(f"grid.{key}", value, f"an existing list element "
+                                 f"({name} has {len(lst) if isinstance(lst, list) else 0})")
+            if last:
+                lst[idx] = value
+            else:
+                cur = lst[idx]
+        else:
+            if last:
+                cur[part] = value
+            else:
+                cur = cur.setdefault(part, {})
+                if not isinstance(cur, dict):
+                    raise InputError(f"grid.{key}", value, "a path through TOML tables")
+
+
+def _fmt(v) -> str:
+    s = f"{v:g}" if isinstance(v, float) else str(v)
+    return re.sub(r"[^A-Za-z0-9.+-]+", "_", s)
+
+
+def run_name(k: int, overrides: dict) -> str:
+    leaf = [re.sub(r"\[\d+\]", "", key.split(".")[-1]) for key in overrides]
+    tail = "-".join(f"{lf}{_fmt(v)}" for lf, v in zip(leaf, overrides.values()))
+    return (f"{k:03d}-{tail}" if tail else f"{k:03d}")[:120]
+
+
+def load_sweep(path: str | Path, spec_from_dict: Callable | None = None) -> Sweep:
+    """Read SWEEP.toml, build and validate every run's spec (InputError on the first bad)."""
+    import copy
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("sweep", str(path), "an existing SWEEP.toml")
+    try:
+        doc = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError("sweep", str(path), "valid TOML", why=str(exc)) from None
+    if spec_from_dict is None:
+        from harness.dem.spec import Spec
+        spec_from_dict = Spec.from_dict
+    unknown = sorted(set(doc) - {"name", "base", "grid"})
+    if unknown:
+        raise InputError(f"sweep.{unknown[0]}", doc[unknown[0]], "name | base | grid")
+    name = doc.get("name", path.stem)
+    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.+-]+", name):
+        raise InputError("sweep.name", name, "a word of letters, digits, _ . + -")
+    base = doc.get("base")
+    if isinstance(base, str):
+        bp = (path.parent / base).resolve()
+        if not bp.is_file():
+            raise InputError("sweep.base", base, "a spec TOML file (relative to SWEEP.toml)")
+        base = tomllib.loads(bp.read_text())
+    if not isinstance(base, dict):
+        raise InputError("sweep.base", base, "a spec file name or an inline [base] table")
+    grid = doc.get("grid", {})
+    if not isinstance(grid, dict):
+        raise InputError("sweep.grid", grid, "a table of field = [values]")
+    for k, v in grid.items():
+        if not isinstance(v, list) or not v:
+            raise InputError(f"grid.{k}", v, "a non-empty list of values")
+    keys = list(grid)
+    runs = []
+    for k, combo in enumerate(itertools.product(*(grid[key] for key in keys))):
+        over = dict(zip(keys, combo))
+        d = copy.deepcopy(base)
+        for key, v in over.items():
+            set_dotted(d, key, v)
+        rn = run_name(k, over)
+        d["name"] = f"{name}-{rn}"[:100]
+        runs.append(SweepRun(rn, over, spec_from_dict(d)))
+    names = [r.name for r in runs]
+    if len(set(names)) != len(names):
+        raise InputError("sweep.grid", keys, "values that give distinct run names")
+    return Sweep(name, path, tuple(runs))
+
+
+# ---- executors -------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RunTask:
+    """One run as a command line (what any back end launches)."""
+    name: str
+    argv: tuple[str, ...]
+    run_dir: Path
+
+
+class Executor(Protocol):
+    def submit(self, task: RunTask) -> Future: ...
+    def shutdown(self) -> None: ...
+
+
+def _pdeathsig():
+    import ctypes
+    try:
+        ctypes.CDLL("libc.so.6").prctl(1, int(signal.SIGTERM), 0, 0, 0)
+    except OSError:  # pragma: no cover
+        pass
+
+
+class LocalExecutor:
+    """J ``drumrheo run`` subprocesses side by side (threads wait on them)."""
+
+    def __init__(self, jobs: int = 1):
+        self.pool = ThreadPoolExecutor(max_workers=max(1, int(jobs)))
+        self._procs: list[subprocess.Popen] = []
+        self._lock = threading.Lock()
+
+    def _run(self, task: RunTask) -> int:
+        task.run_dir.mkdir(parents=True, exist_ok=True)
+        with open(task.run_dir / "driver.txt", "ab") as out:
+            p = subprocess.Popen(list(task.argv), stdout=out, stderr=subprocess.STDOUT,
+                                 stdin=subprocess.DEVNULL, preexec_fn=_pdeathsig)
+            with self._lock:
+                self._procs.append(p)
+            return p.wait()
+
+    def submit(self, task: RunTask) -> Future:
+        return self.pool.submit(self._run, task)
+
+    def shutdown(self) -> None:
+        self.pool.shutdown(wait=True)
+
+
+# ---- running ---------------------------------------------------------------------------
+def run_sweep(sweep: Sweep, runs_dir: str | Path = "runs", jobs: int = 1, nprocs: int = 1,
+              executor: Executor | None = None, progress: bool = True) -> dict:
+    """Run every run of ``sweep`` not finished yet; returns a summary (also sweep.json)."""
+    from tqdm import tqdm
+    root = Path(runs_dir) / sweep.name
+    (root / "specs").mkdir(parents=True, exist_ok=True)
+    manifest = root / "sweep.json"
+    tasks, rows = [], []
+    for r in sweep.runs:
+        rd = RunDir(root / r.name)
+        digest = r.spec.digest()
+        row = {"name": r.name, "run_dir": str(rd.path), "overrides": r.overrides,
+               "spec_digest": digest}
+        if rd.is_done(digest):
+            row.update(state="done", action="skipped (finished before)")
+        else:
+            sp = root / "specs" / f"{r.name}.toml"
+            atomic_write_text(sp, r.spec.to_toml())
+            argv = (sys.executable, "-m", "harness.cli", "run", str(sp), "--runs-dir",
+                    str(root), "--name", r.name, "--np", str(int(nprocs)), "--json",
+                    "--no-progress")
+            tasks.append((row, RunTask(r.name, argv, rd.path)))
+            row.update(state=rd.status().get("state", "pending"), action="queued")
+        rows.append(row)
+
+    def save():
+        atomic_write_text(manifest, json.dumps(
+            {"sweep": sweep.name, "source": str(sweep.source), "updated_at": now_iso(),
+             "runs": rows}, indent=2) + "\n")
+    save()
+    ex = executor or LocalExecutor(jobs)
+    lock = threading.Lock()
+    bar = tqdm(total=len(rows), initial=len(rows) - len(tasks), unit="run", file=sys.stderr,
+               desc=f"sweep {sweep.name}", disable=not progress)
+    futs = []
+    for row, task in tasks:
+        fut = ex.submit(task)
+
+        def done(f, row=row, task=task):
+            st = RunDir(task.run_dir).status()
+            with lock:
+                row.update(state=st.get("state", "failed"), action="ran",
+                           exit_code=f.result() if not f.exception() else None,
+                           segments=len(st.get("segments", [])), error=st.get("error"))
+                save()
+                bar.update(1)
+        fut.add_done_callback(done)
+        futs.append(fut)
+    for f in futs:
+        f.exception()
+    ex.shutdown()
+    bar.close()
+    save()
+    n_done = sum(r["state"] == "done" for r in rows)
+    return {"sweep": sweep.name, "sweep_dir": str(root), "n_runs": len(rows),
+            "n_done": n_done, "n_ran": len(tasks),
+            "n_skipped": len(rows) - len(tasks), "runs": rows}

@@ -1,0 +1,196 @@
+"""DEM run (Contract A results.h5) -> surface tracks (Contract B) through the virtual camera.
+
+Frames are DEM dumps on the camera's time grid: the dump interval must divide the camera
+period (stride = round(1/(fps dt_dump))); the camera never interpolates positions. By default
+the record is the last ``camera.duration`` seconds of the run (steady flow); it is shorter if
+the run is (said in ``meta['source']['record_note']``). Frame 0 is at t0 on the oscillation
+law's clock (sim time minus the run's phase-reference time), so ``phi_drum`` compares with
+the spec's phase. particle = DEM id (linking is exact); x along the drum axis, y downhill.
+The drum track is ``/drum/displacement`` of the run in px. The DEM flow state (theta, h,
+u_top in the DEM, d) goes to ``meta['flow']`` (see harness/flowstate.py).
+"""
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+import pandas as pd
+
+from continuum.errors import InputError
+from harness.tracks.camera import Camera, camera_axes, observe
+from harness.tracks import flowstate
+from harness.tracks import format as T
+
+_PERIOD_KEYS = ("slab_length", "length", "lx", "length_x", "period_x", "box_x")
+
+
+def phase_reference_time(attrs: dict) -> float:
+    """Sim time [s] that is t = 0 of the oscillation law, from results attrs."""
+    pr = attrs.get("phase_reference", {})
+    if isinstance(pr, str):
+        import json
+        try:
+            pr = json.loads(pr)
+        except ValueError:
+            pr = {}
+    if not isinstance(pr, dict):
+        return 0.0
+    for k in ("t0", "t_ref", "t_ref_s", "sim_time"):
+        v = pr.get(k)
+        if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
+            return float(v)
+    dt = pr.get("dt")
+    for k in ("osc_start_step", "step"):          # the record-start step n0: t0 = n0 dt
+        n0 = pr.get(k)
+        if isinstance(n0, int) and not isinstance(n0, bool) and isinstance(dt, (int, float)):
+            return n0 * float(dt)
+    return 0.0
+
+
+def period_x(scene: dict) -> float | None:
+    for k in _PERIOD_KEYS:
+        if k in scene:
+            try:
+                return float(scene[k])
+            except (TypeError, ValueError):
+                pass
+    return None
+
+
+def periods(results) -> tuple:
+    """(period along x, period along y or None) of the run's periodic box."""
+    scene = dict(results.scene or {})
+    layer = str(results.attrs.get("scene", scene.get("kind", ""))) == "layer"
+    if not (layer and "ly" in scene):
+        return period_x(scene), None
+    # the periodic length downhill as it appears in a camera along g: ly cos(theta)
+    return period_x(scene), float(scene["ly"]) * math.cos(float(scene.get("theta", 0.0)))
+
+
+def camera_dumps(time: np.ndarray, cam: Camera) -> tuple[np.ndarray, float, str]:
+    """Indices of the dumps on the camera's grid, the exact frame rate, and a note."""
+    time = np.asarray(time, float)
+    if time.size < 3:
+        raise InputError("run dumps", int(time.size), ">= 3 dumps")
+    dtd = float(np.median(np.diff(time)))
+    period = 1.0 / cam.fps
+    stride = int(round(period / dtd))
+    if stride < 1 or abs(stride * dtd - period) > 1e-3 * period:
+        raise InputError("camera.fps", cam.fps,
+                         f"1/fps a multiple of the dump interval {dtd:g} s "
+                         f"(e.g. fps = {1.0 / dtd:g} / k)", "the camera does not interpolate")
+    n_want = cam.n_frames
+    if cam.start is None:
+        last = time.size - 1
+        i0 = max(last - (n_want - 1) * stride, 0)
+    else:
+        i0 = int(np.searchsorted(time, cam.start - 1e-9 * max(1.0, abs(cam.start))))
+        if i0 >= time.size:
+            raise InputError("camera.start", cam.start, f"<= last dump time {time[-1]:g} s")
+    idx = np.arange(i0, time.size, stride)[:n_want]
+    note = "" if idx.size == n_want else (
+        f"run holds {idx.size} camera frames, fewer than the {n_want} asked "
+        f"({cam.duration:g} s at {cam.fps:g} fps)")
+    return idx, 1.0 / (stride * dtd), note
+
+
+def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
+                  progress: bool = True, use_numba: bool = True) -> T.Tracks:
+    """Tracks of the camera-visible grains of a ``harness.dem.store.Results`` (or any object with
+    ``time``, ``dump(k)``, ``drum_displacement``, ``scene``, ``attrs``)."""
+    cam = (cam or Camera()).validate()
+    s = cam.mm_per_px * 1e-3
+    idx, fps, note = camera_dumps(results.time, cam)
+    scene = dict(results.scene or {})
+    L = period_x(scene)
+    if L is not None and cam.image_width * s > L:
+        raise InputError("camera.image_width", cam.image_width,
+                         f"<= {int(L / s)} px (the periodic slab is {L * 1e3:g} mm long at "
+                         f"{cam.mm_per_px:g} mm/px)", "a grain would be seen twice")
+    first = results.dump(int(idx[0]))
+    is_layer = str(results.attrs.get("scene", scene.get("kind", ""))) == "layer"
+    Ly = None
+    if is_layer:
+        if "theta" not in scene:
+            raise InputError("results scene.theta", "missing", "the layer inclination [rad]")
+        th = float(scene["theta"])
+        surf = flowstate.layer_surface(first["pos"], first["radius"], th)
+        gravity = (0.0, math.sin(th), -math.cos(th))
+        Ly = float(scene["ly"]) if "ly" in scene else None
+    else:
+        surf = flowstate.fit_surface(first["pos"], first["radius"])
+        gravity = (0.0, 0.0, -1.0)
+    if cam.center is None:
+        xc = (float(np.min(first["pos"][:, 0])) + float(np.max(first["pos"][:, 0]))) / 2
+        if L is not None and "x_lo" in scene:
+            xc = float(scene["x_lo"]) + 0.5 * L
+        center = np.array([xc, surf.y_mid, surf.height(surf.y_mid)])
+    else:
+        center = np.asarray(cam.center, float)
+    frame = camera_axes(cam, surf.downhill, surf.normal, surf.theta, center, gravity=gravity)
+    if Ly is not None and cam.image_height * s > Ly * abs(frame.ey[1]):
+        raise InputError("camera.image_height", cam.image_height,
+                         f"<= {int(Ly * abs(frame.ey[1]) / s)} px (the periodic layer, "
+                         f"{Ly * 1e3:g} mm downhill, spans {Ly * abs(frame.ey[1]) * 1e3:.3g} mm "
+                         f"in this view)", "a grain would be seen twice")
+    it = range(idx.size)
+    if progress:
+        from tqdm import tqdm
+        it = tqdm(it, desc="camera", unit="frame", file=sys.stderr)
+    cols = {c: [] for c in ("frame", "particle", "x", "y", "mass", "size", "signal",
+                            "raw_mass", "depth_m", "ux_dem")}
+    flow_frames = []
+    pick = set(np.linspace(0, idx.size - 1, min(10, idx.size)).astype(int).tolist())
+    for k in it:
+        d = first if k == 0 else results.dump(int(idx[k]))
+        view = observe(d["pos"], d["radius"], frame, cam, period_x=L, use_numba=use_numba,
+                       period_y=Ly)
+        n = view.index.size
+        cols["frame"].append(np.full(n, k, np.int64))
+        cols["particle"].append(np.asarray(d["id"])[view.index].astype(np.int64))
+        cols["x"].append(view.u)
+        cols["y"].append(view.v)
+        cols["mass"].append(view.visible_px2)
+        cols["size"].append(view.r_px / math.sqrt(2.0))
+        cols["signal"].append(view.visible_fraction)
+        cols["raw_mass"].append(math.pi * view.r_px**2)
+        cols["depth_m"].append(surf.depth(np.asarray(d["pos"])[view.index]))
+        cols["ux_dem"].append(np.asarray(d["vel"])[view.index, 0])
+        if k in pick:
+            flow_frames.append({"pos": d["pos"], "vel": d["vel"], "radius": d["radius"]})
+    df = pd.DataFrame({c: np.concatenate(v) if v else np.zeros(0) for c, v in cols.items()})
+    df["ecc"] = 0.0
+    df["ep"] = 0.0
+    flow = flowstate.dem_flow_state(flow_frames, surface=surf if is_layer else None,
+                                    h_scene=scene.get("h") if is_layer else None).to_dict()
+    disp = np.asarray(results.drum_displacement, float)[idx]
+    drum = pd.DataFrame({"frame": np.arange(idx.size), "x_drum": disp / s})
+    t_ref = phase_reference_time(results.attrs)
+    camd = cam.to_dict()
+    camd.update(frame.to_dict())
+    camd["period_x_m"] = L
+    camd["period_y_m"] = Ly
+    source = {"kind": "dem", "path": str(run_path), "scene": results.attrs.get("scene", ""),
+              "spec_digest": results.attrs.get("spec_digest", ""),
+              "forcing": scene.get("forcing", []), "t_ref": t_ref,
+              "phase_reference": results.attrs.get("phase_reference", {}),
+              "first_dump": int(idx[0]), "dump_stride": int(idx[1] - idx[0]) if idx.size > 1 else 1,
+              "record_note": note}
+    meta = T.make_meta(fps=fps, mm_per_px=cam.mm_per_px, image_width=cam.image_width,
+                       image_height=cam.image_height, camera=camd, source=source,
+                       t0=float(results.time[idx[0]]) - t_ref, flow=flow)
+    return T.Tracks(df, drum, meta).validate()
+
+
+def run_to_tracks(run_dir, out, cam: Camera | None = None, progress: bool = True):
+    """``drumrheo tracks``: load results.h5 of ``run_dir``, write tracks to ``out``."""
+    from harness.dem.store import load_results
+    try:
+        res = load_results(run_dir)
+    except FileNotFoundError as exc:
+        raise InputError("RUN_DIR", str(run_dir), "a finished run folder with results.h5",
+                         str(exc)) from None
+    tr = dem_to_tracks(res, cam, run_path=str(run_dir), progress=progress)
+    T.write_tracks(out, tr)
+    return tr

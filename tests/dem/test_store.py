@@ -1,0 +1,124 @@
+"""results.h5 writer/reader (Contract A) and status.json, without the engine.
+
+The particle data come from the canned real dump (tests/data/dem/README.md).
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from harness.dem import dump
+from harness.dem.store import ResultsWriter, RunDir, load_results
+
+DATA = Path(__file__).resolve().parents[1] / "data" / "dem"
+
+
+def _parts():
+    return dump.particles(dump.read_dump(DATA / "dump.1500.txt")[0])
+
+
+def _fill(rd: RunDir, steps):
+    w = ResultsWriter(rd)
+    p = _parts()
+    for s in steps:
+        q = dict(p)
+        q["pos"] = p["pos"] + s          # distinguishable per dump
+        w.append(s, s * 1e-5, q, 1e-6 * s, 2e-6 * s, 1e-6 * s, 1e-10)
+    return w
+
+
+def test_round_trip_contract_a(tmp_path):
+    rd = RunDir(tmp_path / "r").create()
+    w = _fill(rd, [1000, 1250, 1500])
+    assert not rd.results.exists() and rd.partial.exists()    # not complete yet
+    w.finalize({"spec_digest": "abc", "scene": "drum", "engine_version": "3.8.0",
+                "dt": 1e-5, "phase_reference": {"step": 1000, "time": 0.01},
+                "drumrheo_commit": "x", "spec_toml": "a = 1\n"},
+               {"radius": 0.02, "slab_length": 0.004, "axis": "x", "omega": 3.14,
+                "forcing": [[1e-4, 20.0, -1.57]]},
+               {"step": np.array([0, 1500]), "kineng": np.array([0.0, 1.0])})
+    assert rd.results.exists() and not rd.partial.exists()
+    r = load_results(rd.path)
+    assert len(r) == 3
+    np.testing.assert_array_equal(r.step, [1000, 1250, 1500])
+    np.testing.assert_allclose(r.time, [0.01, 0.0125, 0.015])
+    np.testing.assert_array_equal(r.offsets, [0, 40, 80, 120])
+    d = r.dump(1)
+    p = _parts()
+    np.testing.assert_array_equal(d["pos"], p["pos"] + 1250)
+    np.testing.assert_array_equal(d["vel"], p["vel"])
+    np.testing.assert_array_equal(d["id"], p["id"])
+    assert d["step"] == 1250 and len(list(r.frames())) == 3
+    assert r.attrs["phase_reference"] == {"step": 1000, "time": 0.01}
+    assert r.scene["forcing"] == [[1e-4, 20.0, -1.57]] and r.scene["axis"] == "x"
+    np.testing.assert_allclose(r.drum_displacement, [1e-3, 1.25e-3, 1.5e-3])
+    np.testing.assert_array_equal(r.thermo["step"], [0, 1500])
+    with h5py.File(rd.results) as f:        # the raw layout named in Contract A
+        for name in ("dumps/time", "dumps/step", "particles/offsets", "particles/id",
+                     "particles/type", "particles/radius", "particles/pos", "particles/vel",
+                     "drum/displacement", "drum/velocity", "thermo/step"):
+            assert name in f, name
+        assert f["particles/id"].dtype == np.int64 and f["particles/type"].dtype == np.int32
+        assert f["particles/pos"].shape == (120, 3)
+        for a in ("spec_digest", "scene", "engine_version", "dt", "phase_reference",
+                  "drumrheo_commit", "spec_toml"):
+            assert a in f.attrs, a
+        assert json.loads(f.attrs["phase_reference"])["step"] == 1000
+
+
+def test_truncate_after_for_resume(tmp_path):
+    rd = RunDir(tmp_path / "r").create()
+    w = _fill(rd, [1000, 1250, 1500, 1750])
+    w.truncate_after(1250)
+    np.testing.assert_array_equal(w.steps, [1000, 1250])
+    assert w.f["particles/pos"].shape[0] == 80
+    with pytest.raises(ValueError):
+        w.append(1250, 0.0, _parts(), 0, 0)              # steps must increase
+    w.close()
+    w2 = ResultsWriter(rd)                               # reopened: state persisted
+    np.testing.assert_array_equal(w2.steps, [1000, 1250])
+    w2.close()
+
+
+def test_corrupt_partial_is_rebuilt(tmp_path):
+    rd = RunDir(tmp_path / "r").create()
+    rd.partial.write_bytes(b"\x89HDF\r\n garbage from a killed writer")
+    w = ResultsWriter(rd)
+    assert len(w.steps) == 0
+    w.close()
+
+
+def test_unfinished_run_has_no_results(tmp_path):
+    rd = RunDir(tmp_path / "r").create()
+    _fill(rd, [1000]).close()
+    with pytest.raises(FileNotFoundError):
+        load_results(rd.path)
+
+
+def test_status_is_atomic_and_validated(tmp_path):
+    rd = RunDir(tmp_path / "r").create()
+    rd.write_status(state="pending", spec_digest="d1")
+    rd.write_status(state="running")
+    st = rd.status()
+    assert st["state"] == "running" and st["spec_digest"] == "d1"
+    assert not list(rd.path.glob(".status.json.tmp*"))
+    with pytest.raises(ValueError):
+        rd.write_status(state="finished")                 # not one of the four states
+    assert rd.status()["state"] == "running"
+    assert not rd.is_done()
+    rd.write_status(state="done")
+    assert not rd.is_done()                                # no results.h5: not done
+
+
+def test_lock_is_exclusive(tmp_path):
+    import os
+    rd = RunDir(tmp_path / "r").create()
+    fd = rd.lock()
+    with pytest.raises(RuntimeError):
+        rd.lock()
+    os.close(fd)
+    os.close(rd.lock())

@@ -1,0 +1,179 @@
+"""Detector: numba kernels vs their numpy twins, sub-pixel accuracy and pixel locking on
+rendered frames with known truth (trackpy.locate on the same frames as a second method),
+and the must-show agreement with trackpy.locate on the real colloid frames."""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from harness.video import detect
+from harness.video.artificial import render_frame
+from harness.video.score import match_frame, lock_ratio
+
+warnings.filterwarnings("ignore", module="trackpy")
+
+
+def grid_frame(seed, noise=True, n_side=17, shape=(512, 512)):
+    rng = np.random.default_rng(seed)
+    ys, xs = np.mgrid[20:shape[0] - 20:n_side * 1j, 20:shape[1] - 20:n_side * 1j]
+    xs = xs.ravel() + rng.uniform(-3, 3, xs.size)
+    ys = ys.ravel() + rng.uniform(-3, 3, ys.size)
+    amps = 150 * rng.uniform(0.7, 1.3, xs.size)
+    img = render_frame(shape, xs, ys, amps=amps, rng=rng if noise else None)
+    return img, np.c_[xs, ys]
+
+
+def errors(det_yx, truth_xy):
+    a, b = match_frame(det_yx[:, ::-1], truth_xy, 2.0)
+    return det_yx[a][:, ::-1] - truth_xy[b], len(a)
+
+
+@pytest.fixture(scope="module")
+def frames():
+    return [grid_frame(s) for s in range(4)]
+
+
+def test_kernels_match_numpy_twin(frames):
+    img = frames[0][0]
+    L = detect.Locator(11, minmass=300)
+    k = detect._kernels()
+    for raw in (img, img.astype(np.float64) / 255):
+        thr = 1.0 if raw.dtype == np.uint8 else 1 / 255
+        # OpenCV float32 vs scipy float64 (incl. the integer boxcar's truncation), unclipped
+        bp32 = detect.bandpass(raw, 1.0, 11, -1e9)
+        bp64 = detect.bandpass_numpy(raw, 1.0, 11, -1e9)
+        assert np.abs(bp32 - bp64).max() < 1e-5 * np.abs(bp64).max()
+        # clipped: the same pixels are zeroed, except within float32 rounding of the threshold
+        z32 = detect.bandpass(raw, 1.0, 11, thr) == 0
+        z64 = detect.bandpass_numpy(raw, 1.0, 11, thr) == 0
+        assert np.all((z32 == z64) | (np.abs(bp64 - thr) < 1e-4 * max(thr, 1)))
+    bp = detect.bandpass(img, 1.0, 11, 1.0).astype(np.float64)
+    pn = detect.percentile_threshold(bp, 64, "numpy")
+    pk = detect.percentile_threshold(bp, 64, "numba")
+    assert abs(pn - pk) <= 2 * bp.max() / 4096
+    from scipy import ndimage
+    dil = ndimage.grey_dilation(bp, (16, 16), mode="constant")
+    coords = detect.maxima_numpy(bp, dil, pn, L.margin)
+    assert 289 <= len(coords) < 3000              # every spot, plus noise peaks
+    dy, dx, r2, cm, sm = L.masks
+    a = k["refine"](img, bp, 5, coords, 10, 0.6, dy, dx, r2, cm, sm)
+    b = detect.refine_numpy(img, bp, 5, coords, 10)
+    np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-9)
+    keep_k = k["drop_close"](a[:, :2].copy(), a[:, 2].copy(), 12.0)
+    keep_n = detect.drop_close_numpy(a[:, :2], a[:, 2], 12.0)
+    np.testing.assert_array_equal(np.sort(keep_k), keep_n)
+    assert len(keep_n) < len(a)                        # some duplicates were there to drop
+    g1 = k["gauss_refine"](bp, np.ascontiguousarray(a[:, :2]), 5, 2.5, 4, dy, dx)
+    g2 = detect.gauss_refine_numpy(bp, a[:, :2], 5, 2.5, 4)
+    np.testing.assert_allclose(g1, g2, atol=1e-9)
+    sup = (ndimage.binary_dilation(bp > 0, structure=L._disk.astype(bool))).astype(np.uint8)
+    np.testing.assert_allclose(k["noise"](img, sup), detect.noise_numpy(img, sup.astype(bool)),
+                               rtol=1e-9)
+    # whole pipeline: numba engine vs numpy engine
+    fa = detect.Locator(11, minmass=300).locate(img)
+    fb = detect.Locator(11, minmass=300, engine="numpy").locate(img)
+    assert abs(len(fa) - len(fb)) <= 2
+    i, j = match_frame(fa[:, [1, 0]], fb[:, [1, 0]], 0.5)
+    assert len(i) >= len(fb) - 2
+    assert np.abs(fa[i, :2] - fb[j, :2]).max() < 2e-3
+
+
+def test_columns_are_trackpys(frames):
+    import trackpy as tp
+    img = frames[1][0]
+    ours = detect.locate(img, 11, minmass=300)
+    theirs = tp.locate(img, 11, minmass=300)
+    assert list(ours.columns) == list(theirs.columns)
+    i, j = match_frame(ours[["x", "y"]].to_numpy(), theirs[["x", "y"]].to_numpy(), 1.0)
+    assert len(i) > 0.97 * len(theirs)
+    for c, tol in (("mass", 0.02), ("size", 0.01), ("raw_mass", 1e-9), ("signal", 0.02),
+                   ("ep", 0.05)):
+        rel = np.abs(ours[c].to_numpy()[i] / theirs[c].to_numpy()[j] - 1)
+        assert np.median(rel) < tol, c
+    assert np.median(np.abs(ours.ecc.to_numpy()[i] - theirs.ecc.to_numpy()[j])) < 0.01
+
+
+def test_subpixel_accuracy_rendered(frames):
+    import trackpy as tp
+    L = detect.Locator(11, minmass=300)
+    E, Et, n_true, n_m = [], [], 0, 0
+    for img, truth in frames:
+        e, m = errors(L.locate(img)[:, :2], truth)
+        t = tp.locate(img, 11, minmass=300)
+        et, _ = errors(t[["y", "x"]].to_numpy(), truth)
+        E.append(e)
+        Et.append(et)
+        n_true += len(truth) - 2 * 17 * 0      # every grid spot is inside the margin
+        n_m += m
+    E, Et = np.concatenate(E), np.concatenate(Et)
+    rms, rms_tp = np.sqrt(np.mean(E ** 2)), np.sqrt(np.mean(Et ** 2))
+    assert n_m / n_true > 0.99
+    assert rms < 0.05 and np.abs(E.mean(0)).max() < 0.005
+    assert rms <= rms_tp * 1.01                       # no worse than trackpy on the same frames
+    # noise-free: the centroid's own bias on this spot is small
+    img, truth = grid_frame(9, noise=False)
+    e, _ = errors(L.locate(img)[:, :2], truth)
+    assert np.sqrt(np.mean(e ** 2)) < 0.01
+
+
+def test_pixel_locking_bound(frames):
+    L = detect.Locator(11, minmass=300)
+    ours, naive = [], []
+    for img, truth in frames + [grid_frame(s) for s in range(4, 10)]:
+        f = L.locate(img)
+        ours.append(f[:, :2].ravel())
+        # a locking estimator for contrast: 3x3 centre of mass around the integer maximum
+        bp = detect.bandpass(img, 1.0, 11, 1.0)
+        yi, xi = np.rint(f[:, 0]).astype(int), np.rint(f[:, 1]).astype(int)
+        win = np.stack([bp[yi + dy, xi + dx] for dy in (-1, 0, 1) for dx in (-1, 0, 1)], 1)
+        off = np.array([(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1)], float)
+        naive.append(((win @ off) / win.sum(1)[:, None] + np.c_[yi, xi]).ravel())
+    lo, ln = lock_ratio(np.concatenate(ours)), lock_ratio(np.concatenate(naive))
+    n = np.concatenate(ours).size
+    assert n > 5000
+    assert lo < 1 + 5 * np.sqrt(10 / n)               # ~1.2 for 6e3 samples: no locking
+    assert ln > 2.0                                   # the bound can fail
+
+
+def test_bad_parameters():
+    from continuum.errors import InputError
+    with pytest.raises(InputError, match="diameter"):
+        detect.Locator(10)
+    with pytest.raises(InputError, match="percentile"):
+        detect.Locator(11, percentile=120)
+    with pytest.raises(InputError, match="image.ndim"):
+        detect.Locator(11).locate(np.zeros((4, 4, 3), np.uint8))
+
+
+def test_colloids_agree_with_trackpy(data_dir, tmp_path):
+    """Must show: drumrheo track on the real colloid frames finds within 5 % as many features
+    as trackpy.locate at the same diameter, and matched positions agree within 0.1 px."""
+    import trackpy as tp
+    from harness.cli import main
+    from harness.tracks.format import read_tracks
+    from harness.video.readers import open_video
+    d = data_dir / "colloids-bulk-water"
+    out = tmp_path / "c.h5"
+    rc = main(["track", str(d), "--out", str(out), "--diameter", "11", "--invert",
+               "--minmass", "100", "--frames", "0:24", "--fps", "24", "--no-link"])
+    assert rc == 0
+    ours = read_tracks(out).features
+    r = open_video(d)
+    n_ours = n_tp = 0
+    D = []
+    for k in range(24):
+        t = tp.locate(r[k], 11, invert=True, minmass=100)
+        o = ours[ours.frame == k]
+        n_ours += len(o)
+        n_tp += len(t)
+        i, j = match_frame(o[["x", "y"]].to_numpy(), t[["x", "y"]].to_numpy(), 1.0)
+        D.append(o[["x", "y"]].to_numpy()[i] - t[["x", "y"]].to_numpy()[j])
+    D = np.concatenate(D)
+    print(f"colloids: drumrheo {n_ours}, trackpy {n_tp}, matched {len(D)}, "
+          f"rms {np.sqrt(np.mean(D ** 2)):.4f} px, p95 {np.percentile(np.abs(D), 95):.4f} px")
+    assert abs(n_ours / n_tp - 1) < 0.05
+    assert len(D) > 0.9 * n_tp
+    assert np.sqrt(np.mean(D ** 2)) < 0.1
+    assert np.percentile(np.abs(D), 95) < 0.1
