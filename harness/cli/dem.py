@@ -75,9 +75,11 @@ def cmd_deck(args) -> int:
 def cmd_run(args) -> int:
     from continuum.errors import InputError
     from harness.cli import emit_json
-    from harness.dem.runner import run_spec
-    if args.np < 1:
-        raise InputError("--np", args.np, "an integer >= 1")
+    from harness.dem.runner import check_nprocs, run_spec
+    check_nprocs("--np", args.np)
+    if args.name is not None:
+        from harness.dem.store import check_name
+        check_name("--name", args.name)
     spec = _load(args.spec)                     # raises InputError before any engine
     st = run_spec(spec, args.runs_dir, name=args.name, nprocs=args.np,
                   progress=not args.no_progress and not args.json)
@@ -91,7 +93,7 @@ def cmd_run(args) -> int:
         if st.get("state") == "failed":
             print(f"  error: {st.get('error')}\n  see {summary['run_dir']}/status.json",
                   file=sys.stderr)
-    return 0 if st.get("state") == "done" else 1
+    return 0 if st.get("state") == "done" else 3     # 3: a failed computation
 
 
 def _summary(runs_dir: Path, st: dict) -> dict:
@@ -106,8 +108,10 @@ def cmd_sweep(args) -> int:
     from continuum.errors import InputError
     from harness.cli import emit_json
     from harness.dem import sweep as sw
-    if args.jobs < 1:
-        raise InputError("--jobs", args.jobs, "an integer >= 1")
+    from harness.dem.runner import check_nprocs
+    if not 1 <= args.jobs <= 64:
+        raise InputError("--jobs", args.jobs, "an integer from 1 to 64")
+    check_nprocs("--np", args.np)
     swp = sw.load_sweep(args.sweep)               # validates every run's spec first
     res = sw.run_sweep(swp, args.runs_dir, jobs=args.jobs, nprocs=args.np,
                        progress=not args.json)
@@ -120,7 +124,7 @@ def cmd_sweep(args) -> int:
             print(f"{r['name']:40s} {r['state']:8s} {r['action']}")
         print(f"sweep {res['sweep']}: {res['n_done']}/{res['n_runs']} done, "
               f"{res['n_ran']} ran now, {res['n_skipped']} finished before")
-    return 0 if res["n_done"] == res["n_runs"] else 1
+    return 0 if res["n_done"] == res["n_runs"] else 3
 
 
 def cmd_bench(args) -> int:

@@ -29,8 +29,8 @@ import numpy as np
 from continuum.errors import InputError
 from harness.dem import dump as dumpmod
 from harness.dem.engine import Engine, engine_errors, parse_version, stop_stale_engine
-from harness.dem.store import (ResultsWriter, RunDir, atomic_write_text, drumrheo_commit,
-                           log_tail, now_iso)
+from harness.dem.store import (ResultsWriter, RunDir, atomic_write_text, check_name,
+                               drumrheo_commit, is_run_folder, log_tail, now_iso)
 
 
 @dataclass
@@ -290,6 +290,76 @@ def _wait_converting(proc, poll: Callable[[], None], interval: float = 0.5) -> i
     return rc
 
 
+# ---- health of a run -------------------------------------------------------------------
+def fill_problem(markers: dict) -> str | None:
+    """The fill's shortfall, from the deck's ``DRUMRHEO fill_result atoms n target N``."""
+    n, target = markers.get("fill_result.atoms"), markers.get("fill_result.target")
+    if isinstance(n, (int, float)) and isinstance(target, (int, float)) and n != target:
+        return (f"fill: {int(n)} of {int(target)} grains inserted (the scene is too small "
+                "or too crowded for insert/pack; a larger slab or fewer ranks)")
+    return None
+
+
+def health_problem(plan: Plan, f, thermo: dict) -> str | None:
+    """What makes a finished engine run unusable, or None.
+
+    Checked over every dump of results.partial.h5 and the thermo rows: the number of atoms
+    is the same in every dump and every thermo row after the fill (the decks also stop
+    the engine on a lost atom: ``thermo_modify lost error``), positions and velocities are
+    finite, the grains are inside the drum (centre within R of the axis) or above the
+    layer's base (centre above the lowest base grain), and there is at least one dump.
+    """
+    steps = f["dumps/step"][:]
+    if len(steps) == 0:
+        return "no dump was written"
+    off = f["particles/offsets"][:]
+    counts = np.diff(off)
+    if len(np.unique(counts)) > 1:
+        k = int(np.flatnonzero(counts != counts[0])[0])
+        return (f"atom count changed: {int(counts[0])} atoms at step {int(steps[0])}, "
+                f"{int(counts[k])} at step {int(steps[k])}")
+    n_atoms = int(counts[0])
+    fill_step = plan.markers.get("fill_result.step")
+    if "atoms" in thermo and len(thermo["atoms"]):
+        a = np.asarray(thermo["atoms"], dtype=float)
+        s = np.asarray(thermo["step"], dtype=float)
+        sel = s >= (float(fill_step) if isinstance(fill_step, (int, float)) else s.max())
+        if sel.any() and (np.unique(a[sel]).size > 1 or a[sel][-1] != n_atoms):
+            return (f"atom count in the thermo rows after the fill: {sorted(set(a[sel]))} "
+                    f"(dumps: {n_atoms})")
+    radius = plan.scene_attrs.get("radius")
+    chunk = max(1, 2_000_000 // max(n_atoms, 1))          # dumps per read
+    base_z = None
+    for k0 in range(0, len(steps), chunk):
+        a, b = int(off[k0]), int(off[min(k0 + chunk, len(steps))])
+        pos = f["particles/pos"][a:b]
+        vel = f["particles/vel"][a:b]
+        typ = f["particles/type"][a:b]
+        bad = ~(np.isfinite(pos).all(axis=1) & np.isfinite(vel).all(axis=1))
+        if bad.any():
+            k = k0 + int(np.searchsorted(off[k0 + 1:], a + np.flatnonzero(bad)[0], "right"))
+            return f"non-finite position or velocity at step {int(steps[k])}"
+        if plan.scene == "drum" and radius:
+            r = np.hypot(pos[:, 1], pos[:, 2])
+            out = r > float(radius)
+            if out.any():
+                i = int(np.flatnonzero(out)[0])
+                k = k0 + int(np.searchsorted(off[k0 + 1:], a + i, "right"))
+                return (f"a grain left the drum: centre {r[i]:.4g} m from the axis "
+                        f"(R = {float(radius):.4g} m) at step {int(steps[k])}")
+        elif plan.scene == "layer":
+            mob, base = typ != 3, typ == 3
+            if base.any():
+                bz = float(pos[base, 2].min())
+                base_z = bz if base_z is None else min(base_z, bz)
+            if base_z is not None and mob.any() and float(pos[mob, 2].min()) < base_z:
+                return (f"a grain fell below the base: z = {float(pos[mob, 2].min()):.4g} m "
+                        f"< lowest base centre {base_z:.4g} m")
+            if not mob.any():
+                return "no mobile grain in a dump of the layer"
+    return None
+
+
 # ---- running ---------------------------------------------------------------------------
 def run_spec(spec: Any, runs_dir: str | Path = "runs", name: str | None = None,
              nprocs: int = 1, renderer: Renderer | None = None, engine: Engine | None = None,
@@ -304,18 +374,58 @@ def run_spec(spec: Any, runs_dir: str | Path = "runs", name: str | None = None,
     """
     renderer = renderer or SpecRenderer()
     digest = renderer.digest(spec)       # the spec was validated when it was built
-    if int(nprocs) < 1:
-        raise InputError("np", nprocs, "an integer >= 1")
+    check_nprocs("np", nprocs)
     engine = engine or Engine.find()
-    rd = RunDir(Path(runs_dir) / (name or default_name(spec, digest)))
+    engine.argv("in.liggghts", "log.liggghts", int(nprocs))   # mpirun present for np > 1
+    run_name = check_name("name", name) if name is not None else \
+        check_name("name", default_name(spec, digest))
+    rd = RunDir(Path(runs_dir) / run_name)
+    if not is_run_folder(rd.path):
+        # never clean a folder drumrheo did not make
+        raise InputError("name", run_name, "a new folder name or a drumrheo run folder",
+                         f"{rd.path} exists and holds files that are not a drumrheo run")
     lockfd = rd.lock()
     try:
         if convert_during is None:
             convert_during = int(nprocs) < (os.cpu_count() or 1)
         return _run_locked(spec, rd, digest, int(nprocs), renderer, engine, progress,
                            convert_during)
+    except (OSError, ValueError, KeyError) as exc:
+        if isinstance(exc, InputError):
+            raise
+        # disk full, an unreadable dump, ...: the run is failed, never left running
+        reason = f"{type(exc).__name__}: {exc}"
+        try:
+            rd.write_status(state="failed", engine_pid=None, error=reason,
+                            log_tail=_last_screen_tail(rd))
+        except OSError:
+            pass
+        raise RunFailed(rd.path, reason) from exc
     finally:
         os.close(lockfd)
+
+
+class RunFailed(RuntimeError):
+    """A run that could not be completed (status.json says failed when it could be written)."""
+
+    def __init__(self, path: Path, reason: str):
+        self.path, self.reason = Path(path), reason
+        super().__init__(f"run {path} failed: {reason}")
+
+
+def check_nprocs(field: str, nprocs) -> int:
+    """MPI ranks: an integer from 1 to the machine's core count (more ranks than cores
+    only slow a DEM run down, and too many sub-domains leave insert/pack no room)."""
+    cores = os.cpu_count() or 1
+    if isinstance(nprocs, bool) or not isinstance(nprocs, (int, np.integer)) \
+            or not 1 <= int(nprocs) <= cores:
+        raise InputError(field, nprocs, f"an integer from 1 to {cores} (the core count)")
+    return int(nprocs)
+
+
+def _last_screen_tail(rd: RunDir) -> str:
+    scr = _segment_screens(rd) if rd.segments.is_dir() else []
+    return log_tail(scr[-1]) if scr else ""
 
 
 def default_name(spec: Any, digest: str) -> str:
@@ -389,6 +499,8 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
                             rd.path.name)
         cols: list = []
         mlock = threading.Lock()
+        unhealthy: list = []          # a health check failed while the engine ran
+        running: list = []
 
         def on_line(line: str, bar=bar, cols=cols):
             mk = parse_marker_line(line)
@@ -398,6 +510,11 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
                 if "end_step" in mk:
                     bar.total = int(mk["end_step"])
                     bar.refresh()
+                bad = fill_problem(mk)
+                if bad and not unhealthy:     # no point simulating a half-filled scene
+                    unhealthy.append(bad)
+                    if running:
+                        running[0].proc.terminate()
                 return
             s = dumpmod.thermo_progress(line, cols)
             if s is not None and s > bar.n:
@@ -406,6 +523,9 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
         t0 = time.monotonic()
         proc = engine.launch(input_file, rd.path, screen, rd.segments / f"log.{k}.liggghts",
                              nprocs, on_line=on_line)
+        running.append(proc)
+        if unhealthy:
+            proc.proc.terminate()
         seg = {"index": k, "start_step": start_step,
                "restart_file": str(restart_file.relative_to(rd.path)) if restart_file else None,
                "np": nprocs, "argv": proc.argv, "started_at": now_iso()}
@@ -434,6 +554,12 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
         errors = engine_errors(text)
         seg.update(rc=rc, wall_time_s=dtw, finished_at=now_iso())
         segments.append(seg)
+        if unhealthy:
+            writer.close()
+            rd.write_status(state="failed", engine_version=version, wall_time_s=wall,
+                            segments=segments, engine_pid=None, log_tail=log_tail(screen),
+                            markers=plan.markers, error=unhealthy[0])
+            return rd.status()
         if rc == 0 and not errors:
             t_engine_end = t0 + dtw           # what follows is drumrheo's own time
             tc = time.monotonic()
@@ -482,6 +608,13 @@ def _finish(rd: RunDir, plan: Plan, writer: ResultsWriter, digest: str, version,
         rd.write_status(state="failed", engine_version=version, wall_time_s=wall,
                         segments=segments, engine_pid=None, log_tail=log_tail(rd.log),
                         error=f"engine stopped at step {last_step} < end_step {end_step}")
+        return rd.status()
+    bad = fill_problem(plan.markers) or health_problem(plan, writer.f, thermo)
+    if bad:
+        writer.close()
+        rd.write_status(state="failed", engine_version=version, wall_time_s=wall,
+                        segments=segments, engine_pid=None, log_tail=log_tail(rd.log),
+                        markers=plan.markers, error=bad)
         return rd.status()
     # the law from the final markers (a dump converted before a marker was read is redone)
     t = writer.f["dumps/time"][:]

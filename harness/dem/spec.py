@@ -34,16 +34,31 @@ CONTACT_MODELS = ("hertz",)
 TANGENTIAL_MODELS = ("history",)
 
 
+SEED_MAX = 2**31 - 1             # LIGGGHTS reads seeds as C ints
+
+
 def _is_prime(n: int) -> bool:
+    """Deterministic Miller-Rabin (exact for n < 3.3e24; the bases cover every int64): a
+    trial division up to sqrt(n) hung for a seed near 2**61."""
     if n < 2:
         return False
-    if n % 2 == 0:
-        return n == 2
-    k = 3
-    while k * k <= n:
-        if n % k == 0:
+    small = (2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37)
+    for q in small:
+        if n % q == 0:
+            return n == q
+    d, s = n - 1, 0
+    while d % 2 == 0:
+        d, s = d // 2, s + 1
+    for a in small:
+        x = pow(a, d, n)
+        if x in (1, n - 1):
+            continue
+        for _ in range(s - 1):
+            x = x * x % n
+            if x == n - 1:
+                break
+        else:
             return False
-        k += 2
     return True
 
 
@@ -263,8 +278,10 @@ class Numerics:
                            ("rolling_model", ROLLING_MODELS)):
             if getattr(self, n) not in allowed:
                 raise InputError(f"{p}.{n}", getattr(self, n), " | ".join(allowed))
-        if not isinstance(self.seed, int) or self.seed <= 10000 or not _is_prime(self.seed):
-            raise InputError(f"{p}.seed", self.seed, "a prime number > 10000 (LIGGGHTS)")
+        if (not isinstance(self.seed, int) or isinstance(self.seed, bool)
+                or not 10000 < self.seed <= SEED_MAX or not _is_prime(self.seed)):
+            raise InputError(f"{p}.seed", self.seed,
+                             f"a prime number with 10000 < seed <= {SEED_MAX} (LIGGGHTS: a C int)")
 
 
 @dataclass(frozen=True)
@@ -404,13 +421,25 @@ class Spec:
             p = Path(src)
             if not p.is_file():
                 raise InputError("spec", str(p), "an existing TOML file")
-            text = p.read_text()
+            try:
+                text = p.read_text(encoding="utf-8")
+            except UnicodeDecodeError as exc:
+                raise InputError("spec", str(p), "a UTF-8 TOML file",
+                                 f"byte {exc.start} is not UTF-8") from None
+            except OSError as exc:
+                raise InputError("spec", str(p), "a readable TOML file",
+                                 exc.strerror or str(exc)) from None
         else:
             text = src
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise InputError("spec", "<toml>", "valid TOML", why=str(exc)) from None
+        if not isinstance(data.get("scene"), dict):
+            # an empty file would otherwise run the whole default simulation
+            raise InputError("spec.scene", data.get("scene"),
+                             "a [scene] table (kind = \"drum\" or \"layer\")",
+                             "an empty or scene-less spec is refused")
         return cls.from_dict(data)
 
     def digest(self) -> str:

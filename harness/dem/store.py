@@ -26,6 +26,8 @@ from typing import Any, Iterator
 
 import numpy as np
 
+from continuum.errors import InputError
+
 STATES = ("pending", "running", "done", "failed")
 RESULTS = "results.h5"
 PARTIAL = "results.partial.h5"
@@ -64,6 +66,44 @@ def drumrheo_commit() -> str:
         except (OSError, subprocess.SubprocessError):
             _COMMIT = "unknown"
     return _COMMIT
+
+
+# ---- names -------------------------------------------------------------------------------
+NAME_MAX = 200
+# what a drumrheo run folder may hold before its status.json exists (a run killed early)
+RUN_ENTRIES = {"spec.toml", "deck", "dump", "post", "restart", "segments", "log.liggghts",
+               "status.json", RESULTS, PARTIAL, ".lock"}
+
+
+def check_name(field: str, name) -> str:
+    """A run or sweep name that stays one folder inside its parent: no path separators,
+    no ``..``, no control characters (refused with an InputError naming ``field``)."""
+    import unicodedata
+    valid = (f"1-{NAME_MAX} characters without '/', '\\', '..', control characters "
+             "or a leading '-'")
+    if not isinstance(name, str) or not name or len(name) > NAME_MAX:
+        raise InputError(field, name, valid)
+    bad = [c for c in name if c in "/\\" or c == os.sep or unicodedata.category(c)[0] == "C"]
+    if bad or ".." in name or name in (".",) or name.startswith("-") or name != name.strip():
+        raise InputError(field, name, valid)
+    return name
+
+
+def is_run_folder(path: Path) -> bool:
+    """True if ``path`` is absent, empty, or holds only what drumrheo writes into a run."""
+    path = Path(path)
+    if not path.exists():
+        return True
+    if not path.is_dir():
+        return False
+    try:
+        st = json.loads((path / "status.json").read_text())
+        if isinstance(st, dict) and st.get("spec_digest") and st.get("state") in STATES:
+            return True
+    except (OSError, ValueError):
+        pass
+    entries = {e.name for e in path.iterdir()}
+    return entries <= RUN_ENTRIES and "status.json" not in entries
 
 
 # ---- the run folder --------------------------------------------------------------------
@@ -120,12 +160,21 @@ class RunDir:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(fd)
-            raise RuntimeError(f"run {self.path} is being run by another process") from None
+            raise RunLocked(self.path) from None
         return fd
 
     def checkpoints(self) -> list[tuple[int, Path]]:
         from harness.dem.dump import dump_files
         return dump_files(self.restart, "*.restart")
+
+
+class RunLocked(InputError):
+    """Another drumrheo process holds the run folder's lock."""
+
+    def __init__(self, path: Path):
+        super().__init__("run", str(path), "a run folder no other drumrheo process is "
+                         "running (wait for it, or choose another --name)",
+                         "locked by another process")
 
 
 def log_tail(path: str | Path, nlines: int = 40) -> str:
@@ -313,9 +362,30 @@ class Results:
 
 
 def load_results(run_dir: str | Path) -> Results:
-    """``Results`` of ``run_dir`` (a run folder or a results.h5 path); only finished runs."""
+    """``Results`` of ``run_dir`` (a run folder or a results.h5 path); only finished runs.
+
+    A run whose status.json is not ``done`` (failed, running, pending) is refused by name
+    with its state and error; a missing or unreadable results.h5 too (InputError)."""
     p = Path(run_dir)
+    folder = p.parent if p.suffix == ".h5" else p
+    st_file = folder / "status.json"
+    if st_file.is_file():
+        try:
+            st = json.loads(st_file.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            st = {}
+        state = st.get("state") if isinstance(st, dict) else None
+        if state != "done":
+            why = f"its status is {state!r}"
+            if isinstance(st, dict) and st.get("error"):
+                why += f": {st['error']}"
+            raise InputError("RUN_DIR", str(folder), "a run whose status.json says done", why)
     p = p if p.suffix == ".h5" else p / RESULTS
     if not p.is_file():
-        raise FileNotFoundError(f"{p}: no results (run not finished?)")
-    return Results(p)
+        raise InputError("RUN_DIR", str(run_dir), "a finished run folder with results.h5",
+                         f"{p} does not exist (run not finished?)")
+    try:
+        return Results(p)
+    except (OSError, KeyError, ValueError, TypeError) as exc:
+        raise InputError("results.h5", str(p), "an HDF5 file written by drumrheo run",
+                         f"{type(exc).__name__}: {exc}") from None

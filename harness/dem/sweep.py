@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any, Callable, Protocol
 
 from continuum.errors import InputError
-from harness.dem.store import RunDir, atomic_write_text, now_iso
+from harness.dem.store import RunDir, atomic_write_text, check_name, now_iso
 
 
 @dataclass(frozen=True)
@@ -100,10 +100,7 @@ def load_sweep(path: str | Path, spec_from_dict: Callable | None = None) -> Swee
     path = Path(path)
     if not path.is_file():
         raise InputError("sweep", str(path), "an existing SWEEP.toml")
-    try:
-        doc = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError("sweep", str(path), "valid TOML", why=str(exc)) from None
+    doc = _read_toml("sweep", path)
     if spec_from_dict is None:
         from harness.dem.spec import Spec
         spec_from_dict = Spec.from_dict
@@ -113,12 +110,13 @@ def load_sweep(path: str | Path, spec_from_dict: Callable | None = None) -> Swee
     name = doc.get("name", path.stem)
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.+-]+", name):
         raise InputError("sweep.name", name, "a word of letters, digits, _ . + -")
+    check_name("sweep.name", name)
     base = doc.get("base")
     if isinstance(base, str):
         bp = (path.parent / base).resolve()
         if not bp.is_file():
             raise InputError("sweep.base", base, "a spec TOML file (relative to SWEEP.toml)")
-        base = tomllib.loads(bp.read_text())
+        base = _read_toml("sweep.base", bp)
     if not isinstance(base, dict):
         raise InputError("sweep.base", base, "a spec file name or an inline [base] table")
     grid = doc.get("grid", {})
@@ -134,13 +132,43 @@ def load_sweep(path: str | Path, spec_from_dict: Callable | None = None) -> Swee
         d = copy.deepcopy(base)
         for key, v in over.items():
             set_dotted(d, key, v)
-        rn = run_name(k, over)
+        rn = check_name(f"sweep run {k}", run_name(k, over))
         d["name"] = f"{name}-{rn}"[:100]
         runs.append(SweepRun(rn, over, spec_from_dict(d)))
     names = [r.name for r in runs]
     if len(set(names)) != len(names):
         raise InputError("sweep.grid", keys, "values that give distinct run names")
+    seen: dict = {}
+    for r in runs:              # the same physics twice is a mistake, not two runs
+        key = _physics_digest(r.spec)
+        if key in seen:
+            raise InputError("sweep.grid", r.overrides, "points that give distinct specs",
+                             f"run {r.name} is the same spec as {seen[key]}")
+        seen[key] = r.name
     return Sweep(name, path, tuple(runs))
+
+
+def _physics_digest(spec) -> str:
+    """Digest of a spec without its name (two runs with equal digests are duplicates)."""
+    import hashlib
+    if not hasattr(spec, "to_dict"):
+        return repr(spec)
+    d = dict(spec.to_dict())
+    d.pop("name", None)
+    return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _read_toml(field: str, path: Path) -> dict:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise InputError(field, str(path), "a UTF-8 TOML file",
+                         f"byte {exc.start} is not UTF-8") from None
+    except OSError as exc:
+        raise InputError(field, str(path), "a readable TOML file",
+                         exc.strerror or str(exc)) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(field, str(path), "valid TOML", why=str(exc)) from None
 
 
 # ---- executors -------------------------------------------------------------------------
