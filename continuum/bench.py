@@ -21,7 +21,6 @@ measured in the same run are the comparison.
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 import platform
@@ -30,7 +29,7 @@ import time
 
 import numpy as np
 
-from .figures import save_png
+from .io import atomic_write_text, save_png, write_json
 
 TAUS = np.geomspace(0.02, 2.0, 10)
 REF = dict(theta_deg=23.0, mu_s=0.38, mu_2=0.60)
@@ -264,13 +263,6 @@ def _plot(rows, path):
     save_png(fig, path)
 
 
-def _atomic_write(path, text):
-    tmp = path + ".tmp"
-    with open(tmp, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
-
-
 def run_bench(quick=False, out_dir=os.path.join("runs", "bench", "continuum"), workers=2, verbose=True):
     import sys
     log = (lambda s: print(s, file=sys.stderr, flush=True)) if verbose or True else (lambda s: None)
@@ -295,9 +287,9 @@ def run_bench(quick=False, out_dir=os.path.join("runs", "bench", "continuum"), w
               "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
                           "note": "shared with other helpers' jobs while measured"},
               "bench_wall_s": time.perf_counter() - t_start}
-    _atomic_write(os.path.join(out_dir, "report.json"), json.dumps(report, indent=1, default=float))
+    write_json(os.path.join(out_dir, "report.json"), report, indent=1)
     _plot(wp, os.path.join(out_dir, "work_precision.png"))
-    _atomic_write(os.path.join(out_dir, "report.md"), _markdown(report))
+    atomic_write_text(os.path.join(out_dir, "report.md"), _markdown(report))
     return summary
 
 

@@ -8,15 +8,14 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import math
 import sys
 
-from .figures import save_png
+from .io import save_png, to_json
 
 
 def _emit(obj) -> None:
-    print(json.dumps(obj), flush=True)
+    print(to_json(obj), flush=True)
 
 
 def add_layer_args(p: argparse.ArgumentParser, theta_default: float | None = 23.0) -> None:

@@ -8,10 +8,9 @@ Exit codes: 0 ok, 2 bad input, 3 solver failure or no periodic state within --ma
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
-from .figures import save_png
+from .io import save_png, to_json
 
 
 def _cells(text: str):
@@ -111,7 +110,7 @@ def _cmd_response(args) -> int:
                 failed.append(fo.f)
             if args.json:
                 d = r.to_dict(profiles=args.profiles)
-                print(json.dumps(d), flush=True)
+                print(to_json(d), flush=True)
     for w in caught:
         print(f"drumrheo: warning: {w.message}", file=sys.stderr)
     if not args.json:

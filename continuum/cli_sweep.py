@@ -5,8 +5,9 @@ Only parsing and printing here; numerics in periodic / sweep / fit / collapse / 
 """
 from __future__ import annotations
 
-import json
 import os
+
+from .io import to_json
 
 DEFAULT_OUT = os.path.join("runs", "continuum", "sweep")
 CASES = {"linear": "small amplitude (a -> 0)", "0.1": "A = 0.1 u_top",
@@ -14,16 +15,7 @@ CASES = {"linear": "small amplitude (a -> 0)", "0.1": "A = 0.1 u_top",
 
 
 def _emit(obj) -> None:
-    print(json.dumps(obj, default=_default), flush=True)
-
-
-def _default(o):
-    import numpy as np
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
+    print(to_json(obj), flush=True)
 
 
 def _cells(text):

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .figures import save_png
+from .io import save_png
 
 
 def collapse_stats(table, columns, tau_lo=0.01, tau_hi=3.0) -> dict:

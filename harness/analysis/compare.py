@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from continuum.errors import InputError
-from continuum.figures import save_png
+from continuum.io import save_png
 
 G = 9.81
 

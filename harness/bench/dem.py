@@ -33,7 +33,7 @@ import sys
 import time
 from pathlib import Path
 
-from continuum.figures import save_png
+from continuum.io import save_png
 
 BENCH_SPEC = {
     "name": "bench-drum-slab",

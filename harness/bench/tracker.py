@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from continuum.figures import save_png
+from continuum.io import save_png
 
 DEFAULTS = dict(diameter=11, minmass=500.0, search_range=8.0, memory=3, n_bins=4)
 JSON_KEYS = ("fps_drumrheo", "fps_trackpy", "rms_px_drumrheo", "rms_px_trackpy",

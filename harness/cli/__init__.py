@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import sys
 
 from continuum.errors import InputError
+from continuum.io import to_json
 
 # Order = order in --help. Modules are imported lazily-but-eagerly here; keep their
 # top-level imports light (import numba / LIGGGHTS helpers inside func).
@@ -25,20 +25,8 @@ COMMAND_MODULES = [
 
 
 def emit_json(obj) -> None:
-    """Print one JSON object on one line (the --json contract)."""
-    print(json.dumps(obj, sort_keys=False, default=_json_default), flush=True)
-
-
-def _json_default(o):
-    try:
-        import numpy as np
-        if isinstance(o, np.generic):
-            return o.item()
-        if isinstance(o, np.ndarray):
-            return o.tolist()
-    except ImportError:  # pragma: no cover
-        pass
-    return str(o)
+    """Print one JSON object on one line (the --json contract; NaN/inf become null)."""
+    print(to_json(obj), flush=True)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from continuum.figures import save_png
+from continuum.io import save_png
 
 PHASE_KEYS = ("f", "phi_drum", "phi_grains", "phase_lag_rad", "ci_low", "ci_high", "u_top",
               "n_tracks")

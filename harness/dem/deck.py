@@ -26,6 +26,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from continuum.errors import InputError
+from continuum.io import atomic_write_text
 from harness.dem import mesh as meshmod
 from harness.dem import rayleigh as ts
 from harness.dem.spec import MAX_COMPONENTS, Spec, _is_prime
@@ -354,7 +355,7 @@ def _write(spec: Spec, out_dir, run_dir, resume: dict | None, name: str) -> Rend
         resume["file"] = os.path.relpath(rf.resolve(), run_dir)
     variables = deck_variables(spec, _paths(spec, out_dir, run_dir, geometry), resume)
     text = header_text(spec, variables) + template_text(spec.scene.kind)
-    inp = meshmod.write_atomic(out_dir / name, text)
+    inp = atomic_write_text(out_dir / name, text)
     v = variables
     pre = v["fill_chunk_steps"] * v["fill_max_chunks"] + v["settle_steps"]
     spin = v["spin_chunk_steps"]

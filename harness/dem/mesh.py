@@ -14,8 +14,9 @@ PCG64 generator, so that the highest base centre plane is z = 0. Same spec -> sa
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
+
+from continuum.io import atomic_write_text
 
 
 def _fmt(v: float) -> str:
@@ -91,16 +92,9 @@ def layer_data_text(lx: float, ly: float, zlo: float, zhi: float, d: float, dens
     return "\n".join(out) + "\n"
 
 
-def write_atomic(path: Path, text: str) -> Path:
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-    return path
-
 
 def write_drum_stl(spec, path: Path) -> Path:
-    return write_atomic(path, drum_stl_text(spec.scene.radius, spec.slab_length,
+    return atomic_write_text(path, drum_stl_text(spec.scene.radius, spec.slab_length,
                                             spec.scene.facets))
 
 
@@ -117,6 +111,6 @@ def layer_geometry(spec) -> dict:
 
 def write_layer_data(spec, path: Path) -> Path:
     geo = layer_geometry(spec)
-    return write_atomic(path, layer_data_text(geo["lx"], geo["ly"], geo["zlo"], geo["zhi"],
+    return atomic_write_text(path, layer_data_text(geo["lx"], geo["ly"], geo["zlo"], geo["zhi"],
                                               geo["d_base"], spec.grains.density,
                                               geo["points"]))

@@ -29,7 +29,8 @@ import numpy as np
 from continuum.errors import InputError
 from harness.dem import dump as dumpmod
 from harness.dem.engine import Engine, engine_errors, parse_version, stop_stale_engine
-from harness.dem.store import (ResultsWriter, RunDir, atomic_write_text, drumrheo_commit,
+from continuum.io import atomic_write_text
+from harness.dem.store import (ResultsWriter, RunDir, drumrheo_commit,
                            log_tail, now_iso)
 
 

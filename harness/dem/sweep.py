@@ -36,7 +36,8 @@ from pathlib import Path
 from typing import Any, Callable, Protocol
 
 from continuum.errors import InputError
-from harness.dem.store import RunDir, atomic_write_text, now_iso
+from continuum.io import atomic_write_text
+from harness.dem.store import RunDir, now_iso
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,6 @@ Frame k is taken at t = t0 + k / fps. See harness/TRACKS.md.
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,7 @@ import numpy as np
 import pandas as pd
 
 from continuum.errors import InputError
+from continuum.io import atomic_path, to_json
 
 FORMAT = "drumrheo-tracks"
 FORMAT_VERSION = 1
@@ -173,17 +173,15 @@ def write_tracks(path, tracks: Tracks) -> Path:
     import h5py
     tracks = Tracks(tracks.features, tracks.drum, tracks.meta).validate()
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
+    with atomic_path(path) as tmp:
         with h5py.File(tmp, "w") as h:
             h.attrs["format"] = FORMAT
             h.attrs["format_version"] = FORMAT_VERSION
             for k, v in tracks.meta.items():
                 if k in ("camera", "source"):
-                    h.attrs[k] = json.dumps(v, sort_keys=True, default=_json_default)
+                    h.attrs[k] = to_json(v, sort_keys=True)
                 elif isinstance(v, (dict, list, tuple)):
-                    h.attrs[k] = json.dumps(v, default=_json_default)
+                    h.attrs[k] = to_json(v)
                 elif v is None:
                     h.attrs[k] = "null"
                 else:
@@ -207,19 +205,7 @@ def write_tracks(path, tracks: Tracks) -> Path:
             gd = h.create_group("drum")
             gd.create_dataset("frame", data=tracks.drum["frame"].to_numpy())
             gd.create_dataset("x_drum", data=tracks.drum["x_drum"].to_numpy())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
-
-
-def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
 
 
 def _check_file(h, path) -> None:
@@ -308,12 +294,10 @@ def export_csv(tracks: Tracks, out_dir) -> dict:
             ("features.csv", lambda p: tracks.features.to_csv(p, index=False)),
             ("drum.csv", lambda p: tracks.drum.to_csv(p, index=False)),
             ("meta.json", lambda p: Path(p).write_text(
-                json.dumps(meta, indent=2, sort_keys=True, default=_json_default) + "\n"))):
-        final = out / name
-        tmp = out / f".{name}.tmp{os.getpid()}"
-        writer(tmp)
-        os.replace(tmp, final)
-        paths[name] = final
+                to_json(meta, indent=2, sort_keys=True) + "\n"))):
+        with atomic_path(out / name) as tmp:
+            writer(tmp)
+        paths[name] = out / name
     return paths
 
 
