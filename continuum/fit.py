@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import InputError, check_range
+from .params import G
 
 
 class FitError(ValueError):
@@ -84,7 +85,7 @@ def _linear_fit(f, y, w, pref, rel_cut):
     return k, k_err, chi2, used, it, tau_lin
 
 
-def fit_mu(f, dphi, dphi_err, u_top, theta_deg, g=9.81, model="linear", rel_cut=0.03,
+def fit_mu(f, dphi, dphi_err, u_top, theta_deg, g=G, model="linear", rel_cut=0.03,
            tau_max_cf=3.0, n_boot=200, seed=0) -> FitResult:
     """Fit mu from measured delta_phi(f) [rad], its errors [rad], u_top [m/s], theta [deg]."""
     f = np.atleast_1d(np.asarray(f, dtype=float))
@@ -92,8 +93,9 @@ def fit_mu(f, dphi, dphi_err, u_top, theta_deg, g=9.81, model="linear", rel_cut=
     e = np.broadcast_to(np.asarray(dphi_err, dtype=float), f.shape).astype(float)
     if not (f.shape == y.shape and f.ndim == 1):
         raise InputError("dphi", y.shape, f"same length as f ({f.size})")
-    if f.size < 2:
-        raise InputError("f", f.tolist(), "at least 2 frequencies")
+    if f.size < (2 if model == "linear" else 1):
+        raise InputError("f", f.tolist(), f"at least {2 if model == 'linear' else 1} "
+                                          f"frequencies for model={model!r}")
     if not (np.all(np.isfinite(f)) and np.all(f > 0)):
         raise InputError("f", f.tolist(), "finite frequencies > 0 [Hz]")
     if not np.all(np.isfinite(y)):

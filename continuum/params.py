@@ -29,7 +29,17 @@ import numpy as np
 
 from .errors import InputError, check_range
 
-G_EARTH = 9.81
+G = 9.81          # m/s^2: the one value of gravity every layer (and every DEM deck) uses
+
+
+def t_eta_from_u_top(u_top, mu, theta_rad, g=G):
+    """Viscous time of the layer, t_eta = C h^{3/2} / (mu g cos theta) = 3 u_top / (2 mu g cos theta)."""
+    return 3.0 * u_top / (2.0 * mu * g * math.cos(theta_rad))
+
+
+def tau_from_u_top(u_top, f, mu, theta_rad, g=G):
+    """tau = t_eta / t_f = t_eta f (array-friendly in f)."""
+    return t_eta_from_u_top(u_top, mu, theta_rad, g) * np.asarray(f, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -48,7 +58,7 @@ class LayerParams:
     i0: float = 0.279
     rho_p: float = 2500.0        # grain (material) density [kg/m^3]
     phi: float = 0.6             # solid fraction: P uses phi*rho_p; phi = 1 is the paper's rho
-    g: float = G_EARTH           # [m/s^2]
+    g: float = G           # [m/s^2]
 
     def __post_init__(self):
         check_range("d", self.d, 0.0, 0.1, unit="m")
@@ -109,11 +119,11 @@ class LayerParams:
     @property
     def t_eta(self) -> float:
         """t_eta = C h^{3/2} / (mu g cos theta) = 3 u_top / (2 mu g cos theta)."""
-        return self.C * self.h ** 1.5 / (self.mu * self.g * math.cos(self.theta))
+        return t_eta_from_u_top(self.u_top, self.mu, self.theta, self.g)
 
     def tau(self, f):
         """tau = t_eta / t_f = t_eta f (array-friendly)."""
-        return self.t_eta * np.asarray(f, dtype=float)
+        return tau_from_u_top(self.u_top, f, self.mu, self.theta, self.g)
 
     def freq(self, tau):
         return np.asarray(tau, dtype=float) / self.t_eta

@@ -6,7 +6,7 @@ own flow state:
 
 * ``tau = 3 u_top f / (2 mu g cos theta)`` with u_top from the camera tracks and theta from the
   DEM surface; two values of mu: ``tan theta`` (steady GDR-MiDi, the prediction) and mu fitted
-  to the DEM delta_phi(f) (the paper's procedure, :func:`harness.tracks.flowstate.fit_mu`);
+  to the DEM delta_phi(f) (the paper's procedure, :func:`fit_mu`);
 * ``delta_phi_pred = continuum.linear.phase_lag(tau)``, ``amplitude_ratio(tau)``;
 * the steady Bagnold state of ``continuum.params.LayerParams(d, theta, h)`` beside it
   (its u_top against the DEM's), when theta is admissible for its friction law.
@@ -19,38 +19,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from continuum.errors import InputError
-from continuum.io import save_png
-
-G = 9.81
-
-
-def register(subparsers, bench_subparsers) -> None:
-    from harness.cli.tracks import add_camera_options
-    p = subparsers.add_parser("compare", help="DEM phase lags against the mu(I) continuum "
-                                              "(figures + JSON/Markdown report)")
-    p.add_argument("runs", nargs="+", metavar="RUN_DIR")
-    p.add_argument("--out", default=None, help="report folder (default runs/report-<first>)")
-    p.add_argument("--json", action="store_true",
-                   help="one JSON object per run and frequency, then a summary object")
-    p.add_argument("--n-boot", type=int, default=300)
-    add_camera_options(p)
-    p.set_defaults(func=cmd_compare)
-
-    p = subparsers.add_parser("demo", help="make demo: demo spec -> LIGGGHTS -> tracks -> "
-                                           "phase -> continuum -> report")
-    p.add_argument("--spec", default=None, help="demo spec (default dem_inputs/examples/demo-*.toml)")
-    p.add_argument("--runs-dir", default="runs")
-    p.add_argument("--np", type=int, default=2, help="MPI ranks (default 2)")
-    p.add_argument("--json", action="store_true", help="one JSON summary line at the end")
-    p.set_defaults(func=lambda a: __import__("harness.analysis.demo", fromlist=["main"]).main(a))
-
+from continuum.io import atomic_write_text, save_png, write_json
 
 # --- the comparison of one run -------------------------------------------------------------
 PHI_CONTINUUM = 0.6   # solid fraction of the Bagnold reference (continuum.params.LayerParams.phi)
@@ -63,8 +38,9 @@ def continuum_prediction(u_top, theta, f, mu=None, d=None, h=None, phi=PHI_CONTI
     amplitude-ratio curves do not involve the solid fraction phi; phi enters only the steady
     Bagnold reference (its u_top and t_eta from (d, theta, h): C = I* sqrt(phi g cos theta)/d)."""
     from continuum import linear
+    from continuum.params import tau_from_u_top
     mu = math.tan(theta) if mu is None else mu
-    tau = 3.0 * u_top * np.asarray(f, float) / (2.0 * mu * G * math.cos(theta))
+    tau = tau_from_u_top(u_top, f, mu, theta)
     out = {"mu": mu, "phi": phi, "tau": tau.tolist(), "dphi": linear.phase_lag(tau).tolist(),
            "amplitude_ratio": linear.amplitude_ratio(tau).tolist()}
     if d is not None and h is not None and h > 0:
@@ -80,12 +56,39 @@ def continuum_prediction(u_top, theta, f, mu=None, d=None, h=None, phi=PHI_CONTI
     return out
 
 
-def compare_run(run_dir, out_dir: Path, cam_args, n_boot=300, progress=True) -> dict:
-    from harness.tracks import from_dem as dem_tracks
-    from harness.tracks import flowstate
-    from harness.tracks import format as T
-    from harness.cli.tracks import camera_from_args, plot_phase, phase_rows
+def fit_mu(f, dphi, dphi_err, u_top, theta) -> dict:
+    """Effective friction mu from the DEM's delta_phi(f) [rad], theta [rad]: the paper's
+    linear-regime fit (``continuum.fit.fit_mu``), its closed-form model where fewer than 2
+    points lie in the linear regime (also the exact root for a single frequency)."""
+    from continuum import fit as cfit
+    f = np.atleast_1d(np.asarray(f, float))
+    last = ""
+    for model in ("linear", "closed_form"):
+        try:
+            r = cfit.fit_mu(f, dphi, dphi_err, u_top, math.degrees(theta), model=model, n_boot=0)
+        except (cfit.FitError, InputError) as exc:
+            last = str(exc)
+            continue
+        d = r.as_dict()
+        d.update(se_mu=d["mu_err"], method=f"continuum.fit.fit_mu (model={model})",
+                 tau=tau_of(u_top, f, r.mu, theta).tolist(), used=np.asarray(r.used).tolist())
+        return d
+    return {"mu": float("nan"), "se_mu": float("nan"), "method": f"not fitted: {last}"}
+
+
+def tau_of(u_top, f, mu, theta):
+    from continuum.params import tau_from_u_top
+    return np.atleast_1d(tau_from_u_top(u_top, f, mu, theta))
+
+
+def compare_run(run_dir, out_dir: Path, camera=None, n_boot=300, progress=True) -> dict:
+    """One run: tracks through ``camera`` (a harness.tracks.camera.Camera; default Camera(),
+    image size fitted to the periodic box), phase lags, the continuum at its flow state."""
+    from harness.analysis.phase import phase_table, plot_phase
     from harness.dem.store import load_results
+    from harness.tracks import format as T
+    from harness.tracks import from_dem as dem_tracks
+    from harness.tracks.camera import Camera
     run_dir = Path(run_dir)
     name = run_dir.name
     tpath = out_dir / "tracks" / f"{name}.h5"
@@ -97,15 +100,11 @@ def compare_run(run_dir, out_dir: Path, cam_args, n_boot=300, progress=True) -> 
     if tpath.is_file() and tpath.stat().st_mtime >= res.path.stat().st_mtime:
         tr = T.read_tracks(tpath)                      # resume: tracks already made
     else:
-        cam = camera_from_args(cam_args, *dem_tracks.periods(res))
+        cam = (camera or Camera(image_width=None, image_height=None)).resolve(
+            *dem_tracks.periods(res))
         tr = dem_tracks.dem_to_tracks(res, cam, run_path=str(run_dir), progress=progress)
         T.write_tracks(tpath, tr)
-
-    class A:                                           # phase options
-        pass
-    a = A()
-    a.n_boot, a.ci, a.seed, a.n_freq, a.freq, a.theta, a.mu = n_boot, 0.95, 0, None, None, None, None
-    rows = phase_rows(tr, a)
+    rows = phase_table(tr, n_boot=n_boot)
     plot_phase(tr, rows, out_dir / f"phase_{name}.png")
     flow = tr.meta.get("flow", {})
     theta, h, d = float(flow["theta"]), flow.get("h"), flow.get("d")
@@ -117,8 +116,8 @@ def compare_run(run_dir, out_dir: Path, cam_args, n_boot=300, progress=True) -> 
     # at unforced frequencies (the bootstrap misses noise the surface grains share)
     err = np.array([max((r["ci_high"] - r["ci_low"]) / (2 * 1.96) if np.isfinite(r["ci_high"] - r["ci_low"])
                         else 0.0, r.get("se_phi_noise", 0.0), 1e-6) for r in rows])
-    fit = flowstate.fit_mu(f, dphi, u_top, theta, dphi_err=err)
-    pred_fit = continuum_prediction(u_top, theta, f, mu=fit["mu"])
+    fit = fit_mu(f, dphi, err, u_top, theta)
+    pred_fit = continuum_prediction(u_top, theta, f, mu=fit["mu"] if math.isfinite(fit["mu"]) else math.tan(theta))
     for j, r in enumerate(rows):
         r.update(run=name, tau_tan=pred["tau"][j], dphi_continuum=pred["dphi"][j],
                  amplitude_ratio_continuum=pred["amplitude_ratio"][j],
@@ -189,11 +188,11 @@ def figures(results: list[dict], out: Path) -> dict:
                     label=f"DEM {r['run']} (θ={r['theta_deg']:.1f}°), 95 % bootstrap over tracks")
         fg = np.linspace(0, max(4.5, f.max() * 1.15), 200)
         th = math.radians(r["theta_deg"])
-        k = 3 * r["u_top"] / (2 * G * math.cos(th))
-        ax.plot(fg, linear.phase_lag(k * fg / math.tan(th)), "-", color=c, lw=1.2,
-                label=f"continuum, μ = tanθ = {math.tan(th):.3f}")
-        ax.plot(fg, linear.phase_lag(k * fg / r["mu_fit"]["mu"]), "--", color=c, lw=1,
-                label=f"continuum, fitted μ = {r['mu_fit']['mu']:.3f}")
+        ax.plot(fg, linear.phase_lag(tau_of(r["u_top"], fg, math.tan(th), th)), "-", color=c,
+                lw=1.2, label=f"continuum, μ = tanθ = {math.tan(th):.3f}")
+        if math.isfinite(r["mu_fit"]["mu"]):
+            ax.plot(fg, linear.phase_lag(tau_of(r["u_top"], fg, r["mu_fit"]["mu"], th)), "--",
+                    color=c, lw=1, label=f"continuum, fitted μ = {r['mu_fit']['mu']:.3f}")
     ax.axhline(0, color="0.6", lw=0.5)
     ax.set_xlabel("f [Hz]")
     ax.set_ylabel("δφ = φ_D − φ_P [rad]")
@@ -311,65 +310,16 @@ def _fmt_band(fs) -> str:
     return f"{len(fs)} probes {min(fs):.2f}-{max(fs):.2f} Hz"
 
 
-def run_compare(runs, out, cam_args, n_boot=300, progress=True) -> dict:
+def run_compare(runs, out, camera=None, n_boot=300, progress=True) -> dict:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results = []
     for i, rd in enumerate(runs):
         if progress:
             print(f"[compare] run {i + 1}/{len(runs)}: {rd}", file=sys.stderr, flush=True)
-        results.append(compare_run(rd, out, cam_args, n_boot=n_boot, progress=progress))
+        results.append(compare_run(rd, out, camera, n_boot=n_boot, progress=progress))
     paths = figures(results, out)
     summary = {"report": str(out), "figures": paths, "runs": results}
-    tmp = out / f".summary.json.tmp{os.getpid()}"
-    tmp.write_text(json.dumps(summary, indent=2, default=_jd) + "\n")
-    os.replace(tmp, out / "summary.json")
-    tmp = out / f".summary.md.tmp{os.getpid()}"
-    tmp.write_text(markdown(results, paths))
-    os.replace(tmp, out / "summary.md")
+    write_json(out / "summary.json", summary)
+    atomic_write_text(out / "summary.md", markdown(results, paths))
     return summary
-
-
-def _jd(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
-
-
-def cmd_compare(args) -> int:
-    out = args.out or str(Path("runs") / f"report-{Path(args.runs[0]).name}")
-    s = run_compare(args.runs, out, args, n_boot=args.n_boot, progress=not args.json)
-    if args.json:
-        from harness.cli import emit_json
-        for r in s["runs"]:
-            for x in r["rows"]:
-                emit_json(x)
-        emit_json({"report": s["report"], "figures": s["figures"],
-                   "mu_fit": {r["run"]: r["mu_fit"]["mu"] for r in s["runs"]},
-                   "tan_theta": {r["run"]: r["tan_theta"] for r in s["runs"]}})
-    else:
-        print_table(s)
-    return 0
-
-
-def print_table(s: dict) -> None:
-    for r in s["runs"]:
-        print(f"{r['run']}: θ = {r['theta_deg']:.2f}°, h = {(r['h'] or float('nan')) * 1e3:.2f} mm,"
-              f" u_top = {r['u_top']:.4f} m/s, fitted μ = {r['mu_fit']['mu']:.3f} "
-              f"(tanθ = {r['tan_theta']:.3f})")
-        print(f"  record {r.get('record_s', float('nan')):.3f} s ({r.get('n_frames', 0)} frames), "
-              f"{r['n_tracks']} tracks")
-        print(f"  {'f [Hz]':>8} {'dphi DEM':>9} {'95% CI bootstrap':>21} {'95% CI noise':>17} "
-              f"{'SNR':>5} {'tau':>7} {'dphi cont':>9} {'A_P/A_D':>8} {'cont':>6}")
-        nan = float("nan")
-        for x in r["rows"]:
-            print(f"  {x['f']:8.3f} {x['phase_lag_rad']:9.4f} [{x['ci_low']:8.4f}, "
-                  f"{x['ci_high']:8.4f}] [{x.get('ci_noise_low', nan):7.3f}, "
-                  f"{x.get('ci_noise_high', nan):7.3f}] {x.get('snr', nan):5.1f} "
-                  f"{x['tau_tan']:7.4f} {x['dphi_continuum']:9.4f} {x['amplitude_ratio']:8.3f} "
-                  f"{x['amplitude_ratio_continuum']:6.3f}")
-    print(f"report: {s['report']}/summary.md")
-    for k, p in s["figures"].items():
-        print(f"  {k}: {p}")

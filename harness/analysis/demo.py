@@ -6,7 +6,6 @@ Progress goes to stderr at every stage; the last line printed says where the rep
 """
 from __future__ import annotations
 
-import argparse
 import glob
 import sys
 import time
@@ -26,54 +25,43 @@ def find_demo_spec(spec=None) -> Path:
     hits = sorted(glob.glob(str(REPO / "dem_inputs" / "examples" / "demo-*.toml")))
     if not hits:
         raise InputError("demo spec", "dem_inputs/examples/demo-*.toml", "one demo spec file",
-                         "not found (the dem-decks layer writes it)")
+                         "not found")
     return Path(hits[0])
-
-
-def default_camera_args():
-    from harness.cli.tracks import add_camera_options
-    p = argparse.ArgumentParser()
-    add_camera_options(p)
-    return p.parse_args([])
 
 
 def _stage(i, n, msg):
     print(f"[demo {i}/{n}] {msg}", file=sys.stderr, flush=True)
 
 
-def main(args) -> int:
-    from harness.analysis.compare import run_compare, print_table
+def run_demo(spec=None, runs_dir="runs", nprocs: int = 2) -> dict:
+    """Run the demo spec (resumable), then tracks, phase lags and the continuum report.
+    Returns {state, run_dir, report, summary, json, error}; prints progress to stderr."""
+    from harness.analysis.compare import run_compare
     from harness.dem.runner import run_spec
     from harness.dem.spec import load_spec
     t0 = time.monotonic()
-    spec_path = find_demo_spec(getattr(args, "spec", None))
-    spec = load_spec(spec_path)                       # validated before the engine starts
-    runs_dir = Path(getattr(args, "runs_dir", "runs"))
+    spec_path = find_demo_spec(spec)
+    sp = load_spec(spec_path)                         # validated before the engine starts
+    runs_dir = Path(runs_dir)
     _stage(1, 3, f"LIGGGHTS run of {spec_path.name} into {runs_dir}/ (resumes if interrupted)")
-    st = run_spec(spec, runs_dir, nprocs=int(getattr(args, "np", 2)), progress=True)
+    st = run_spec(sp, runs_dir, nprocs=int(nprocs), progress=True)
     run_dir = runs_dir / st.get("name", "")
     if st.get("state") != "done":
-        print(f"drumrheo demo: the run failed: {st.get('error')}; see {run_dir}/status.json",
-              file=sys.stderr)
-        return 1
+        return {"state": st.get("state"), "run_dir": str(run_dir), "error": st.get("error")}
     _stage(2, 3, f"camera tracks, phase lags and continuum comparison of {run_dir}")
     out = runs_dir / f"report-{run_dir.name}"
-    s = run_compare([run_dir], out, default_camera_args(), n_boot=300, progress=True)
+    s = run_compare([run_dir], out, None, n_boot=300, progress=True)
     _stage(3, 3, f"report written ({time.monotonic() - t0:.0f} s wall)")
-    if getattr(args, "json", False):
-        from harness.cli import emit_json
-        r = s["runs"][0]
-        emit_json({"report": str(out), "summary_md": str(out / "summary.md"),
-                   "figures": s["figures"], "run_dir": str(run_dir),
-                   "phase_lags": [{k: x.get(k) for k in (
-                       "f", "phase_lag_rad", "ci_low", "ci_high", "ci_noise_low", "ci_noise_high",
-                       "snr", "noise_floor_m_s", "tau_tan", "dphi_continuum", "amplitude_ratio",
-                       "se_ratio_noise", "amplitude_ratio_continuum")} for x in r["rows"]],
-                   "record_s": r.get("record_s"), "n_frames": r.get("n_frames"),
-                   "n_tracks": r.get("n_tracks"), "phi_continuum": r.get("phi_continuum"),
-                   "mu_fit": r["mu_fit"]["mu"], "tan_theta": r["tan_theta"],
-                   "wall_time_s": time.monotonic() - t0})
-    else:
-        print_table(s)
-        print(f"demo report: {out}/summary.md (figure {s['figures']['dphi_vs_f']})")
-    return 0
+    r = s["runs"][0]
+    js = {"report": str(out), "summary_md": str(out / "summary.md"),
+          "figures": s["figures"], "run_dir": str(run_dir),
+          "phase_lags": [{k: x.get(k) for k in (
+              "f", "phase_lag_rad", "ci_low", "ci_high", "ci_noise_low", "ci_noise_high",
+              "snr", "noise_floor_m_s", "tau_tan", "dphi_continuum", "amplitude_ratio",
+              "se_ratio_noise", "amplitude_ratio_continuum")} for x in r["rows"]],
+          "record_s": r.get("record_s"), "n_frames": r.get("n_frames"),
+          "n_tracks": r.get("n_tracks"), "phi_continuum": r.get("phi_continuum"),
+          "mu_fit": r["mu_fit"]["mu"], "tan_theta": r["tan_theta"],
+          "wall_time_s": time.monotonic() - t0}
+    return {"state": "done", "run_dir": str(run_dir), "report": str(out), "summary": s,
+            "json": js}

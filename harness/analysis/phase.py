@@ -496,3 +496,74 @@ def analyse(tracks, n_boot: int = 300, ci: float = 0.95, seed: int = 0, n_freq=N
             extra={"u0_grains_px_s": float(u0), "A_grains_m": p.A * tracks.mm_per_px * 1e-3,
                    **noise}))
     return out
+
+
+# --- the phase table of a tracks file (what `drumrheo phase` prints) ------------------------
+PHASE_KEYS = ("f", "phi_drum", "phi_grains", "phase_lag_rad", "ci_low", "ci_high", "u_top",
+              "n_tracks")
+
+
+def phase_table(tracks, *, n_boot: int = 300, ci: float = 0.95, seed: int = 0, n_freq=None,
+                f_hint=None, theta_deg: float | None = None, mu: float | None = None) -> list[dict]:
+    """Phase results of a Tracks as JSON-ready dicts (contract keys first) with the flow state:
+    theta (given, else the tracks' own), mu (given, else tan theta), t_eta and tau."""
+    from continuum.errors import check_range
+    from continuum.params import t_eta_from_u_top, tau_from_u_top
+    res = analyse(tracks, n_boot=n_boot, ci=ci, seed=seed, n_freq=n_freq, f_hint=f_hint,
+                  progress=False)
+    flow = tracks.meta.get("flow", {}) or {}
+    theta = None
+    if theta_deg is not None:
+        theta = math.radians(check_range("theta", theta_deg, 0, 90, unit="deg"))
+    elif "theta" in flow:
+        theta = float(flow["theta"])
+    rows = []
+    for r in res:
+        d = r.to_json()
+        row = {k: d.pop(k) for k in PHASE_KEYS}
+        row.update(d)
+        row["theta_deg"] = math.degrees(theta) if theta is not None else None
+        row["h"] = flow.get("h")
+        row["d"] = flow.get("d")
+        if theta is not None:
+            m = mu if mu is not None else math.tan(theta)
+            row["mu"] = m
+            row["mu_source"] = "input" if mu is not None else "tan(theta)"
+            row["t_eta"] = t_eta_from_u_top(r.u_top, m, theta)
+            row["tau"] = float(tau_from_u_top(r.u_top, r.f, m, theta))
+        rows.append(row)
+    return rows
+
+
+def plot_phase(tracks, rows, png):
+    """Drum displacement and ensemble-mean grain u_x, each with its fitted sinusoids."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from continuum.io import save_png
+    tr = tracks
+    t = tr.frame_time(tr.drum["frame"].to_numpy())
+    xd = tr.drum["x_drum"].to_numpy()
+    vs = velocities(tr.features, tr.fps, tr.t0)
+    ux, _, n = vs.mean()
+    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    ax[0].plot(t, xd - xd.mean(), ".", ms=2, color="C0", label="drum (px)")
+    ax[1].plot(vs.t, ux, ".", ms=2, color="C3", label="grains: mean u_x (px/s)")
+    fitd = np.zeros_like(t)
+    fitg = np.zeros_like(vs.t)
+    for r in rows:
+        w = 2 * np.pi * r["f"]
+        fitd += r["A_drum_px"] * np.cos(w * t + r["phi_drum"])
+        fitg += -r["A_grains_px"] * w * np.sinc(r["f"] / tr.fps) * np.sin(w * vs.t + r["phi_grains"])
+    ax[0].plot(t, fitd, "-", color="k", lw=1, label="fit")
+    u0 = rows[0].get("u0_grains_px_s", float(np.nanmean(ux))) if rows else 0.0
+    ax[1].plot(vs.t, fitg + u0, "-", color="k", lw=1, label="fit")
+    ax[0].set_ylabel("x_D - mean [px]")
+    ax[1].set_ylabel("u_x [px/s]")
+    ax[1].set_xlabel("t [s]")
+    lag = ", ".join(f"{r['f']:.2f} Hz: {r['phase_lag_rad']:.3f} rad" for r in rows)
+    ax[0].set_title(f"phase lag {lag}")
+    for a in ax:
+        a.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    return save_png(fig, png)

@@ -186,7 +186,7 @@ def _self_cpu() -> float:
 
 
 def _markdown(path: Path, s: dict) -> None:
-    lines = [f"# drumrheo bench dem\n",
+    lines = ["# drumrheo bench dem\n",
              f"{s['case']}: {s['grains']} grains, {s['steps']} steps of dt = {s['dt']:.4g} s "
              f"(dt/t_Rayleigh = {s['dt_over_rayleigh']}), dumps at 500 fps; "
              f"drum law vs engine mesh: max {s['drum_law_vs_engine_max_m']:.2e} m. "

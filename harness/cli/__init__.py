@@ -19,7 +19,8 @@ from continuum.io import to_json
 COMMAND_MODULES = [
     "continuum.cli",        # drumrheo continuum ...; drumrheo bench continuum
     "harness.cli.dem",      # drumrheo deck / run / sweep; drumrheo bench dem
-    "harness.cli.tracks",   # drumrheo tracks / phase / compare / demo
+    "harness.cli.tracks",   # drumrheo tracks / phase
+    "harness.cli.analysis", # drumrheo compare / demo
     "harness.cli.video",    # drumrheo track; drumrheo bench tracker
 ]
 
@@ -39,13 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench_sub = bench.add_subparsers(dest="target", metavar="TARGET")
     bench_sub.required = True
     for name in COMMAND_MODULES:
-        try:
-            mod = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:   # that layer has not landed yet
-                continue
-            raise
-        mod.register(sub, bench_sub)
+        importlib.import_module(name).register(sub, bench_sub)
     return parser
 
 

@@ -1,14 +1,8 @@
-"""CLI: ``drumrheo tracks`` (DEM -> tracks), ``drumrheo phase`` (phase lags of a tracks file),
-``drumrheo compare`` (DEM against the continuum) and ``drumrheo demo`` (the whole chain)."""
+"""CLI: ``drumrheo tracks`` (DEM -> tracks) and ``drumrheo phase`` (phase lags of a tracks file).
+Parsing and printing only: the work is in harness.tracks.from_dem and harness.analysis.phase."""
 from __future__ import annotations
 
-import math
-from pathlib import Path
 
-from continuum.io import save_png
-
-PHASE_KEYS = ("f", "phi_drum", "phi_grains", "phase_lag_rad", "ci_low", "ci_high", "u_top",
-              "n_tracks")
 
 
 def register(subparsers, bench_subparsers) -> None:
@@ -39,11 +33,6 @@ def register(subparsers, bench_subparsers) -> None:
                    help="write a figure: drum and grain u_x with their fits")
     p.set_defaults(func=cmd_phase)
 
-    import importlib.util
-    if importlib.util.find_spec("harness.analysis.compare") is not None:
-        from harness.analysis import compare
-        compare.register(subparsers, bench_subparsers)
-
 
 def add_camera_options(p) -> None:
     from harness.tracks.camera import Camera
@@ -66,20 +55,12 @@ def add_camera_options(p) -> None:
                    help="sim time of frame 0 [s] (default: the last DURATION of the run)")
 
 
-def camera_from_args(args, period_x=None, period_y=None):
+def camera_from_args(args):
+    """The camera the options describe; image sizes left unset are filled by Camera.resolve."""
     from harness.tracks.camera import Camera
-
-    def size(given, period):
-        if given is not None:
-            return given
-        if period:
-            return min(512, int(0.9 * period / (args.mm_per_px * 1e-3)))
-        return 512
     return Camera(view=args.view, fps=args.fps, duration=args.duration,
-                  mm_per_px=args.mm_per_px, image_width=size(args.width, period_x),
-                  image_height=size(args.height, period_y),
-                  min_visible=args.min_visible, oversample=args.oversample,
-                  start=args.start).validate()
+                  mm_per_px=args.mm_per_px, image_width=args.width, image_height=args.height,
+                  min_visible=args.min_visible, oversample=args.oversample, start=args.start)
 
 
 def cmd_tracks(args) -> int:
@@ -92,7 +73,7 @@ def cmd_tracks(args) -> int:
     except FileNotFoundError as exc:
         raise InputError("RUN_DIR", args.run_dir, "a finished run folder with results.h5",
                          str(exc)) from None
-    cam = camera_from_args(args, *dem_tracks.periods(res))
+    cam = camera_from_args(args).resolve(*dem_tracks.periods(res))
     tr = dem_tracks.dem_to_tracks(res, cam, run_path=str(args.run_dir), progress=True)
     T.write_tracks(args.out, tr)
     if args.csv:
@@ -119,42 +100,12 @@ def cmd_tracks(args) -> int:
     return 0
 
 
-def phase_rows(tr, args_like) -> list[dict]:
-    """Phase results of a Tracks as JSON-ready dicts (contract keys first), with the flow state."""
-    from continuum.errors import check_range
-    from harness.tracks import flowstate
-    from harness.analysis import phase
-    res = phase.analyse(tr, n_boot=args_like.n_boot, ci=args_like.ci, seed=args_like.seed,
-                        n_freq=args_like.n_freq, f_hint=args_like.freq, progress=False)
-    flow = tr.meta.get("flow", {}) or {}
-    theta = None
-    if getattr(args_like, "theta", None) is not None:
-        theta = math.radians(check_range("theta", args_like.theta, 0, 90, unit="deg"))
-    elif "theta" in flow:
-        theta = float(flow["theta"])
-    mu = getattr(args_like, "mu", None)
-    rows = []
-    for r in res:
-        d = r.to_json()
-        row = {k: d.pop(k) for k in PHASE_KEYS}
-        row.update(d)
-        row["theta_deg"] = math.degrees(theta) if theta is not None else None
-        row["h"] = flow.get("h")
-        row["d"] = flow.get("d")
-        if theta is not None:
-            m = mu if mu is not None else math.tan(theta)
-            row["mu"] = m
-            row["mu_source"] = "input" if mu is not None else "tan(theta)"
-            row["t_eta"] = flowstate.t_eta(r.u_top, m, theta)
-            row["tau"] = float(flowstate.tau(r.u_top, r.f, m, theta))
-        rows.append(row)
-    return rows
-
-
 def cmd_phase(args) -> int:
     from harness.tracks import format as T
+    from harness.analysis.phase import phase_table, plot_phase
     tr = T.read_tracks(args.tracks)
-    rows = phase_rows(tr, args)
+    rows = phase_table(tr, n_boot=args.n_boot, ci=args.ci, seed=args.seed, n_freq=args.n_freq,
+                       f_hint=args.freq, theta_deg=args.theta, mu=args.mu)
     if args.plot:
         plot_phase(tr, rows, args.plot)
     if args.json:
@@ -177,37 +128,3 @@ def cmd_phase(args) -> int:
     if args.plot:
         print(f"figure: {args.plot}")
     return 0
-
-
-def plot_phase(tr, rows, png) -> Path:
-    """Drum displacement and ensemble-mean grain u_x, each with its fitted sinusoids."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-    from harness.analysis import phase
-    t = tr.frame_time(tr.drum["frame"].to_numpy())
-    xd = tr.drum["x_drum"].to_numpy()
-    vs = phase.velocities(tr.features, tr.fps, tr.t0)
-    ux, _, n = vs.mean()
-    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    ax[0].plot(t, xd - xd.mean(), ".", ms=2, color="C0", label="drum (px)")
-    ax[1].plot(vs.t, ux, ".", ms=2, color="C3", label="grains: mean u_x (px/s)")
-    fitd = np.zeros_like(t)
-    fitg = np.zeros_like(vs.t)
-    for r in rows:
-        w = 2 * np.pi * r["f"]
-        fitd += r["A_drum_px"] * np.cos(w * t + r["phi_drum"])
-        fitg += -r["A_grains_px"] * w * np.sinc(r["f"] / tr.fps) * np.sin(w * vs.t + r["phi_grains"])
-    ax[0].plot(t, fitd, "-", color="k", lw=1, label="fit")
-    u0 = rows[0].get("u0_grains_px_s", float(np.nanmean(ux))) if rows else 0.0
-    ax[1].plot(vs.t, fitg + u0, "-", color="k", lw=1, label="fit")
-    ax[0].set_ylabel("x_D - mean [px]")
-    ax[1].set_ylabel("u_x [px/s]")
-    ax[1].set_xlabel("t [s]")
-    lag = ", ".join(f"{r['f']:.2f} Hz: {r['phase_lag_rad']:.3f} rad" for r in rows)
-    ax[0].set_title(f"phase lag {lag}")
-    for a in ax:
-        a.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    return save_png(fig, png)

@@ -46,12 +46,26 @@ class Camera:
     fps: float = 500.0
     duration: float = 2.096                  # s, record length (Photron: 1048 frames)
     mm_per_px: float = 0.1
-    image_width: int = 512                   # px, along x (drum axis)
-    image_height: int = 512                  # px, downhill
+    image_width: int | None = 512            # px, along x (drum axis); None: see resolve()
+    image_height: int | None = 512           # px, downhill; None: see resolve()
     center: tuple | None = None              # (x, y, z) lab m; None = slab and chord middle
     min_visible: float = 0.5                 # visible-fraction threshold
     oversample: int = 1                      # z-buffer cells per pixel (per axis)
     start: float | None = None               # s sim time of frame 0; None = last `duration`
+
+    def resolve(self, period_x: float | None = None, period_y: float | None = None) -> "Camera":
+        """Fill an image size left as None: 90 % of a periodic slab/layer along that axis
+        (at most 512 px), else 512 px; then validate."""
+        check_range("camera.mm_per_px", self.mm_per_px, 0, 100, unit="mm/px")
+
+        def size(given, period):
+            if given is not None:
+                return given
+            if period:
+                return min(512, int(0.9 * period / (self.mm_per_px * 1e-3)))
+            return 512
+        return replace(self, image_width=size(self.image_width, period_x),
+                       image_height=size(self.image_height, period_y)).validate()
 
     def validate(self) -> "Camera":
         if self.view not in VIEWS:

@@ -1,4 +1,4 @@
-"""Flow state of the surface layer: u_top, theta, h, t_eta, tau, and mu from the linear regime.
+"""Flow state of the surface layer: u_top, theta and h (t_eta and tau: ``continuum.params``).
 
 * ``u_top`` [m/s]: mean downhill speed of the camera-visible grains, from the same linked
   positions the phase fit uses (mean over all consecutive-frame pairs of dy/dt), converted
@@ -11,9 +11,8 @@
   chord) where the mean downhill velocity profile crosses zero (drum: the flowing layer /
   solid-body-rotation interface); where it never reverses (inclined layer on a base), the
   depth where it falls to 5 % of its surface value.
-* ``t_eta = 3 u_top / (2 mu g cos theta)``, ``tau = t_eta f``.
-* ``mu`` from delta_phi(f) in the linear regime through ``continuum.fit.fit_mu`` (>= 2
-  frequencies); one frequency: the root of ``continuum.linear.phase_lag(tau(mu)) = delta_phi``.
+* ``t_eta = 3 u_top / (2 mu g cos theta)``, ``tau = t_eta f``: ``continuum.params.t_eta_from_u_top``
+  and ``tau_from_u_top``.
 """
 from __future__ import annotations
 
@@ -23,8 +22,6 @@ from dataclasses import dataclass, asdict
 import numpy as np
 
 from continuum.errors import InputError
-
-G = 9.81
 
 
 def downhill_scale(meta: dict) -> float:
@@ -36,14 +33,6 @@ def u_top_from_velocities(vs, meta: dict) -> float:
     """Mean downhill speed [m/s] of the tracked grains (all consecutive-frame pairs)."""
     uy = vs.Sy.sum() / vs.N.sum()
     return float(uy) * float(meta["mm_per_px"]) * 1e-3 * downhill_scale(meta)
-
-
-def t_eta(u_top: float, mu: float, theta_rad: float, g: float = G) -> float:
-    return 3.0 * u_top / (2.0 * mu * g * math.cos(theta_rad))
-
-
-def tau(u_top: float, f, mu: float, theta_rad: float, g: float = G):
-    return t_eta(u_top, mu, theta_rad, g) * np.asarray(f, dtype=float)
 
 
 # --- DEM: surface and flowing layer --------------------------------------------------------
@@ -227,63 +216,3 @@ def _mean_surface(fits: list) -> Surface:
     last = fits[-1]
     return Surface(a, b, math.atan(abs(b)), last.y_lo, last.y_hi, (0.0, ey, ez),
                    (0.0, -b / nrm, 1.0 / nrm))
-
-
-# --- mu from the linear regime ------------------------------------------------------------
-def fit_mu(f, dphi, u_top, theta_rad, dphi_err=None, g: float = G) -> dict:
-    """Effective friction mu from delta_phi(f): the continuum's fitter ``continuum.fit.fit_mu``
-    (the paper's linear-regime fit; its closed-form model when fewer than 2 points lie in the
-    linear regime). With a single frequency (the fitter needs >= 2) mu is the root of
-    ``continuum.linear.phase_lag(3 u_top f / (2 mu g cos theta)) = delta_phi`` instead.
-    ``dphi_err``: 1-sigma errors [rad] (default: equal weights)."""
-    f = np.atleast_1d(np.asarray(f, float))
-    dphi = np.atleast_1d(np.asarray(dphi, float))
-    err = np.full(f.shape, 0.01) if dphi_err is None else \
-        np.maximum(np.broadcast_to(np.asarray(dphi_err, float), f.shape), 1e-9)
-    th_deg = math.degrees(theta_rad)
-    try:
-        from continuum import fit as cfit
-    except ImportError:
-        cfit = None
-    if cfit is not None and f.size >= 2:
-        for model in ("linear", "closed_form"):
-            try:
-                r = cfit.fit_mu(f, dphi, err, u_top, th_deg, g=g, model=model, n_boot=0)
-            except (cfit.FitError, InputError) as exc:
-                last = str(exc)
-                continue
-            d = r.as_dict()
-            d.update(se_mu=d["mu_err"], method=f"continuum.fit.fit_mu (model={model})",
-                     tau=(3.0 * u_top * f / (2.0 * r.mu * g * math.cos(theta_rad))).tolist(),
-                     used=np.asarray(r.used).tolist())
-            return d
-        note = f"continuum.fit.fit_mu failed ({last}); "
-    else:
-        note = "" if cfit is not None else "continuum.fit absent; "
-    return _fit_mu_closed_form(f, dphi, err, u_top, theta_rad, g, note)
-
-
-def _fit_mu_closed_form(f, dphi, err, u_top, theta_rad, g, note) -> dict:
-    from scipy.optimize import minimize_scalar
-    from continuum import linear
-    w = 1.0 / err**2
-    k = 3.0 * u_top / (2.0 * g * math.cos(theta_rad))
-    if not np.all(dphi > 0):
-        return {"mu": float("nan"), "se_mu": float("nan"),
-                "method": note + "no positive lag: mu not fitted"}
-
-    def cost(logmu):
-        return float(np.sum(w * (linear.phase_lag(k * f / math.exp(logmu)) - dphi) ** 2))
-
-    r = minimize_scalar(cost, bounds=(math.log(1e-3), math.log(1e3)), method="bounded",
-                        options={"xatol": 1e-10})
-    mu = math.exp(r.x)
-    eps = 1e-4
-    jac = (linear.phase_lag(k * f / (mu * (1 + eps)))
-           - linear.phase_lag(k * f / (mu * (1 - eps)))) / (2 * eps * mu)
-    # error propagated from the stated dphi errors (exact root for one point)
-    se = 1.0 / math.sqrt(max(float(np.sum(w * jac**2)), 1e-300))
-    return {"mu": mu, "se_mu": se, "mu_err": se,
-            "method": note + "root of continuum.linear.phase_lag(tau(mu)) = dphi "
-                             "(weighted least squares)",
-            "tau": (k * f / mu).tolist()}

@@ -84,16 +84,17 @@ def test_demo_without_spec_is_a_clear_error(tmp_path, capsys):
 
 def test_fit_mu_goes_through_continuum_fitter():
     """Three frequencies in the linear regime, delta_phi from the closed form at mu = 0.45:
-    continuum.fit.fit_mu (linear model, ~1 % high by construction) recovers mu."""
-    from harness.tracks.flowstate import fit_mu
+    continuum.fit.fit_mu (linear model, ~1 % high by construction) recovers mu; one frequency
+    goes to the closed-form model, which is then the exact root."""
+    from harness.analysis.compare import fit_mu
     th, u = math.radians(24.0), 0.05
     f = np.array([0.5, 1.0, 1.5])
     tau = 3 * u * f / (2 * 0.45 * 9.81 * math.cos(th))
-    r = fit_mu(f, linear.phase_lag(tau), u, th, dphi_err=0.01)
+    r = fit_mu(f, linear.phase_lag(tau), 0.01, u, th)
     assert r["method"].startswith("continuum.fit.fit_mu")
     assert r["mu"] == pytest.approx(0.45, rel=0.02)
-    one = fit_mu(f[:1], linear.phase_lag(tau[:1]), u, th, dphi_err=0.01)
-    assert one["mu"] == pytest.approx(0.45, rel=1e-6) and "root" in one["method"]
+    one = fit_mu(f[:1], linear.phase_lag(tau[:1]), 0.01, u, th)
+    assert one["mu"] == pytest.approx(0.45, rel=1e-6) and "closed_form" in one["method"]
 
 
 def test_spinup_state_reads_the_runs_own_decision(tmp_path):

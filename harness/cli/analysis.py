@@ -1,0 +1,89 @@
+"""CLI: ``drumrheo compare`` (DEM runs against the continuum) and ``drumrheo demo`` (the whole
+chain on the embedded default case). Parsing and printing only: the work is in
+harness.analysis.compare and harness.analysis.demo."""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+
+def register(subparsers, bench_subparsers) -> None:
+    from harness.cli.tracks import add_camera_options
+    p = subparsers.add_parser("compare", help="DEM phase lags against the mu(I) continuum "
+                                              "(figures + JSON/Markdown report)")
+    p.add_argument("runs", nargs="+", metavar="RUN_DIR")
+    p.add_argument("--out", default=None, help="report folder (default runs/report-<first>)")
+    p.add_argument("--json", action="store_true",
+                   help="one JSON object per run and frequency, then a summary object")
+    p.add_argument("--n-boot", type=int, default=300)
+    add_camera_options(p)
+    p.set_defaults(func=cmd_compare)
+
+    p = subparsers.add_parser("demo", help="make demo: demo spec -> LIGGGHTS -> tracks -> "
+                                           "phase -> continuum -> report")
+    p.add_argument("--spec", default=None, help="demo spec (default dem_inputs/examples/demo-*.toml)")
+    p.add_argument("--runs-dir", default="runs")
+    p.add_argument("--np", type=int, default=2, help="MPI ranks (default 2)")
+    p.add_argument("--json", action="store_true", help="one JSON summary line at the end")
+    p.set_defaults(func=cmd_demo)
+
+
+def cmd_compare(args) -> int:
+    from harness.analysis.compare import run_compare
+    from harness.cli.tracks import camera_from_args
+    out = args.out or str(Path("runs") / f"report-{Path(args.runs[0]).name}")
+    s = run_compare(args.runs, out, camera_from_args(args), n_boot=args.n_boot,
+                    progress=not args.json)
+    if args.json:
+        from harness.cli import emit_json
+        for r in s["runs"]:
+            for x in r["rows"]:
+                emit_json(x)
+        emit_json({"report": s["report"], "figures": s["figures"],
+                   "mu_fit": {r["run"]: r["mu_fit"]["mu"] for r in s["runs"]},
+                   "tan_theta": {r["run"]: r["tan_theta"] for r in s["runs"]}})
+    else:
+        print_table(s)
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from harness.analysis.demo import run_demo
+    d = run_demo(spec=args.spec, runs_dir=args.runs_dir, nprocs=args.np)
+    if d["state"] != "done":
+        print(f"drumrheo demo: the run failed: {d.get('error')}; see {d['run_dir']}/status.json",
+              file=sys.stderr)
+        return 1
+    if args.json:
+        from harness.cli import emit_json
+        emit_json(d["json"])
+    else:
+        print_table(d["summary"])
+        print(f"demo report: {d['report']}/summary.md (figure {d['summary']['figures']['dphi_vs_f']})")
+    return 0
+
+
+def print_table(s: dict) -> None:
+    nan = float("nan")
+    for r in s["runs"]:
+        print(f"{r['run']}: θ = {r['theta_deg']:.2f}°, h = {(r['h'] or nan) * 1e3:.2f} mm,"
+              f" u_top = {r['u_top']:.4f} m/s, fitted μ = {r['mu_fit']['mu']:.3f} "
+              f"(tanθ = {r['tan_theta']:.3f})")
+        print(f"  record {r.get('record_s', nan):.3f} s ({r.get('n_frames', 0)} frames), "
+              f"{r['n_tracks']} tracks")
+        print(f"  {'f [Hz]':>8} {'dphi DEM':>9} {'95% CI bootstrap':>21} {'95% CI noise':>17} "
+              f"{'SNR':>5} {'tau':>7} {'dphi cont':>9} {'A_P/A_D':>8} {'cont':>6}")
+        for x in r["rows"]:
+            print(f"  {x['f']:8.3f} {x['phase_lag_rad']:9.4f} [{x['ci_low']:8.4f}, "
+                  f"{x['ci_high']:8.4f}] [{_f(x.get('ci_noise_low')):7.3f}, "
+                  f"{_f(x.get('ci_noise_high')):7.3f}] {_f(x.get('snr')):5.1f} "
+                  f"{x['tau_tan']:7.4f} {x['dphi_continuum']:9.4f} {x['amplitude_ratio']:8.3f} "
+                  f"{x['amplitude_ratio_continuum']:6.3f}")
+    print(f"report: {s['report']}/summary.md")
+    for k, p in s["figures"].items():
+        print(f"  {k}: {p}")
+
+
+def _f(x) -> float:
+    return float("nan") if x is None or not math.isfinite(x) else float(x)
