@@ -28,6 +28,7 @@ from pathlib import Path
 from continuum.errors import InputError
 from continuum.io import atomic_write_text
 from harness.dem import mesh as meshmod
+from harness.dem import oscillation
 from harness.dem import rayleigh as ts
 from harness.dem.spec import MAX_COMPONENTS, Spec, _is_prime
 
@@ -35,7 +36,6 @@ TEMPLATES = Path(__file__).resolve().parents[2] / "dem_inputs" / "templates"
 HEADER_MARK = "# ---- end of variable header ----"
 RECORD_START_RE = re.compile(r"^DRUMRHEO record_start step (\d+)", re.M)
 RESTART_RE = re.compile(r"^(settle|record-(\d+))\.(\d+)\.restart$")
-LAW = "x_D(t) = sum_k A_k cos(2 pi f_k (t - t0) + phi_k)"
 THIN_SLAB_DIAMETERS = 6.0
 
 
@@ -238,7 +238,7 @@ def template_text(scene: str) -> str:
 def phase_reference(spec: Spec, osc_start_step: int | None = None) -> dict:
     dt = spec.dt
     ref = {
-        "convention": LAW,
+        "convention": oscillation.LAW,
         "t0": None if osc_start_step is None else osc_start_step * dt,
         "osc_start_step": osc_start_step,
         "t0_rule": "t0 = n0*dt, n0 = first step of the record phase (oscillation fix issued "
@@ -257,36 +257,9 @@ def phase_reference(spec: Spec, osc_start_step: int | None = None) -> dict:
     return ref
 
 
-def law_displacement(spec: Spec, t, t0: float):
-    """x_D(t) = sum_k A_k cos(2 pi f_k (t - t0) + phi_k) (numpy-aware)."""
-    import numpy as np
-    t = np.asarray(t, dtype=float)
-    x = np.zeros_like(t)
-    for A, f, p in spec.forcing.table():
-        x = x + A * np.cos(2 * np.pi * f * (t - t0) + p)
-    return x
-
-
-def law_velocity(spec: Spec, t, t0: float):
-    import numpy as np
-    t = np.asarray(t, dtype=float)
-    u = np.zeros_like(t)
-    for A, f, p in spec.forcing.table():
-        u = u - 2 * np.pi * f * A * np.sin(2 * np.pi * f * (t - t0) + p)
-    return u
-
-
 def engine_offset(spec: Spec, steps, osc_start_step: int):
-    """The x offset of the drum mesh / base from its written position at step n, as the deck
-    computes it: sum_k A_k (cos(w_k (n - n0) + p_k) - cos(p_k)), w_k = 2 pi f_k dt."""
-    import numpy as np
-    n = np.asarray(steps, dtype=float) - osc_start_step
-    x = np.zeros_like(n)
-    dt = spec.dt
-    for A, f, p in spec.forcing.table():
-        w = 2 * math.pi * f * dt
-        x = x + A * (np.cos(w * n + p) - math.cos(p))
-    return x
+    """The deck's x offset of the drum mesh / base at step n (harness.dem.oscillation)."""
+    return oscillation.engine_offset(spec.forcing.table(), spec.dt, steps, osc_start_step)
 
 
 def parse_record_start(log_text: str) -> int | None:

@@ -10,11 +10,10 @@
 * Progress: a tqdm bar on stderr fed by the thermo rows of the engine's screen.
 
 The deck side is reached through a *renderer* (:class:`Plan` is what the runner needs
-from it); :class:`SpecRenderer` adapts ``harness.dem.spec`` / ``harness.dem.deck`` (dem-decks).
+from it); :class:`SpecRenderer` adapts ``harness.dem.spec`` / ``harness.dem.deck`` .
 """
 from __future__ import annotations
 
-import math
 import os
 import re
 import sys
@@ -28,6 +27,7 @@ import numpy as np
 
 from continuum.errors import InputError
 from harness.dem import dump as dumpmod
+from harness.dem import oscillation
 from harness.dem.engine import Engine, engine_errors, parse_version, stop_stale_engine
 from continuum.io import atomic_write_text
 from harness.dem.store import (ResultsWriter, RunDir, drumrheo_commit,
@@ -86,8 +86,7 @@ def parse_marker_line(line: str) -> dict:
 
     Two forms: ``drumrheo: key = value`` and ``DRUMRHEO <event> key value key value ...``
     (the deck templates' form; ``DRUMRHEO record_start step N ... end_step M`` gives
-    ``oscillation_start_step`` = N and ``end_step`` = M; ``mesh_x_offset=x_D(t)-x_D(t0)``
-    on that line says the mesh offset is measured from the law's value at t0).
+    ``oscillation_start_step`` = N and ``end_step`` = M).
     """
     m = MARKER_RE.match(line)
     if m:
@@ -105,8 +104,6 @@ def parse_marker_line(line: str) -> dict:
             out["oscillation_start_step"] = out["record_start.step"]
         if "record_start.end_step" in out:
             out["end_step"] = out["record_start.end_step"]
-        if "mesh_x_offset=x_D(t)-x_D(t0)" in m.group(2):
-            out["x_offset_from_t0"] = 1
     return out
 
 
@@ -138,16 +135,9 @@ def drum_law(plan: Plan, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     t_ref = plan.law_origin()
     if t_ref is None:                     # not started yet: the drum is at rest
         return np.zeros(t.shape), np.zeros(t.shape)
-    off = float(plan.x_offset)
-    if plan.markers.get("x_offset_from_t0"):
-        off = -sum(float(a) * math.cos(float(ph)) for a, _, ph in plan.forcing)
-    x = np.full(t.shape, off)
-    u = np.zeros(t.shape)
+    x = float(plan.x_offset) + oscillation.displacement(plan.forcing, t, t_ref)
+    u = oscillation.velocity(plan.forcing, t, t_ref)
     tau = t - t_ref
-    for a, f, ph in plan.forcing:
-        w = 2.0 * math.pi * float(f)
-        x += float(a) * np.cos(w * tau + float(ph))
-        u -= float(a) * w * np.sin(w * tau + float(ph))
     on = tau >= -0.5 * plan.dt
     return np.where(on, x, 0.0), np.where(on, u, 0.0)
 
@@ -512,7 +502,7 @@ def _finish(rd: RunDir, plan: Plan, writer: ResultsWriter, digest: str, version,
 
 # ---- the adapter to the deck layer (harness.dem.spec / harness.dem.deck) -----------------------
 class SpecRenderer:
-    """Renderer over dem-decks' ``Spec`` and ``render_deck``/``render_resume``."""
+    """Renderer over ``harness.dem.spec.Spec`` and ``deck.render_deck``/``render_resume``."""
 
     def digest(self, spec) -> str:
         return spec.digest()
@@ -526,27 +516,17 @@ class SpecRenderer:
         return plan_from_rendered(spec, rdk, deck_dir)
 
 
-def _field(obj, *names, default=None):
-    for n in names:
-        if isinstance(obj, dict) and n in obj:
-            return obj[n]
-        if hasattr(obj, n):
-            return getattr(obj, n)
-    return default
-
-
 def plan_from_rendered(spec, rdk, deck_dir: Path) -> Plan:
-    """A Plan from dem-decks' ``RenderedDeck`` (harness/deck.py)."""
+    """A Plan from a :class:`harness.dem.deck.RenderedDeck`."""
     from harness.dem import deck as deckmod
-    pref = dict(_field(rdk, "phase_reference", default={}) or {})
+    pref = dict(rdk.phase_reference)
     forcing = [tuple(map(float, c)) for c in spec.forcing.table()]
     t0 = pref.get("t0")
     n0 = pref.get("osc_start_step")
     # the deck's mesh sits at its written position at n0: offset x_D(t) - x_D(t0)
-    x_off = (-sum(a * math.cos(p) for a, _, p in forcing)
-             if "x_D(t0)" in str(pref.get("engine_offset", "")) else 0.0)
-    run_dir = Path(_field(rdk, "run_dir", default=Path(deck_dir).parent)).resolve()
-    geom = _field(rdk, "geometry", "mesh")
+    x_off = oscillation.written_offset(forcing)
+    run_dir = Path(rdk.run_dir).resolve()
+    geom = rdk.geometry
 
     def resume(restart_file: Path, step: int) -> Path:
         r = deckmod.render_resume(spec, deck_dir, Path(restart_file).resolve(), step,
@@ -555,22 +535,10 @@ def plan_from_rendered(spec, rdk, deck_dir: Path) -> Plan:
 
     return Plan(
         input_file=Path(rdk.input).resolve(), dt=float(spec.dt), forcing=forcing,
-        phase_reference=pref, max_steps=int(_field(rdk, "max_steps", default=0) or 0) or None,
+        phase_reference=pref, max_steps=int(rdk.max_steps) or None,
         t_ref=float(t0) if t0 is not None else None,
         oscillation_start_step=int(n0) if n0 is not None else None,
-        scene=str(_field(rdk, "scene", default=spec.scene.kind)),
-        scene_attrs=dict(_field(rdk, "scene_attrs", default={}) or {}) or _scene_attrs(spec),
-        dump_pattern=_field(rdk, "dump_pattern", default="dump/dump.*.bin"),
-        mesh_pattern=_field(rdk, "mesh_dump_pattern", default=None),
+        scene=rdk.scene, scene_attrs=dict(rdk.scene_attrs),
+        dump_pattern=rdk.dump_pattern, mesh_pattern=rdk.mesh_dump_pattern,
         mesh_file=(Path(geom).resolve() if geom and str(geom).endswith(".stl") else None),
         x_offset=x_off, resume=resume)
-
-
-def _scene_attrs(spec) -> dict:
-    sc = spec.scene
-    if sc.kind == "drum":
-        return {"radius": float(sc.radius), "slab_length": float(spec.slab_length),
-                "axis": "x", "omega": float(getattr(sc, "omega", 0.0))}
-    return {"theta": float(getattr(sc, "theta", 0.0)), "h": float(getattr(sc, "depth", 0.0)
-                                                                    or getattr(sc, "h", 0.0)),
-            "lx": float(spec.slab_length), "ly": float(spec.layer_ly)}

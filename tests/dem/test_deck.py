@@ -159,12 +159,14 @@ def test_engine_offset_equals_law_difference():
     n0 = 123450
     steps = n0 + np.arange(0, 60000, 97)
     t, t0 = steps * s.dt, n0 * s.dt
-    law = deckmod.law_displacement(s, t, t0) - deckmod.law_displacement(s, t0, t0)
+    from harness.dem import oscillation as osc
+    c = s.forcing.table()
+    law = osc.displacement(c, t, t0) - osc.displacement(c, t0, t0)
     assert np.abs(deckmod.engine_offset(s, steps, n0) - law).max() < 1e-15
     # velocity: the derivative of the displacement (central differences)
     h = 1e-6
-    num = (deckmod.law_displacement(s, t + h, t0) - deckmod.law_displacement(s, t - h, t0)) / (2 * h)
-    assert np.abs(deckmod.law_velocity(s, t, t0) - num).max() < 1e-8
+    num = (osc.displacement(c, t + h, t0) - osc.displacement(c, t - h, t0)) / (2 * h)
+    assert np.abs(osc.velocity(c, t, t0) - num).max() < 1e-8
 
 
 # ----------------------------------------------------------------------------- engine
