@@ -7,7 +7,6 @@ Never imports ``harness``. Solver and sweep commands are registered by ``cli_sol
 from __future__ import annotations
 
 import argparse
-import importlib
 import math
 import sys
 
@@ -123,13 +122,6 @@ def register(subparsers, bench_subparsers) -> None:
     ps.add_argument("--json", action="store_true")
     ps.set_defaults(func=_cmd_steady)
 
-    for name in ("continuum.cli_solve", "continuum.cli_sweep"):
-        try:
-            mod = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:
-                continue
-            raise
-        import inspect
-        nargs = len(inspect.signature(mod.register).parameters)
-        mod.register(*(csub, bench_subparsers)[:max(1, min(nargs, 2))])
+    from . import cli_solve, cli_sweep
+    cli_solve.register(csub, bench_subparsers)
+    cli_sweep.register(csub, bench_subparsers)

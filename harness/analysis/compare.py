@@ -85,25 +85,17 @@ def compare_run(run_dir, out_dir: Path, camera=None, n_boot=300, progress=True) 
     """One run: tracks through ``camera`` (a harness.tracks.camera.Camera; default Camera(),
     image size fitted to the periodic box), phase lags, the continuum at its flow state."""
     from harness.analysis.phase import phase_table, plot_phase
-    from harness.dem.store import load_results
+    from harness.dem.store import RESULTS
     from harness.tracks import format as T
-    from harness.tracks import from_dem as dem_tracks
-    from harness.tracks.camera import Camera
+    from harness.tracks.from_dem import run_to_tracks
     run_dir = Path(run_dir)
     name = run_dir.name
     tpath = out_dir / "tracks" / f"{name}.h5"
-    try:
-        res = load_results(run_dir)
-    except FileNotFoundError as exc:
-        raise InputError("RUN_DIR", str(run_dir), "a finished run folder with results.h5",
-                         str(exc)) from None
-    if tpath.is_file() and tpath.stat().st_mtime >= res.path.stat().st_mtime:
+    res = run_dir / RESULTS
+    if tpath.is_file() and res.is_file() and tpath.stat().st_mtime >= res.stat().st_mtime:
         tr = T.read_tracks(tpath)                      # resume: tracks already made
     else:
-        cam = (camera or Camera(image_width=None, image_height=None)).resolve(
-            *dem_tracks.periods(res))
-        tr = dem_tracks.dem_to_tracks(res, cam, run_path=str(run_dir), progress=progress)
-        T.write_tracks(tpath, tr)
+        tr = run_to_tracks(run_dir, camera, out=tpath, progress=progress)
     rows = phase_table(tr, n_boot=n_boot)
     plot_phase(tr, rows, out_dir / f"phase_{name}.png")
     flow = tr.meta.get("flow", {})

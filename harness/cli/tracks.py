@@ -64,18 +64,9 @@ def camera_from_args(args):
 
 
 def cmd_tracks(args) -> int:
-    from continuum.errors import InputError
-    from harness.tracks import from_dem as dem_tracks
     from harness.tracks import format as T
-    from harness.dem.store import load_results
-    try:
-        res = load_results(args.run_dir)
-    except FileNotFoundError as exc:
-        raise InputError("RUN_DIR", args.run_dir, "a finished run folder with results.h5",
-                         str(exc)) from None
-    cam = camera_from_args(args).resolve(*dem_tracks.periods(res))
-    tr = dem_tracks.dem_to_tracks(res, cam, run_path=str(args.run_dir), progress=True)
-    T.write_tracks(args.out, tr)
+    from harness.tracks.from_dem import run_to_tracks
+    tr = run_to_tracks(args.run_dir, camera_from_args(args), out=args.out, progress=True)
     if args.csv:
         T.export_csv(tr, args.csv)
     flow = tr.meta.get("flow", {})

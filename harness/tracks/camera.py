@@ -212,11 +212,13 @@ def _numba_kernel():
     return _NUMBA
 
 
-def zbuffer(u, v, depth, r, width, height, use_numba=True):
+def zbuffer(u, v, depth, r, width, height, backend="numba"):
     args = (np.ascontiguousarray(u, float), np.ascontiguousarray(v, float),
             np.ascontiguousarray(depth, float), np.ascontiguousarray(r, float),
             int(width), int(height))
-    if use_numba:
+    if backend not in ("numba", "numpy"):
+        raise InputError("backend", backend, "'numba' or 'numpy'")
+    if backend == "numba":
         return _numba_kernel()(*args)
     return zbuffer_numpy(*args)
 
@@ -234,7 +236,7 @@ class View:
 
 
 def observe(pos, radius, frame: Frame, cam: Camera, period_x: float | None = None,
-            use_numba: bool = True, period_y: float | None = None) -> View:
+            backend: str = "numba", period_y: float | None = None) -> View:
     """Visible grains of one dump (positions (n,3) m, radii (n,) m). ``period_x``/``period_y``:
     lengths of a periodic box along x / y (the periodic images are drawn as occluders)."""
     pos = np.asarray(pos, float)
@@ -266,7 +268,7 @@ def observe(pos, radius, frame: Frame, cam: Camera, period_x: float | None = Non
     # trackpy's pixel convention: pixel i covers [i - 1/2, i + 1/2); z-buffer cell j covers
     # [j, j + 1) in cell units, so a pixel coordinate p maps to (p + 1/2) * oversample
     owner, total, owned = zbuffer((u[sel] + 0.5) * o, (v[sel] + 0.5) * o, dep[sel] / s * o,
-                                  rp[sel] * o, W * o, H * o, use_numba=use_numba)
+                                  rp[sel] * o, W * o, H * o, backend=backend)
     with np.errstate(invalid="ignore", divide="ignore"):
         frac = np.where(total > 0, owned / np.maximum(total, 1), 0.0)
     inside = (u[sel] >= -0.5) & (u[sel] < W - 0.5) & (v[sel] >= -0.5) & (v[sel] < H - 0.5)

@@ -96,7 +96,7 @@ def camera_dumps(time: np.ndarray, cam: Camera) -> tuple[np.ndarray, float, str]
 
 
 def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
-                  progress: bool = True, use_numba: bool = True) -> T.Tracks:
+                  progress: bool = True, backend: str = "numba") -> T.Tracks:
     """Tracks of the camera-visible grains of a ``harness.dem.store.Results`` (or any object with
     ``time``, ``dump(k)``, ``drum_displacement``, ``scene``, ``attrs``)."""
     cam = (cam or Camera()).validate()
@@ -144,7 +144,7 @@ def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
     pick = set(np.linspace(0, idx.size - 1, min(10, idx.size)).astype(int).tolist())
     for k in it:
         d = first if k == 0 else results.dump(int(idx[k]))
-        view = observe(d["pos"], d["radius"], frame, cam, period_x=L, use_numba=use_numba,
+        view = observe(d["pos"], d["radius"], frame, cam, period_x=L, backend=backend,
                        period_y=Ly)
         n = view.index.size
         cols["frame"].append(np.full(n, k, np.int64))
@@ -183,14 +183,18 @@ def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
     return T.Tracks(df, drum, meta).validate()
 
 
-def run_to_tracks(run_dir, out, cam: Camera | None = None, progress: bool = True):
-    """``drumrheo tracks``: load results.h5 of ``run_dir``, write tracks to ``out``."""
+def run_to_tracks(run_dir, camera: Camera | None = None, out=None,
+                  progress: bool = True) -> T.Tracks:
+    """results.h5 of ``run_dir`` -> Tracks through ``camera`` (default ``Camera()``; an image
+    size left as None is fitted to a periodic box), written to ``out`` when given."""
     from harness.dem.store import load_results
     try:
         res = load_results(run_dir)
     except FileNotFoundError as exc:
         raise InputError("RUN_DIR", str(run_dir), "a finished run folder with results.h5",
                          str(exc)) from None
+    cam = (camera or Camera(image_width=None, image_height=None)).resolve(*periods(res))
     tr = dem_to_tracks(res, cam, run_path=str(run_dir), progress=progress)
-    T.write_tracks(out, tr)
+    if out is not None:
+        T.write_tracks(out, tr)
     return tr

@@ -29,8 +29,8 @@ def _cam(**kw):
     return C.Camera(**base).validate()
 
 
-@pytest.mark.parametrize("use_numba", [True, False])
-def test_grain_under_another_is_hidden_and_beside_is_seen(use_numba):
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_grain_under_another_is_hidden_and_beside_is_seen(backend):
     cam = _cam()
     fr = _flat_frame(cam)
     pos = np.array([[0.0, 0.0, 0.0],          # 0: bottom grain
@@ -38,7 +38,7 @@ def test_grain_under_another_is_hidden_and_beside_is_seen(use_numba):
                     [2.5 * R, 0.0, 0.0],      # 2: beside 0, same height, free
                     [-2.2 * R, 0.0, -2 * R]]) # 3: lower, beside: partly under nothing
     rad = np.full(4, R)
-    v = C.observe(pos, rad, fr, cam, use_numba=use_numba)
+    v = C.observe(pos, rad, fr, cam, backend=backend)
     seen = dict(zip(v.index.tolist(), v.visible_fraction.tolist()))
     assert 0 not in seen                      # hidden by grain 1
     assert seen[1] == 1.0 and seen[2] == 1.0  # top and beside: fully visible
@@ -50,7 +50,7 @@ def test_grain_under_another_is_hidden_and_beside_is_seen(use_numba):
     # the same scene along the surface normal sees the same grains
     cam_n = cam.with_(view="normal")
     frn = C.camera_axes(cam_n, (0, 1, 0), (0, 0, 1), 0.0, (0, 0, 0))
-    vn = C.observe(pos, rad, frn, cam_n, use_numba=use_numba)
+    vn = C.observe(pos, rad, frn, cam_n, backend=backend)
     assert sorted(vn.index.tolist()) == [1, 2, 3]
 
 
@@ -74,8 +74,8 @@ def test_numba_zbuffer_equals_numpy_twin():
     n = 300
     u, v = rng.uniform(-10, 130, n), rng.uniform(-10, 90, n)
     dep, r = rng.uniform(0, 50, n), rng.uniform(1, 9, n)
-    a = C.zbuffer(u, v, dep, r, 120, 80, use_numba=True)
-    b = C.zbuffer(u, v, dep, r, 120, 80, use_numba=False)
+    a = C.zbuffer(u, v, dep, r, 120, 80, backend="numba")
+    b = C.zbuffer(u, v, dep, r, 120, 80, backend="numpy")
     for x, y in zip(a, b):
         np.testing.assert_array_equal(x, y)
     # every covered cell belongs to a grain whose disk contains it; empty cells to none
