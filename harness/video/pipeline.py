@@ -1,0 +1,116 @@
+"""Video -> tracks: detection (harness.video.detect), the drum's tape stripes
+(harness.video.stripe) and linking (harness.video.link) written as one tracks file.
+
+What ``drumrheo track`` runs; a script calls :func:`track_video` directly.
+"""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pandas as pd
+
+from continuum.errors import InputError, check_range
+
+
+def frame_range(text: str | None, n: int) -> tuple[int, int]:
+    """'a:b' (either side may be empty) -> (a, b) within 0 <= a < b <= n."""
+    if not text:
+        return 0, n
+    try:
+        a, b = text.split(":")
+        a = int(a) if a.strip() else 0
+        b = int(b) if b.strip() else n
+    except ValueError:
+        raise InputError("frames", text, "a:b (frame indices)") from None
+    if not 0 <= a < b <= n:
+        raise InputError("frames", text, f"0 <= a < b <= {n}")
+    return a, b
+
+
+def track_video(video, out=None, *, diameter: int = 11, minmass=None, separation=None,
+                percentile: float = 64.0, invert: bool = False, search_range=None,
+                memory: int = 3, drift=(0.0, 0.0), link: bool = True, fps=None,
+                mm_per_px=None, stripe_roi: str | None = None, frames: str | None = None,
+                progress: bool = True):
+    """Detect, link and (if ``out``) write the tracks of a video. Returns (Tracks, summary);
+    warnings (unknown fps or scale) are printed to stderr and kept in the tracks' source."""
+    from tqdm import tqdm
+    from harness.tracks.format import Tracks, make_meta, write_tracks
+    from harness.video.detect import COLUMNS, Locator
+    from harness.video.readers import open_video
+    from harness.video.stripe import parse_roi
+    if fps is not None:
+        check_range("fps", fps, 0, None, unit="frames/s")
+    if mm_per_px is not None:
+        check_range("mm_per_px", mm_per_px, 0, None, unit="mm/px")
+    drift = tuple(float(v) for v in drift)
+    roi = parse_roi(stripe_roi) if stripe_roi else None
+    loc = Locator(diameter, minmass=minmass, separation=separation, percentile=percentile,
+                  invert=invert)
+    sr = search_range if search_range is not None else max(diameter / 2, 1.0)
+    check_range("search_range", sr, 0, None, unit="px")
+    reader = open_video(video, fps=fps)
+    meta_v = dict(reader.meta)
+    warn = []
+    fps_used = meta_v.get("fps")
+    if not fps_used:
+        fps_used = 1.0
+        warn.append("fps unknown (file does not say, no --fps): frame index used as time")
+    mm = mm_per_px
+    if mm is None:
+        mm = 1.0
+        warn.append("mm_per_px unknown (no --mm-per-px): 1.0 written")
+    for w in warn:
+        print(f"drumrheo track: warning: {w}", file=sys.stderr)
+    a, b = frame_range(frames, len(reader))
+    feats, drum = _detect_frames(reader, loc, roi, a, b, COLUMNS, progress, tqdm)
+    fps_from_file = reader.meta.get("fps") if fps is None else None
+    reader.close()
+    n_link = 0
+    if link and len(feats):
+        from harness.video.link import link as link_features
+        feats = link_features(feats, sr, memory=memory, drift=drift)
+        n_link = int(feats["particle"].nunique())
+    dr = pd.DataFrame(drum, columns=["frame", "x_drum"]) if drum else None
+    if dr is not None:
+        dr = dr[np.isfinite(dr["x_drum"])]
+    meta = make_meta(
+        fps=fps_used, mm_per_px=mm, image_width=meta_v["width"], image_height=meta_v["height"],
+        camera={k: meta_v.get(k) for k in ("kind", "bit_depth", "container_bits", "camera",
+                                            "shutter", "dtype") if meta_v.get(k) is not None},
+        source={"kind": "video", "path": str(video), "frames": [a, b],
+                "fps_from_file": fps_from_file, "warnings": warn,
+                "detector": {"diameter": loc.diameter, "minmass": loc.minmass,
+                             "separation": loc.separation, "percentile": loc.percentile,
+                             "invert": loc.invert, "refine": loc.refine},
+                "link": {"search_range": sr, "memory": memory, "drift": list(drift)}
+                if link else None,
+                "stripe_roi": stripe_roi})
+    tr = Tracks(feats, dr, meta)
+    if out is not None:
+        write_tracks(out, tr)
+    summary = dict(out=None if out is None else str(out), n_frames=b - a,
+                   n_features=int(len(feats)), features_per_frame=len(feats) / max(b - a, 1),
+                   n_tracks=n_link, drum_frames=0 if dr is None else int(len(dr)),
+                   fps=fps_used, mm_per_px=mm)
+    return tr, summary
+
+
+def _detect_frames(reader, loc, roi, a, b, columns, progress, tqdm):
+    """Features of frames a..b-1 (grains in the stripe band dropped) and the drum positions."""
+    from harness.video.stripe import StripeTracker
+    parts, drum = [], []
+    st = StripeTracker(roi) if roi else None
+    for k in tqdm(range(a, b), desc="track", unit="frame", file=sys.stderr, disable=not progress):
+        im = reader[k]
+        f = loc.locate(im)
+        if st is not None:
+            drum.append((k - a, st.update(im)))
+            r0, r1 = roi[0] or 0, roi[1] if roi[1] is not None else im.shape[0]
+            f = f[(f[:, 0] < r0 - loc.radius) | (f[:, 0] >= r1 + loc.radius)]
+        parts.append(np.column_stack([f, np.full(len(f), k - a)]))
+    feats = pd.DataFrame(np.concatenate(parts) if parts else np.empty((0, len(columns) + 1)),
+                         columns=list(columns) + ["frame"])
+    feats["frame"] = feats["frame"].astype(np.int64)
+    return feats, drum
