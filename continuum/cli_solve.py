@@ -23,7 +23,7 @@ def _cells(text: str):
 
 
 def register(continuum_subparsers, bench_subparsers=None) -> None:
-    from .cli import add_layer_args
+    from .cli_args import add_layer_args
     p = continuum_subparsers.add_parser(
         "response", help="time-domain response (phase lag, amplitude ratio, harmonics) per frequency",
         description="Nonlinear time-domain solver of the coupled u_y/u_x mu(I) layer (BDF4 + Newton "
@@ -62,7 +62,7 @@ def register(continuum_subparsers, bench_subparsers=None) -> None:
 def _cmd_response(args) -> int:
     import warnings
 
-    from .cli import layer_from_args
+    from .cli_args import layer_from_args
     from .errors import InputError, check_range
     from .params import Forcing
 

@@ -7,15 +7,13 @@ from __future__ import annotations
 
 import os
 
-from .io import to_json
+from .cli_args import emit as _emit
 
 DEFAULT_OUT = os.path.join("runs", "continuum", "sweep")
 CASES = {"linear": "small amplitude (a -> 0)", "0.1": "A = 0.1 u_top",
          "disp:1e-4": "fixed displacement A = 0.1 mm"}
 
 
-def _emit(obj) -> None:
-    print(to_json(obj), flush=True)
 
 
 def _cells(text):
@@ -143,7 +141,7 @@ def _cmd_fit(args) -> int:
 
 
 def _cmd_periodic(args) -> int:
-    from .cli import layer_from_args
+    from .cli_args import layer_from_args
     from .params import Forcing
     from .periodic import periodic_response
     layer = layer_from_args(args)
@@ -218,7 +216,7 @@ def register(subparsers, bench_subparsers=None) -> None:
     p.set_defaults(func=_cmd_fit)
 
     p = subparsers.add_parser("periodic", help="finite-amplitude periodic state (harmonic balance)")
-    from .cli import add_layer_args
+    from .cli_args import add_layer_args
     add_layer_args(p)
     p.add_argument("--freq", type=float, nargs="+", required=True, help="frequencies [Hz]")
     p.add_argument("--amplitude-ratio", type=float, default=0.1, help="base velocity / u_top (0.1)")

@@ -25,15 +25,13 @@ the mesh STL; one HDF5 append per dump vs one batch.
 """
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import statistics
-import sys
 import time
 from pathlib import Path
 
-from continuum.io import save_png
+from continuum.io import save_png, write_json
 
 BENCH_SPEC = {
     "name": "bench-drum-slab",
@@ -68,21 +66,49 @@ def _copy_case(prep: Path, dst: Path, ck: Path, with_segments: bool) -> None:
         shutil.copy2(prep / "segments" / "screen.0.txt", dst / "segments" / "screen.0.txt")
 
 
-def main(args) -> int:
-    from harness.dem import deck as deckmod
-    from harness.cli import emit_json
-    from harness.dem.engine import Engine
+def run_bench(out, steps: int = 3000, repeats: int = 5, say=print) -> dict:
+    """Prepare the bench slab (cached), time bare engine and drumrheo side by side at 1 and 2
+    ranks, measure the dump parsers; write bench_dem.json, BENCH_DEM.md and bench_dem.png."""
+    out = Path(out).absolute()
+    out.mkdir(parents=True, exist_ok=True)
+    spec, steps = bench_spec(int(steps))
+    prep, st, ck, natoms, law_err = _prepare(spec, steps, out, say)
+    times, driver = _time_cases(spec, prep, st, ck, out / "cases", int(repeats), say)
+    say("  conversion costs (parsers side by side) ...")
+    conv = conversion_costs(out / "cases" / "np1-drumrheo", out / "parse")
+    rows = [_row(np_, natoms, steps, times, driver) for np_ in (1, 2)]
+    summary = {
+        "bench": "dem", "case": "drum slab R=5cm L=12mm d=2mm fill 0.5 (demo-drum grains)",
+        "grains": natoms, "steps": steps, "dt": spec.dt, "repeats": int(repeats),
+        "dt_over_rayleigh": st["timestep_check"].get("dt_over_rayleigh_max"),
+        "drum_law_vs_engine_max_m": law_err,
+        "particle_steps_per_s_1rank": rows[0]["particle_steps_per_s"],
+        "particle_steps_per_s_2ranks": rows[1]["particle_steps_per_s"],
+        "speedup_2ranks": rows[1]["particle_steps_per_s"] / rows[0]["particle_steps_per_s"],
+        "overhead_target": 1.02,
+        "load_average": list(os.getloadavg()), "cpus": os.cpu_count(),
+        "note": "medians of interleaved repeats; the machine is shared with other jobs "
+                "(load average above): absolute speeds are lower bounds",
+        "engine_version": st.get("engine_version"), "rows": rows,
+        "conversion_ms_per_dump": conv,
+    }
+    for r, tag in zip(rows, ("1rank", "2ranks")):
+        summary[f"overhead_ratio_{tag}"] = r["overhead_ratio"]
+        summary[f"overhead_ratio_pairs_{tag}"] = r["overhead_ratio_median_of_pairs"]
+        summary[f"overhead_ratio_cpu_bound_{tag}"] = r["overhead_ratio_cpu_bound"]
+    write_json(out / "bench_dem.json", summary)
+    _markdown(out / "BENCH_DEM.md", summary)
+    _plot(out / "bench_dem.png", summary)
+    return summary
+
+
+def _prepare(spec, steps, out: Path, say):
+    """Run the bench spec once up to its record checkpoint (cached by digest)."""
     from harness.dem.runner import run_spec
     from harness.dem.store import RunDir, load_results
-
-    out = Path(args.out).absolute()
-    out.mkdir(parents=True, exist_ok=True)
-    spec, steps = bench_spec(int(args.steps))
-    engine = Engine.find()
-    say = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     say(f"bench dem: preparing {spec.name} (cached in {out / 'prep'}) ...")
     t0 = time.monotonic()
-    st = run_spec(spec, out / "prep", name=f"slab-{spec.digest()[:8]}", progress=not args.json)
+    st = run_spec(spec, out / "prep", name=f"slab-{spec.digest()[:8]}", progress=False)
     if st.get("state") != "done":
         raise RuntimeError(f"bench preparation failed: {st.get('error')}")
     prep = out / "prep" / f"slab-{spec.digest()[:8]}"
@@ -92,13 +118,22 @@ def main(args) -> int:
     natoms = int(len(res.dump(0)["id"]))
     law_err = float(abs(res.drum_measured - res.drum_displacement).max())
     say(f"  prepared in {time.monotonic() - t0:.0f} s: {natoms} grains, record {steps} steps")
+    return prep, st, ck, natoms, law_err
 
-    cases = out / "cases"
+
+def _time_cases(spec, prep: Path, st: dict, ck: Path, cases: Path, repeats: int, say):
+    """Interleaved repeats: the bare engine on the resume deck, then drumrheo resuming the same
+    checkpoint, at 1 and 2 ranks."""
+    from harness.dem import deck as deckmod
+    from harness.dem.engine import Engine
+    from harness.dem.runner import run_spec
+    from harness.dem.store import RunDir
+    engine = Engine.find()
+    n0 = int(st["markers"]["oscillation_start_step"])
     times = {(np_, kind): [] for np_ in (1, 2) for kind in ("bare", "drumrheo")}
     driver = {1: [], 2: []}
-    for rep in range(int(args.repeats)):
+    for rep in range(repeats):
         for np_ in (1, 2):
-            # bare engine on the same resume deck
             bdir = cases / f"np{np_}-bare"
             _copy_case(prep, bdir, ck, with_segments=False)
             rdk = deckmod.render_resume(spec, bdir / "deck", (bdir / "restart" / ck.name),
@@ -108,7 +143,6 @@ def main(args) -> int:
             tb = time.monotonic() - tb
             if rc != 0:
                 raise RuntimeError(f"bare engine failed in {bdir} (rc {rc})")
-            # drumrheo resuming the same checkpoint
             ddir = cases / f"np{np_}-drumrheo"
             _copy_case(prep, ddir, ck, with_segments=True)
             RunDir(ddir).write_status(state="running", spec_digest=spec.digest(),
@@ -122,60 +156,25 @@ def main(args) -> int:
             times[(np_, "bare")].append(tb)
             times[(np_, "drumrheo")].append(td)
             say(f"  repeat {rep + 1}, {np_} rank(s): bare {tb:.2f} s, drumrheo {td:.2f} s")
+    return times, driver
 
-    say("  conversion costs (parsers side by side) ...")
-    conv = conversion_costs(cases / "np1-drumrheo", out / "parse")
-    load = os.getloadavg()
-    rows = []
-    for np_ in (1, 2):
-        b = statistics.median(times[(np_, "bare")])
-        d = statistics.median(times[(np_, "drumrheo")])
-        ratios = [x / y for x, y in zip(times[(np_, "drumrheo")], times[(np_, "bare")])]
-        rows.append({"ranks": np_, "grains": natoms, "steps": steps,
-                     "bare_wall_s": b, "drumrheo_wall_s": d,
-                     "particle_steps_per_s": natoms * steps / b,
-                     "overhead_ratio": d / b, "overhead_ratio_median_of_pairs":
-                         statistics.median(ratios),
-                     "driver_before_engine_s": statistics.median(
-                         x.get("before_engine", float("nan")) for x in driver[np_]),
-                     "driver_after_engine_s": statistics.median(
-                         x.get("after_engine", float("nan")) for x in driver[np_]),
-                     "driver_cpu_s": statistics.median(x["cpu"] for x in driver[np_]),
-                     # contention-robust: drumrheo's own CPU time (all its threads:
-                     # conversion, pty reader, status) added to the bare wall time
-                     "overhead_ratio_cpu_bound": 1.0 + statistics.median(
-                         x["cpu"] for x in driver[np_]) / b,
-                     "bare_all_s": times[(np_, "bare")],
-                     "drumrheo_all_s": times[(np_, "drumrheo")]})
-    summary = {
-        "bench": "dem", "case": "drum slab R=5cm L=12mm d=2mm fill 0.5 (demo-drum grains)",
-        "grains": natoms, "steps": steps, "dt": spec.dt, "repeats": int(args.repeats),
-        "dt_over_rayleigh": st["timestep_check"].get("dt_over_rayleigh_max"),
-        "drum_law_vs_engine_max_m": law_err,
-        "particle_steps_per_s_1rank": rows[0]["particle_steps_per_s"],
-        "particle_steps_per_s_2ranks": rows[1]["particle_steps_per_s"],
-        "speedup_2ranks": rows[1]["particle_steps_per_s"] / rows[0]["particle_steps_per_s"],
-        "overhead_ratio_1rank": rows[0]["overhead_ratio"],
-        "overhead_ratio_2ranks": rows[1]["overhead_ratio"],
-        "overhead_ratio_pairs_1rank": rows[0]["overhead_ratio_median_of_pairs"],
-        "overhead_ratio_pairs_2ranks": rows[1]["overhead_ratio_median_of_pairs"],
-        "overhead_ratio_cpu_bound_1rank": rows[0]["overhead_ratio_cpu_bound"],
-        "overhead_ratio_cpu_bound_2ranks": rows[1]["overhead_ratio_cpu_bound"],
-        "overhead_target": 1.02,
-        "load_average": list(load), "cpus": os.cpu_count(),
-        "note": "medians of interleaved repeats; the machine is shared with other jobs "
-                "(load average above): absolute speeds are lower bounds",
-        "engine_version": st.get("engine_version"), "rows": rows,
-        "conversion_ms_per_dump": conv,
-    }
-    (out / "bench_dem.json").write_text(json.dumps(summary, indent=2) + "\n")
-    _markdown(out / "BENCH_DEM.md", summary)
-    _plot(out / "bench_dem.png", summary)
-    if args.json:
-        emit_json({k: v for k, v in summary.items() if k != "rows"})
-    else:
-        print((out / "BENCH_DEM.md").read_text())
-    return 0
+
+def _row(np_, natoms, steps, times, driver) -> dict:
+    b = statistics.median(times[(np_, "bare")])
+    d = statistics.median(times[(np_, "drumrheo")])
+    ratios = [x / y for x, y in zip(times[(np_, "drumrheo")], times[(np_, "bare")])]
+    med = lambda key: statistics.median(x.get(key, float("nan")) for x in driver[np_])  # noqa: E731
+    return {"ranks": np_, "grains": natoms, "steps": steps,
+            "bare_wall_s": b, "drumrheo_wall_s": d,
+            "particle_steps_per_s": natoms * steps / b,
+            "overhead_ratio": d / b, "overhead_ratio_median_of_pairs": statistics.median(ratios),
+            "driver_before_engine_s": med("before_engine"),
+            "driver_after_engine_s": med("after_engine"),
+            "driver_cpu_s": med("cpu"),
+            # contention-robust: drumrheo's own CPU time (all its threads: conversion, pty
+            # reader, status) added to the bare wall time
+            "overhead_ratio_cpu_bound": 1.0 + med("cpu") / b,
+            "bare_all_s": times[(np_, "bare")], "drumrheo_all_s": times[(np_, "drumrheo")]}
 
 
 def _self_cpu() -> float:

@@ -12,7 +12,7 @@ import importlib
 import sys
 
 from continuum.errors import InputError
-from continuum.io import to_json
+from continuum.cli_args import emit as emit_json   # noqa: F401  (one JSON printer; re-exported)
 
 # Order = order in --help. Modules are imported lazily-but-eagerly here; keep their
 # top-level imports light (import numba / LIGGGHTS helpers inside func).
@@ -23,11 +23,6 @@ COMMAND_MODULES = [
     "harness.cli.analysis", # drumrheo compare / demo
     "harness.cli.video",    # drumrheo track; drumrheo bench tracker
 ]
-
-
-def emit_json(obj) -> None:
-    """Print one JSON object on one line (the --json contract; NaN/inf become null)."""
-    print(to_json(obj), flush=True)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -124,5 +124,12 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from harness.bench import dem as bench_dem
-    return bench_dem.main(args)
+    from harness.bench.dem import run_bench
+    say = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
+    s = run_bench(args.out, steps=args.steps, repeats=args.repeats, say=say)
+    if args.json:
+        from harness.cli import emit_json
+        emit_json({k: v for k, v in s.items() if k != "rows"})
+    else:
+        print((Path(args.out) / "BENCH_DEM.md").read_text())
+    return 0

@@ -1,0 +1,121 @@
+"""The house as drawn: which package may import which, and no import cycles.
+
+Every import of every module (top level and inside functions, absolute and relative) is read
+with ``ast``. Layers, lowest first; a module may import its own layer and those below:
+
+    continuum  <  harness.dem  <  harness.tracks  <  harness.analysis  <  harness.video
+               <  harness.bench  <  harness.cli
+
+``continuum`` never imports ``harness``.
+"""
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+LAYERS = ["continuum", "harness.dem", "harness.tracks", "harness.analysis", "harness.video",
+          "harness.bench", "harness.cli"]
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(REPO).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+def imports_of(path: Path) -> set[str]:
+    """Project modules imported by a file (resolved to the deepest existing module)."""
+    name = module_name(path)
+    pkg = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            targets = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                up = pkg.split(".")[: len(pkg.split(".")) - (node.level - 1)]
+                base = ".".join(up + ([base] if base else []))
+            targets = [f"{base}.{a.name}" for a in node.names] + [base]
+        else:
+            continue
+        for t in targets:
+            if t.split(".")[0] in ("harness", "continuum"):
+                out.add(_existing(t))
+    out.discard(name)
+    return out
+
+
+def _existing(mod: str) -> str:
+    parts = mod.split(".")
+    while parts:
+        p = REPO.joinpath(*parts)
+        if p.with_suffix(".py").is_file() or (p / "__init__.py").is_file():
+            return ".".join(parts)
+        parts = parts[:-1]
+    return mod
+
+
+def layer(mod: str) -> int:
+    best = -1
+    for i, L in enumerate(LAYERS):
+        if mod == L or mod.startswith(L + "."):
+            best = i
+    return best
+
+
+def graph() -> dict[str, set[str]]:
+    files = [p for pkg in ("harness", "continuum") for p in (REPO / pkg).rglob("*.py")]
+    return {module_name(p): imports_of(p) for p in files}
+
+
+def test_every_module_imports_only_its_layer_and_below():
+    bad = []
+    for mod, deps in sorted(graph().items()):
+        if mod == "harness":                 # the public API re-exports lazily by name
+            continue
+        lm = layer(mod)
+        assert lm >= 0, f"{mod} belongs to no layer: add it to LAYERS"
+        for d in sorted(deps):
+            if d == "harness" or layer(d) > lm:
+                bad.append(f"{mod} -> {d}")
+    assert not bad, "imports against the layering:\n" + "\n".join(bad)
+
+
+def test_no_import_cycles():
+    g = graph()
+    state: dict[str, int] = {}
+    cycles = []
+
+    def visit(m, stack):
+        state[m] = 1
+        for d in sorted(g.get(m, ())):
+            if d not in g:
+                continue
+            if state.get(d) == 1:
+                cycles.append(" -> ".join(stack[stack.index(d):] + [d]))
+            elif d not in state:
+                visit(d, stack + [d])
+        state[m] = 2
+
+    for m in sorted(g):
+        if m not in state:
+            visit(m, [m])
+    assert not cycles, "import cycles:\n" + "\n".join(cycles)
+
+
+def test_the_checker_sees_a_violation(tmp_path):
+    """The reader resolves function-level and relative imports (so the test above can fail)."""
+    deps = imports_of(REPO / "harness" / "analysis" / "compare.py")
+    assert "harness.tracks.from_dem" in deps and "continuum.io" in deps
+    assert layer("harness.cli.tracks") > layer("harness.analysis.compare")
+    deps_c = imports_of(REPO / "continuum" / "response.py")
+    assert "continuum.bdf" in deps_c and "continuum.params" in deps_c
+
+
+def test_public_api_resolves():
+    import harness
+    for name in harness.__all__:
+        assert getattr(harness, name) is not None
