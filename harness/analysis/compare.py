@@ -287,7 +287,7 @@ def markdown(results: list[dict], paths: dict) -> str:
                      f"{x['amplitude_ratio']:.3f} ± {1.96 * x.get('se_ratio_noise', nan):.3f} | "
                      f"{x['amplitude_ratio_continuum']:.3f} |")
         L += ["", "SNR = grain velocity amplitude / noise floor; the noise-floor interval is "
-                  "δφ ± 1.96 σ_V/(√2 V) and the A_P/A_D error ± 1.96 σ_V/(√2 V_D) (harness/phase.py); "
+                  "δφ ± 1.96 σ_V/(√2 V) and the A_P/A_D error ± 1.96 σ_V/(√2 V_D) (harness/analysis/phase.py); "
                   "the μ fit weights each δφ by the larger of the two errors."]
         L.append("")
     L += ["## Figures", ""] + [f"- `{Path(p).name}`" for p in paths.values()] + [""]

@@ -1,4 +1,4 @@
-"""Phase-lag analysis: one code path for DEM and video tracks (Contract B files).
+"""Phase-lag analysis: one code path for DEM and video tracks (tracks files, harness/tracks/TRACKS.md).
 
 Drum
     x_D(t) = sum_j A_j cos(2 pi f_j t + phi_Dj) + c, fitted by nonlinear least squares

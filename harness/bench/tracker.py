@@ -202,7 +202,7 @@ def write_report(out, extra, res, out_dir):
 
     atomic(d / "report.json", json.dumps(dict(out, extra=extra), indent=1, default=float))
     md = ["# drumrheo bench tracker", "", table(out, extra), "",
-          "Definitions: harness/video_score.py; movie and protocol: harness/bench_tracker.py.",
+          "Definitions: harness/video/score.py; movie and protocol: harness/bench/tracker.py.",
           "", "![tracker](tracker.png)", ""]
     atomic(d / "report.md", "\n".join(md))
     fig, ax = plt.subplots(1, 3, figsize=(14, 4))

@@ -9,7 +9,7 @@ Paths inside the deck are relative to the run folder (``run_dir``, default the p
 ``out_dir`` when it is called ``deck``, else ``out_dir``): LIGGGHTS is started there,
 dumps go to ``dump/`` and restarts to ``restart/`` (both created here).
 
-Phase reference (see harness/DEM.md): the oscillation starts at step n0, the first step of
+Phase reference (see harness/dem/DEM.md): the oscillation starts at step n0, the first step of
 the record phase, decided inside the run (spin-up ends when the flow is steady). n0 is
 printed in the log (``DRUMRHEO record_start step n0``) and is part of every record-phase
 restart name (``record-<n0>.<step>.restart``). With t0 = n0 dt the drum/base obeys

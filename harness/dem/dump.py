@@ -12,7 +12,7 @@ is bitwise exact.
 
 drumrheo's decks write ``dump custom`` in LIGGGHTS' **binary** form (a file name ending in
 ``.bin``): raw doubles, bitwise exact and ~40x cheaper to read than the text (measured in
-harness/RUNS.md). The binary layout of LIGGGHTS 3.8 (LAMMPS' DumpCustom::header_binary /
+harness/dem/RUNS.md). The binary layout of LIGGGHTS 3.8 (LAMMPS' DumpCustom::header_binary /
 write_binary, native little-endian), per snapshot::
 
     int64 step, int64 natoms, int32 triclinic, int32 boundary[3][2] (0 p, 1 f, 2 s, 3 m),
@@ -51,7 +51,7 @@ class Snapshot:
 def _read_block(text: str, ncols: int) -> np.ndarray:
     """The rows of a snapshot in one C call: pandas' C parser with its correctly rounded
     ("high") float conversion; measured 6x faster than numpy's ``fromstring`` and 4x faster
-    than ``np.loadtxt`` on 6,750-grain ``%.17g`` dumps, bitwise equal (harness/RUNS.md)."""
+    than ``np.loadtxt`` on 6,750-grain ``%.17g`` dumps, bitwise equal (harness/dem/RUNS.md)."""
     if not text.strip():
         return np.empty((0, ncols))
     import pandas as pd

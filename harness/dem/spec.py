@@ -8,7 +8,7 @@ valid)`` with a dotted field name, before any engine starts. SI units throughout
 
 Optional fields left out of the TOML (``None``) are resolved by documented rules
 (``Spec.slab_length``, ``Spec.dt``, ``Spec.skin``) so that a sweep over, e.g., the Young's
-modulus keeps a consistent time step. See harness/DEM.md.
+modulus keeps a consistent time step. See harness/dem/DEM.md.
 """
 from __future__ import annotations
 

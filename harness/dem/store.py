@@ -1,10 +1,10 @@
-"""The run store (Contract A): the run folder, its ``status.json`` and ``results.h5``.
+"""The run store: the run folder, its ``status.json`` and ``results.h5``.
 
 Layout of ``runs/<name>/``::
 
     spec.toml        the spec as run (its digest names nothing; the folder name does)
     deck/            the rendered deck, the mesh STL (and resume decks deck/resume-<step>.in)
-    post/            raw engine dumps (dump custom text, dump mesh/stl)
+    dump/            raw engine dumps (binary dump custom .bin; dump mesh/stl for the drum)
     restart/         engine checkpoints
     segments/        per engine segment: log.<k>.liggghts, screen.<k>.txt
     log.liggghts     the engine log of all segments, concatenated (written when done)

@@ -1,4 +1,4 @@
-"""The drumrheo tracks format (Contract B): surface-grain tracks in trackpy's columns.
+"""The drumrheo tracks format: surface-grain tracks in trackpy's columns.
 
 One HDF5 file holds what a camera saw, whether the camera is real (video tracker) or
 virtual (DEM -> :mod:`harness.tracks.camera`):
@@ -14,7 +14,7 @@ virtual (DEM -> :mod:`harness.tracks.camera`):
   ``image_width``, ``image_height`` (px), ``camera`` (JSON), ``source`` (JSON, with ``kind``
   "dem" | "video"), ``t0`` (s: the time of frame 0 on the source's clock; default 0).
 
-Frame k is taken at t = t0 + k / fps. See harness/TRACKS.md.
+Frame k is taken at t = t0 + k / fps. See harness/tracks/TRACKS.md.
 """
 from __future__ import annotations
 

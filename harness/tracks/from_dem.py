@@ -1,4 +1,4 @@
-"""DEM run (Contract A results.h5) -> surface tracks (Contract B) through the virtual camera.
+"""DEM run (results.h5) -> surface tracks through the virtual camera.
 
 Frames are DEM dumps on the camera's time grid: the dump interval must divide the camera
 period (stride = round(1/(fps dt_dump))); the camera never interpolates positions. By default
@@ -7,7 +7,7 @@ the run is (said in ``meta['source']['record_note']``). Frame 0 is at t0 on the 
 law's clock (sim time minus the run's phase-reference time), so ``phi_drum`` compares with
 the spec's phase. particle = DEM id (linking is exact); x along the drum axis, y downhill.
 The drum track is ``/drum/displacement`` of the run in px. The DEM flow state (theta, h,
-u_top in the DEM, d) goes to ``meta['flow']`` (see harness/flowstate.py).
+u_top in the DEM, d) goes to ``meta['flow']`` (see harness/tracks/flowstate.py).
 """
 from __future__ import annotations
 

@@ -181,7 +181,7 @@ def test_kill9_drumrheo_run_then_run_again(reference_run, tmp_path):
     np.testing.assert_array_equal(a.drum_measured, b.drum_measured)
     assert k0 > a.step[0]
     # every dump, before and after the checkpoint: bitwise. The deck writes exact
-    # checkpoints (`run 0 post no` then write_restart, see harness/RUNS.md) and dumps
+    # checkpoints (`run 0 post no` then write_restart, see harness/dem/RUNS.md) and dumps
     # positions and velocities with %.17g, so the resumed run is the uninterrupted one.
     after = a.step > k0
     assert after.sum() >= 5

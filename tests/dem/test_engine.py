@@ -1,4 +1,4 @@
-"""The engine profile (harness/engine.py): command lines, environment, version, errors, and
+"""The engine profile (harness/dem/engine.py): command lines, environment, version, errors, and
 a real 2-rank run (mpirun) of the tiny deck giving the same grains as 1 rank."""
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""results.h5 writer/reader (Contract A) and status.json, without the engine.
+"""results.h5 writer/reader and status.json, without the engine.
 
 The particle data come from the canned real dump (tests/data/dem/README.md).
 """
@@ -57,7 +57,7 @@ def test_round_trip_contract_a(tmp_path):
     assert r.scene["forcing"] == [[1e-4, 20.0, -1.57]] and r.scene["axis"] == "x"
     np.testing.assert_allclose(r.drum_displacement, [1e-3, 1.25e-3, 1.5e-3])
     np.testing.assert_array_equal(r.thermo["step"], [0, 1500])
-    with h5py.File(rd.results) as f:        # the raw layout named in Contract A
+    with h5py.File(rd.results) as f:        # the raw layout named in harness/dem/RUNS.md
         for name in ("dumps/time", "dumps/step", "particles/offsets", "particles/id",
                      "particles/type", "particles/radius", "particles/pos", "particles/vel",
                      "drum/displacement", "drum/velocity", "thermo/step"):

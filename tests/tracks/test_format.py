@@ -1,4 +1,4 @@
-"""Contract B: the tracks file round-trips, is written atomically, and trackpy accepts it.
+"""The tracks format: the tracks file round-trips, is written atomically, and trackpy accepts it.
 
 The trackpy checks use a synthetic movie whose truth is known: N grains on a lattice
 (spacing 12 px), a uniform drift (0.4, 1.5) px/frame plus independent Gaussian steps of

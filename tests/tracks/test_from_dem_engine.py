@@ -1,7 +1,7 @@
 """Tracks from a tiny real DEM run (LIGGGHTS, dem_inputs/examples/tiny-drum.toml, 202 grains).
 
 References: the spec's own forcing law (amplitude, frequency, phase on the law's clock must be
-what the tracks' drum fit returns), Contract B's column/metadata list, and a second
+what the tracks' drum fit returns), the tracks format's column/metadata list, and a second
 visibility method: a ray from the camera through each tracked grain's centre must not hit
 another grain's sphere in front of it (ray-sphere test, independent of the z-buffer).
 """
