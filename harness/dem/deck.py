@@ -27,6 +27,7 @@ from pathlib import Path
 
 from continuum.errors import InputError
 from continuum.io import atomic_write_text
+from continuum.params import G
 from harness.dem import mesh as meshmod
 from harness.dem import oscillation
 from harness.dem import rayleigh as ts
@@ -127,93 +128,91 @@ def n_grains(spec: Spec) -> int:
 # ----------------------------------------------------------------------------- variables
 def deck_variables(spec: Spec, paths: dict, resume: dict | None = None) -> dict:
     """The ordered header {name: value} (str values become ``string`` variables)."""
-    g, sc, sch, out = spec.grains, spec.scene, spec.schedule, spec.output
-    dt = spec.dt
-    de = spec.dump_every
-    s1, s2, s3, s4, s5, s6 = _seeds(spec.numerics.seed, 6)
-    counts = species_counts(spec)
-    d1 = g.diameters[0]
-    d2 = g.diameters[1] if len(g.diameters) == 2 else d1
-    spin_chunk = _steps(sch.spinup_chunk, dt, de)
     v: dict = {}
     v["resume_phase"] = int((resume or {}).get("phase", 0))
     v["restart_file"] = str((resume or {}).get("file", "none"))
     n0 = (resume or {}).get("osc_start_step")
     v["osc_start_step"] = -1 if n0 is None else int(n0)
     v.update(paths)
-    v["dt"] = dt
+    v["dt"] = spec.dt
     v["skin"] = spec.skin
     # MPI split: along the periodic axis x (balanced bed), unless the slab is thinner than
     # THIN_SLAB_DIAMETERS d_max: then insert/pack finds no place far enough from the
     # sub-domain borders, so split across (y) instead; the layer splits x and y
-    thin = spec.slab_length < THIN_SLAB_DIAMETERS * g.d_max
-    v["px"], v["py"] = ("1", "*") if thin else ("*", "1" if sc.kind == "drum" else "*")
-    v["g"] = ts.G
-    v["E"] = g.youngs_modulus
-    v["E_real"] = g.youngs_modulus_real
-    v["E_softening"] = g.softening
-    v["nu"] = g.poisson
-    v["rho"] = g.density
-    v["e_gg"], v["e_gw"] = g.restitution, g.restitution_wall
-    v["mu_gg"], v["mu_gw"] = g.friction, g.friction_wall
+    thin = spec.slab_length < THIN_SLAB_DIAMETERS * spec.grains.d_max
+    v["px"], v["py"] = ("1", "*") if thin else ("*", "1" if spec.scene.kind == "drum" else "*")
+    v.update(_material_variables(spec))
+    v.update(_scene_variables(spec))
+    v.update(_forcing_variables(spec))
+    v.update(_schedule_variables(spec))
+    return v
+
+
+def _material_variables(spec: Spec) -> dict:
+    """Contact law, grains and their species, seeds."""
+    g = spec.grains
+    d1 = g.diameters[0]
+    d2 = g.diameters[1] if len(g.diameters) == 2 else d1
     roll_on = spec.numerics.rolling_model != "off"
-    v["mur_gg"] = g.rolling_friction if roll_on else 0.0
-    v["mur_gw"] = g.rolling_friction_wall if roll_on else 0.0
-    v["contact"] = spec.numerics.contact_model
-    v["tangential"] = spec.numerics.tangential_model
-    v["rolling"] = spec.numerics.rolling_model
-    v["r1"], v["r2"] = d1 / 2, d2 / 2
-    v["seed1"], v["seed2"], v["seed3"], v["seed4"], v["seed5"], v["seed6"] = (
-        s1, s2, s3, s4, s5, s6)
+    counts = species_counts(spec)
+    v = {"g": G, "E": g.youngs_modulus, "E_real": g.youngs_modulus_real,
+         "E_softening": g.softening, "nu": g.poisson, "rho": g.density,
+         "e_gg": g.restitution, "e_gw": g.restitution_wall,
+         "mu_gg": g.friction, "mu_gw": g.friction_wall,
+         "mur_gg": g.rolling_friction if roll_on else 0.0,
+         "mur_gw": g.rolling_friction_wall if roll_on else 0.0,
+         "contact": spec.numerics.contact_model, "tangential": spec.numerics.tangential_model,
+         "rolling": spec.numerics.rolling_model, "r1": d1 / 2, "r2": d2 / 2}
+    for k, s in enumerate(_seeds(spec.numerics.seed, 6), start=1):
+        v[f"seed{k}"] = s
     v["ngrains1"], v["ngrains2"] = counts
     v["ngrains"] = sum(counts)
-    L = spec.slab_length
+    return v
+
+
+def _scene_variables(spec: Spec) -> dict:
+    """The drum (radius, insertion height, rotation) or the layer (box, tilt, frozen base)."""
+    sc, g = spec.scene, spec.grains
     if sc.kind == "drum":
-        v["L"] = L
-        v["R"] = sc.radius
-        v["boxr"] = 1.1 * sc.radius
-        v["rin"] = sc.radius - 0.1 * g.d_max
         zs = bed_surface_height(sc.radius, sc.fill)
-        v["zins"] = min(zs + max(2 * g.d_max, 0.25 * sc.radius), 0.7 * sc.radius)
-        v["omega"] = sc.omega
-        v["rot_period"] = 2 * math.pi / sc.omega
-    else:
-        geo = meshmod.layer_geometry(spec)
-        v["L"] = geo["lx"]
-        v["Ly"] = geo["ly"]
-        v["h"] = sc.depth
-        v["theta"] = sc.theta
-        v["gy"] = math.sin(sc.theta)
-        v["gz"] = -math.cos(sc.theta)
-        v["zins_lo"] = g.d_max
-        v["zins_hi"] = geo["zhi"] - 2 * g.d_max
-        v["zhi"] = geo["zhi"]
-        v["nbase"] = len(geo["points"])
+        return {"L": spec.slab_length, "R": sc.radius, "boxr": 1.1 * sc.radius,
+                "rin": sc.radius - 0.1 * g.d_max,
+                "zins": min(zs + max(2 * g.d_max, 0.25 * sc.radius), 0.7 * sc.radius),
+                "omega": sc.omega, "rot_period": 2 * math.pi / sc.omega}
+    geo = meshmod.layer_geometry(spec)
+    return {"L": geo["lx"], "Ly": geo["ly"], "h": sc.depth, "theta": sc.theta,
+            "gy": math.sin(sc.theta), "gz": -math.cos(sc.theta), "zins_lo": g.d_max,
+            "zins_hi": geo["zhi"] - 2 * g.d_max, "zhi": geo["zhi"], "nbase": len(geo["points"])}
+
+
+def _forcing_variables(spec: Spec) -> dict:
+    """A_k, w_k (rad per step), p_k for every slot of the deck's law (unused slots zero)."""
     comps = spec.forcing.table()
+    v = {}
     for k in range(MAX_COMPONENTS):
         A, f, p = comps[k] if k < len(comps) else (0.0, 0.0, 0.0)
         v[f"A{k + 1}"] = A
-        v[f"w{k + 1}"] = 2 * math.pi * f * dt      # rad per step
+        v[f"w{k + 1}"] = 2 * math.pi * f * spec.dt
         v[f"p{k + 1}"] = p
-    v["thermo_every"] = _steps(out.thermo_interval, dt)
-    v["check_every"] = v["thermo_every"]          # thermo prints f_tscheck[1..3]
-    v["frac_rayleigh"] = ts.RAYLEIGH_LIMIT
-    v["frac_hertz"] = ts.HERTZ_LIMIT
-    v["fill_chunk_steps"] = 2 * _steps(0.5 * sch.fill_chunk, dt, de)
-    v["fill_half_steps"] = v["fill_chunk_steps"] // 2
-    v["fill_max_chunks"] = sch.fill_max_chunks
-    v["settle_steps"] = _steps(sch.settle, dt, de) if sch.settle > 0 else 0
-    v["spin_chunk_steps"] = spin_chunk
-    v["ke_every"] = de
-    v["spin_min_chunks"] = sch.spinup_min_chunks
-    v["spin_max_chunks"] = sch.spinup_max_chunks
-    v["spin_tol"] = sch.spinup_tol
-    v["spin_consecutive"] = sch.spinup_consecutive
-    v["record_steps"] = _steps(sch.record, dt, de)
-    v["dump_every"] = de
-    v["restart_every"] = _steps(out.checkpoint_interval, dt, de)
-    v["mesh_dump"] = 1 if (out.mesh_dump and sc.kind == "drum") else 0
     return v
+
+
+def _schedule_variables(spec: Spec) -> dict:
+    """Steps of each phase, checks, dumps and checkpoints."""
+    sch, out, dt, de = spec.schedule, spec.output, spec.dt, spec.dump_every
+    thermo = _steps(out.thermo_interval, dt)
+    fill_chunk = 2 * _steps(0.5 * sch.fill_chunk, dt, de)
+    return {"thermo_every": thermo, "check_every": thermo,   # thermo prints f_tscheck[1..3]
+            "frac_rayleigh": ts.RAYLEIGH_LIMIT, "frac_hertz": ts.HERTZ_LIMIT,
+            "fill_chunk_steps": fill_chunk, "fill_half_steps": fill_chunk // 2,
+            "fill_max_chunks": sch.fill_max_chunks,
+            "settle_steps": _steps(sch.settle, dt, de) if sch.settle > 0 else 0,
+            "spin_chunk_steps": _steps(sch.spinup_chunk, dt, de), "ke_every": de,
+            "spin_min_chunks": sch.spinup_min_chunks, "spin_max_chunks": sch.spinup_max_chunks,
+            "spin_tol": sch.spinup_tol, "spin_consecutive": sch.spinup_consecutive,
+            "record_steps": _steps(sch.record, dt, de), "dump_every": de,
+            "restart_every": _steps(out.checkpoint_interval, dt, de),
+            "mesh_dump": 1 if (out.mesh_dump and spec.scene.kind == "drum") else 0}
 
 
 def header_text(spec: Spec, variables: dict) -> str:

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 
-G = 9.81
+from continuum.params import G  # noqa: E402  (the one g)
 RAYLEIGH_LIMIT = 0.2
 HERTZ_LIMIT = 0.2
 HERTZ_SAFETY = 0.1

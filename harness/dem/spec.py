@@ -22,7 +22,7 @@ from typing import Any
 
 from continuum.errors import InputError, check_range
 
-G = 9.81                        # m/s^2, used by every scene
+from continuum.params import G  # noqa: E402  (the one g)
 E_MIN_LIGGGHTS = 5e6            # Pa: LIGGGHTS refuses a smaller Young's modulus in SI units
 MAX_COMPONENTS = 8              # forcing sinusoids the deck templates carry (unused ones A = 0)
 SLAB_RULE_DIAMETERS = 10.0      # default drum slab length / layer box lengths, in d_max

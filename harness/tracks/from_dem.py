@@ -95,21 +95,10 @@ def camera_dumps(time: np.ndarray, cam: Camera) -> tuple[np.ndarray, float, str]
     return idx, 1.0 / (stride * dtd), note
 
 
-def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
-                  progress: bool = True, backend: str = "numba") -> T.Tracks:
-    """Tracks of the camera-visible grains of a ``harness.dem.store.Results`` (or any object with
-    ``time``, ``dump(k)``, ``drum_displacement``, ``scene``, ``attrs``)."""
-    cam = (cam or Camera()).validate()
+def aim(cam: Camera, first: dict, scene: dict, is_layer: bool, L):
+    """Surface, camera axes and the layer's downhill period from the first filmed dump: the
+    camera looks at the chord middle (drum) or the box middle (layer) of the free surface."""
     s = cam.mm_per_px * 1e-3
-    idx, fps, note = camera_dumps(results.time, cam)
-    scene = dict(results.scene or {})
-    L = period_x(scene)
-    if L is not None and cam.image_width * s > L:
-        raise InputError("camera.image_width", cam.image_width,
-                         f"<= {int(L / s)} px (the periodic slab is {L * 1e3:g} mm long at "
-                         f"{cam.mm_per_px:g} mm/px)", "a grain would be seen twice")
-    first = results.dump(int(idx[0]))
-    is_layer = str(results.attrs.get("scene", scene.get("kind", ""))) == "layer"
     Ly = None
     if is_layer:
         if "theta" not in scene:
@@ -134,6 +123,25 @@ def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
                          f"<= {int(Ly * abs(frame.ey[1]) / s)} px (the periodic layer, "
                          f"{Ly * 1e3:g} mm downhill, spans {Ly * abs(frame.ey[1]) * 1e3:.3g} mm "
                          f"in this view)", "a grain would be seen twice")
+    return surf, frame, Ly
+
+
+def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
+                  progress: bool = True, backend: str = "numba") -> T.Tracks:
+    """Tracks of the camera-visible grains of a ``harness.dem.store.Results`` (or any object with
+    ``time``, ``dump(k)``, ``drum_displacement``, ``scene``, ``attrs``)."""
+    cam = (cam or Camera()).validate()
+    s = cam.mm_per_px * 1e-3
+    idx, fps, note = camera_dumps(results.time, cam)
+    scene = dict(results.scene or {})
+    L = period_x(scene)
+    if L is not None and cam.image_width * s > L:
+        raise InputError("camera.image_width", cam.image_width,
+                         f"<= {int(L / s)} px (the periodic slab is {L * 1e3:g} mm long at "
+                         f"{cam.mm_per_px:g} mm/px)", "a grain would be seen twice")
+    first = results.dump(int(idx[0]))
+    is_layer = str(results.attrs.get("scene", scene.get("kind", ""))) == "layer"
+    surf, frame, Ly = aim(cam, first, scene, is_layer, L)
     it = range(idx.size)
     if progress:
         from tqdm import tqdm
