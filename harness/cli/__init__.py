@@ -9,36 +9,20 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import sys
 
 from continuum.errors import InputError
+from continuum.cli_args import emit as emit_json   # noqa: F401  (one JSON printer; re-exported)
 
 # Order = order in --help. Modules are imported lazily-but-eagerly here; keep their
 # top-level imports light (import numba / LIGGGHTS helpers inside func).
 COMMAND_MODULES = [
     "continuum.cli",        # drumrheo continuum ...; drumrheo bench continuum
     "harness.cli.dem",      # drumrheo deck / run / sweep; drumrheo bench dem
-    "harness.cli.tracks",   # drumrheo tracks / phase / compare / demo
+    "harness.cli.tracks",   # drumrheo tracks / phase
+    "harness.cli.analysis", # drumrheo compare / demo
     "harness.cli.video",    # drumrheo track; drumrheo bench tracker
 ]
-
-
-def emit_json(obj) -> None:
-    """Print one JSON object on one line (the --json contract)."""
-    print(json.dumps(obj, sort_keys=False, default=_json_default), flush=True)
-
-
-def _json_default(o):
-    try:
-        import numpy as np
-        if isinstance(o, np.generic):
-            return o.item()
-        if isinstance(o, np.ndarray):
-            return o.tolist()
-    except ImportError:  # pragma: no cover
-        pass
-    return str(o)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -51,13 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench_sub = bench.add_subparsers(dest="target", metavar="TARGET")
     bench_sub.required = True
     for name in COMMAND_MODULES:
-        try:
-            mod = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:   # that layer has not landed yet
-                continue
-            raise
-        mod.register(sub, bench_sub)
+        importlib.import_module(name).register(sub, bench_sub)
     return parser
 
 
