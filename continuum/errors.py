@@ -48,3 +48,14 @@ def check_range(field: str, value: Any, lo: float | None = None, hi: float | Non
     if hi is not None and (v > hi or (hi_open and v == hi)):
         raise InputError(field, value, valid)
     return v
+
+
+class ComputationFailed(RuntimeError):
+    """A computation that started on valid input and could not finish (an engine run that
+    failed, a disk that filled up): the CLI prints it on one line and exits 3."""
+
+
+def one_line(text: str, limit: int = 400) -> str:
+    """``text`` on one line (library messages such as HDF5's span several), shortened."""
+    s = " ".join(str(text).split())
+    return s if len(s) <= limit else s[:limit - 3] + "..."

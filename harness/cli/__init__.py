@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from continuum.errors import InputError
@@ -28,7 +29,11 @@ COMMAND_MODULES = [
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="drumrheo",
-        description="Rheology of flowing granular matter: DEM, video tracking, mu(I) continuum.")
+        description="Rheology of flowing granular matter: DEM, video tracking, mu(I) continuum.",
+        epilog="Exit codes: 0 done, 2 bad input, 3 failed computation. --debug (anywhere) "
+               "shows a traceback instead of the one-line error.")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the Python traceback of an error (anywhere on the line)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     bench = sub.add_parser("bench", help="measured speed against error; reports under runs/bench/")
@@ -40,17 +45,70 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command. Exit codes: 0 done, 2 bad input (a field, file or option, named on
+    one line of stderr), 3 a computation that failed (an engine run, a full disk), 130
+    interrupted. ``--debug`` (anywhere on the line) shows the traceback instead."""
+    console = argv is None
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    argv = [a for a in argv if a != "--debug"]
     parser = build_parser()
     args = parser.parse_args(argv)
+    if not debug:
+        sys.unraisablehook = _quiet_hdf5_dealloc
     try:
         rc = args.func(args)
-    except InputError as exc:
-        print(f"drumrheo: error: {exc}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print("drumrheo: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:          # noqa: BLE001 - the one error path of the CLI
+        if debug:
+            raise
+        code, msg = describe_error(exc)
+        print(f"drumrheo: error: {msg}", file=sys.stderr)
+        if console and code == 3:
+            # a failed write can leave HDF5 objects that crash the interpreter's exit;
+            # everything (status.json, the message) is written by now
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(code)
+        return code
     return int(rc or 0)
+
+
+def _quiet_hdf5_dealloc(u) -> None:
+    """After a failed write (full disk) h5py's object destructors fail again and again;
+    the error itself is reported once, by the command. Anything else is printed."""
+    if "h5py" in repr(getattr(u, "object", "")) or "h5py" in str(getattr(u, "err_msg", "")):
+        return
+    sys.__unraisablehook__(u)
+
+
+# errno values that mean "this path is wrong" (bad input) rather than "the machine failed"
+_BAD_PATH_ERRNOS = {2, 13, 17, 20, 21, 30, 36, 40}   # ENOENT EACCES EEXIST ENOTDIR EISDIR
+                                                      # EROFS ENAMETOOLONG ELOOP
+
+
+def describe_error(exc: BaseException) -> tuple[int, str]:
+    """(exit code, one line) for an exception that reached the CLI."""
+    from continuum.errors import ComputationFailed, one_line
+    if isinstance(exc, InputError):
+        return 2, one_line(str(exc))
+    if isinstance(exc, ComputationFailed):
+        return 3, one_line(str(exc))
+    if isinstance(exc, UnicodeDecodeError):
+        return 2, one_line(f"input is not UTF-8 text (byte {exc.start}: {exc.reason})")
+    if isinstance(exc, OSError):
+        where = exc.filename if exc.filename is not None else "a file"
+        what = exc.strerror or str(exc)
+        if exc.errno in _BAD_PATH_ERRNOS:
+            return 2, one_line(f"{where}: {what}; valid: a path that can be read or "
+                               "written as the command needs")
+        return 3, one_line(f"{where}: {what} (errno {exc.errno})")
+    mod = type(exc).__module__ or ""
+    if mod.startswith("h5py") or "HDF5" in str(exc) or "h5py" in str(exc):
+        return 2, one_line(f"not a readable HDF5 file of the expected layout: {exc}")
+    return 3, one_line(f"{type(exc).__name__}: {exc} (unexpected; --debug shows where)")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -133,6 +133,7 @@ class EngineProcess:
     screen_file: Path
     on_line: Callable[[str], None] | None = None
     _thread: threading.Thread | None = None
+    write_error: OSError | None = None      # the screen file could not be written
 
     @property
     def pid(self) -> int:
@@ -144,7 +145,7 @@ class EngineProcess:
 
     def _pump(self) -> None:
         buf = b""
-        with open(self.screen_file, "ab") as out:
+        with open(self.screen_file, "ab", buffering=0) as out:   # nothing left to flush
             while True:
                 try:
                     chunk = os.read(self.master_fd, 65536)
@@ -153,8 +154,13 @@ class EngineProcess:
                 if not chunk:
                     break
                 chunk = chunk.replace(b"\r\n", b"\n")
-                out.write(chunk)
-                out.flush()
+                if self.write_error is None:
+                    try:
+                        out.write(chunk)
+                        out.flush()
+                    except OSError as exc:   # disk full: keep draining the pty, or the
+                        self.write_error = exc   # engine would block on its screen
+                        self.proc.terminate()
                 if self.on_line is not None:
                     buf += chunk
                     *lines, buf = buf.split(b"\n")

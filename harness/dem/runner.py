@@ -25,7 +25,7 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
-from continuum.errors import InputError
+from continuum.errors import ComputationFailed, InputError, one_line
 from harness.dem import dump as dumpmod
 from harness.dem import oscillation
 from harness.dem.engine import Engine, engine_errors, parse_version, stop_stale_engine
@@ -200,8 +200,10 @@ class _Converter:
                 if final:
                     raise
                 break          # being (re)written by the engine: next poll
-            if not snaps:
-                continue
+            if not snaps:             # an empty file: being written, or a full disk
+                if final:
+                    raise ValueError(f"dump {path.name} is empty (disk full?)")
+                break
             parts = dumpmod.particles(snaps[-1])
             t = step * self.plan.dt
             x, u = drum_law(self.plan, np.array([t]))
@@ -309,6 +311,15 @@ def health_problem(plan: Plan, f, thermo: dict) -> str | None:
         k = int(np.flatnonzero(counts != counts[0])[0])
         return (f"atom count changed: {int(counts[0])} atoms at step {int(steps[0])}, "
                 f"{int(counts[k])} at step {int(steps[k])}")
+    gaps = np.diff(steps)
+    if len(gaps) and (gaps != gaps[0]).any():
+        k = int(np.flatnonzero(gaps != gaps[0])[0])
+        return f"dumps missing between steps {int(steps[k])} and {int(steps[k + 1])}"
+    n0, end = plan.get("oscillation_start_step"), plan.get("end_step")
+    if isinstance(n0, int) and int(steps[0]) != n0:
+        return f"first dump at step {int(steps[0])}, not at the record start {n0}"
+    if isinstance(end, int) and int(steps[-1]) != end:
+        return f"last dump at step {int(steps[-1])}, not at the end step {end}"
     n_atoms = int(counts[0])
     fill_step = plan.markers.get("fill_result.step")
     if "atoms" in thermo and len(thermo["atoms"]):
@@ -381,22 +392,37 @@ def run_spec(spec: Any, runs_dir: str | Path = "runs", name: str | None = None,
             convert_during = int(nprocs) < (os.cpu_count() or 1)
         return _run_locked(spec, rd, digest, int(nprocs), renderer, engine, progress,
                            convert_during)
-    except (OSError, ValueError, KeyError) as exc:
+    except Exception as exc:            # noqa: BLE001 - h5py raises RuntimeError on EFBIG
         if isinstance(exc, InputError):
             raise
-        # disk full, an unreadable dump, ...: the run is failed, never left running
-        reason = f"{type(exc).__name__}: {exc}"
+        # disk full, an unreadable dump, ...: the run is failed, never left running. The
+        # HDF5 file is not closed here: after a failed write HDF5's close retries it
+        m = re.search(r"filename = '([^']*)'.*?errno = (\d+), error message = '([^']*)'",
+                      str(exc), re.S)
+        reason = (f"{m.group(1)}: {m.group(3)} (errno {m.group(2)}; disk full?)" if m else
+                  one_line(f"{type(exc).__name__}: {exc}"))
+        fields = dict(state="failed", engine_pid=None, error=reason,
+                      log_tail=_last_screen_tail(rd))
         try:
-            rd.write_status(state="failed", engine_pid=None, error=reason,
-                            log_tail=_last_screen_tail(rd))
+            rd.write_status(**fields)
         except OSError:
-            pass
+            # a full disk has no room for the new status.json: results.partial.h5 goes
+            # (a resume rebuilds it from the raw dumps, which are kept), then retry
+            try:                 # truncate first: HDF5 still holds it open
+                os.truncate(rd.partial, 0)
+                rd.partial.unlink()
+            except OSError:
+                pass
+            try:
+                rd.write_status(**fields)
+            except OSError:
+                pass
         raise RunFailed(rd.path, reason) from exc
     finally:
         os.close(lockfd)
 
 
-class RunFailed(RuntimeError):
+class RunFailed(ComputationFailed):
     """A run that could not be completed (status.json says failed when it could be written)."""
 
     def __init__(self, path: Path, reason: str):
@@ -412,6 +438,11 @@ def check_nprocs(field: str, nprocs) -> int:
             or not 1 <= int(nprocs) <= cores:
         raise InputError(field, nprocs, f"an integer from 1 to {cores} (the core count)")
     return int(nprocs)
+
+
+def _last_line(text: str) -> str:
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    return f"; its last line: {lines[-1][:300]}" if lines else "; it printed nothing"
 
 
 def _last_screen_tail(rd: RunDir) -> str:
@@ -536,6 +567,8 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
                 rd.write_status(markers=now)
 
         rc = _wait_converting(proc, poll)
+        if proc.write_error is not None:
+            raise proc.write_error
         dtw = time.monotonic() - t0
         bar.close()
         wall += dtw
@@ -565,7 +598,8 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
         rd.write_status(state="failed", engine_version=version, wall_time_s=wall,
                         segments=segments, engine_pid=None, log_tail=log_tail(screen),
                         markers=plan.markers,
-                        error=(errors[0] if errors else f"engine exit code {rc}"))
+                        error=(errors[0] if errors else f"engine exit code {rc}"
+                               + _last_line(text)))
         return rd.status()
     out = _finish(rd, plan, writer, digest, version, wall, segments)
     # drumrheo's own time around the engine (the bench reports it)

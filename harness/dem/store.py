@@ -256,6 +256,7 @@ class ResultsWriter:
             prev = int(r[0])
         m0 = int(f["particles/offsets"][k])
         ns = np.array([len(r[2]["id"]) for r in rows], dtype=np.int64)
+        self._check_room(int(ns.sum()) * 72 + 64 * len(rows))
         m1 = m0 + int(ns.sum())
         for name, dt, tail in _PARTICLE_SETS:
             ds = f[f"particles/{name}"]
@@ -272,6 +273,27 @@ class ResultsWriter:
             f[name].resize((k + len(rows),))
             f[name][k:] = np.asarray(col, dtype=f[name].dtype)
         f.flush()
+
+    def _check_room(self, nbytes: int) -> None:
+        """Refuse a write the disk (or the file-size limit) cannot take, before HDF5 tries:
+        after a failed write HDF5's cleanup can crash the process, so a full disk is
+        reported as an OSError here, with the room that was left."""
+        import errno
+        import resource
+        need = 2 * nbytes + (1 << 20)
+        path = self.rd.partial
+        try:
+            st = os.statvfs(path.parent)
+            free = st.f_bavail * st.f_frsize
+            size = path.stat().st_size if path.exists() else 0
+        except OSError:
+            return
+        if free < need:
+            raise OSError(errno.ENOSPC, f"no space left on the device ({free / 1e6:.1f} MB "
+                          f"free, ~{need / 1e6:.1f} MB needed)", str(path))
+        soft = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+        if soft != resource.RLIM_INFINITY and size + need > soft:
+            raise OSError(errno.EFBIG, f"file size limit {soft} bytes reached", str(path))
 
     def finalize(self, attrs: dict, scene: dict, thermo: dict) -> Path:
         f = self.f

@@ -207,13 +207,12 @@ def test_kill9_drumrheo_run_then_run_again(reference_run, tmp_path):
 
 
 @pytest.mark.engine
-def test_kill9_resume_on_two_ranks_measured_not_bitwise(tmp_path):
-    """The same kill -9 / run-again on 2 MPI ranks. Two uninterrupted 2-rank runs are
-    bitwise equal to each other, but the resumed one is not: measured 2026-12-13 (resumed
-    ~1,300 steps before the end) max |dx| = 1.8e-7 m, max |dv| = 7e-4 m/s. Cause not
-    established; the likely one is the atoms' per-rank order after read_restart (it sets
-    the order of the neighbour lists and so of the force sums). Bound: 1e-5 m (0.25 % of d,
-    ~50x the measurement); the drum law stays exact."""
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="--np 2 needs 2 cores")
+def test_kill9_resume_on_two_ranks_bitwise(tmp_path):
+    """The same kill -9 / run-again on 2 MPI ranks: bitwise too. Before the decks reloaded
+    every checkpoint (clear + read_restart in the uninterrupted run as well) the resumed
+    run was 1.8e-7 m off ~1,300 steps later: read_restart deals the atoms to the ranks in
+    file order, which sets the order of the neighbour lists and so of the force sums."""
     spec_path = short_spec(tmp_path / "s.toml")
     base = DRUMRHEO + ["run", str(spec_path), "--runs-dir", str(tmp_path / "runs"),
                        "--np", "2", "--no-progress"]
@@ -253,4 +252,6 @@ def test_kill9_resume_on_two_ranks_measured_not_bitwise(tmp_path):
     assert len(after) >= 5
     dmax = max(np.abs(a.dump(k)["pos"] - b.dump(k)["pos"]).max() for k in after)
     print(f"2 ranks: resume at {k0}, max |dx| after = {dmax:.3e} m over {len(after)} dumps")
-    assert dmax <= 1e-5
+    assert dmax == 0.0
+    for k in after:
+        np.testing.assert_array_equal(a.dump(k)["vel"], b.dump(k)["vel"])

@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 
 from harness.dem import dump
-from harness.dem.store import ResultsWriter, RunDir, load_results
+from continuum.errors import InputError
+from harness.dem.store import (ResultsWriter, RunDir, RunLocked, check_name, is_run_folder,
+                               load_results)
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "dem"
 
@@ -95,7 +97,7 @@ def test_corrupt_partial_is_rebuilt(tmp_path):
 def test_unfinished_run_has_no_results(tmp_path):
     rd = RunDir(tmp_path / "r").create()
     _fill(rd, [1000]).close()
-    with pytest.raises(FileNotFoundError):
+    with pytest.raises(InputError, match="results.h5"):
         load_results(rd.path)
 
 
@@ -118,7 +120,63 @@ def test_lock_is_exclusive(tmp_path):
     import os
     rd = RunDir(tmp_path / "r").create()
     fd = rd.lock()
-    with pytest.raises(RuntimeError):
+    with pytest.raises(RunLocked, match="no other drumrheo process"):
         rd.lock()
     os.close(fd)
     os.close(rd.lock())
+
+
+# ---- names, foreign folders, refusal of unusable runs -----------------------------------
+@pytest.mark.parametrize("name", ["../x", "..", "/abs", "a/b", "a\\b", "a\x00b", "tab\there",
+                                  "new\nline", "", " lead", "-opt", "x" * 201, ".", "a..b",
+                                  "\x7f", "bell\x07", None, 3])
+def test_bad_run_names_are_refused(name):
+    with pytest.raises(InputError, match="valid"):
+        check_name("--name", name)
+
+
+@pytest.mark.parametrize("name", ["tiny-drum-6f108c8c", "001-omega1.5-frequency4", "a.b",
+                                  "Ω-scan", "x" * 200])
+def test_good_run_names_pass(name):
+    assert check_name("--name", name) == name
+
+
+def test_foreign_folder_is_not_a_run(tmp_path):
+    assert is_run_folder(tmp_path / "absent")
+    (tmp_path / "empty").mkdir()
+    assert is_run_folder(tmp_path / "empty")
+    killed_early = RunDir(tmp_path / "k").create()          # deck/, restart/, segments/
+    (killed_early.path / ".lock").write_text("")
+    assert is_run_folder(killed_early.path)
+    mine = tmp_path / "mine"
+    (mine / "restart").mkdir(parents=True)
+    (mine / "thesis.tex").write_text("do not delete")
+    assert not is_run_folder(mine)
+    rd = RunDir(tmp_path / "run").create()
+    rd.write_status(state="failed", spec_digest="d")
+    (rd.path / "notes.txt").write_text("a run folder with a user's note stays a run")
+    assert is_run_folder(rd.path)
+    (tmp_path / "file").write_text("x")
+    assert not is_run_folder(tmp_path / "file")
+
+
+def test_failed_run_is_refused_by_name(tmp_path):
+    rd = RunDir(tmp_path / "bad").create()
+    w = _fill(rd, [1000, 1010])
+    w.finalize({"spec_digest": "d"}, {}, {})
+    rd.write_status(state="failed", spec_digest="d", error="fill: 14 of 385 grains inserted")
+    with pytest.raises(InputError) as e:
+        load_results(rd.path)
+    msg = str(e.value)
+    assert "bad" in msg and "failed" in msg and "14 of 385" in msg
+    rd.write_status(state="done")
+    assert len(load_results(rd.path)) == 2
+
+
+@pytest.mark.parametrize("content", [b"", b"\x89HDF\r\n\x1a\n" + b"\0" * 40,
+                                     bytes(range(256)) * 8])
+def test_corrupt_results_h5_is_one_clear_error(tmp_path, content):
+    p = tmp_path / "results.h5"
+    p.write_bytes(content)
+    with pytest.raises(InputError, match="results.h5"):
+        load_results(p)
