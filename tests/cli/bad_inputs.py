@@ -1,0 +1,584 @@
+"""A hostile user's campaign against every drumrheo command: the cases, their fixtures and
+the classification of what the command did.
+
+Used by ``test_bad_inputs.py`` (in-process, every case must be ``clear``) and runnable on its
+own against any checkout, one subprocess per case, to count the outcomes::
+
+    python tests/cli/bad_inputs.py --repo DIR [--json counts.json]
+
+Outcomes: ``clear`` (exit 2 or 3, no traceback, one ``error:`` line naming the expected
+field, file or value), ``traceback``, ``accepted`` (exit 0, or an engine started on it),
+``nan`` (bare NaN/Infinity in stdout: not JSON), ``hang`` (still running after the timeout
+with no engine), ``unclear`` (refused, but the message does not name what was wrong).
+No case is meant to start the engine: every bad input must be refused before it.
+"""
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+TINY = "dem_inputs/examples/tiny-drum.toml"
+
+
+@dataclass(frozen=True)
+class Case:
+    id: str
+    argv: tuple            # {D}: fixture folder, {R}: a fresh runs folder for the case
+    expect: tuple          # every one of these must be in the error line (case-insensitive)
+    code: int = 2          # 2 bad input, 3 failed computation
+
+
+def C(id, argv, *expect, code=2):
+    return Case(id, tuple(argv.split()) if isinstance(argv, str) else tuple(argv),
+                tuple(expect), code)
+
+
+TR = "phase {D}/good.h5"
+TRK = "tracks {D}/run-done --out {R}/t.h5"
+LIN = "continuum linear"
+RESP = "continuum response --freq 1 --amplitude-ratio 0.01"
+
+CASES = [
+    # ---- drumrheo run / deck / sweep: specs --------------------------------------------
+    C("run-empty-spec", "run {D}/empty.toml --runs-dir {R}", "scene"),
+    C("run-only-name", "run {D}/only-name.toml --runs-dir {R}", "scene"),
+    C("run-missing-spec", "run {D}/nope.toml --runs-dir {R}", "nope.toml"),
+    C("run-spec-is-dir", "run {D} --runs-dir {R}", "spec"),
+    C("run-spec-not-utf8", "run {D}/latin1.toml --runs-dir {R}", "utf-8"),
+    C("run-spec-binary", "run {D}/random.bin --runs-dir {R}", "spec"),
+    C("run-spec-bad-toml", "run {D}/broken.toml --runs-dir {R}", "toml"),
+    C("run-seed-huge", "run {D}/seed-huge.toml --runs-dir {R}", "seed"),
+    C("run-seed-2p31", "run {D}/seed-2p31.toml --runs-dir {R}", "seed"),
+    C("run-seed-composite", "run {D}/seed-composite.toml --runs-dir {R}", "seed"),
+    C("run-seed-float", "run {D}/seed-float.toml --runs-dir {R}", "seed"),
+    C("run-seed-negative", "run {D}/seed-negative.toml --runs-dir {R}", "seed"),
+    C("run-fill-nan", "run {D}/fill-nan.toml --runs-dir {R}", "fill"),
+    C("run-fill-inf", "run {D}/fill-inf.toml --runs-dir {R}", "fill"),
+    C("run-fill-string", "run {D}/fill-string.toml --runs-dir {R}", "fill"),
+    C("run-omega-zero", "run {D}/omega-zero.toml --runs-dir {R}", "omega"),
+    C("run-omega-centrifuge", "run {D}/omega-big.toml --runs-dir {R}", "omega"),
+    C("run-radius-negative", "run {D}/radius-neg.toml --runs-dir {R}", "radius"),
+    C("run-density-nan", "run {D}/density-nan.toml --runs-dir {R}", "density"),
+    C("run-friction-negative", "run {D}/friction-neg.toml --runs-dir {R}", "friction"),
+    C("run-restitution-2", "run {D}/restitution-2.toml --runs-dir {R}", "restitution"),
+    C("run-poisson-half", "run {D}/poisson-half.toml --runs-dir {R}", "poisson"),
+    C("run-unknown-key", "run {D}/unknown-key.toml --runs-dir {R}", "bogus"),
+    C("run-unknown-kind", "run {D}/kind-box.toml --runs-dir {R}", "kind"),
+    C("run-kind-missing", "run {D}/kind-none.toml --runs-dir {R}", "kind"),
+    C("run-no-forcing", "run {D}/no-forcing.toml --runs-dir {R}", "forcing"),
+    C("run-freq-negative", "run {D}/freq-neg.toml --runs-dir {R}", "frequency"),
+    C("run-accel-above-g", "run {D}/accel-g.toml --runs-dir {R}", "acceleration"),
+    C("run-dt-huge", "run {D}/dt-huge.toml --runs-dir {R}", "dt"),
+    C("run-dt-negative", "run {D}/dt-neg.toml --runs-dir {R}", "dt"),
+    C("run-dump-rate-zero", "run {D}/dumprate-zero.toml --runs-dir {R}", "dump_rate"),
+    C("run-record-negative", "run {D}/record-neg.toml --runs-dir {R}", "record"),
+    C("run-chunks-float", "run {D}/chunks-float.toml --runs-dir {R}", "chunks"),
+    C("run-layer-theta-60", "run {D}/layer-theta60.toml --runs-dir {R}", "theta"),
+    C("run-diameters-empty", "run {D}/diam-empty.toml --runs-dir {R}", "diameter"),
+    C("run-name-dotdot", "run " + TINY + " --runs-dir {R} --name ../../x", "name"),
+    C("run-name-abs", "run " + TINY + " --runs-dir {R} --name /tmp/drumrheo-abs", "name"),
+    C("run-name-dot", "run " + TINY + " --runs-dir {R} --name .", "name"),
+    C("run-name-slash", "run " + TINY + " --runs-dir {R} --name a/b", "name"),
+    C("run-name-newline", ["run", TINY, "--runs-dir", "{R}", "--name", "a\nb"], "name"),
+    C("run-name-escape", ["run", TINY, "--runs-dir", "{R}", "--name", "a\x1b[2Jb"], "name"),
+    C("run-name-empty", ["run", TINY, "--runs-dir", "{R}", "--name", ""], "name"),
+    C("run-name-foreign", "run " + TINY + " --runs-dir {D} --name foreign", "foreign"),
+    C("run-np-zero", "run " + TINY + " --runs-dir {R} --np 0", "np"),
+    C("run-np-negative", "run " + TINY + " --runs-dir {R} --np -3", "np"),
+    C("run-np-99", "run " + TINY + " --runs-dir {R} --np 99", "np"),
+    C("run-np-text", "run " + TINY + " --runs-dir {R} --np two", "np"),
+    C("run-runs-dir-file", "run " + TINY + " --runs-dir {D}/good.h5", "good.h5"),
+    C("run-runs-dir-proc", "run " + TINY + " --runs-dir /proc/drumrheo", "/proc"),
+    C("deck-out-is-file", "deck " + TINY + " --out {D}/good.h5", "good.h5"),
+    C("deck-out-proc", "deck " + TINY + " --out /proc/drumrheo-deck", "/proc"),
+    C("deck-empty-spec", "deck {D}/empty.toml --out {R}/deck", "scene"),
+    C("sweep-missing", "sweep {D}/nope-sweep.toml --runs-dir {R}", "nope-sweep"),
+    C("sweep-not-utf8", "sweep {D}/latin1-sweep.toml --runs-dir {R}", "utf-8"),
+    C("sweep-duplicate-points", "sweep {D}/dup-sweep.toml --runs-dir {R}", "grid"),
+    C("sweep-duplicate-values", "sweep {D}/dup2-sweep.toml --runs-dir {R}", "grid"),
+    C("sweep-name-dotdot", "sweep {D}/dotdot-sweep.toml --runs-dir {R}", "name"),
+    C("sweep-point-dotdot", "sweep {D}/pointdot-sweep.toml --runs-dir {R}", "name"),
+    C("sweep-empty-grid-list", "sweep {D}/emptylist-sweep.toml --runs-dir {R}", "grid"),
+    C("sweep-bad-field", "sweep {D}/badfield-sweep.toml --runs-dir {R}", "bogus"),
+    C("sweep-bad-value", "sweep {D}/badvalue-sweep.toml --runs-dir {R}", "fill"),
+    C("sweep-base-missing", "sweep {D}/nobase-sweep.toml --runs-dir {R}", "base"),
+    C("sweep-jobs-zero", "sweep {D}/ok-sweep.toml --runs-dir {R} --jobs 0", "jobs"),
+    C("sweep-np-99", "sweep {D}/ok-sweep.toml --runs-dir {R} --np 99", "np"),
+    C("sweep-np-zero", "sweep {D}/ok-sweep.toml --runs-dir {R} --np 0", "np"),
+    # ---- drumrheo tracks RUN_DIR ---------------------------------------------------------
+    C("tracks-no-run", "tracks {D}/nothing --out {R}/t.h5", "nothing"),
+    C("tracks-failed-run", "tracks {D}/run-failed --out {R}/t.h5", "run-failed", "failed"),
+    C("tracks-running-run", "tracks {D}/run-running --out {R}/t.h5", "run-running"),
+    C("tracks-nan-results", "tracks {D}/run-nan --out {R}/t.h5", "finite"),
+    C("tracks-random-results", "tracks {D}/run-random --out {R}/t.h5", "results.h5"),
+    C("tracks-empty-results", "tracks {D}/run-empty --out {R}/t.h5", "results.h5"),
+    C("tracks-no-forcing", "tracks {D}/run-noforcing --out {R}/t.h5", "forcing"),
+    C("tracks-fps-zero", TRK + " --fps 0", "fps"),
+    C("tracks-fps-nan", TRK + " --fps nan", "fps"),
+    C("tracks-fps-negative", TRK + " --fps -500", "fps"),
+    C("tracks-mmpx-zero", TRK + " --mm-per-px 0", "mm"),
+    C("tracks-mmpx-inf", TRK + " --mm-per-px inf", "mm"),
+    C("tracks-start-negative", TRK + " --start -1", "start"),
+    C("tracks-start-nan", TRK + " --start nan", "start"),
+    C("tracks-duration-zero", TRK + " --duration 0", "duration"),
+    C("tracks-width-zero", TRK + " --width 0", "width"),
+    C("tracks-height-negative", TRK + " --height -5", "height"),
+    C("tracks-oversample-zero", TRK + " --oversample 0", "oversample"),
+    C("tracks-min-visible-2", TRK + " --min-visible 2", "visible"),
+    C("tracks-out-proc", "tracks {D}/run-done --out /proc/drumrheo.h5", "/proc"),
+    C("tracks-out-dir", "tracks {D}/run-done --out {D}", "out"),
+    C("tracks-csv-proc", TRK + " --csv /proc/drumrheo-csv", "/proc"),
+    C("tracks-csv-is-file", TRK + " --csv {D}/good.h5", "good.h5"),
+    # ---- drumrheo phase TRACKS.h5 --------------------------------------------------------
+    C("phase-missing", "phase {D}/nope.h5", "nope.h5"),
+    C("phase-empty-file", "phase {D}/empty.h5", "empty.h5"),
+    C("phase-truncated", "phase {D}/truncated.h5", "truncated.h5"),
+    C("phase-random", "phase {D}/random.h5", "random.h5"),
+    C("phase-not-tracks", "phase {D}/run-done/results.h5", "format"),
+    C("phase-is-dir", "phase {D}", "tracks"),
+    C("phase-nan-drum", "phase {D}/nan-drum.h5", "drum"),
+    C("phase-no-drum", "phase {D}/no-drum.h5", "drum"),
+    C("phase-fps-zero-meta", "phase {D}/fps0.h5", "fps"),
+    C("phase-fps-nan-meta", "phase {D}/fpsnan.h5", "fps"),
+    C("phase-nan-x", "phase {D}/nan-x.h5", "x"),
+    C("phase-one-frame", "phase {D}/one-frame.h5", "frame"),
+    C("phase-ci-1.5", TR + " --ci 1.5", "ci"),
+    C("phase-ci-0", TR + " --ci 0", "ci"),
+    C("phase-ci-nan", TR + " --ci nan", "ci"),
+    C("phase-nboot-negative", TR + " --n-boot -5", "n-boot"),
+    C("phase-nboot-zero", TR + " --n-boot 0", "n-boot"),
+    C("phase-nboot-huge", TR + " --n-boot 100000000", "n-boot"),
+    C("phase-freq-nan", TR + " --freq nan", "freq"),
+    C("phase-freq-negative", TR + " --freq -1", "freq"),
+    C("phase-freq-1e9", TR + " --freq 1e9", "freq"),
+    C("phase-freq-zero", TR + " --freq 0", "freq"),
+    C("phase-nfreq-100", TR + " --n-freq 100", "n-freq"),
+    C("phase-nfreq-zero", TR + " --n-freq 0", "n-freq"),
+    C("phase-mu-negative", TR + " --mu -1", "mu"),
+    C("phase-mu-nan", TR + " --json --mu nan", "mu"),
+    C("phase-theta-90", TR + " --theta 90", "theta"),
+    C("phase-theta-nan", TR + " --theta nan", "theta"),
+    C("phase-seed-negative", TR + " --seed -1", "seed"),
+    C("phase-plot-proc", TR + " --plot /proc/drumrheo.png", "/proc"),
+    C("phase-plot-dir", TR + " --plot {D}", "plot"),
+    C("phase-plot-nodir", TR + " --plot {D}/no/such/dir/p.png", "no/such/dir"),
+    # ---- drumrheo compare / demo ---------------------------------------------------------
+    C("compare-failed-run", "compare {D}/run-failed --out {R}/rep", "run-failed"),
+    C("compare-no-run", "compare {D}/nothing --out {R}/rep", "nothing"),
+    C("compare-nboot-negative", "compare {D}/run-done --out {R}/rep --n-boot -1", "n-boot"),
+    C("compare-fps-zero", "compare {D}/run-done --out {R}/rep --fps 0", "fps"),
+    C("compare-out-proc", "compare {D}/run-done --out /proc/drumrheo-rep", "/proc"),
+    C("demo-np-99", "demo --np 99 --runs-dir {R}", "np"),
+    C("demo-np-zero", "demo --np 0 --runs-dir {R}", "np"),
+    C("demo-spec-missing", "demo --spec {D}/nope.toml --runs-dir {R}", "nope.toml"),
+    C("demo-spec-empty", "demo --spec {D}/empty.toml --runs-dir {R}", "scene"),
+    # ---- drumrheo track VIDEO ------------------------------------------------------------
+    C("track-missing", "track {D}/nope.avi --out {R}/v.h5", "nope.avi"),
+    C("track-corrupt-tiff", "track {D}/corrupt.tif --out {R}/v.h5", "corrupt.tif"),
+    C("track-corrupt-cihx", "track {D}/corrupt.cihx --out {R}/v.h5", "corrupt.cihx"),
+    C("track-corrupt-png", "track {D}/pngdir-corrupt --out {R}/v.h5", "png"),
+    C("track-one-frame", "track {D}/pngdir-one --out {R}/v.h5", "frame"),
+    C("track-empty-dir", "track {D}/emptydir --out {R}/v.h5", "emptydir"),
+    C("track-unknown-ext", "track {D}/good.h5 --out {R}/v.h5", "good.h5"),
+    C("track-diameter-999", "track {D}/pngdir --out {R}/v.h5 --diameter 999", "diameter"),
+    C("track-diameter-even", "track {D}/pngdir --out {R}/v.h5 --diameter 10", "diameter"),
+    C("track-diameter-negative", "track {D}/pngdir --out {R}/v.h5 --diameter -3", "diameter"),
+    C("track-minmass-nan", "track {D}/pngdir --out {R}/v.h5 --minmass nan", "minmass"),
+    C("track-minmass-negative", "track {D}/pngdir --out {R}/v.h5 --minmass -1", "minmass"),
+    C("track-separation-zero", "track {D}/pngdir --out {R}/v.h5 --separation 0", "separation"),
+    C("track-percentile-200", "track {D}/pngdir --out {R}/v.h5 --percentile 200", "percentile"),
+    C("track-search-range-zero", "track {D}/pngdir --out {R}/v.h5 --search-range 0", "search"),
+    C("track-memory-negative", "track {D}/pngdir --out {R}/v.h5 --memory -1", "memory"),
+    C("track-fps-zero", "track {D}/pngdir --out {R}/v.h5 --fps 0", "fps"),
+    C("track-fps-nan", "track {D}/pngdir --out {R}/v.h5 --fps nan", "fps"),
+    C("track-mmpx-zero", "track {D}/pngdir --out {R}/v.h5 --mm-per-px 0", "mm"),
+    C("track-frames-reversed", "track {D}/pngdir --out {R}/v.h5 --frames 5:2", "frames"),
+    C("track-frames-garbage", "track {D}/pngdir --out {R}/v.h5 --frames x:y", "frames"),
+    C("track-drift-garbage", "track {D}/pngdir --out {R}/v.h5 --drift abc", "drift"),
+    C("track-out-proc", "track {D}/pngdir --out /proc/drumrheo-v.h5", "/proc"),
+    # ---- drumrheo continuum ... ----------------------------------------------------------
+    C("linear-tau-1e300", LIN + " --json --tau 1e300", "tau"),
+    C("linear-tau-negative", LIN + " --tau -1", "tau"),
+    C("linear-tau-nan", LIN + " --json --tau nan", "tau"),
+    C("linear-tau-zero", LIN + " --tau 0", "tau"),
+    C("linear-plot-proc", LIN + " --tau 0.1 --plot /proc/drumrheo.png", "/proc"),
+    C("steady-theta-10", "continuum steady --theta 10", "theta"),
+    C("steady-theta-nan", "continuum steady --json --theta nan", "theta"),
+    C("steady-d-zero", "continuum steady --d 0", "d"),
+    C("steady-h-negative", "continuum steady --h -0.01", "h"),
+    C("steady-mu-order", "continuum steady --mu-s 0.7 --mu-2 0.5", "mu"),
+    C("steady-phi-2", "continuum steady --phi 2", "phi"),
+    C("steady-g-zero", "continuum steady --g 0", "g"),
+    C("steady-rho-inf", "continuum steady --rho-p inf", "rho"),
+    C("steady-i0-zero", "continuum steady --i0 0", "i0"),
+    C("response-freq-negative", "continuum response --freq -1 --amplitude-ratio 0.01", "freq"),
+    C("response-freq-nan", "continuum response --freq nan --amplitude-ratio 0.01", "freq"),
+    C("response-amp-negative", "continuum response --freq 1 --amplitude-ratio -0.1", "ampl"),
+    C("response-amp-none", "continuum response --freq 1", "ampl"),
+    C("response-cells-zero", RESP + " --cells 0", "cells"),
+    C("response-cells-garbage", RESP + " --cells many", "cells"),
+    C("response-steps-1", RESP + " --steps-per-period 1", "steps"),
+    C("response-epsilon-negative", RESP + " --epsilon -1", "epsilon"),
+    C("response-maxperiods-zero", RESP + " --max-periods 0", "periods"),
+    C("response-plot-proc", RESP + " --plot /proc/drumrheo.png", "/proc"),
+    C("periodic-nt-odd", "continuum periodic --freq 1 --amplitude-ratio 0.01 --nt 7", "nt"),
+    C("periodic-freq-zero", "continuum periodic --freq 0 --amplitude-ratio 0.01", "freq"),
+    C("sweep-workers-zero", "continuum sweep --workers 0 --out {R}/s", "workers"),
+    C("sweep-nfreq-zero", "continuum sweep --n-freq 0 --out {R}/s", "n-freq"),
+    C("sweep-out-proc", "continuum sweep --quick --out /proc/drumrheo-s", "/proc"),
+    C("collapse-workers-negative", "continuum collapse --workers -2 --out {R}/s", "workers"),
+    C("fit-csv-header", "continuum fit --csv {D}/fit-header.csv --u-top 0.1 --theta 25",
+      "fit-header.csv"),
+    C("fit-csv-missing", "continuum fit --csv {D}/nope.csv --u-top 0.1 --theta 25",
+      "nope.csv"),
+    C("fit-csv-not-utf8", "continuum fit --csv {D}/latin1.csv --u-top 0.1 --theta 25",
+      "latin1.csv"),
+    C("fit-csv-nan", "continuum fit --csv {D}/fit-nan.csv --u-top 0.1 --theta 25", "nan"),
+    C("fit-lengths", "continuum fit --freq 1 2 3 --dphi 0.1 0.2 --dphi-err 0.01 0.01 0.01 "
+      "--u-top 0.1 --theta 25", "dphi"),
+    C("fit-utop-zero", "continuum fit --freq 1 2 3 --dphi 0.1 0.2 0.3 --dphi-err 0.01 0.01 "
+      "0.01 --u-top 0 --theta 25", "u"),
+    C("fit-err-negative", "continuum fit --freq 1 2 3 --dphi 0.1 0.2 0.3 --dphi-err -0.01 "
+      "0.01 0.01 --u-top 0.1 --theta 25", "err"),
+    C("fit-nboot-negative", "continuum fit --freq 1 2 3 --dphi 0.1 0.2 0.3 --dphi-err 0.01 "
+      "0.01 0.01 --u-top 0.1 --theta 25 --n-boot -5", "n-boot"),
+    C("fit-nboot-zero-json", "continuum fit --freq 1 2 3 --dphi 0.1 0.2 0.3 --dphi-err 0.01 "
+      "0.01 0.01 --u-top 0.1 --theta 25 --n-boot 0 --json", "n-boot"),
+    C("fit-relcut-negative", "continuum fit --freq 1 2 3 --dphi 0.1 0.2 0.3 --dphi-err 0.01 "
+      "0.01 0.01 --u-top 0.1 --theta 25 --rel-cut -1", "rel"),
+    # ---- drumrheo bench ... --------------------------------------------------------------
+    C("bench-dem-repeats-zero", "bench dem --repeats 0 --out {R}/b", "repeats"),
+    C("bench-dem-steps-negative", "bench dem --steps -10 --out {R}/b", "steps"),
+    C("bench-tracker-frames-zero", "bench tracker --frames 0 --out-dir {R}/b", "frames"),
+    C("bench-tracker-repeats-neg", "bench tracker --repeats -1 --out-dir {R}/b", "repeats"),
+    C("bench-continuum-workers-0", "bench continuum --workers 0 --out {R}/b", "workers"),
+]
+
+
+# ---- fixtures ------------------------------------------------------------------------------
+def _toml_with(base: dict, **dotted) -> str:
+    import copy
+    import tomli_w
+    d = copy.deepcopy(base)
+    for key, v in dotted.items():
+        cur = d
+        parts = key.split(".")
+        for p in parts[:-1]:
+            m = re.fullmatch(r"(\w+)\[(\d+)\]", p)
+            cur = cur[m.group(1)][int(m.group(2))] if m else cur.setdefault(p, {})
+        if v is _DEL:
+            cur.pop(parts[-1], None)
+        else:
+            cur[parts[-1]] = v
+    return tomli_w.dumps(d)
+
+
+_DEL = object()
+
+
+def _tracks(n_frames=400, fps=500.0, n_part=40, seed=0):
+    import numpy as np
+    import pandas as pd
+    from harness.tracks import format as T
+    rng = np.random.default_rng(seed)
+    t = np.arange(n_frames) / fps
+    xd = 5.0 + 3.0 * np.cos(2 * np.pi * 4.0 * t + 0.7)
+    rows = []
+    for p in range(n_part):
+        L = int(rng.integers(min(100, n_frames), n_frames + 1))
+        s = int(rng.integers(0, n_frames - L + 1))
+        fr = np.arange(s, s + L)
+        x = 100 + rng.uniform(0, 300) + 2.0 * np.cos(2 * np.pi * 4.0 * t[fr] + 0.2)
+        y = rng.uniform(0, 50) + 800.0 * (t[fr] - t[fr][0])
+        rows.append(pd.DataFrame(dict(frame=fr, particle=p, x=x, y=y)))
+    df = pd.concat(rows, ignore_index=True)
+    meta = T.make_meta(fps=fps, mm_per_px=0.1, image_width=512, image_height=512,
+                       camera={"model": "synthetic"}, source={"kind": "video", "path": "syn"},
+                       t0=0.0)
+    return T.Tracks(df, pd.DataFrame(dict(frame=np.arange(n_frames), x_drum=xd)),
+                    meta).validate()
+
+
+def _run_folder(d: Path, name: str, state: str, plant=None, forcing=True, error=None):
+    """A run folder written with the run store (not a simulation): 60 grains in a drum."""
+    import numpy as np
+    from harness.dem.store import ResultsWriter, RunDir
+    rd = RunDir(d / name).create()
+    w = ResultsWriter(rd)
+    rng = np.random.default_rng(3)
+    dt, n = 1e-5, 60
+    base = np.c_[rng.uniform(0, 0.008, n), rng.uniform(-0.02, 0.02, n),
+                 rng.uniform(-0.025, -0.005, n)]
+    rows = []
+    for k in range(40):
+        step = 1000 + 200 * k
+        pos = base + [0.0, 0.0, 0.0]
+        pos[:, 1] += 0.01 * k * 200 * dt
+        if plant:
+            pos = plant(k, pos)
+        parts = {"id": np.arange(1, n + 1), "type": np.ones(n, np.int32),
+                 "radius": np.full(n, 0.002), "pos": pos, "vel": np.zeros((n, 3))}
+        x = 1e-4 * np.cos(2 * np.pi * 5 * (step - 1000) * dt)
+        rows.append((step, step * dt, parts, x, 0.0, np.nan, np.nan))
+    w.append_many(rows)
+    scene = {"kind": "drum", "radius": 0.03, "slab_length": 0.008, "axis": "x", "omega": 3.0,
+             "forcing": [[1e-4, 5.0, 0.0]] if forcing else []}
+    attrs = {"spec_digest": "d" * 64, "scene": "drum", "dt": dt, "engine_version": "test",
+             "phase_reference": {"t0": 0.01, "osc_start_step": 1000}}
+    if state == "done":
+        w.finalize(attrs, scene, {"step": np.array([1000, 8800])})
+    else:
+        w.close()
+    rd.write_status(state=state, spec_digest="d" * 64, name=name,
+                    **({"error": error} if error else {}))
+    return rd.path
+
+
+def make_fixtures(d: Path) -> Path:
+    """Every file the cases read, in ``d`` (built with the checkout under test)."""
+    import tomllib
+    import h5py
+    import numpy as np
+    from harness.tracks import format as T
+    d.mkdir(parents=True, exist_ok=True)
+    base = tomllib.loads((REPO / TINY).read_text())
+    specs = {
+        "empty": "", "only-name": 'name = "x"\n',
+        "broken": "[scene\nkind = drum\n",
+        "seed-huge": _toml_with(base, **{"numerics.seed": 2**61 - 1}),
+        "seed-2p31": _toml_with(base, **{"numerics.seed": 2**31 + 11}),
+        "seed-composite": _toml_with(base, **{"numerics.seed": 10403}),
+        "seed-float": _toml_with(base, **{"numerics.seed": 32452843.5}),
+        "seed-negative": _toml_with(base, **{"numerics.seed": -7}),
+        "fill-nan": _toml_with(base, **{"scene.fill": float("nan")}),
+        "fill-inf": _toml_with(base, **{"scene.fill": float("inf")}),
+        "fill-string": _toml_with(base, **{"scene.fill": "half"}),
+        "omega-zero": _toml_with(base, **{"scene.omega": 0.0}),
+        "omega-big": _toml_with(base, **{"scene.omega": 100.0}),
+        "radius-neg": _toml_with(base, **{"scene.radius": -0.03}),
+        "density-nan": _toml_with(base, **{"grains.density": float("nan")}),
+        "friction-neg": _toml_with(base, **{"grains.friction": -0.5}),
+        "restitution-2": _toml_with(base, **{"grains.restitution": 2.0}),
+        "poisson-half": _toml_with(base, **{"grains.poisson": 0.5}),
+        "unknown-key": _toml_with(base, **{"grains.bogus": 1.0}),
+        "kind-box": _toml_with(base, **{"scene.kind": "box"}),
+        "kind-none": _toml_with(base, **{"scene.kind": _DEL}),
+        "no-forcing": _toml_with(base, **{"forcing": _DEL}),
+        "freq-neg": _toml_with(base, **{"forcing.components[0].frequency": -5.0}),
+        "accel-g": _toml_with(base, **{"forcing.components[0].peak_acceleration": 12.0}),
+        "dt-huge": _toml_with(base, **{"numerics.dt": 1e-3}),
+        "dt-neg": _toml_with(base, **{"numerics.dt": -1e-5}),
+        "dumprate-zero": _toml_with(base, **{"output.dump_rate": 0.0}),
+        "record-neg": _toml_with(base, **{"schedule.record": -0.4}),
+        "chunks-float": _toml_with(base, **{"schedule.fill_max_chunks": 2.5}),
+        "layer-theta60": _toml_with(tomllib.loads(
+            (REPO / "dem_inputs/examples/tiny-layer.toml").read_text()),
+            **{"scene.theta": 1.047}),
+        "diam-empty": _toml_with(base, **{"grains.diameters": [],
+                                          "grains.volume_fractions": []}),
+    }
+    for k, v in specs.items():
+        (d / f"{k}.toml").write_text(v)
+    (d / "latin1.toml").write_bytes('name = "caf\xe9"\n[scene]\nkind = "drum"\n'
+                                    .encode("latin-1"))
+    (d / "random.bin").write_bytes(bytes(np.random.default_rng(0).integers(0, 256, 3000,
+                                                                          dtype=np.uint8)))
+    tiny = str(REPO / TINY)
+    sweeps = {
+        "ok": f'name = "ok"\nbase = "{tiny}"\n[grid]\n"scene.omega" = [2.0, 2.5]\n',
+        "dup": f'name = "dup"\nbase = "{tiny}"\n[grid]\n"scene.omega" = [2.0, 2.0]\n',
+        "dup2": f'name = "dup2"\nbase = "{tiny}"\n[grid]\n"scene.omega" = [2.5, 2.50]\n'
+                '"scene.fill" = [0.5]\n',
+        "dotdot": f'name = ".."\nbase = "{tiny}"\n[grid]\n"scene.omega" = [2.0]\n',
+        "pointdot": f'name = "p"\nbase = "{tiny}"\n[grid]\n"numerics.rolling_model" = '
+                    '["..", "cdt"]\n',
+        "emptylist": f'name = "e"\nbase = "{tiny}"\n[grid]\n"scene.omega" = []\n',
+        "badfield": f'name = "b"\nbase = "{tiny}"\n[grid]\n"grains.bogus" = [1.0]\n',
+        "badvalue": f'name = "v"\nbase = "{tiny}"\n[grid]\n"scene.fill" = [0.5, 1.5]\n',
+        "nobase": 'name = "n"\nbase = "no/such/spec.toml"\n[grid]\n"scene.omega" = [2.0]\n',
+    }
+    for k, v in sweeps.items():
+        (d / f"{k}-sweep.toml").write_text(v)
+    (d / "latin1-sweep.toml").write_bytes('name = "s\xe9"\n'.encode("latin-1"))
+    # tracks files
+    good = T.write_tracks(d / "good.h5", _tracks())
+    (d / "empty.h5").write_bytes(b"")
+    raw = good.read_bytes()
+    (d / "truncated.h5").write_bytes(raw[: len(raw) // 2])
+    (d / "random.h5").write_bytes(bytes(np.random.default_rng(1).integers(
+        0, 256, 5000, dtype=np.uint8)))
+
+    def variant(name, edit):
+        p = d / name
+        p.write_bytes(raw)
+        with h5py.File(p, "a") as h:
+            edit(h)
+
+    def nan_drum(h):
+        x = h["drum/x_drum"][()]
+        x[::7] = np.nan
+        h["drum/x_drum"][...] = x
+    variant("nan-drum.h5", nan_drum)
+    variant("no-drum.h5", lambda h: h.__delitem__("drum"))
+    variant("fps0.h5", lambda h: h.attrs.__setitem__("fps", 0.0))
+    variant("fpsnan.h5", lambda h: h.attrs.__setitem__("fps", float("nan")))
+
+    def nan_x(h):
+        x = h["tracks/x"][()]
+        x[::5] = np.nan
+        del h["tracks/x"]
+        h["tracks"].create_dataset("x", data=x)
+    variant("nan-x.h5", nan_x)
+    T.write_tracks(d / "one-frame.h5", _tracks(n_frames=1, n_part=3))
+    # run folders
+    _run_folder(d, "run-done", "done")
+    _run_folder(d, "run-failed", "failed", error="fill: 14 of 385 grains inserted")
+    _run_folder(d, "run-running", "running")
+
+    def nanpos(k, pos):
+        if k == 5:
+            pos = pos.copy()
+            pos[3, 0] = np.nan
+        return pos
+    _run_folder(d, "run-nan", "done", plant=nanpos)
+    _run_folder(d, "run-noforcing", "done", forcing=False)
+    for name, content in (("run-random", bytes(range(256)) * 20), ("run-empty", b"")):
+        p = _run_folder(d, name, "done")
+        (p / "results.h5").write_bytes(content)
+    (d / "foreign").mkdir(exist_ok=True)
+    (d / "foreign" / "thesis.tex").write_text("not a run")
+    # videos
+    (d / "corrupt.tif").write_bytes(b"II*\x00" + bytes(range(200)))
+    (d / "corrupt.cihx").write_bytes(b"\x00\xff<cih" + bytes(range(100)))
+    from PIL import Image
+    for sub, n in (("pngdir", 6), ("pngdir-one", 1), ("pngdir-corrupt", 4)):
+        (d / sub).mkdir(exist_ok=True)
+        for i in range(n):
+            img = np.zeros((64, 64), np.uint8)
+            img[20:25, 10 + 3 * i:15 + 3 * i] = 200
+            Image.fromarray(img).save(d / sub / f"f{i:03d}.png")
+    (d / "pngdir-corrupt" / "f002.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"garbage" * 10)
+    (d / "emptydir").mkdir(exist_ok=True)
+    # fit CSVs
+    (d / "fit-header.csv").write_text("f,dphi,dphi_err\n1,0.1,0.01\n2,0.2,0.01\n3,0.3,0.01\n")
+    (d / "fit-nan.csv").write_text("1,0.1,0.01\n2,nan,0.01\n3,0.3,0.01\n")
+    (d / "latin1.csv").write_bytes("1,0.1,0.01\n# caf\xe9\n".encode("latin-1"))
+    return d
+
+
+# ---- classification ------------------------------------------------------------------------
+NAN_RE = re.compile(r"(?<![\w\"])(NaN|-?Infinity)(?![\w\"])")
+
+
+def classify(case: Case, rc, out: str, err: str, timed_out: bool = False,
+             engine_started: bool = False) -> tuple[str, str]:
+    """(outcome, reason) for what the command did with a bad input."""
+    if engine_started:
+        return "accepted", "the engine was started"
+    if timed_out:
+        return "hang", "still running at the timeout"
+    if "Traceback (most recent call last)" in err:
+        return "traceback", err.strip().splitlines()[-1][:200] if err.strip() else ""
+    if NAN_RE.search(out):
+        return "nan", "bare NaN/Infinity in stdout"
+    if rc == 0:
+        return "accepted", "exit code 0"
+    lines = [ln for ln in err.strip().splitlines() if "error:" in ln]
+    if len(lines) != 1:
+        return "unclear", f"{len(lines)} error lines"
+    line = lines[0].lower()
+    missing = [e for e in case.expect if e.lower() not in line]
+    if missing:
+        return "unclear", f"does not name {missing}: {lines[0][:200]}"
+    if "none" in line.split("=")[-1][:8] and "valid" not in line:
+        return "unclear", lines[0][:200]
+    return "clear", lines[0][:200]
+
+
+def expand(case: Case, fixtures: Path, runs: Path) -> list[str]:
+    return [a.replace("{D}", str(fixtures)).replace("{R}", str(runs)) for a in case.argv]
+
+
+def run_subprocess(case: Case, repo: Path, fixtures: Path, work: Path,
+                   timeout: float = 30.0) -> tuple[str, str]:
+    """Run one case as ``python -m harness.cli`` of ``repo``; classify it."""
+    runs = work / case.id
+    runs.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ, PYTHONPATH=str(repo), OMPI_ALLOW_RUN_AS_ROOT="1",
+               OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1", MPLBACKEND="Agg")
+    p = subprocess.Popen([sys.executable, "-m", "harness.cli", *expand(case, fixtures, runs)],
+                         cwd=runs, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         stdin=subprocess.DEVNULL, text=True, errors="replace",
+                         start_new_session=True)
+    engine = False
+    try:
+        out, err = p.communicate(timeout=timeout)
+        timed_out = False
+    except subprocess.TimeoutExpired:
+        engine = _engine_in_session(p.pid)
+        os.killpg(p.pid, signal.SIGKILL)
+        out, err = p.communicate()
+        timed_out = True
+    engine = engine or any((runs / x).exists() for x in ("x",)) or \
+        any(q.name == "status.json" and '"running"' in q.read_text(errors="replace")
+            for q in runs.rglob("status.json"))
+    return classify(case, p.returncode, out, err, timed_out, engine)
+
+
+def _engine_in_session(sid: int) -> bool:
+    for q in Path("/proc").iterdir():
+        if not q.name.isdigit():
+            continue
+        try:
+            if os.getsid(int(q.name)) == sid and b"liggghts" in (q / "cmdline").read_bytes():
+                return True
+        except OSError:
+            pass
+    return False
+
+
+def main(argv=None) -> int:
+    import argparse
+    import tempfile
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repo", type=Path, default=REPO, help="checkout to test")
+    ap.add_argument("--json", type=Path, help="write the counts and every case's outcome")
+    ap.add_argument("--timeout", type=float, default=30.0)
+    ap.add_argument("--only", default=None, help="regex of case ids")
+    a = ap.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="drumrheo-bad-") as tmp:
+        tmp = Path(tmp)
+        # the fixtures are written with the checkout under test (its own formats)
+        subprocess.run([sys.executable, "-c",
+                        f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r});"
+                        f"import bad_inputs; from pathlib import Path;"
+                        f"bad_inputs.make_fixtures(Path({str(tmp / 'fx')!r}))"],
+                       env=dict(os.environ, PYTHONPATH=str(a.repo)), check=True)
+        results, counts = [], {}
+        for case in CASES:
+            if a.only and not re.search(a.only, case.id):
+                continue
+            t0 = time.monotonic()
+            outcome, why = run_subprocess(case, a.repo.resolve(), tmp / "fx", tmp / "w",
+                                          a.timeout)
+            counts[outcome] = counts.get(outcome, 0) + 1
+            results.append({"id": case.id, "outcome": outcome, "why": why,
+                            "s": round(time.monotonic() - t0, 2)})
+            print(f"{outcome:10s} {case.id:32s} {why[:110]}", flush=True)
+    print(json.dumps({"n": len(results), **counts}))
+    if a.json:
+        a.json.write_text(json.dumps({"repo": str(a.repo), "n": len(results),
+                                      "counts": counts, "cases": results}, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
