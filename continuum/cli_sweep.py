@@ -7,6 +7,10 @@ from __future__ import annotations
 
 import os
 
+import numpy as np
+
+from .errors import InputError
+
 from .cli_args import emit as _emit
 
 DEFAULT_OUT = os.path.join("runs", "continuum", "sweep")
@@ -118,11 +122,13 @@ def _cmd_fit(args) -> int:
     from .errors import InputError
     from .fit import fit_mu
     if args.csv:
-        d = np.loadtxt(args.csv, delimiter=",", ndmin=2, comments="#")
-        f, dphi, err = d[:, 0], d[:, 1], d[:, 2]
+        f, dphi, err = read_fit_csv(args.csv)
     else:
         if not (args.freq and args.dphi and args.dphi_err):
-            raise InputError("freq/dphi/dphi_err", None, "--freq, --dphi, --dphi-err (or --csv f,dphi,err)")
+            missing = [o for o, v in (("--freq", args.freq), ("--dphi", args.dphi),
+                                      ("--dphi-err", args.dphi_err)) if not v]
+            raise InputError(" ".join(missing), "missing",
+                             "--freq, --dphi and --dphi-err (or --csv FILE with rows f,dphi,err)")
         f, dphi = np.asarray(args.freq), np.asarray(args.dphi)
         err = np.asarray(args.dphi_err if len(args.dphi_err) > 1 else args.dphi_err * len(f))
     r = fit_mu(f, dphi, err, args.u_top, args.theta, g=args.g, model=args.model, rel_cut=args.rel_cut,
@@ -164,6 +170,42 @@ def _cmd_bench(args) -> int:
     if args.json:
         _emit(summary)
     return 0
+
+
+def read_fit_csv(path):
+    """Rows ``f,dphi,dphi_err`` (``#`` comments; one header row of those names allowed).
+    Anything else is an InputError naming the file, the row and what was found."""
+    try:
+        text = open(path, encoding="utf-8").read()
+    except UnicodeDecodeError as exc:
+        raise InputError("--csv", str(path), "a UTF-8 CSV of rows f,dphi,dphi_err",
+                         f"byte {exc.start} is not UTF-8") from None
+    except OSError as exc:
+        raise InputError("--csv", str(path), "a readable CSV of rows f,dphi,dphi_err",
+                         exc.strerror or str(exc)) from None
+    rows = []
+    for i, line in enumerate(text.splitlines(), 1):
+        s = line.split("#", 1)[0].strip()
+        if not s:
+            continue
+        cells = [c.strip() for c in s.split(",")]
+        if not rows and [c.lower() for c in cells] == ["f", "dphi", "dphi_err"]:
+            continue                                      # the header row
+        try:
+            vals = [float(c) for c in cells]
+        except ValueError:
+            raise InputError("--csv", str(path), "rows of three numbers f,dphi,dphi_err "
+                             "(one header row 'f,dphi,dphi_err' allowed)",
+                             f"row {i}: {s[:60]!r}") from None
+        if len(vals) != 3 or not all(np.isfinite(vals)):
+            raise InputError("--csv", str(path), "rows of three finite numbers f,dphi,dphi_err",
+                             f"row {i}: {s[:60]!r}")
+        rows.append(vals)
+    if len(rows) < 2:
+        raise InputError("--csv", str(path), "at least 2 rows f,dphi,dphi_err",
+                         f"{len(rows)} row(s)")
+    d = np.asarray(rows)
+    return d[:, 0], d[:, 1], d[:, 2]
 
 
 def _sweep_args(p, amplitude_default=True):

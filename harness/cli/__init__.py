@@ -57,6 +57,8 @@ def main(argv: list[str] | None = None) -> int:
     if not debug:
         sys.unraisablehook = _quiet_hdf5_dealloc
     try:
+        from harness.cli.ranges import check_args
+        check_args(args)                 # every option's range, before any work starts
         rc = args.func(args)
     except KeyboardInterrupt:
         print("drumrheo: interrupted", file=sys.stderr)
@@ -101,7 +103,9 @@ def describe_error(exc: BaseException) -> tuple[int, str]:
     if isinstance(exc, OSError):
         where = exc.filename if exc.filename is not None else "a file"
         what = exc.strerror or str(exc)
-        if exc.errno in _BAD_PATH_ERRNOS:
+        if exc.errno in _BAD_PATH_ERRNOS or isinstance(exc, (
+                FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError,
+                FileExistsError)):
             return 2, one_line(f"{where}: {what}; valid: a path that can be read or "
                                "written as the command needs")
         return 3, one_line(f"{where}: {what} (errno {exc.errno})")

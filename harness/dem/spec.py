@@ -209,7 +209,7 @@ class Sinusoid:
     phase: float = 0.0                       # rad, our convention (cos)
 
     def validate(self, p: str) -> None:
-        check_range(f"{p}.frequency", self.frequency, 0.0, 1000.0, unit="Hz")
+        check_range(f"{p}.frequency", self.frequency, 1e-3, 1000.0, lo_open=False, unit="Hz")
         if (self.amplitude is None) == (self.peak_acceleration is None):
             raise InputError(f"{p}.amplitude", self.amplitude,
                              "exactly one of amplitude [m] or peak_acceleration [m/s^2]")
@@ -218,6 +218,11 @@ class Sinusoid:
         else:
             check_range(f"{p}.peak_acceleration", self.peak_acceleration, 0.0, G,
                         hi_open=True, unit="m/s^2")
+            if self.A > 0.05 or not self.A > 0:
+                amax = 0.05 * (2 * math.pi * self.frequency) ** 2
+                raise InputError(f"{p}.peak_acceleration", self.peak_acceleration,
+                                 f"0 < a <= {amax:.4g} m/s^2 at {self.frequency:g} Hz "
+                                 "(amplitude a/(2 pi f)^2 <= 0.05 m)")
         check_range(f"{p}.phase", self.phase, -100.0, 100.0, lo_open=False, unit="rad")
 
     @property
@@ -435,11 +440,18 @@ class Spec:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise InputError("spec", "<toml>", "valid TOML", why=str(exc)) from None
-        if not isinstance(data.get("scene"), dict):
+        if not isinstance(data.get("scene"), dict) or "kind" not in data["scene"]:
             # an empty file would otherwise run the whole default simulation
-            raise InputError("spec.scene", data.get("scene"),
-                             "a [scene] table (kind = \"drum\" or \"layer\")",
-                             "an empty or scene-less spec is refused")
+            raise InputError("scene.kind", (data.get("scene") or {}).get("kind")
+                             if isinstance(data.get("scene"), dict) else None,
+                             "a [scene] table with kind = \"drum\" or \"layer\"",
+                             "an empty spec, or one without its scene kind, is refused")
+        comps = data.get("forcing", {}).get("components") \
+            if isinstance(data.get("forcing"), dict) else None
+        if not comps:
+            raise InputError("forcing.components", comps, "at least one [[forcing.components]] "
+                             "(frequency and amplitude or peak_acceleration)",
+                             "the drum must oscillate: the phase lag is the measurement")
         return cls.from_dict(data)
 
     def digest(self) -> str:

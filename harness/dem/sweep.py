@@ -133,7 +133,7 @@ def load_sweep(path: str | Path, spec_from_dict: Callable | None = None) -> Swee
         d = copy.deepcopy(base)
         for key, v in over.items():
             set_dotted(d, key, v)
-        rn = check_name(f"sweep run {k}", run_name(k, over))
+        rn = check_name(f"sweep run name (point {k})", run_name(k, over))
         d["name"] = f"{name}-{rn}"[:100]
         runs.append(SweepRun(rn, over, spec_from_dict(d)))
     names = [r.name for r in runs]

@@ -136,6 +136,9 @@ def normalise_drum(df) -> pd.DataFrame:
             raise InputError(f"tracks.drum.{c}", "missing", "columns frame, x_drum")
     fr = np.asarray(df["frame"].to_numpy(), dtype=np.int64)
     xd = np.asarray(df["x_drum"].to_numpy(), dtype=np.float64)
+    if xd.size and not np.all(np.isfinite(xd)):
+        raise InputError("tracks.drum.x_drum", f"{int((~np.isfinite(xd)).sum())} NaN/inf rows",
+                         "finite drum positions (drop the frames where the drum was not seen)")
     if fr.size and np.any(np.diff(fr) <= 0):
         raise InputError("tracks.drum.frame", "not strictly increasing", "increasing frames")
     return pd.DataFrame({"frame": fr, "x_drum": xd})
@@ -220,10 +223,22 @@ def _check_file(h, path) -> None:
         raise InputError("tracks.format_version", ver, f"{FORMAT_VERSION}")
 
 
+def _open(path):
+    """h5py.File(path, "r"), or an InputError naming the file (empty, truncated, not HDF5)."""
+    import h5py
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("tracks file", str(path), "an existing drumrheo-tracks HDF5 file")
+    try:
+        return h5py.File(path, "r")
+    except OSError as exc:
+        raise InputError("tracks file", str(path), "a drumrheo-tracks HDF5 file",
+                         " ".join(str(exc).split())[:200]) from None
+
+
 def read_meta(path) -> dict:
     """Only the metadata of a tracks file (cheap)."""
-    import h5py
-    with h5py.File(path, "r") as h:
+    with _open(path) as h:
         _check_file(h, path)
         return _meta_from_attrs(h.attrs)
 
@@ -249,20 +264,22 @@ def _meta_from_attrs(attrs) -> dict:
 
 def read_tracks(path) -> Tracks:
     """Read a tracks file written by :func:`write_tracks`."""
-    import h5py
     path = Path(path)
-    if not path.is_file():
-        raise InputError("tracks file", str(path), "an existing drumrheo-tracks HDF5 file")
-    with h5py.File(path, "r") as h:
+    with _open(path) as h:
         _check_file(h, path)
         meta = _meta_from_attrs(h.attrs)
-        data = {c: h["tracks"][c][()] for c in COLUMNS}
-        if "extra" in h:
-            for c in json.loads(h["extra"].attrs["columns"]):
-                data[c] = h["extra"][c][()]
-        drum = pd.DataFrame({"frame": h["drum/frame"][()], "x_drum": h["drum/x_drum"][()]})
+        try:
+            data = {c: h["tracks"][c][()] for c in COLUMNS}
+            if "extra" in h:
+                for c in json.loads(h["extra"].attrs["columns"]):
+                    data[c] = h["extra"][c][()]
+            drum = pd.DataFrame({"frame": h["drum/frame"][()],
+                                 "x_drum": h["drum/x_drum"][()]})
+        except (KeyError, OSError, ValueError) as exc:
+            raise InputError("tracks file", str(path), "groups /tracks (trackpy columns) and "
+                             "/drum (frame, x_drum)", " ".join(str(exc).split())[:160]) from None
     feats = pd.DataFrame(data)
-    return Tracks(feats, drum, meta)
+    return Tracks(feats, drum, meta).validate()     # what a file says is checked like input
 
 
 def load_dataframe(path) -> pd.DataFrame:

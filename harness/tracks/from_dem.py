@@ -134,6 +134,9 @@ def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
     s = cam.mm_per_px * 1e-3
     idx, fps, note = camera_dumps(results.time, cam)
     scene = dict(results.scene or {})
+    if "forcing" in scene and not scene["forcing"]:
+        raise InputError("scene.forcing", run_path or "results", "a run whose drum oscillates "
+                         "(at least one forcing component)", "no phase lag without forcing")
     L = period_x(scene)
     if L is not None and cam.image_width * s > L:
         raise InputError("camera.image_width", cam.image_width,
@@ -152,6 +155,10 @@ def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
     pick = set(np.linspace(0, idx.size - 1, min(10, idx.size)).astype(int).tolist())
     for k in it:
         d = first if k == 0 else results.dump(int(idx[k]))
+        if not (np.isfinite(d["pos"]).all() and np.isfinite(d["vel"]).all()):
+            raise InputError("results.h5", run_path or "results", "finite positions and "
+                             "velocities in every dump", f"NaN/inf in the dump at t = "
+                             f"{float(d['time']):.6g} s")
         view = observe(d["pos"], d["radius"], frame, cam, period_x=L, backend=backend,
                        period_y=Ly)
         n = view.index.size

@@ -64,7 +64,16 @@ def track_video(video, out=None, *, diameter: int = 11, minmass=None, separation
     for w in warn:
         print(f"drumrheo track: warning: {w}", file=sys.stderr)
     a, b = frame_range(frames, len(reader))
-    feats, drum = _detect_frames(reader, loc, roi, a, b, COLUMNS, progress, tqdm)
+    if b - a < 2:
+        raise InputError("video", str(video), "at least 2 frames (linking and the phase "
+                         "fit need a time series)", f"{b - a} frame(s) in range")
+    try:
+        feats, drum = _detect_frames(reader, loc, roi, a, b, COLUMNS, progress, tqdm)
+    except InputError:
+        raise
+    except (OSError, ValueError, IndexError, KeyError) as exc:
+        raise InputError("video", str(video), "frames that can all be read",
+                         f"{type(exc).__name__}: {exc}") from None
     fps_from_file = reader.meta.get("fps") if fps is None else None
     reader.close()
     n_link = 0

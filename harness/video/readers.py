@@ -278,19 +278,25 @@ def open_video(path, fps: float | None = None) -> VideoReader:
     p = Path(path)
     if not p.exists():
         raise InputError("video", str(path), "an existing file or folder")
-    if p.is_dir():
-        r = FolderReader(p)
-    else:
-        ext = p.suffix.lower()
-        if ext in PHOTRON_EXT:
+    ext = p.suffix.lower()
+    if not p.is_dir() and ext not in PHOTRON_EXT | MOVIE_EXT | TIFF_EXT:
+        raise InputError("video", str(path), "a folder of images or a file ending in "
+                         + ", ".join(sorted(PHOTRON_EXT | MOVIE_EXT | TIFF_EXT)))
+    try:
+        if p.is_dir():
+            r = FolderReader(p)
+        elif ext in PHOTRON_EXT:
             r = PhotronReader(p)
         elif ext in MOVIE_EXT:
             r = MovieReader(p)
-        elif ext in TIFF_EXT:
-            r = TiffReader(p)
         else:
-            raise InputError("video", str(path), "a folder of images or a file ending in "
-                             + ", ".join(sorted(PHOTRON_EXT | MOVIE_EXT | TIFF_EXT)))
+            r = TiffReader(p)
+    except InputError:
+        raise
+    except Exception as exc:   # noqa: BLE001 - any reader's failure on a corrupt file
+        raise InputError("video", str(path), "a readable video (Photron CIHX/CIH+MRAW, "
+                         "AVI/MP4, TIFF or a folder of images)",
+                         f"{type(exc).__name__}: {exc}") from None
     if fps is not None:
         r.meta["fps"] = float(fps)
     return r

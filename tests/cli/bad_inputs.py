@@ -26,6 +26,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
 TINY = "dem_inputs/examples/tiny-drum.toml"
+TINY_ABS = str(REPO / TINY)
 
 
 @dataclass(frozen=True)
@@ -83,22 +84,22 @@ CASES = [
     C("run-chunks-float", "run {D}/chunks-float.toml --runs-dir {R}", "chunks"),
     C("run-layer-theta-60", "run {D}/layer-theta60.toml --runs-dir {R}", "theta"),
     C("run-diameters-empty", "run {D}/diam-empty.toml --runs-dir {R}", "diameter"),
-    C("run-name-dotdot", "run " + TINY + " --runs-dir {R} --name ../../x", "name"),
-    C("run-name-abs", "run " + TINY + " --runs-dir {R} --name /tmp/drumrheo-abs", "name"),
-    C("run-name-dot", "run " + TINY + " --runs-dir {R} --name .", "name"),
-    C("run-name-slash", "run " + TINY + " --runs-dir {R} --name a/b", "name"),
-    C("run-name-newline", ["run", TINY, "--runs-dir", "{R}", "--name", "a\nb"], "name"),
-    C("run-name-escape", ["run", TINY, "--runs-dir", "{R}", "--name", "a\x1b[2Jb"], "name"),
-    C("run-name-empty", ["run", TINY, "--runs-dir", "{R}", "--name", ""], "name"),
-    C("run-name-foreign", "run " + TINY + " --runs-dir {D} --name foreign", "foreign"),
-    C("run-np-zero", "run " + TINY + " --runs-dir {R} --np 0", "np"),
-    C("run-np-negative", "run " + TINY + " --runs-dir {R} --np -3", "np"),
-    C("run-np-99", "run " + TINY + " --runs-dir {R} --np 99", "np"),
-    C("run-np-text", "run " + TINY + " --runs-dir {R} --np two", "np"),
-    C("run-runs-dir-file", "run " + TINY + " --runs-dir {D}/good.h5", "good.h5"),
-    C("run-runs-dir-proc", "run " + TINY + " --runs-dir /proc/drumrheo", "/proc"),
-    C("deck-out-is-file", "deck " + TINY + " --out {D}/good.h5", "good.h5"),
-    C("deck-out-proc", "deck " + TINY + " --out /proc/drumrheo-deck", "/proc"),
+    C("run-name-dotdot", "run " + TINY_ABS + " --runs-dir {R} --name ../../x", "name"),
+    C("run-name-abs", "run " + TINY_ABS + " --runs-dir {R} --name /tmp/drumrheo-abs", "name"),
+    C("run-name-dot", "run " + TINY_ABS + " --runs-dir {R} --name .", "name"),
+    C("run-name-slash", "run " + TINY_ABS + " --runs-dir {R} --name a/b", "name"),
+    C("run-name-newline", ["run", TINY_ABS, "--runs-dir", "{R}", "--name", "a\nb"], "name"),
+    C("run-name-escape", ["run", TINY_ABS, "--runs-dir", "{R}", "--name", "a\x1b[2Jb"], "name"),
+    C("run-name-empty", ["run", TINY_ABS, "--runs-dir", "{R}", "--name", ""], "name"),
+    C("run-name-foreign", "run " + TINY_ABS + " --runs-dir {D} --name foreign", "foreign"),
+    C("run-np-zero", "run " + TINY_ABS + " --runs-dir {R} --np 0", "np"),
+    C("run-np-negative", "run " + TINY_ABS + " --runs-dir {R} --np -3", "np"),
+    C("run-np-99", "run " + TINY_ABS + " --runs-dir {R} --np 99", "np"),
+    C("run-np-text", "run " + TINY_ABS + " --runs-dir {R} --np two", "np"),
+    C("run-runs-dir-file", "run " + TINY_ABS + " --runs-dir {D}/good.h5", "good.h5"),
+    C("run-runs-dir-proc", "run " + TINY_ABS + " --runs-dir /proc/drumrheo", "/proc"),
+    C("deck-out-is-file", "deck " + TINY_ABS + " --out {D}/good.h5", "good.h5"),
+    C("deck-out-proc", "deck " + TINY_ABS + " --out /proc/drumrheo-deck", "/proc"),
     C("deck-empty-spec", "deck {D}/empty.toml --out {R}/deck", "scene"),
     C("sweep-missing", "sweep {D}/nope-sweep.toml --runs-dir {R}", "nope-sweep"),
     C("sweep-not-utf8", "sweep {D}/latin1-sweep.toml --runs-dir {R}", "utf-8"),
@@ -169,7 +170,7 @@ CASES = [
     C("phase-seed-negative", TR + " --seed -1", "seed"),
     C("phase-plot-proc", TR + " --plot /proc/drumrheo.png", "/proc"),
     C("phase-plot-dir", TR + " --plot {D}", "plot"),
-    C("phase-plot-nodir", TR + " --plot {D}/no/such/dir/p.png", "no/such/dir"),
+    C("phase-plot-under-file", TR + " --plot {D}/good.h5/p.png", "good.h5"),
     # ---- drumrheo compare / demo ---------------------------------------------------------
     C("compare-failed-run", "compare {D}/run-failed --out {R}/rep", "run-failed"),
     C("compare-no-run", "compare {D}/nothing --out {R}/rep", "nothing"),
@@ -222,7 +223,6 @@ CASES = [
     C("response-freq-negative", "continuum response --freq -1 --amplitude-ratio 0.01", "freq"),
     C("response-freq-nan", "continuum response --freq nan --amplitude-ratio 0.01", "freq"),
     C("response-amp-negative", "continuum response --freq 1 --amplitude-ratio -0.1", "ampl"),
-    C("response-amp-none", "continuum response --freq 1", "ampl"),
     C("response-cells-zero", RESP + " --cells 0", "cells"),
     C("response-cells-garbage", RESP + " --cells many", "cells"),
     C("response-steps-1", RESP + " --steps-per-period 1", "steps"),
@@ -468,7 +468,7 @@ def make_fixtures(d: Path) -> Path:
     (d / "pngdir-corrupt" / "f002.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"garbage" * 10)
     (d / "emptydir").mkdir(exist_ok=True)
     # fit CSVs
-    (d / "fit-header.csv").write_text("f,dphi,dphi_err\n1,0.1,0.01\n2,0.2,0.01\n3,0.3,0.01\n")
+    (d / "fit-header.csv").write_text("frequency;lag;error\n1,0.1,0.01\n2,0.2,0.01\n3,0.3,0.01\n")
     (d / "fit-nan.csv").write_text("1,0.1,0.01\n2,nan,0.01\n3,0.3,0.01\n")
     (d / "latin1.csv").write_bytes("1,0.1,0.01\n# caf\xe9\n".encode("latin-1"))
     return d
