@@ -442,8 +442,7 @@ class Spec:
             raise InputError("spec", "<toml>", "valid TOML", why=str(exc)) from None
         if not isinstance(data.get("scene"), dict) or "kind" not in data["scene"]:
             # an empty file would otherwise run the whole default simulation
-            raise InputError("scene.kind", (data.get("scene") or {}).get("kind")
-                             if isinstance(data.get("scene"), dict) else None,
+            raise InputError("scene.kind", "missing",
                              "a [scene] table with kind = \"drum\" or \"layer\"",
                              "an empty spec, or one without its scene kind, is refused")
         comps = data.get("forcing", {}).get("components") \

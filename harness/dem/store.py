@@ -65,7 +65,7 @@ def drumrheo_commit() -> str:
 NAME_MAX = 200
 # what a drumrheo run folder may hold before its status.json exists (a run killed early)
 RUN_ENTRIES = {"spec.toml", "deck", "dump", "post", "restart", "segments", "log.liggghts",
-               "status.json", RESULTS, PARTIAL, ".lock"}
+               "status.json", RESULTS, PARTIAL, ".lock", "driver.txt"}   # driver.txt: sweeps
 
 
 def check_name(field: str, name) -> str:

@@ -52,14 +52,24 @@ def _same(a_dir: Path, b_dir: Path) -> int:
     return len(a)
 
 
-def _kill_after(argv, seconds: float, cwd: Path) -> None:
+def _kill_after(argv, seconds: float, cwd: Path, screen: Path | None = None,
+                at_step: int | None = None) -> None:
+    """Start ``argv``; kill -9 its session after ``seconds`` or, with ``at_step``, once the
+    engine's screen shows a thermo row at or past that step (a point of the simulation,
+    independent of the machine's load)."""
+    from harness.dem.dump import read_thermo
     p = subprocess.Popen(argv, cwd=cwd, start_new_session=True, stdout=subprocess.DEVNULL,
                          stderr=subprocess.DEVNULL)
-    try:
-        p.wait(timeout=seconds)
-    except subprocess.TimeoutExpired:
+    t_end = time.monotonic() + (seconds if at_step is None else 300)
+    while p.poll() is None and time.monotonic() < t_end:
+        if at_step is not None and screen is not None and screen.is_file():
+            s = read_thermo(screen.read_text(errors="replace"))["step"]
+            if len(s) and int(s.max()) >= at_step:
+                break
+        time.sleep(0.02)
+    if p.poll() is None:
         os.killpg(p.pid, signal.SIGKILL)          # the driver and its engine: kill -9
-        p.wait()
+    p.wait()
 
 
 def test_kill9_runs_at_random_points(tmp_path):
@@ -71,22 +81,31 @@ def test_kill9_runs_at_random_points(tmp_path):
                          timeout=300)
     wall = time.monotonic() - t0
     assert ref.returncode == 0, ref.stderr[-2000:]
+    mk = RunDir(runs / "ref").status()["markers"]
+    end, spin = int(mk["end_step"]), int(mk["phase_spinup.start_step"])
     rng = np.random.default_rng(20261215)
-    times = np.sort(rng.uniform(0.15, 0.97, 8)) * wall
+    # 4 kills at random wall times (anywhere: start-up, fill, conversion, the final rename)
+    # and 4 at random steps after the settle checkpoint (spin-up and record, where a resume
+    # from a checkpoint is possible; the fill takes most of the steps of this short spec)
+    points = [("time", float(t)) for t in np.sort(rng.uniform(0.05, 0.97, 4)) * wall] + \
+             [("step", int(s)) for s in np.sort(rng.integers(spin + 1, end, 4))]
     resumed = 0
-    for i, t in enumerate(times):
+    for i, (kind, at) in enumerate(points):
         name = f"k{i}"
-        _kill_after(base + ["--name", name], float(t), REPO)
+        scr = runs / name / "segments" / "screen.0.txt"
+        _kill_after(base + ["--name", name], at if kind == "time" else 300, REPO,
+                    screen=scr, at_step=at if kind == "step" else None)
         st = RunDir(runs / name).status()
         assert st.get("state") in (None, "pending", "running", "done"), st
         out = subprocess.run(base + ["--name", name, "--json"], cwd=REPO, capture_output=True,
                              text=True, timeout=300)
-        assert out.returncode == 0, (t, out.stderr[-2000:])
+        assert out.returncode == 0, (kind, at, out.stderr[-2000:])
         summary = json.loads(out.stdout.strip().splitlines()[-1])
         assert summary["state"] == "done"
-        resumed += summary["segments"] > 1
+        resumed += summary["segments"] > 1 and \
+            RunDir(runs / name).status()["segments"][-1]["start_step"] > 0
         _same(runs / "ref", runs / name)
-    print(f"kill times {np.round(times, 2)} s of {wall:.1f} s; {resumed} resumed from a "
+    print(f"kill points {points} (end step {end}, {wall:.1f} s); {resumed} resumed from a "
           "checkpoint, the others started again or had finished")
     assert resumed >= 2
 
