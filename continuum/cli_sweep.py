@@ -81,7 +81,7 @@ def _cmd_sweep(args) -> int:
               f"{res['wall_s']:.1f} s on {args.workers} workers (shared machine), "
               f"max |dphi - linear| over tau 0.01-3: {st['max_abs_dev_rad']:.3g} rad")
         print(f"  table: {csv}")
-    return 0 if res["n_failed_points"] == 0 else 1
+    return 0 if res["n_failed_points"] == 0 else 3     # 3: a failed computation
 
 
 def _cmd_collapse(args) -> int:

@@ -54,7 +54,7 @@ def cmd_demo(args) -> int:
     if d["state"] != "done":
         print(f"drumrheo demo: the run failed: {d.get('error')}; see {d['run_dir']}/status.json",
               file=sys.stderr)
-        return 1
+        return 3                    # a failed computation (README: exit codes)
     if args.json:
         from harness.cli import emit_json
         emit_json(d["json"])
