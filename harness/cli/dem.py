@@ -2,7 +2,10 @@
 
     drumrheo deck SPEC.toml --out DIR
     drumrheo run SPEC.toml [--np N] [--runs-dir DIR] [--name NAME] [--json]
-    drumrheo sweep SWEEP.toml --jobs J [--runs-dir DIR] [--np N] [--json]
+    drumrheo sweep SWEEP.toml [--executor local|dask|slurm] [--jobs J] [--np N]
+                   [--scheduler ADDRESS] [--dask-cluster local|slurm] [--partition P]
+                   [--time-limit T] [--cores-per-run C] [--account A] [--requeue R]
+                   [--runs-dir DIR] [--json] [--plan [--bench-json FILE]]
     drumrheo bench dem [--json] [--repeats R]
 
 Every spec is loaded and validated before any engine starts: a bad spec exits 2 with the
@@ -32,10 +35,33 @@ def register(subparsers, bench_subparsers) -> None:
 
     p = subparsers.add_parser("sweep", help="run a grid of specs (SWEEP.toml), resumable")
     p.add_argument("sweep", type=Path, help="SWEEP.toml")
-    p.add_argument("--jobs", "-j", type=int, default=1, help="runs side by side (default 1)")
-    p.add_argument("--np", type=int, default=1, help="MPI ranks per run (default 1)")
+    p.add_argument("--jobs", "-j", type=int, default=None,
+                   help="local: runs side by side; dask: workers to start (default 1)")
+    p.add_argument("--np", "--ranks", dest="np", type=int, default=None,
+                   help="MPI ranks per run (default 1)")
     p.add_argument("--runs-dir", type=Path, default=Path("runs"), help="default runs/")
     p.add_argument("--json", action="store_true", help="one JSON object per run + summary")
+    p.add_argument("--executor", choices=("local", "dask", "slurm"), default=None,
+                   help="how points are launched (default local; or [executor] kind)")
+    p.add_argument("--scheduler", default=None,
+                   help="dask: address of an existing scheduler (default: start a cluster)")
+    p.add_argument("--dask-cluster", choices=("local", "slurm"), default=None,
+                   help="dask without --scheduler: LocalCluster or dask-jobqueue SLURMCluster")
+    p.add_argument("--partition", default=None, help="slurm: partition")
+    p.add_argument("--time-limit", default=None, help="slurm: time limit per run (HH:MM:SS)")
+    p.add_argument("--cores-per-run", type=int, default=None,
+                   help="slurm/dask-on-slurm: cores per run (default: ranks)")
+    p.add_argument("--account", default=None, help="slurm: account")
+    p.add_argument("--requeue", type=int, default=None,
+                   help="resubmissions of a point that ended not done (default 1)")
+    p.add_argument("--mpi-launcher", choices=("mpirun", "srun"), default=None,
+                   help="slurm: how ranks > 1 start inside an array task (default mpirun)")
+    p.add_argument("--plan", action="store_true",
+                   help="print the CPU-hours per point and in all (measured throughput); "
+                        "run nothing")
+    p.add_argument("--bench-json", type=Path, default=None,
+                   help="--plan: the bench dem report to take the throughput from "
+                        "(default runs/bench/dem/bench_dem.json)")
     p.set_defaults(func=cmd_sweep)
 
     b = bench_subparsers.add_parser("dem", help="DEM particle-steps/s at 1 and 2 ranks; "
@@ -105,11 +131,22 @@ def _summary(runs_dir: Path, st: dict) -> dict:
 def cmd_sweep(args) -> int:
     from continuum.errors import InputError
     from harness.cli import emit_json
+    from harness.dem import executors as exmod
     from harness.dem import sweep as sw
-    if args.jobs < 1:
-        raise InputError("--jobs", args.jobs, "an integer >= 1")
+    for opt in ("jobs", "np"):
+        v = getattr(args, opt)
+        if v is not None and v < 1:
+            raise InputError(f"--{opt}", v, "an integer >= 1")
     swp = sw.load_sweep(args.sweep)               # validates every run's spec first
-    res = sw.run_sweep(swp, args.runs_dir, jobs=args.jobs, nprocs=args.np,
+    opts = exmod.executor_options(
+        swp.executor, kind=args.executor, jobs=args.jobs, ranks=args.np,
+        scheduler=args.scheduler, dask_cluster=args.dask_cluster, partition=args.partition,
+        time_limit=args.time_limit, cores_per_run=args.cores_per_run, account=args.account,
+        requeue=args.requeue, mpi_launcher=args.mpi_launcher)
+    if args.plan:
+        return _print_plan(swp, opts, args)
+    ex = exmod.make_executor(opts, Path(args.runs_dir) / swp.name)
+    res = sw.run_sweep(swp, args.runs_dir, jobs=opts.jobs, nprocs=opts.ranks, executor=ex,
                        progress=not args.json)
     if args.json:
         for r in res["runs"]:
@@ -121,6 +158,30 @@ def cmd_sweep(args) -> int:
         print(f"sweep {res['sweep']}: {res['n_done']}/{res['n_runs']} done, "
               f"{res['n_ran']} ran now, {res['n_skipped']} finished before")
     return 0 if res["n_done"] == res["n_runs"] else 1
+
+
+def _print_plan(swp, opts, args) -> int:
+    from harness.cli import emit_json
+    from harness.bench.plan import plan_sweep
+    plan = plan_sweep(swp, ranks=opts.ranks, cores=opts.cores, runs_dir=args.runs_dir,
+                      bench_json=args.bench_json,
+                      say=lambda m: print(m, file=sys.stderr))
+    if args.json:
+        for r in plan["points"]:
+            emit_json(r)
+        emit_json({k: v for k, v in plan.items() if k != "points"})
+        return 0
+    print(f"plan of sweep {swp.name}: {len(plan['points'])} points, {opts.ranks} rank(s) "
+          f"each, executor {opts.kind}")
+    print(f"  throughput {plan['particle_steps_per_s']:.3g} particle-steps/s per run "
+          f"({plan['throughput_source']})")
+    print(f"  {'point':40s} {'grains':>7s} {'steps':>9s} {'CPU-h':>8s} {'wall-h':>8s}")
+    for r in plan["points"]:
+        print(f"  {r['name']:40s} {r['grains']:7d} {r['steps']:9d} {r['cpu_hours']:8.4f} "
+              f"{r['wall_hours']:8.4f}")
+    print(f"  total: {plan['cpu_hours']:.4f} CPU-hours ({plan['cpu_hours_max']:.4f} if every "
+          f"spin-up runs to its maximum), {plan['todo_cpu_hours']:.4f} still to run")
+    return 0
 
 
 def cmd_bench(args) -> int:

@@ -14,10 +14,10 @@ frequency4``): the name depends only on the sweep file, so running the same swee
 finds the same folders. Every run's spec is built and validated before anything starts.
 
 Execution goes through an :class:`Executor`: a task is one ``drumrheo run`` command line
-(spec file, runs dir, name, ranks), so a cluster back end only has to launch command lines
-(Slurm: one ``sbatch --wrap``; Dask: ``client.submit(subprocess.run, argv)``).
+(spec file, runs dir, name, ranks), so a cluster back end only has to launch command lines.
 :class:`LocalExecutor` runs J of them side by side (two 1-rank jobs beat one 2-rank job
-here). A killed sweep is resumed by running it again: finished runs (status ``done``, same
+here); Dask and Slurm (a job array) are in :mod:`harness.dem.executors`, chosen with
+``--executor`` or the sweep file's ``[executor]`` table (kept in :attr:`Sweep.executor`). A killed sweep is resumed by running it again: finished runs (status ``done``, same
 digest) are skipped, a run killed half way resumes from its checkpoint.
 """
 from __future__ import annotations
@@ -31,7 +31,7 @@ import sys
 import threading
 import tomllib
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Protocol
 
@@ -51,6 +51,7 @@ class Sweep:
     name: str
     source: Path
     runs: tuple[SweepRun, ...]
+    executor: dict = field(default_factory=dict)    # the [executor] table, checked later
 
 
 # ---- building --------------------------------------------------------------------------
@@ -107,9 +108,13 @@ def load_sweep(path: str | Path, spec_from_dict: Callable | None = None) -> Swee
     if spec_from_dict is None:
         from harness.dem.spec import Spec
         spec_from_dict = Spec.from_dict
-    unknown = sorted(set(doc) - {"name", "base", "grid"})
+    unknown = sorted(set(doc) - {"name", "base", "grid", "executor"})
     if unknown:
-        raise InputError(f"sweep.{unknown[0]}", doc[unknown[0]], "name | base | grid")
+        raise InputError(f"sweep.{unknown[0]}", doc[unknown[0]],
+                         "name | base | grid | executor")
+    executor = doc.get("executor", {})
+    if not isinstance(executor, dict):
+        raise InputError("sweep.executor", executor, "a table of executor options")
     name = doc.get("name", path.stem)
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.+-]+", name):
         raise InputError("sweep.name", name, "a word of letters, digits, _ . + -")
@@ -140,7 +145,10 @@ def load_sweep(path: str | Path, spec_from_dict: Callable | None = None) -> Swee
     names = [r.name for r in runs]
     if len(set(names)) != len(names):
         raise InputError("sweep.grid", keys, "values that give distinct run names")
-    return Sweep(name, path, tuple(runs))
+    if executor:
+        from harness.dem.executors import executor_options
+        executor_options(executor)                  # bad options refused before any run
+    return Sweep(name, path, tuple(runs), dict(executor))
 
 
 # ---- executors -------------------------------------------------------------------------
@@ -150,6 +158,7 @@ class RunTask:
     name: str
     argv: tuple[str, ...]
     run_dir: Path
+    digest: str | None = None       # the spec's digest: "done" means done with this spec
 
 
 class Executor(Protocol):
@@ -166,21 +175,30 @@ def _pdeathsig():
 
 
 class LocalExecutor:
-    """J ``drumrheo run`` subprocesses side by side (threads wait on them)."""
+    """J ``drumrheo run`` subprocesses side by side (threads wait on them).
 
-    def __init__(self, jobs: int = 1):
+    ``retries``: a run that ends not ``done`` is started again (it resumes from its
+    checkpoint) up to this many times."""
+    kind = "local"
+
+    def __init__(self, jobs: int = 1, retries: int = 0):
         self.pool = ThreadPoolExecutor(max_workers=max(1, int(jobs)))
+        self.retries = int(retries)
         self._procs: list[subprocess.Popen] = []
         self._lock = threading.Lock()
 
     def _run(self, task: RunTask) -> int:
         task.run_dir.mkdir(parents=True, exist_ok=True)
-        with open(task.run_dir / "driver.txt", "ab") as out:
-            p = subprocess.Popen(list(task.argv), stdout=out, stderr=subprocess.STDOUT,
-                                 stdin=subprocess.DEVNULL, preexec_fn=_pdeathsig)
-            with self._lock:
-                self._procs.append(p)
-            return p.wait()
+        for attempt in range(self.retries + 1):
+            with open(task.run_dir / "driver.txt", "ab") as out:
+                p = subprocess.Popen(list(task.argv), stdout=out, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, preexec_fn=_pdeathsig)
+                with self._lock:
+                    self._procs.append(p)
+                rc = p.wait()
+            if rc == 0 or RunDir(task.run_dir).is_done(task.digest):
+                return rc
+        return rc
 
     def submit(self, task: RunTask) -> Future:
         return self.pool.submit(self._run, task)
@@ -211,7 +229,7 @@ def run_sweep(sweep: Sweep, runs_dir: str | Path = "runs", jobs: int = 1, nprocs
             argv = (sys.executable, "-m", "harness.cli", "run", str(sp), "--runs-dir",
                     str(root), "--name", r.name, "--np", str(int(nprocs)), "--json",
                     "--no-progress")
-            tasks.append((row, RunTask(r.name, argv, rd.path)))
+            tasks.append((row, RunTask(r.name, argv, rd.path, digest)))
             row.update(state=rd.status().get("state", "pending"), action="queued")
         rows.append(row)
 
@@ -225,15 +243,19 @@ def run_sweep(sweep: Sweep, runs_dir: str | Path = "runs", jobs: int = 1, nprocs
     bar = tqdm(total=len(rows), initial=len(rows) - len(tasks), unit="run", file=sys.stderr,
                desc=f"sweep {sweep.name}", disable=not progress)
     futs = []
-    for row, task in tasks:
-        fut = ex.submit(task)
+    # a batch back end (a Slurm job array) takes all points at once
+    submitted = (ex.submit_all([t for _, t in tasks]) if hasattr(ex, "submit_all")
+                 else [ex.submit(t) for _, t in tasks])
+    for (row, task), fut in zip(tasks, submitted):
 
         def done(f, row=row, task=task):
             st = RunDir(task.run_dir).status()
             with lock:
                 row.update(state=st.get("state", "failed"), action="ran",
                            exit_code=f.result() if not f.exception() else None,
-                           segments=len(st.get("segments", [])), error=st.get("error"))
+                           segments=len(st.get("segments", [])),
+                           error=st.get("error") or (str(f.exception()) if f.exception()
+                                                     else None))
                 save()
                 bar.update(1)
         fut.add_done_callback(done)
@@ -244,6 +266,7 @@ def run_sweep(sweep: Sweep, runs_dir: str | Path = "runs", jobs: int = 1, nprocs
     bar.close()
     save()
     n_done = sum(r["state"] == "done" for r in rows)
-    return {"sweep": sweep.name, "sweep_dir": str(root), "n_runs": len(rows),
+    return {"sweep": sweep.name, "sweep_dir": str(root),
+            "executor": getattr(ex, "kind", type(ex).__name__), "n_runs": len(rows),
             "n_done": n_done, "n_ran": len(tasks),
             "n_skipped": len(rows) - len(tasks), "runs": rows}
