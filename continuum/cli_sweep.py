@@ -48,13 +48,33 @@ def _grid_from_args(args) -> dict | None:
     return None
 
 
+def _dask_handle(args):
+    """--executor dask: --scheduler ADDRESS or a LocalCluster of --workers; --executor slurm:
+    Dask workers as Slurm jobs (dask-jobqueue SLURMCluster). None for the local pool."""
+    kind = getattr(args, "executor", "local") or "local"
+    if kind == "local":
+        return None
+    from . import param_sweep as S
+    from .cluster import dask_client
+    return dask_client(args.scheduler, n_workers=args.workers,
+                       cluster="slurm" if kind == "slurm" else "local",
+                       partition=args.partition, account=args.account,
+                       walltime=args.time_limit, worker_setup=S._limit_blas_threads)
+
+
 def run_case(amplitude, args, out_dir):
     """Plan + run (resumable) + write CSV for one amplitude case; returns (plan, result, csv)."""
     from . import param_sweep as S
     plan = S.plan_sweep(grid=_grid_from_args(args), freq_mode=args.freq_mode, n_freq=args.n_freq,
                         amplitude=amplitude, phi=args.phi)
-    res = S.run_sweep(plan, n_cells=args.cells, nt=args.nt, workers=args.workers,
-                      dedup=args.dedup, out_dir=out_dir, progress=True)
+    handle = _dask_handle(args)
+    try:
+        res = S.run_sweep(plan, n_cells=args.cells, nt=args.nt, workers=args.workers,
+                          dedup=args.dedup, out_dir=out_dir, progress=True,
+                          executor=handle.client.get_executor() if handle else None)
+    finally:
+        if handle is not None:
+            handle.close()
     csv = os.path.join(out_dir, _tag(amplitude) + ".csv")
     meta = {**plan.settings, "n_cells": args.cells, "nt": args.nt, "dedup": args.dedup,
             "drops": S.drop_summary(plan), "wall_s": res["wall_s"]}
@@ -74,7 +94,8 @@ def _cmd_sweep(args) -> int:
                "dropped_below_atan_mu_s": drops["below_atan_mu_s"],
                "dropped_above_atan_mu_2": drops["above_atan_mu_2"], "combinations": drops["total"],
                "points": int(res["table"].shape[0]), "failed_points": res["n_failed_points"],
-               "wall_s": res["wall_s"], "workers": args.workers, "resumed_chunks": res["resumed_chunks"],
+               "wall_s": res["wall_s"], "workers": args.workers, "executor": args.executor,
+               "resumed_chunks": res["resumed_chunks"],
                "max_abs_dev_from_linear_rad": st["max_abs_dev_rad"], "csv": csv, "phi": args.phi}
     if args.json:
         _emit(summary)
@@ -185,7 +206,14 @@ def _sweep_args(p, amplitude_default=True):
                    help="grid cells, or 'auto' (default): per point from tau, 120 up to tau = 3, "
                         "120 (tau/3)^0.75 above (the time-domain solver's rule)")
     p.add_argument("--nt", type=int, default=8, help="collocation times per period (8)")
-    p.add_argument("--workers", type=int, default=2, help="processes (2)")
+    p.add_argument("--workers", type=int, default=2, help="processes / Dask workers (2)")
+    p.add_argument("--executor", choices=("local", "dask", "slurm"), default="local",
+                   help="local process pool (default); dask (--scheduler or a LocalCluster); "
+                        "slurm (Dask workers as Slurm jobs)")
+    p.add_argument("--scheduler", default=None, help="dask: address of a running scheduler")
+    p.add_argument("--partition", default=None, help="slurm: partition")
+    p.add_argument("--time-limit", default=None, help="slurm: worker job time limit")
+    p.add_argument("--account", default=None, help="slurm: account")
     p.add_argument("--dedup", action="store_true",
                    help="solve each distinct scaled (theta, mu_s, mu_2, tau, a) point once")
     p.add_argument("--phi", type=float, default=0.6, help="solid fraction in P (0.6)")

@@ -289,8 +289,12 @@ def _settings_digest(plan, n_cells, nt, dedup):
 
 def run_sweep(plan: SweepPlan, n_cells: int | str = "auto", nt: int | str = 8, workers: int = 2,
               backend: str = "numba", dedup: bool = False, out_dir: str | None = None,
-              chunk_curves: int = 16, progress: bool = True) -> dict:
-    """Solve every curve of the plan. Returns {'table': (rows, COLUMNS) array, 'wall_s', ...}."""
+              chunk_curves: int = 16, progress: bool = True, executor=None) -> dict:
+    """Solve every curve of the plan. Returns {'table': (rows, COLUMNS) array, 'wall_s', ...}.
+
+    ``executor``: any ``concurrent.futures.Executor`` (e.g. a Dask client's
+    ``get_executor()``, see continuum.cluster) instead of the local process pool; chunks
+    already on disk (``out_dir``) are not solved again, so a killed sweep resumes."""
     from concurrent.futures import ProcessPoolExecutor
     from tqdm import tqdm
     t0 = time.perf_counter()
@@ -326,7 +330,13 @@ def run_sweep(plan: SweepPlan, n_cells: int | str = "auto", nt: int | str = 8, w
     resumed = len(chunks) - len(todo)
     bar = tqdm(total=len(chunks), initial=resumed, desc="sweep chunks", unit="chunk",
                disable=not progress, file=None)
-    if workers <= 1 or len(todo) <= 1:
+    if executor is not None:
+        from concurrent.futures import as_completed
+        futs = {executor.submit(_run_chunk, a): ci for ci, a in todo}
+        for fu in as_completed(futs):
+            results[futs[fu]] = fu.result()
+            bar.update(1)
+    elif workers <= 1 or len(todo) <= 1:
         for ci, a in todo:
             results[ci] = _run_chunk(a)
             bar.update(1)

@@ -1,0 +1,113 @@
+"""Shared pieces of the executor tests (Dask, Slurm): a short tiny-drum sweep, waiting for a
+point to be half way, finding its processes, and the "nothing lost, nothing duplicated"
+check against the run store."""
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from harness.dem.store import RunDir, load_results
+
+REPO = Path(__file__).resolve().parents[2]
+RECORD = 0.2                  # s of record phase: 100 dumps at 500 fps, ~6 s of CPU a point
+CHECKPOINT = 0.02
+
+
+def short_sweep(d: Path, values=(2.5, 3.0, 3.5), name="exec-scan", executor: str = "") -> Path:
+    from harness.dem.spec import load_spec
+    s = load_spec(REPO / "dem_inputs" / "examples" / "tiny-drum.toml").replace(**{
+        "schedule.settle": 0.02, "schedule.spinup_chunk": 0.02,
+        "schedule.spinup_min_chunks": 1, "schedule.spinup_max_chunks": 1,
+        "schedule.record": RECORD, "output.checkpoint_interval": CHECKPOINT})
+    d.mkdir(parents=True, exist_ok=True)
+    (d / "base.toml").write_text(s.to_toml())
+    p = d / "SWEEP.toml"
+    grid = ", ".join(f"{v}" for v in values)
+    p.write_text(f'name = "{name}"\nbase = "base.toml"\n[grid]\n"scene.omega" = [{grid}]\n'
+                 + executor)
+    return p
+
+
+def record_checkpoints(run_dir: Path) -> int:
+    return len(list((Path(run_dir) / "restart").glob("record-*.restart")))
+
+
+def wait_half_way(root: Path, names, n_ck: int = 3, timeout: float = 60.0, exclude=()):
+    """The first point that is running with >= n_ck record checkpoints (None on timeout)."""
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        for n in names:
+            if n in exclude:
+                continue
+            rd = RunDir(root / n)
+            if rd.status().get("state") == "running" and record_checkpoints(rd.path) >= n_ck:
+                return n
+        time.sleep(0.05)
+    return None
+
+
+def _procs():
+    for p in Path("/proc").iterdir():
+        if p.name.isdigit():
+            try:
+                cmd = (p / "cmdline").read_bytes().split(b"\0")
+                stat = (p / "stat").read_text()
+                ppid = int(stat.rsplit(")", 1)[1].split()[1])
+                yield int(p.name), ppid, [c.decode(errors="replace") for c in cmd if c]
+            except (OSError, ValueError, IndexError):
+                pass
+
+
+def driver_of(run_name: str) -> tuple[int, int] | None:
+    """(pid, parent pid) of the ``drumrheo run ... --name run_name`` process."""
+    for pid, ppid, cmd in _procs():
+        if "harness.cli" in cmd and "run" in cmd and "--name" in cmd and \
+                cmd[cmd.index("--name") + 1] == run_name:
+            return pid, ppid
+    return None
+
+
+def engine_of(run_dir: Path) -> int | None:
+    for pid, _, cmd in _procs():
+        try:
+            cwd = os.path.realpath(os.readlink(f"/proc/{pid}/cwd"))
+        except OSError:
+            continue
+        if cwd == os.path.realpath(run_dir) and cmd and "liggghts" in cmd[0]:
+            return pid
+    return None
+
+
+def engines_under(root: Path) -> list[int]:
+    out = []
+    for pid, _, cmd in _procs():
+        try:
+            cwd = os.path.realpath(os.readlink(f"/proc/{pid}/cwd"))
+        except OSError:
+            continue
+        if cwd.startswith(os.path.realpath(root)) and cmd and "liggghts" in cmd[0]:
+            out.append(pid)
+    return out
+
+
+def assert_complete_once(root: Path, names) -> dict:
+    """Every point done, each dump exactly once (same steps as every other point: the
+    points share the schedule), results.h5 steps strictly increasing; returns segments."""
+    steps, segs = {}, {}
+    for n in names:
+        st = RunDir(root / n).status()
+        assert st["state"] == "done", (n, st.get("error"))
+        r = load_results(root / n)
+        assert np.all(np.diff(r.step) > 0), n          # nothing written twice
+        steps[n] = r.step
+        segs[n] = len(st["segments"])
+        assert not (root / n / "results.partial.h5").exists()
+    ref = steps[names[0]]
+    expected = int(round(RECORD * 500)) + 1
+    for n in names:
+        assert len(steps[n]) == expected, (n, len(steps[n]))   # nothing lost
+        assert np.array_equal(steps[n] - steps[n][0], ref - ref[0]), n
+    return segs

@@ -1,0 +1,114 @@
+"""DEM sweeps on Dask: a real ``distributed.LocalCluster`` with 2 worker processes started
+here, real LIGGGHTS on the tiny drum (short schedule, ~6 s of CPU a point).
+
+Faults: kill -9 of the Dask worker running a point half way (the nanny restarts it, the
+scheduler reschedules the point, it resumes from its checkpoint); kill -9 of a point's
+engine (the run ends ``failed``, Dask's retry = requeue resumes it). The sweep completes,
+every dump once, nothing redone."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from executor_cases import (REPO, assert_complete_once, driver_of, engine_of, engines_under,
+                            short_sweep, wait_half_way)
+from harness.dem.executors import DaskExecutor, executor_options
+from harness.dem.store import RunDir
+from harness.dem.sweep import load_sweep, run_sweep
+
+pytestmark = [pytest.mark.dask, pytest.mark.engine]
+
+
+@pytest.fixture()
+def cluster():
+    import logging
+    from distributed import LocalCluster
+    try:
+        lc = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                          dashboard_address=None, silence_logs=logging.ERROR)
+    except Exception as exc:  # noqa: BLE001 - a scheduler that cannot start fails the test
+        pytest.fail(f"could not start a Dask LocalCluster: {exc!r}")
+    yield lc
+    lc.close()
+
+
+def _sweep_in_thread(sw, runs, ex):
+    out = {}
+
+    def go():
+        try:
+            out["res"] = run_sweep(sw, runs, executor=ex, progress=False)
+        except BaseException as exc:  # noqa: BLE001
+            out["exc"] = exc
+    t = threading.Thread(target=go)
+    t.start()
+    return t, out
+
+
+@pytest.mark.timeout(150)
+def test_kill_worker_and_engine_mid_sweep_completes_nothing_lost(tmp_path, cluster):
+    sw = load_sweep(short_sweep(tmp_path))
+    names = [r.name for r in sw.runs]
+    runs = tmp_path / "runs"
+    root = runs / sw.name
+    ex = DaskExecutor(executor_options(kind="dask", scheduler=cluster.scheduler_address,
+                                       requeue=2))
+    workers = set(ex.client.run(os.getpid).values())
+    assert len(workers) == 2
+    t, out = _sweep_in_thread(sw, runs, ex)
+
+    # 1. kill -9 the worker process that runs a point half way
+    a = wait_half_way(root, names)
+    assert a is not None, "no point got half way"
+    drv = driver_of(a)
+    assert drv is not None and drv[1] in workers, (a, drv, workers)
+    os.kill(drv[1], signal.SIGKILL)
+    # 2. kill -9 the engine of another point half way (the run ends failed -> retried)
+    b = wait_half_way(root, names, exclude=(a,))
+    assert b is not None
+    eng = engine_of(root / b)
+    assert eng is not None
+    os.kill(eng, signal.SIGKILL)
+
+    t.join(timeout=120)
+    assert not t.is_alive() and "exc" not in out, out.get("exc")
+    res = out["res"]
+    assert res["n_done"] == 3 and res["executor"] == "dask"
+    segs = assert_complete_once(root, names)
+    assert segs[a] >= 2 and segs[b] >= 2             # both resumed from a checkpoint
+    for n in (a, b):                                 # resumed, not restarted from step 0
+        st = RunDir(root / n).status()
+        assert st["segments"][-1]["start_step"] > 0
+    # run_sweep closed its client; the cluster lives on, its killed worker restarted
+    ex2 = DaskExecutor(executor_options(kind="dask", scheduler=cluster.scheduler_address))
+    new_workers = set(ex2.client.run(os.getpid).values())
+    assert drv[1] not in new_workers and len(new_workers) == 2
+    # resubmitting is idempotent: the same sweep again runs nothing
+    res2 = run_sweep(sw, runs, executor=ex2, progress=False)
+    assert res2["n_ran"] == 0 and res2["n_done"] == 3
+    time.sleep(0.3)
+    assert engines_under(runs) == []
+
+
+@pytest.mark.timeout(120)
+def test_cli_tiny_sweep_on_dask_both_done(tmp_path):
+    """The contract: drumrheo sweep dem_inputs/examples/tiny-sweep.toml --executor dask
+    --runs-dir DIR (a LocalCluster of the sweep file's 2 workers) -> both runs done."""
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    out = subprocess.run([sys.executable, "-m", "harness.cli", "sweep",
+                          str(REPO / "dem_inputs" / "examples" / "tiny-sweep.toml"),
+                          "--executor", "dask", "--runs-dir", str(tmp_path), "--json"],
+                         cwd=REPO, capture_output=True, text=True, timeout=110, env=env)
+    assert out.returncode == 0, out.stderr[-3000:]
+    lines = [json.loads(ln) for ln in out.stdout.strip().splitlines()]
+    assert [r["state"] for r in lines[:-1]] == ["done", "done"]
+    assert lines[-1]["n_done"] == 2 and lines[-1]["executor"] == "dask"
+    for r in lines[:-1]:
+        assert RunDir(r["run_dir"]).is_done(r["spec_digest"])
