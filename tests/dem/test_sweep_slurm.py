@@ -1,0 +1,156 @@
+"""DEM sweeps on Slurm: a real single-node Slurm (munged, slurmctld, slurmd in a temp
+folder, harness.dem.localslurm) started by this module as root, real LIGGGHTS on the tiny
+drum (short schedule, ~6 s of CPU a point).
+
+A sweep is one job array (one task per point). Faults: ``scancel`` of an array task half
+way (CANCELLED, the run not done -> submitted again, resumes from its checkpoint); kill -9
+of a point's engine (the run ends failed, the task FAILED -> requeued, resumes). A driver
+killed mid-sweep and started again adopts the array tasks still running instead of
+submitting them twice. If the scheduler cannot start, the tests fail with the reason."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from executor_cases import (REPO, assert_complete_once, engine_of, engines_under,
+                            short_sweep, wait_half_way)
+from harness.dem.executors import SlurmExecutor, executor_options
+from harness.dem.store import RunDir
+from harness.dem.sweep import load_sweep, run_sweep
+
+pytestmark = [pytest.mark.slurm, pytest.mark.engine]
+
+
+@pytest.fixture(scope="module")
+def slurm(tmp_path_factory):
+    from harness.dem.localslurm import LocalSlurm
+    ls = LocalSlurm(tmp_path_factory.mktemp("slurm"))
+    try:
+        ls.start()
+    except RuntimeError as exc:
+        pytest.fail(f"could not start the test's Slurm: {exc}")
+    old = os.environ.get("SLURM_CONF")
+    os.environ["SLURM_CONF"] = str(ls.conf)
+    yield ls
+    subprocess.run(["scancel", "--user=root"], capture_output=True)   # only this cluster's
+    time.sleep(0.5)
+    ls.stop()
+    if old is None:
+        os.environ.pop("SLURM_CONF", None)
+    else:
+        os.environ["SLURM_CONF"] = old
+
+
+def _squeue(job: str) -> dict:
+    r = subprocess.run(["squeue", "-h", "-r", "--states=all", "-j", job, "-o", "%i|%T"],
+                       capture_output=True, text=True)
+    return dict(ln.split("|") for ln in r.stdout.split())
+
+
+def _task_of(sweep_dir: Path, name: str, timeout: float = 10.0) -> str:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        try:
+            jobs = json.loads((sweep_dir / "slurm" / "jobs.json").read_text())
+            job, idx = jobs[name]["attempts"][-1]
+            return f"{job}_{idx}"
+        except (OSError, ValueError, KeyError):
+            time.sleep(0.1)
+    raise AssertionError(f"no array task recorded for {name}")
+
+
+@pytest.mark.timeout(180)
+def test_scancel_and_engine_kill_mid_sweep_requeued_nothing_lost(tmp_path, slurm):
+    sw = load_sweep(short_sweep(tmp_path))
+    names = [r.name for r in sw.runs]
+    runs = tmp_path / "runs"
+    root = runs / sw.name
+    ex = SlurmExecutor(executor_options(kind="slurm", requeue=2, poll_s=0.3),
+                       root / "slurm")
+    out = {}
+    t = threading.Thread(target=lambda: out.update(res=run_sweep(sw, runs, executor=ex,
+                                                                 progress=False)))
+    t.start()
+    a = wait_half_way(root, names)
+    assert a is not None, "no point got half way"
+    task_a = _task_of(root, a)
+    subprocess.run(["scancel", task_a], check=True)             # cancel the array task
+    b = wait_half_way(root, names, exclude=(a,))
+    assert b is not None
+    eng = engine_of(root / b)
+    assert eng is not None
+    os.kill(eng, signal.SIGKILL)                                 # the engine dies: FAILED
+    t.join(timeout=150)
+    assert not t.is_alive()
+    res = out["res"]
+    assert res["n_done"] == 3 and res["executor"] == "slurm", res
+    segs = assert_complete_once(root, names)
+    assert segs[a] >= 2 and segs[b] >= 2
+    jobs = json.loads((root / "slurm" / "jobs.json").read_text())
+    assert jobs[a]["states"][0].endswith("CANCELLED") and len(jobs[a]["attempts"]) == 2
+    assert jobs[b]["states"][0].endswith("FAILED") and len(jobs[b]["attempts"]) == 2
+    assert jobs[a]["states"][-1].endswith("COMPLETED")
+    assert jobs[b]["states"][-1].endswith("COMPLETED")
+    others = [n for n in names if n not in (a, b)]
+    assert all(len(jobs[n]["attempts"]) == 1 for n in others)   # one array, one task a point
+    first = {tuple(jobs[n]["attempts"][0])[0] for n in names}
+    assert len(first) == 1
+    for n in (a, b):
+        assert RunDir(root / n).status()["segments"][-1]["start_step"] > 0
+    # resubmitting is idempotent: nothing is submitted, nothing runs
+    ex2 = SlurmExecutor(executor_options(kind="slurm", poll_s=0.3), root / "slurm")
+    res2 = run_sweep(sw, runs, executor=ex2, progress=False)
+    assert res2["n_ran"] == 0 and res2["n_done"] == 3 and ex2.log == []
+    time.sleep(0.3)
+    assert engines_under(runs) == []
+
+
+@pytest.mark.timeout(150)
+def test_killed_driver_adopts_running_tasks(tmp_path, slurm):
+    """kill -9 of the sweep driver while its array runs; the sweep started again adopts
+    the queued/running tasks (no second submission) and completes."""
+    sw_file = short_sweep(tmp_path, values=(2.5, 3.0), name="adopt")
+    runs = tmp_path / "runs"
+    root = runs / "adopt"
+    names = [r.name for r in load_sweep(sw_file).runs]
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    cmd = [sys.executable, "-m", "harness.cli", "sweep", str(sw_file), "--executor", "slurm",
+           "--runs-dir", str(runs), "--json"]
+    p = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL, start_new_session=True)
+    a = wait_half_way(root, names, n_ck=1)
+    assert a is not None
+    os.killpg(p.pid, signal.SIGKILL)
+    p.wait()
+    job = _task_of(root, a).split("_")[0]
+    assert any(s == "RUNNING" for s in _squeue(job).values())  # the array outlives it
+    out = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-3000:]
+    jobs = json.loads((root / "slurm" / "jobs.json").read_text())
+    assert all(len(jobs[n]["attempts"]) == 1 for n in names), jobs   # adopted, not resubmitted
+    assert_complete_once(root, names)
+
+
+@pytest.mark.timeout(120)
+def test_cli_tiny_sweep_on_slurm_both_done(tmp_path, slurm):
+    """The contract: drumrheo sweep dem_inputs/examples/tiny-sweep.toml --executor slurm."""
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    out = subprocess.run([sys.executable, "-m", "harness.cli", "sweep",
+                          str(REPO / "dem_inputs" / "examples" / "tiny-sweep.toml"),
+                          "--executor", "slurm", "--runs-dir", str(tmp_path), "--json"],
+                         cwd=REPO, capture_output=True, text=True, timeout=110, env=env)
+    assert out.returncode == 0, out.stderr[-3000:]
+    lines = [json.loads(ln) for ln in out.stdout.strip().splitlines()]
+    assert [r["state"] for r in lines[:-1]] == ["done", "done"]
+    assert lines[-1]["n_done"] == 2 and lines[-1]["executor"] == "slurm"
+    jobs = json.loads((tmp_path / "tiny-sweep" / "slurm" / "jobs.json").read_text())
+    assert {tuple(v["attempts"][0])[0] for v in jobs.values()} == \
+        {jobs["000-frequency5"]["attempts"][0][0]}             # one job array
