@@ -5,14 +5,15 @@ SHELL := /bin/bash
 VENV  := .venv
 PY    := $(VENV)/bin/python
 SUDO  := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
-DEB_PACKAGES := liggghts openmpi-bin
+DEB_PACKAGES := liggghts openmpi-bin slurm-wlm munge
 
 .PHONY: setup deb venv demo test bench clean
 
 setup: deb venv
 
 deb:
-	@if ! command -v liggghts >/dev/null || ! command -v mpirun >/dev/null; then \
+	@if ! command -v liggghts >/dev/null || ! command -v mpirun >/dev/null || \
+	    ! command -v sbatch >/dev/null || ! [ -x /usr/sbin/munged ]; then \
 	  echo "installing Debian packages: $(DEB_PACKAGES)"; \
 	  $(SUDO) apt-get update -qq && \
 	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $(DEB_PACKAGES); \
