@@ -8,10 +8,9 @@ Exit codes: 0 ok, 2 bad input, 3 solver failure or no periodic state within --ma
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
-from .figures import save_png
+from .io import save_png, to_json
 
 
 def _cells(text: str):
@@ -24,7 +23,7 @@ def _cells(text: str):
 
 
 def register(continuum_subparsers, bench_subparsers=None) -> None:
-    from .cli import add_layer_args
+    from .cli_args import add_layer_args
     p = continuum_subparsers.add_parser(
         "response", help="time-domain response (phase lag, amplitude ratio, harmonics) per frequency",
         description="Nonlinear time-domain solver of the coupled u_y/u_x mu(I) layer (BDF4 + Newton "
@@ -63,7 +62,7 @@ def register(continuum_subparsers, bench_subparsers=None) -> None:
 def _cmd_response(args) -> int:
     import warnings
 
-    from .cli import layer_from_args
+    from .cli_args import layer_from_args
     from .errors import InputError, check_range
     from .params import Forcing
 
@@ -111,7 +110,7 @@ def _cmd_response(args) -> int:
                 failed.append(fo.f)
             if args.json:
                 d = r.to_dict(profiles=args.profiles)
-                print(json.dumps(d), flush=True)
+                print(to_json(d), flush=True)
     for w in caught:
         print(f"drumrheo: warning: {w.message}", file=sys.stderr)
     if not args.json:
