@@ -61,11 +61,8 @@ def throughput(ranks: int, bench_json: Path | None = None, engine_version: str |
         say("plan: no bench dem report of this engine build; measuring it now "
             "(drumrheo bench dem --repeats 1 --steps 1000; the slab is prepared once, "
             "a few minutes, then cached) ...")
-        import argparse
-        from harness.bench import dem as bench_dem
-        bench_dem.main(argparse.Namespace(json=True, repeats=1, steps=1000,
-                                          out=path.parent))
-        rep = json.loads(path.read_text())
+        from harness.bench.dem import run_bench
+        rep = run_bench(path.parent, steps=1000, repeats=1, say=say)
         how = f"measured now by bench dem (1 repeat), {path}"
     p1 = float(rep["particle_steps_per_s_1rank"])
     p2 = float(rep["particle_steps_per_s_2ranks"])

@@ -36,13 +36,14 @@ import subprocess
 import sys
 import threading
 import time
-from concurrent.futures import Future
-from dataclasses import dataclass, field, fields, replace
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from continuum.errors import InputError
-from harness.dem.store import RunDir, atomic_write_text
+from continuum.io import atomic_write_text
+from harness.dem.store import RunDir
 
 KINDS = ("local", "dask", "slurm")
 _TIME_RE = re.compile(r"^(\d+-)?\d+(:\d{1,2}){0,2}$|^\d+$")
@@ -134,17 +135,6 @@ def _check(name: str, key: str, v):
     return v
 
 
-def make_executor(opts: ExecutorOptions, sweep_dir: Path):
-    """The executor for ``opts`` (dask/slurm start their client or check sbatch now)."""
-    if opts.kind == "local":
-        from harness.dem.sweep import LocalExecutor
-        return LocalExecutor(opts.jobs, retries=opts.requeue)
-    if opts.kind == "dask":
-        return DaskExecutor(opts)
-    return SlurmExecutor(opts, Path(sweep_dir) / "slurm")
-
-
-# ---- one point (what a Dask worker or a Slurm array task runs) ---------------------------
 def _pdeathsig():
     import ctypes
     try:
@@ -153,6 +143,65 @@ def _pdeathsig():
         pass
 
 
+# ---- the task and the local pool -------------------------------------------------------
+@dataclass(frozen=True)
+class RunTask:
+    """One run as a command line (what any back end launches)."""
+    name: str
+    argv: tuple[str, ...]
+    run_dir: Path
+    digest: str | None = None       # the spec's digest: "done" means done with this spec
+
+
+class Executor(Protocol):
+    def submit(self, task: RunTask) -> Future: ...
+    def shutdown(self) -> None: ...
+
+
+
+class LocalExecutor:
+    """J ``drumrheo run`` subprocesses side by side (threads wait on them).
+
+    ``retries``: a run that ends not ``done`` is started again (it resumes from its
+    checkpoint) up to this many times."""
+    kind = "local"
+
+    def __init__(self, jobs: int = 1, retries: int = 0):
+        self.pool = ThreadPoolExecutor(max_workers=max(1, int(jobs)))
+        self.retries = int(retries)
+        self._procs: list[subprocess.Popen] = []
+        self._lock = threading.Lock()
+
+    def _run(self, task: RunTask) -> int:
+        task.run_dir.mkdir(parents=True, exist_ok=True)
+        for attempt in range(self.retries + 1):
+            with open(task.run_dir / "driver.txt", "ab") as out:
+                p = subprocess.Popen(list(task.argv), stdout=out, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, preexec_fn=_pdeathsig)
+                with self._lock:
+                    self._procs.append(p)
+                rc = p.wait()
+            if rc == 0 or RunDir(task.run_dir).is_done(task.digest):
+                return rc
+        return rc
+
+    def submit(self, task: RunTask) -> Future:
+        return self.pool.submit(self._run, task)
+
+    def shutdown(self) -> None:
+        self.pool.shutdown(wait=True)
+
+
+def make_executor(opts: ExecutorOptions, sweep_dir: Path):
+    """The executor for ``opts`` (dask/slurm start their client or check sbatch now)."""
+    if opts.kind == "local":
+        return LocalExecutor(opts.jobs, retries=opts.requeue)
+    if opts.kind == "dask":
+        return DaskExecutor(opts)
+    return SlurmExecutor(opts, Path(sweep_dir) / "slurm")
+
+
+# ---- one point (what a Dask worker or a Slurm array task runs) ---------------------------
 def wait_unlocked(run_dir: Path, timeout: float = 120.0) -> bool:
     """Wait until no process holds the run folder's lock (a killed attempt's driver may
     still be dying when the point is started again elsewhere); True if it is free."""

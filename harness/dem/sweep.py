@@ -25,18 +25,18 @@ from __future__ import annotations
 import itertools
 import json
 import re
-import signal
-import subprocess
 import sys
 import threading
 import tomllib
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Protocol
+from typing import Any, Callable
 
 from continuum.errors import InputError
 from continuum.io import atomic_write_text
+# the executors live beside the sweep; re-exported here (harness.dem.sweep.LocalExecutor)
+from harness.dem.executors import (Executor, LocalExecutor, RunTask,  # noqa: F401
+                                   executor_options)
 from harness.dem.store import RunDir, now_iso
 
 
@@ -147,65 +147,8 @@ def load_sweep(path: str | Path, spec_from_dict: Callable | None = None) -> Swee
     if len(set(names)) != len(names):
         raise InputError("sweep.grid", keys, "values that give distinct run names")
     if executor:
-        from harness.dem.executors import executor_options
         executor_options(executor)                  # bad options refused before any run
     return Sweep(name, path, tuple(runs), dict(executor))
-
-
-# ---- executors -------------------------------------------------------------------------
-@dataclass(frozen=True)
-class RunTask:
-    """One run as a command line (what any back end launches)."""
-    name: str
-    argv: tuple[str, ...]
-    run_dir: Path
-    digest: str | None = None       # the spec's digest: "done" means done with this spec
-
-
-class Executor(Protocol):
-    def submit(self, task: RunTask) -> Future: ...
-    def shutdown(self) -> None: ...
-
-
-def _pdeathsig():
-    import ctypes
-    try:
-        ctypes.CDLL("libc.so.6").prctl(1, int(signal.SIGTERM), 0, 0, 0)
-    except OSError:  # pragma: no cover
-        pass
-
-
-class LocalExecutor:
-    """J ``drumrheo run`` subprocesses side by side (threads wait on them).
-
-    ``retries``: a run that ends not ``done`` is started again (it resumes from its
-    checkpoint) up to this many times."""
-    kind = "local"
-
-    def __init__(self, jobs: int = 1, retries: int = 0):
-        self.pool = ThreadPoolExecutor(max_workers=max(1, int(jobs)))
-        self.retries = int(retries)
-        self._procs: list[subprocess.Popen] = []
-        self._lock = threading.Lock()
-
-    def _run(self, task: RunTask) -> int:
-        task.run_dir.mkdir(parents=True, exist_ok=True)
-        for attempt in range(self.retries + 1):
-            with open(task.run_dir / "driver.txt", "ab") as out:
-                p = subprocess.Popen(list(task.argv), stdout=out, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL, preexec_fn=_pdeathsig)
-                with self._lock:
-                    self._procs.append(p)
-                rc = p.wait()
-            if rc == 0 or RunDir(task.run_dir).is_done(task.digest):
-                return rc
-        return rc
-
-    def submit(self, task: RunTask) -> Future:
-        return self.pool.submit(self._run, task)
-
-    def shutdown(self) -> None:
-        self.pool.shutdown(wait=True)
 
 
 # ---- running ---------------------------------------------------------------------------
