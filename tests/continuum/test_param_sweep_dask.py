@@ -4,7 +4,6 @@ table as the serial sweep, the linear curves on the closed form, chunks on disk 
 from __future__ import annotations
 
 import json
-import logging
 import os
 import subprocess
 import sys
