@@ -5,7 +5,7 @@ SHELL := /bin/bash
 VENV  := .venv
 PY    := $(VENV)/bin/python
 SUDO  := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
-DEB_PACKAGES := liggghts openmpi-bin slurm-wlm munge
+DEB_PACKAGES := liggghts openmpi-bin slurm-wlm munge libpmix-dev
 
 .PHONY: setup deb venv demo test bench clean
 
@@ -13,7 +13,7 @@ setup: deb venv
 
 deb:
 	@if ! command -v liggghts >/dev/null || ! command -v mpirun >/dev/null || \
-	    ! command -v sbatch >/dev/null || ! [ -x /usr/sbin/munged ]; then \
+	    ! dpkg -s slurm-wlm munge libpmix-dev >/dev/null 2>&1; then \
 	  echo "installing Debian packages: $(DEB_PACKAGES)"; \
 	  $(SUDO) apt-get update -qq && \
 	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $(DEB_PACKAGES); \

@@ -49,7 +49,8 @@ def _dask_handle(args):
     return dask_client(args.scheduler, n_workers=args.workers,
                        cluster="slurm" if kind == "slurm" else "local",
                        partition=args.partition, account=args.account,
-                       walltime=args.time_limit, worker_setup=S._limit_blas_threads)
+                       walltime=args.time_limit, worker_setup=S._limit_blas_threads,
+                       log_directory=os.path.join(args.out, "dask-slurm"))
 
 
 def run_case(amplitude, args, out_dir):

@@ -38,14 +38,15 @@ class DaskHandle:
 def dask_client(scheduler: str | None = None, n_workers: int = 2, cluster: str = "local",
                 cores: int = 1, memory: str = "2GB", partition: str | None = None,
                 account: str | None = None, walltime: str | None = None,
-                job_extra: tuple[str, ...] = (),
+                job_extra: tuple[str, ...] = (), log_directory: str | None = None,
                 worker_setup: Callable[[], None] | None = None) -> DaskHandle:
     """Connect to ``scheduler`` (an address such as ``tcp://host:8786``) or start a cluster.
 
     ``cluster="local"``: ``LocalCluster(n_workers, threads_per_worker=1)`` (processes with a
     nanny: a killed worker is restarted and its tasks rescheduled). ``cluster="slurm"``:
     ``SLURMCluster`` with ``n_workers`` jobs of ``cores`` cores each on ``partition``.
-    ``worker_setup`` runs once on every worker (e.g. one BLAS thread per worker).
+    ``worker_setup`` runs once on every worker (e.g. one BLAS thread per worker);
+    ``log_directory``: where the Slurm worker jobs write their output.
     """
     if cluster not in CLUSTERS:
         raise InputError("dask cluster", cluster, " | ".join(CLUSTERS))
@@ -72,7 +73,7 @@ def dask_client(scheduler: str | None = None, n_workers: int = 2, cluster: str =
         from dask_jobqueue import SLURMCluster
         sc = SLURMCluster(cores=int(cores), processes=1, memory=memory, queue=partition,
                           account=account, walltime=walltime, python=sys.executable,
-                          job_extra_directives=list(job_extra),
+                          job_extra_directives=list(job_extra), log_directory=log_directory,
                           scheduler_options={"dashboard_address": None})
         sc.scale(jobs=int(n_workers))
         h = DaskHandle(Client(sc), sc, "slurm", sc.scheduler_address)

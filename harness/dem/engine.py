@@ -15,7 +15,8 @@ Measured here (LIGGGHTS 3.8.0, Debian, OpenMPI 4.1.4):
 * a killed driver must not leave an orphaned engine: the child gets ``PR_SET_PDEATHSIG``
   (SIGKILL for a bare ``liggghts``, SIGTERM for ``mpirun``, which then stops its ranks).
 
-Configuration: ``DRUMRHEO_LIGGGHTS`` (path of the binary), ``DRUMRHEO_MPIRUN``.
+Configuration: ``DRUMRHEO_LIGGGHTS`` (path of the binary), ``DRUMRHEO_MPIRUN`` (``srun``
+inside a Slurm job: ``srun --mpi=pmix -n N``, which needs Debian's ``libpmix-dev``).
 """
 from __future__ import annotations
 
@@ -79,6 +80,8 @@ class Engine:
             return core
         if not self.mpirun:
             raise InputError("np", nprocs, "1 (mpirun not found on PATH)")
+        if Path(self.mpirun).name == "srun":     # inside a Slurm allocation (PMIx)
+            return [self.mpirun, "--mpi=pmix", "-n", str(int(nprocs)), *core]
         return [self.mpirun, "-np", str(int(nprocs)), *core]
 
     def environment(self) -> dict:

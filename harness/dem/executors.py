@@ -197,7 +197,7 @@ def make_executor(opts: ExecutorOptions, sweep_dir: Path):
     if opts.kind == "local":
         return LocalExecutor(opts.jobs, retries=opts.requeue)
     if opts.kind == "dask":
-        return DaskExecutor(opts)
+        return DaskExecutor(opts, Path(sweep_dir) / "dask-slurm")
     return SlurmExecutor(opts, Path(sweep_dir) / "slurm")
 
 
@@ -255,13 +255,14 @@ class DaskExecutor:
     """Points as Dask tasks on an existing scheduler, a LocalCluster or a SLURMCluster."""
     kind = "dask"
 
-    def __init__(self, opts: ExecutorOptions):
+    def __init__(self, opts: ExecutorOptions, log_dir: str | Path | None = None):
         from continuum.cluster import dask_client
         self.opts = opts
         self.handle = dask_client(opts.scheduler, n_workers=opts.jobs, cluster=opts.dask_cluster,
                                   cores=opts.cores, memory=opts.memory,
                                   partition=opts.partition, account=opts.account,
-                                  walltime=opts.time_limit)
+                                  walltime=opts.time_limit,
+                                  log_directory=str(log_dir) if log_dir else None)
         self.client = self.handle.client
         self._dask_futures: list = []
 

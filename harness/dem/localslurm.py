@@ -33,6 +33,15 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _mem_mb() -> int:
+    """The node's memory in MB (sbatch --mem, which dask-jobqueue passes, needs it)."""
+    try:
+        kb = int(next(ln for ln in open("/proc/meminfo") if ln.startswith("MemTotal")).split()[1])
+        return max(1, kb // 1024 - 512)
+    except (OSError, StopIteration, ValueError):
+        return 1024
+
+
 def _find(name: str) -> str:
     for d in ("/usr/sbin", "/usr/bin", "/sbin"):
         if os.access(f"{d}/{name}", os.X_OK):
@@ -115,7 +124,7 @@ SchedulerType=sched/backfill
 SchedulerParameters=sched_interval=1
 MinJobAge=600
 KillWait=5
-NodeName={host} NodeAddr=127.0.0.1 CPUs={self.cpus} State=UNKNOWN
+NodeName={host} NodeAddr=127.0.0.1 CPUs={self.cpus} RealMemory={_mem_mb()} State=UNKNOWN
 PartitionName={self.partition} Nodes=ALL Default=YES MaxTime=INFINITE State=UP
 """
         self.conf.write_text(conf)

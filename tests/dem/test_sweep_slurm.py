@@ -154,3 +154,44 @@ def test_cli_tiny_sweep_on_slurm_both_done(tmp_path, slurm):
     jobs = json.loads((tmp_path / "tiny-sweep" / "slurm" / "jobs.json").read_text())
     assert {tuple(v["attempts"][0])[0] for v in jobs.values()} == \
         {jobs["000-frequency5"]["attempts"][0][0]}             # one job array
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("launcher", ["mpirun", "srun"])
+def test_two_ranks_inside_an_array_task(tmp_path, slurm, launcher):
+    """--np 2: the array task holds 2 tasks (cores) and the engine runs on 2 ranks, started
+    by mpirun, or by srun --mpi=pmix inside the allocation (mpi_launcher = "srun")."""
+    sw = load_sweep(short_sweep(tmp_path, values=(2.5,), name=f"np2-{launcher}"))
+    runs = tmp_path / "runs"
+    root = runs / sw.name
+    ex = SlurmExecutor(executor_options(kind="slurm", ranks=2, mpi_launcher=launcher,
+                                        requeue=0, poll_s=0.3), root / "slurm")
+    res = run_sweep(sw, runs, nprocs=2, executor=ex, progress=False)
+    name = sw.runs[0].name
+    assert res["n_done"] == 1, res["runs"][0].get("error")
+    st = RunDir(root / name).status()
+    assert st["np"] == 2 and Path(st["segments"][0]["argv"][0]).name == launcher
+    screen = (root / name / "segments" / "screen.0.txt").read_text()
+    assert "on 2 procs" in screen
+    assert "#SBATCH --ntasks=2" in (root / "slurm" / "point.sbatch").read_text()
+    assert_complete_once(root, [name])
+
+
+@pytest.mark.timeout(150)
+def test_dask_on_slurm_cluster_runs_the_sweep(tmp_path, slurm):
+    """--executor dask --dask-cluster slurm: dask-jobqueue's SLURMCluster submits the Dask
+    workers as Slurm jobs; the points run on them into the same run store."""
+    sw_file = short_sweep(tmp_path, values=(2.5, 3.0), name="dask-slurm")
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    out = subprocess.run([sys.executable, "-m", "harness.cli", "sweep", str(sw_file),
+                          "--executor", "dask", "--dask-cluster", "slurm", "--jobs", "2",
+                          "--runs-dir", str(tmp_path / "runs"), "--json"], cwd=REPO, env=env,
+                         capture_output=True, text=True, timeout=140)
+    assert out.returncode == 0, out.stderr[-3000:]
+    lines = [json.loads(ln) for ln in out.stdout.strip().splitlines()]
+    assert lines[-1]["n_done"] == 2 and lines[-1]["executor"] == "dask"
+    root = tmp_path / "runs" / "dask-slurm"
+    assert_complete_once(root, [r["name"] for r in lines[:-1]])
+    logs = list((root / "dask-slurm").glob("*.out")) + list((root / "dask-slurm").glob("*.err"))
+    assert logs and any("distributed.worker" in p.read_text() or "Worker" in p.read_text()
+                        for p in logs)                       # the workers were Slurm jobs
