@@ -66,7 +66,10 @@ def throughput(ranks: int, bench_json: Path | None = None, engine_version: str |
         how = f"measured now by bench dem (1 repeat), {path}"
     p1 = float(rep["particle_steps_per_s_1rank"])
     p2 = float(rep["particle_steps_per_s_2ranks"])
-    when = f"{rep.get('grains')} grains, {rep.get('repeats')} repeats, {engine_version}"
+    load = rep.get("load_average") or []
+    when = (f"{rep.get('grains')} grains, {rep.get('repeats')} repeats, load average "
+            f"{load[0]:.1f} on {rep.get('cpus')} cores, " if load else
+            f"{rep.get('grains')} grains, {rep.get('repeats')} repeats, ") + engine_version
     if ranks == 1:
         return p1, f"{how}: 1 rank ({when})"
     if ranks == 2:
