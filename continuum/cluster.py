@@ -58,7 +58,7 @@ def dask_client(scheduler: str | None = None, n_workers: int = 2, cluster: str =
         raise InputError("executor", "dask", "an installed dask.distributed", str(exc)) from None
     if scheduler:
         try:
-            client = Client(scheduler, timeout="20s")
+            client = Client(scheduler, timeout="10s")
         except (OSError, TimeoutError) as exc:
             raise InputError("scheduler", scheduler, "the address of a running Dask "
                              "scheduler (tcp://host:port)", str(exc)) from None

@@ -317,17 +317,49 @@ class SlurmExecutor:
     def __init__(self, opts: ExecutorOptions, work_dir: Path):
         self.opts = opts
         self.dir = Path(work_dir).absolute()
-        self.dir.mkdir(parents=True, exist_ok=True)
         self.sbatch, self.squeue = _slurm_cmd("sbatch"), _slurm_cmd("squeue")
         self.points: list[_Point] = []
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.log: list[dict] = []                     # submissions and requeues, in order
-        r = subprocess.run([self.squeue, "-h", "-o", "%i"], capture_output=True, text=True)
-        if r.returncode != 0:
+        try:
+            r = subprocess.run([self.squeue, "-h", "-o", "%i"], capture_output=True,
+                               text=True, timeout=20)
+            err = r.stderr.strip() if r.returncode != 0 else ""
+        except subprocess.TimeoutExpired:
+            err = "squeue did not answer in 20 s"
+        if err:
             raise InputError("executor", "slurm", "a reachable slurmctld (squeue works)",
-                             r.stderr.strip()[-300:])
+                             err[-300:])
+        self._check_directives()
+        self.dir.mkdir(parents=True, exist_ok=True)
+
+    def _directives(self) -> list[str]:
+        o = self.opts
+        d = [f"--ntasks={o.ranks}", f"--cpus-per-task={max(1, o.cores // o.ranks)}",
+             "--nodes=1", "--no-requeue"]
+        d += [f"--partition={o.partition}"] if o.partition else []
+        d += [f"--time={o.time_limit}"] if o.time_limit else []
+        d += [f"--account={o.account}"] if o.account else []
+        return d
+
+    def _check_directives(self) -> None:
+        """``sbatch --test-only`` with this sweep's directives: a partition, account, time
+        limit or rank count the cluster refuses is an InputError before anything runs."""
+        r = subprocess.run([self.sbatch, "--test-only", *self._directives(), "--wrap", "true"],
+                           capture_output=True, text=True, timeout=30)
+        if r.returncode == 0:
+            return
+        msg = " ".join(r.stderr.split())[-300:]
+        o, low = self.opts, msg.lower()
+        for key, name, value in (("partition", "--partition", o.partition),
+                                 ("account", "--account", o.account),
+                                 ("time limit", "--time-limit", o.time_limit)):
+            if key in low:
+                raise InputError(name, value, "what this Slurm cluster accepts", msg)
+        raise InputError("--np/--cores-per-run", f"{o.ranks}/{o.cores}",
+                         "ranks and cores a node of this Slurm cluster has", msg)
 
     # a single task submit is an array of one
     def submit(self, task) -> Future:
@@ -364,16 +396,8 @@ class SlurmExecutor:
     def _script(self) -> Path:
         o = self.opts
         lines = ["#!/bin/bash", f"#SBATCH --job-name=drumrheo-{self.dir.parent.name}"[:80],
-                 f"#SBATCH --output={self.dir}/%A_%a.out",
-                 f"#SBATCH --ntasks={o.ranks}",
-                 f"#SBATCH --cpus-per-task={max(1, o.cores // o.ranks)}",
-                 "#SBATCH --nodes=1", "#SBATCH --no-requeue"]
-        if o.partition:
-            lines.append(f"#SBATCH --partition={o.partition}")
-        if o.time_limit:
-            lines.append(f"#SBATCH --time={o.time_limit}")
-        if o.account:
-            lines.append(f"#SBATCH --account={o.account}")
+                 f"#SBATCH --output={self.dir}/%A_%a.out"]
+        lines += [f"#SBATCH {d}" for d in self._directives()]
         launcher = "export DRUMRHEO_MPIRUN=srun\n" if o.mpi_launcher == "srun" else ""
         # the point of each array index is in this submission's map file
         lines += ["set -u", launcher,

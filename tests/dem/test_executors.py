@@ -92,3 +92,40 @@ def test_plan_is_grains_times_steps_over_the_bench_throughput(tmp_path, capsys):
                                  "particle_steps_per_s_2ranks": 1.0}))
     assert main(["sweep", str(TINY_SWEEP), "--plan", "--bench-json", str(bench)]) == 2
     assert "--bench-json" in capsys.readouterr().err
+
+
+@pytest.mark.engine
+@pytest.mark.timeout(150)
+def test_local_executor_requeues_a_failed_run_which_resumes(tmp_path):
+    """kill -9 of a point's engine half way: the run ends failed; the local pool starts it
+    again (requeue = 1) and it resumes from its checkpoint; every dump once."""
+    import os
+    import signal
+    import threading
+
+    from executor_cases import assert_complete_once, engine_of, wait_half_way
+    from harness.dem.executors import make_executor
+    from harness.dem.store import RunDir
+    from harness.dem.sweep import run_sweep
+    sw = load_sweep(short_sweep(tmp_path, values=(2.5, 3.0)))
+    names = [r.name for r in sw.runs]
+    runs = tmp_path / "runs"
+    root = runs / sw.name
+    ex = make_executor(executor_options(kind="local", jobs=2, requeue=1), root)
+    out = {}
+    t = threading.Thread(target=lambda: out.update(res=run_sweep(sw, runs, executor=ex,
+                                                                 progress=False)))
+    t.start()
+    a = wait_half_way(root, names)
+    assert a is not None
+    eng = engine_of(root / a)
+    assert eng is not None
+    os.kill(eng, signal.SIGKILL)
+    t.join(timeout=140)
+    assert not t.is_alive() and out["res"]["n_done"] == 2
+    segs = assert_complete_once(root, names)
+    assert segs[a] >= 2 and RunDir(root / a).status()["segments"][-1]["start_step"] > 0
+    import json as _json
+    states = [_json.loads(ln)["state"] for ln in (root / a / "driver.txt").read_text()
+              .splitlines() if ln.startswith("{")]
+    assert states == ["failed", "done"]                     # one failure, one requeue

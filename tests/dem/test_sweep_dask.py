@@ -112,3 +112,13 @@ def test_cli_tiny_sweep_on_dask_both_done(tmp_path):
     assert lines[-1]["n_done"] == 2 and lines[-1]["executor"] == "dask"
     for r in lines[:-1]:
         assert RunDir(r["run_dir"]).is_done(r["spec_digest"])
+
+
+def test_unreachable_scheduler_exits_2_naming_it(tmp_path, capsys):
+    from harness.cli import main
+    from executor_cases import short_sweep as mk
+    rc = main(["sweep", str(mk(tmp_path)), "--executor", "dask", "--scheduler",
+               "tcp://127.0.0.1:9", "--runs-dir", str(tmp_path / "runs")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "scheduler = 'tcp://127.0.0.1:9'" in err and "Traceback" not in err
+    assert not (tmp_path / "runs").exists()

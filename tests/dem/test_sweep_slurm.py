@@ -195,3 +195,20 @@ def test_dask_on_slurm_cluster_runs_the_sweep(tmp_path, slurm):
     logs = list((root / "dask-slurm").glob("*.out")) + list((root / "dask-slurm").glob("*.err"))
     assert logs and any("distributed.worker" in p.read_text() or "Worker" in p.read_text()
                         for p in logs)                       # the workers were Slurm jobs
+
+
+def test_options_the_cluster_refuses_exit_2_before_anything(tmp_path, slurm, capsys):
+    """A partition the cluster does not have, or more ranks than a node holds, is refused
+    by ``sbatch --test-only`` before any folder, job or engine exists."""
+    from harness.cli import main
+    sw = short_sweep(tmp_path)
+    runs = tmp_path / "runs"
+    assert main(["sweep", str(sw), "--executor", "slurm", "--partition", "nowhere",
+                 "--runs-dir", str(runs)]) == 2
+    err = capsys.readouterr().err
+    assert "--partition = 'nowhere'" in err and "invalid partition" in err.lower()
+    n = (os.cpu_count() or 1) + 1
+    assert main(["sweep", str(sw), "--executor", "slurm", "--np", str(n),
+                 "--runs-dir", str(runs)]) == 2
+    assert "--np/--cores-per-run" in capsys.readouterr().err
+    assert not runs.exists()
