@@ -34,3 +34,28 @@ def data_dir() -> Path:
 @pytest.fixture(scope="session")
 def repo_dir() -> Path:
     return REPO
+
+
+@pytest.fixture(scope="session")
+def slurm(tmp_path_factory):
+    """A real single-node Slurm (munged, slurmctld, slurmd; harness.dem.localslurm) in a
+    temp folder, started as root for the ``slurm`` tests and stopped after them; SLURM_CONF
+    points at it meanwhile. If it cannot start the test fails with the reason."""
+    import subprocess
+    import time
+    from harness.dem.localslurm import LocalSlurm
+    ls = LocalSlurm(tmp_path_factory.mktemp("slurm"))
+    try:
+        ls.start()
+    except RuntimeError as exc:
+        pytest.fail(f"could not start the test's Slurm: {exc}")
+    old = os.environ.get("SLURM_CONF")
+    os.environ["SLURM_CONF"] = str(ls.conf)
+    yield ls
+    subprocess.run(["scancel", "--user=root"], capture_output=True)   # only this cluster's
+    time.sleep(0.5)
+    ls.stop()
+    if old is None:
+        os.environ.pop("SLURM_CONF", None)
+    else:
+        os.environ["SLURM_CONF"] = old

@@ -29,26 +29,6 @@ from harness.dem.sweep import load_sweep, run_sweep
 pytestmark = [pytest.mark.slurm, pytest.mark.engine]
 
 
-@pytest.fixture(scope="module")
-def slurm(tmp_path_factory):
-    from harness.dem.localslurm import LocalSlurm
-    ls = LocalSlurm(tmp_path_factory.mktemp("slurm"))
-    try:
-        ls.start()
-    except RuntimeError as exc:
-        pytest.fail(f"could not start the test's Slurm: {exc}")
-    old = os.environ.get("SLURM_CONF")
-    os.environ["SLURM_CONF"] = str(ls.conf)
-    yield ls
-    subprocess.run(["scancel", "--user=root"], capture_output=True)   # only this cluster's
-    time.sleep(0.5)
-    ls.stop()
-    if old is None:
-        os.environ.pop("SLURM_CONF", None)
-    else:
-        os.environ["SLURM_CONF"] = old
-
-
 def _squeue(job: str) -> dict:
     r = subprocess.run(["squeue", "-h", "-r", "--states=all", "-j", job, "-o", "%i|%T"],
                        capture_output=True, text=True)
