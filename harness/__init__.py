@@ -20,6 +20,7 @@ _API = {
     "Spec": "harness.dem.spec", "load_spec": "harness.dem.spec",
     "render_deck": "harness.dem.deck", "run_spec": "harness.dem.runner",
     "load_sweep": "harness.dem.sweep", "run_sweep": "harness.dem.sweep",
+    "executor_options": "harness.dem.executors", "make_executor": "harness.dem.executors",
     "RunDir": "harness.dem.store", "load_results": "harness.dem.store",
     "Engine": "harness.dem.engine",
     # tracks

@@ -66,7 +66,7 @@ class ExecutorOptions:
     ranks: int = 1                    # MPI ranks per run (drumrheo run --np)
     cores_per_run: int | None = None  # cores reserved per run (default: ranks)
     account: str | None = None
-    requeue: int = 2                  # resubmissions of a point that ended not done
+    requeue: int = 1                  # resubmissions of a point that ended not done
     mpi_launcher: str = "mpirun"      # mpirun | srun (inside a Slurm task)
     memory: str = "2GB"               # dask-jobqueue worker memory
     poll_s: float = 1.0               # Slurm: squeue interval
