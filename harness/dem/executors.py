@@ -202,9 +202,12 @@ def make_executor(opts: ExecutorOptions, sweep_dir: Path):
 
 
 # ---- one point (what a Dask worker or a Slurm array task runs) ---------------------------
-def wait_unlocked(run_dir: Path, timeout: float = 120.0) -> bool:
-    """Wait until no process holds the run folder's lock (a killed attempt's driver may
-    still be dying when the point is started again elsewhere); True if it is free."""
+def wait_unlocked(run_dir: Path, timeout: float = 7 * 86400.0) -> bool:
+    """Wait until no process holds the run folder's lock; True if it is free.
+
+    The lock is an flock, released by the kernel when its holder dies, so a held lock means
+    a live process is working on the point (a killed attempt's driver still dying, or a
+    worker the scheduler gave up on that is in fact alive): waiting for it is right."""
     import fcntl
     lock = Path(run_dir) / ".lock"
     t_end = time.monotonic() + timeout
@@ -228,12 +231,15 @@ def run_point(argv: list[str] | tuple[str, ...], run_dir: str | Path, digest: st
               env: dict | None = None) -> int:
     """Run one point's ``drumrheo run`` command line; its output goes to ``driver.txt``.
 
-    Returns 0 when the run is ``done`` (with ``digest``); raises RuntimeError otherwise so
-    that a Dask scheduler retries it (the next attempt resumes from the checkpoint)."""
+    Returns 0 when the run is ``done`` (with ``digest``), also when another process held
+    the point and finished it meanwhile; raises RuntimeError otherwise so that a Dask
+    scheduler retries it (the next attempt resumes from the checkpoint)."""
     rd = RunDir(run_dir)
     rd.path.mkdir(parents=True, exist_ok=True)
+    rc = 0
     if not rd.is_done(digest):
         wait_unlocked(rd.path)
+    if not rd.is_done(digest):
         with open(rd.path / "driver.txt", "ab") as out:
             out.write(f"--- {time.strftime('%Y-%m-%dT%H:%M:%S')} on {os.uname().nodename} "
                       f"pid {os.getpid()}\n".encode())
@@ -241,8 +247,6 @@ def run_point(argv: list[str] | tuple[str, ...], run_dir: str | Path, digest: st
             rc = subprocess.call(list(argv), stdout=out, stderr=subprocess.STDOUT,
                                  stdin=subprocess.DEVNULL, preexec_fn=_pdeathsig,
                                  env={**os.environ, **(env or {})})
-    else:
-        rc = 0
     if not rd.is_done(digest):
         st = rd.status()
         raise RuntimeError(f"run {rd.path.name} ended {st.get('state', 'without status')} "

@@ -129,3 +129,32 @@ def test_local_executor_requeues_a_failed_run_which_resumes(tmp_path):
     states = [_json.loads(ln)["state"] for ln in (root / a / "driver.txt").read_text()
               .splitlines() if ln.startswith("{")]
     assert states == ["failed", "done"]                     # one failure, one requeue
+
+
+def test_run_point_waits_for_a_live_holder_and_does_not_run_twice(tmp_path):
+    """A point whose folder lock is held (a live attempt elsewhere) is waited for; if that
+    attempt finishes it, this one returns 0 without running its command line."""
+    import os
+    import threading
+    import time
+
+    from harness.dem.executors import run_point
+    from harness.dem.store import RunDir
+    rd = RunDir(tmp_path / "p")
+    fd = rd.lock()
+    marker = tmp_path / "ran"
+    argv = ["/bin/sh", "-c", f"touch {marker}; exit 1"]
+    out = {}
+    t = threading.Thread(target=lambda: out.update(rc=run_point(argv, rd.path, "d1")))
+    t.start()
+    time.sleep(0.6)
+    assert t.is_alive() and not marker.exists()              # waiting on the lock
+    rd.results.write_bytes(b"x")
+    rd.write_status(state="done", spec_digest="d1")
+    os.close(fd)                                             # the holder ends
+    t.join(timeout=10)
+    assert out == {"rc": 0} and not marker.exists()          # not run a second time
+    rd.write_status(state="failed")                          # a point that fails: raises
+    with pytest.raises(RuntimeError, match="ended failed"):
+        run_point(argv, rd.path, "d1")
+    assert marker.exists()
