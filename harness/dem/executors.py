@@ -446,17 +446,23 @@ class SlurmExecutor:
         except ValueError:
             return {}
         last = {n: tuple(v["attempts"][-1]) for n, v in jobs.items() if v.get("attempts")}
-        states = self._states({j for j, _ in last.values()})
+        states = self._states({j for j, _ in last.values()}) or {}
         return {n: a for n, a in last.items() if states.get(a) in ACTIVE}
 
     # -- status -------------------------------------------------------------------------
-    def _states(self, jobs: set) -> dict:
-        """{(job, index): STATE} from squeue (all states, arrays expanded), else sacct."""
+    def _states(self, jobs: set) -> dict | None:
+        """{(job, index): STATE} from squeue (all states, arrays expanded), else sacct;
+        None when squeue did not answer."""
         if not jobs:
             return {}
         out: dict = {}
-        r = subprocess.run([self.squeue, "-h", "-r", "--states=all", "-j", ",".join(jobs),
-                            "-o", "%i|%T"], capture_output=True, text=True)
+        try:
+            r = subprocess.run([self.squeue, "-h", "-r", "--states=all", "-j", ",".join(jobs),
+                                "-o", "%i|%T"], capture_output=True, text=True, timeout=60)
+        except subprocess.TimeoutExpired:
+            return None
+        if r.returncode != 0:       # slurmctld busy or restarting: ask again next poll
+            return None
         for ln in r.stdout.split():
             m = re.match(r"^(\d+)_(\d+)\|(\S+)$", ln.strip())
             if m:
@@ -467,7 +473,7 @@ class SlurmExecutor:
             sacct = shutil.which("sacct")
             if sacct:
                 r = subprocess.run([sacct, "-n", "-P", "-X", "-j", ",".join(missing), "-o",
-                                    "JobID,State"], capture_output=True, text=True)
+                                    "JobID,State"], capture_output=True, text=True, timeout=60)
                 for ln in r.stdout.splitlines():
                     m = re.match(r"^(\d+)_(\d+)\|(\S+)", ln.strip())
                     if m:
@@ -477,37 +483,48 @@ class SlurmExecutor:
     def _poll(self) -> None:
         gone_since: dict = {}
         while not self._stop.is_set():
-            with self._lock:
-                open_pts = [p for p in self.points if not p.future.done()]
-            if open_pts:
-                states = self._states({p.attempts[-1][0] for p in open_pts})
-                requeue = []
-                for p in open_pts:
-                    a = p.attempts[-1]
-                    s = states.get(a)
-                    if s is None:     # not in squeue (yet / any more) nor in sacct
-                        gone_since.setdefault(a, time.monotonic())
-                        if time.monotonic() - gone_since[a] < 30:
-                            continue
-                        s = "UNKNOWN"
-                    if s in ACTIVE:
-                        continue
-                    p.states.append(f"{a[0]}_{a[1]}:{s}")
-                    rd = RunDir(p.task.run_dir)
-                    if rd.is_done(getattr(p.task, "digest", None)):
-                        p.future.set_result(0)
-                    elif len(p.attempts) <= self.opts.requeue:
-                        requeue.append(p)
-                    else:
-                        p.future.set_result(1)
-                if requeue:
-                    try:
-                        self._sbatch(requeue)
-                    except RuntimeError as exc:
-                        for p in requeue:
-                            p.future.set_exception(exc)
-                self._save_jobs()
+            try:
+                self._poll_once(gone_since)
+            except Exception as exc:  # noqa: BLE001 - never leave the sweep waiting forever
+                for p in self.points:
+                    if not p.future.done():
+                        p.future.set_exception(exc)
+                return
             self._stop.wait(self.opts.poll_s)
+
+    def _poll_once(self, gone_since: dict) -> None:
+        with self._lock:
+            open_pts = [p for p in self.points if not p.future.done()]
+        if not open_pts:
+            return
+        states = self._states({p.attempts[-1][0] for p in open_pts})
+        if states is None:
+            return
+        requeue = []
+        for p in open_pts:
+            a = p.attempts[-1]
+            s = states.get(a)
+            if s is None:     # neither in squeue (yet / any more) nor in sacct
+                gone_since.setdefault(a, time.monotonic())
+                if time.monotonic() - gone_since[a] < 30:
+                    continue
+                s = "UNKNOWN"
+            if s in ACTIVE:
+                continue
+            p.states.append(f"{a[0]}_{a[1]}:{s}")
+            if RunDir(p.task.run_dir).is_done(getattr(p.task, "digest", None)):
+                p.future.set_result(0)
+            elif len(p.attempts) <= self.opts.requeue:
+                requeue.append(p)
+            else:
+                p.future.set_result(1)
+        if requeue:
+            try:
+                self._sbatch(requeue)
+            except RuntimeError as exc:
+                for p in requeue:
+                    p.future.set_exception(exc)
+        self._save_jobs()
 
     def shutdown(self) -> None:
         for p in list(self.points):
