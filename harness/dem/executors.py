@@ -158,7 +158,6 @@ class Executor(Protocol):
     def shutdown(self) -> None: ...
 
 
-
 class LocalExecutor:
     """J ``drumrheo run`` subprocesses side by side (threads wait on them).
 
@@ -374,12 +373,15 @@ class SlurmExecutor:
         start = len(self.points)
         tasks_file = self.dir / "tasks.json"
         known = json.loads(tasks_file.read_text()) if tasks_file.exists() else {}
+        # a task still running from a killed driver is adopted only if it runs this spec
+        adopted = {n: a for n, a in self._adoptable().items()
+                   if known.get(n, {}).get("digest") == next(
+                       (getattr(t, "digest", None) for t in tasks if t.name == n), None)}
         for t in tasks:
             known[t.name] = {"argv": list(t.argv), "run_dir": str(t.run_dir),
                              "digest": getattr(t, "digest", None)}
         atomic_write_text(tasks_file, json.dumps(known, indent=1) + "\n")
         new = []
-        adopted = self._adoptable()
         for i, t in enumerate(tasks):
             p = _Point(start + i, t, Future())
             p.future.set_running_or_notify_cancel()
