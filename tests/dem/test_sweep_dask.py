@@ -122,3 +122,32 @@ def test_unreachable_scheduler_exits_2_naming_it(tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and "scheduler = 'tcp://127.0.0.1:9'" in err and "Traceback" not in err
     assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.timeout(180)
+def test_kill9_of_the_dask_driver_leaves_nothing_and_resumes(tmp_path):
+    """kill -9 of ``drumrheo sweep --executor dask`` alone (its LocalCluster's workers and
+    their engines are its children): nothing survives it; the same command again finishes
+    every point, the interrupted ones resumed from their checkpoints."""
+    sw_file = short_sweep(tmp_path, values=(2.5, 3.0), name="drv")
+    runs = tmp_path / "runs"
+    root = runs / "drv"
+    names = [r.name for r in load_sweep(sw_file).runs]
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    cmd = [sys.executable, "-m", "harness.cli", "sweep", str(sw_file), "--executor", "dask",
+           "--jobs", "2", "--runs-dir", str(runs), "--json"]
+    p = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL)
+    a = wait_half_way(root, names, n_ck=2, timeout=90)
+    assert a is not None
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait()
+    t_end = time.monotonic() + 20
+    while time.monotonic() < t_end and (engines_under(runs) or driver_of(a)):
+        time.sleep(0.2)
+    assert engines_under(runs) == [] and driver_of(a) is None   # no orphan
+    assert RunDir(root / a).status()["state"] == "running"      # killed half way
+    out = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=150)
+    assert out.returncode == 0, out.stderr[-3000:]
+    segs = assert_complete_once(root, names)
+    assert segs[a] >= 2 and RunDir(root / a).status()["segments"][-1]["start_step"] > 0
