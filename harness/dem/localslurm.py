@@ -150,9 +150,22 @@ PartitionName={self.partition} Nodes=ALL Default=YES MaxTime=INFINITE State=UP
                            f"(sinfo: {out!r})\nslurmctld:\n{_tail(r / 'log' / 'slurmctld.log')}"
                            f"\nslurmd:\n{_tail(r / 'log' / 'slurmd.log')}")
 
-    def stop(self, timeout: float = 10.0) -> None:
+    def restart(self, daemon: str = "slurmctld", down_s: float = 0.0) -> None:
+        """Stop ``daemon`` and start it again after ``down_s`` s (it recovers its jobs
+        from the state folder): the fault of a controller restart."""
+        if daemon not in ("slurmctld", "slurmd"):
+            raise ValueError(daemon)
+        self.stop(daemons=(daemon,))
+        time.sleep(down_s)
+        run = subprocess.run([_find(daemon), "-f", str(self.conf)], capture_output=True,
+                             text=True, env={**os.environ, **self.env})
+        if run.returncode != 0:
+            raise RuntimeError(f"{daemon} did not restart: {run.stderr.strip()}\n"
+                               f"{_tail(self.root / 'log' / (daemon + '.log'))}")
+
+    def stop(self, timeout: float = 10.0, daemons=("slurmd", "slurmctld", "munged")) -> None:
         """Stop the daemons this folder started (by their pid files), slurmd first."""
-        for d in ("slurmd", "slurmctld", "munged"):
+        for d in daemons:
             pf = self._pidfile(d)
             try:
                 pid = int(pf.read_text().split()[0])

@@ -192,3 +192,27 @@ def test_options_the_cluster_refuses_exit_2_before_anything(tmp_path, slurm, cap
                  "--runs-dir", str(runs)]) == 2
     assert "--np/--cores-per-run" in capsys.readouterr().err
     assert not runs.exists()
+
+
+@pytest.mark.timeout(150)
+def test_controller_restart_mid_sweep_completes(tmp_path, slurm):
+    """slurmctld stopped for 3 s and started again while the array runs: squeue fails
+    meanwhile (the driver asks again, it does not take the tasks for lost), slurmctld
+    recovers the jobs from its state folder, every point done once, one attempt each."""
+    sw = load_sweep(short_sweep(tmp_path, values=(2.5, 3.0), name="ctld"))
+    names = [r.name for r in sw.runs]
+    runs = tmp_path / "runs"
+    root = runs / sw.name
+    ex = SlurmExecutor(executor_options(kind="slurm", requeue=0, poll_s=0.3), root / "slurm")
+    out = {}
+    t = threading.Thread(target=lambda: out.update(res=run_sweep(sw, runs, executor=ex,
+                                                                 progress=False)))
+    t.start()
+    assert wait_half_way(root, names, n_ck=1) is not None
+    slurm.restart("slurmctld", down_s=3.0)
+    t.join(timeout=140)
+    assert not t.is_alive() and out["res"]["n_done"] == 2, out.get("res")
+    segs = assert_complete_once(root, names)
+    assert all(v == 1 for v in segs.values())                  # never interrupted
+    jobs = json.loads((root / "slurm" / "jobs.json").read_text())
+    assert all(len(jobs[n]["attempts"]) == 1 for n in names)
