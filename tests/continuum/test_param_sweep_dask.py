@@ -17,6 +17,7 @@ from continuum import param_sweep as S
 
 pytestmark = pytest.mark.dask
 REPO = Path(__file__).resolve().parents[2]
+LIMIT = 500      # s: seconds on a quiet machine, minutes when the cores are shared
 SMALL = {"d": [1e-3, 3e-3], "theta_deg": [20.0, 24.0], "h": [7e-3, 15e-3], "mu_s": [0.36],
          "mu_2": [0.6]}
 
@@ -33,7 +34,7 @@ def client():
     h.close()
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(600)
 def test_dask_sweep_equals_serial_and_closed_form(tmp_path, client):
     plan = S.plan_sweep(grid=SMALL, amplitude="linear", n_freq=3)
     serial = S.run_sweep(plan, workers=1, progress=False)
@@ -55,11 +56,11 @@ def test_dask_sweep_equals_serial_and_closed_form(tmp_path, client):
     np.testing.assert_allclose(r2["table"], serial["table"], rtol=1e-10, atol=1e-12)
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(600)
 def test_cli_continuum_sweep_on_dask(tmp_path):
     out = subprocess.run([sys.executable, "-m", "harness.cli", "continuum", "sweep", "--quick",
                           "--n-freq", "3", "--executor", "dask", "--out", str(tmp_path),
-                          "--json"], cwd=REPO, capture_output=True, text=True, timeout=110,
+                          "--json"], cwd=REPO, capture_output=True, text=True, timeout=LIMIT,
                          env={**os.environ, "PYTHONPATH": str(REPO)})
     assert out.returncode == 0, out.stderr[-3000:]
     s = json.loads(out.stdout.strip().splitlines()[-1])

@@ -16,9 +16,10 @@ from continuum import param_sweep as S
 
 pytestmark = pytest.mark.slurm
 REPO = Path(__file__).resolve().parents[2]
+LIMIT = 500      # s: seconds on a quiet machine, minutes when the cores are shared
 
 
-@pytest.mark.timeout(150)
+@pytest.mark.timeout(600)
 def test_cli_continuum_sweep_on_slurm_equals_local(tmp_path, slurm):
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     rows = {}
@@ -26,7 +27,7 @@ def test_cli_continuum_sweep_on_slurm_equals_local(tmp_path, slurm):
         out = subprocess.run([sys.executable, "-m", "harness.cli", "continuum", "sweep",
                               "--quick", "--n-freq", "3", "--executor", kind,
                               "--out", str(tmp_path / kind), "--json"], cwd=REPO,
-                             capture_output=True, text=True, timeout=140, env=env)
+                             capture_output=True, text=True, timeout=LIMIT, env=env)
         assert out.returncode == 0, out.stderr[-3000:]
         s = json.loads(out.stdout.strip().splitlines()[-1])
         assert s["executor"] == kind and s["failed_points"] == 0

@@ -14,6 +14,9 @@ from harness.dem.store import RunDir, load_results
 REPO = Path(__file__).resolve().parents[2]
 RECORD = 0.2                  # s of record phase: 100 dumps at 500 fps, ~6 s of CPU a point
 CHECKPOINT = 0.02
+# wall-time limits of the scheduler tests: seconds on a quiet 2-core machine, but minutes
+# when other jobs share the cores (measured here at load average 20: 5-10 x slower)
+LIMIT = 500
 
 
 def short_sweep(d: Path, values=(2.5, 3.0, 3.5), name="exec-scan", executor: str = "") -> Path:
@@ -35,7 +38,7 @@ def record_checkpoints(run_dir: Path) -> int:
     return len(list((Path(run_dir) / "restart").glob("record-*.restart")))
 
 
-def wait_half_way(root: Path, names, n_ck: int = 3, timeout: float = 60.0, exclude=()):
+def wait_half_way(root: Path, names, n_ck: int = 3, timeout: float = 300.0, exclude=()):
     """The first point that is running with >= n_ck record checkpoints (None on timeout)."""
     t_end = time.monotonic() + timeout
     while time.monotonic() < t_end:

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from continuum.errors import InputError
-from executor_cases import REPO, short_sweep
+from executor_cases import LIMIT, REPO, short_sweep
 from harness.dem.executors import ExecutorOptions, executor_options
 from harness.dem.sweep import load_sweep
 
@@ -95,7 +95,7 @@ def test_plan_is_grains_times_steps_over_the_bench_throughput(tmp_path, capsys):
 
 
 @pytest.mark.engine
-@pytest.mark.timeout(150)
+@pytest.mark.timeout(600)
 def test_local_executor_requeues_a_failed_run_which_resumes(tmp_path):
     """kill -9 of a point's engine half way: the run ends failed; the local pool starts it
     again (requeue = 1) and it resumes from its checkpoint; every dump once."""
@@ -121,7 +121,7 @@ def test_local_executor_requeues_a_failed_run_which_resumes(tmp_path):
     eng = engine_of(root / a)
     assert eng is not None
     os.kill(eng, signal.SIGKILL)
-    t.join(timeout=140)
+    t.join(timeout=LIMIT)
     assert not t.is_alive() and out["res"]["n_done"] == 2
     segs = assert_complete_once(root, names)
     assert segs[a] >= 2 and RunDir(root / a).status()["segments"][-1]["start_step"] > 0

@@ -17,8 +17,8 @@ import time
 
 import pytest
 
-from executor_cases import (REPO, assert_complete_once, driver_of, engine_of, engines_under,
-                            short_sweep, wait_half_way)
+from executor_cases import (LIMIT, REPO, assert_complete_once, driver_of, engine_of,
+                            engines_under, short_sweep, wait_half_way)
 from harness.dem.executors import DaskExecutor, executor_options
 from harness.dem.store import RunDir
 from harness.dem.sweep import load_sweep, run_sweep
@@ -52,7 +52,7 @@ def _sweep_in_thread(sw, runs, ex):
     return t, out
 
 
-@pytest.mark.timeout(150)
+@pytest.mark.timeout(600)
 def test_kill_worker_and_engine_mid_sweep_completes_nothing_lost(tmp_path, cluster):
     sw = load_sweep(short_sweep(tmp_path))
     names = [r.name for r in sw.runs]
@@ -77,7 +77,7 @@ def test_kill_worker_and_engine_mid_sweep_completes_nothing_lost(tmp_path, clust
     assert eng is not None
     os.kill(eng, signal.SIGKILL)
 
-    t.join(timeout=120)
+    t.join(timeout=LIMIT)
     assert not t.is_alive() and "exc" not in out, out.get("exc")
     res = out["res"]
     assert res["n_done"] == 3 and res["executor"] == "dask"
@@ -97,7 +97,7 @@ def test_kill_worker_and_engine_mid_sweep_completes_nothing_lost(tmp_path, clust
     assert engines_under(runs) == []
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(600)
 def test_cli_tiny_sweep_on_dask_both_done(tmp_path):
     """The contract: drumrheo sweep dem_inputs/examples/tiny-sweep.toml --executor dask
     --runs-dir DIR (a LocalCluster of the sweep file's 2 workers) -> both runs done."""
@@ -105,7 +105,7 @@ def test_cli_tiny_sweep_on_dask_both_done(tmp_path):
     out = subprocess.run([sys.executable, "-m", "harness.cli", "sweep",
                           str(REPO / "dem_inputs" / "examples" / "tiny-sweep.toml"),
                           "--executor", "dask", "--runs-dir", str(tmp_path), "--json"],
-                         cwd=REPO, capture_output=True, text=True, timeout=110, env=env)
+                         cwd=REPO, capture_output=True, text=True, timeout=LIMIT, env=env)
     assert out.returncode == 0, out.stderr[-3000:]
     lines = [json.loads(ln) for ln in out.stdout.strip().splitlines()]
     assert [r["state"] for r in lines[:-1]] == ["done", "done"]
@@ -124,7 +124,7 @@ def test_unreachable_scheduler_exits_2_naming_it(tmp_path, capsys):
     assert not (tmp_path / "runs").exists()
 
 
-@pytest.mark.timeout(180)
+@pytest.mark.timeout(600)
 def test_kill9_of_the_dask_driver_leaves_nothing_and_resumes(tmp_path):
     """kill -9 of ``drumrheo sweep --executor dask`` alone (its LocalCluster's workers and
     their engines are its children): nothing survives it; the same command again finishes
@@ -138,7 +138,7 @@ def test_kill9_of_the_dask_driver_leaves_nothing_and_resumes(tmp_path):
            "--jobs", "2", "--runs-dir", str(runs), "--json"]
     p = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL,
                          stderr=subprocess.DEVNULL)
-    a = wait_half_way(root, names, n_ck=2, timeout=90)
+    a = wait_half_way(root, names, n_ck=2)
     assert a is not None
     os.kill(p.pid, signal.SIGKILL)
     p.wait()
@@ -147,7 +147,7 @@ def test_kill9_of_the_dask_driver_leaves_nothing_and_resumes(tmp_path):
         time.sleep(0.2)
     assert engines_under(runs) == [] and driver_of(a) is None   # no orphan
     assert RunDir(root / a).status()["state"] == "running"      # killed half way
-    out = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=150)
+    out = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=LIMIT)
     assert out.returncode == 0, out.stderr[-3000:]
     segs = assert_complete_once(root, names)
     assert segs[a] >= 2 and RunDir(root / a).status()["segments"][-1]["start_step"] > 0

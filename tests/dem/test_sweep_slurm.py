@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from executor_cases import (REPO, assert_complete_once, engine_of, engines_under,
+from executor_cases import (LIMIT, REPO, assert_complete_once, engine_of, engines_under,
                             short_sweep, wait_half_way)
 from harness.dem.executors import SlurmExecutor, executor_options
 from harness.dem.store import RunDir
@@ -47,7 +47,7 @@ def _task_of(sweep_dir: Path, name: str, timeout: float = 10.0) -> str:
     raise AssertionError(f"no array task recorded for {name}")
 
 
-@pytest.mark.timeout(180)
+@pytest.mark.timeout(600)
 def test_scancel_and_engine_kill_mid_sweep_requeued_nothing_lost(tmp_path, slurm):
     sw = load_sweep(short_sweep(tmp_path))
     names = [r.name for r in sw.runs]
@@ -68,7 +68,7 @@ def test_scancel_and_engine_kill_mid_sweep_requeued_nothing_lost(tmp_path, slurm
     eng = engine_of(root / b)
     assert eng is not None
     os.kill(eng, signal.SIGKILL)                                 # the engine dies: FAILED
-    t.join(timeout=150)
+    t.join(timeout=LIMIT)
     assert not t.is_alive()
     res = out["res"]
     assert res["n_done"] == 3 and res["executor"] == "slurm", res
@@ -93,7 +93,7 @@ def test_scancel_and_engine_kill_mid_sweep_requeued_nothing_lost(tmp_path, slurm
     assert engines_under(runs) == []
 
 
-@pytest.mark.timeout(150)
+@pytest.mark.timeout(600)
 def test_killed_driver_adopts_running_tasks(tmp_path, slurm):
     """kill -9 of the sweep driver while its array runs; the sweep started again adopts
     the queued/running tasks (no second submission) and completes."""
@@ -112,21 +112,21 @@ def test_killed_driver_adopts_running_tasks(tmp_path, slurm):
     p.wait()
     job = _task_of(root, a).split("_")[0]
     assert any(s == "RUNNING" for s in _squeue(job).values())  # the array outlives it
-    out = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+    out = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=LIMIT)
     assert out.returncode == 0, out.stderr[-3000:]
     jobs = json.loads((root / "slurm" / "jobs.json").read_text())
     assert all(len(jobs[n]["attempts"]) == 1 for n in names), jobs   # adopted, not resubmitted
     assert_complete_once(root, names)
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(600)
 def test_cli_tiny_sweep_on_slurm_both_done(tmp_path, slurm):
     """The contract: drumrheo sweep dem_inputs/examples/tiny-sweep.toml --executor slurm."""
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     out = subprocess.run([sys.executable, "-m", "harness.cli", "sweep",
                           str(REPO / "dem_inputs" / "examples" / "tiny-sweep.toml"),
                           "--executor", "slurm", "--runs-dir", str(tmp_path), "--json"],
-                         cwd=REPO, capture_output=True, text=True, timeout=110, env=env)
+                         cwd=REPO, capture_output=True, text=True, timeout=LIMIT, env=env)
     assert out.returncode == 0, out.stderr[-3000:]
     lines = [json.loads(ln) for ln in out.stdout.strip().splitlines()]
     assert [r["state"] for r in lines[:-1]] == ["done", "done"]
@@ -136,7 +136,7 @@ def test_cli_tiny_sweep_on_slurm_both_done(tmp_path, slurm):
         {jobs["000-frequency5"]["attempts"][0][0]}             # one job array
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(600)
 @pytest.mark.parametrize("launcher", ["mpirun", "srun"])
 def test_two_ranks_inside_an_array_task(tmp_path, slurm, launcher):
     """--np 2: the array task holds 2 tasks (cores) and the engine runs on 2 ranks, started
@@ -157,7 +157,7 @@ def test_two_ranks_inside_an_array_task(tmp_path, slurm, launcher):
     assert_complete_once(root, [name])
 
 
-@pytest.mark.timeout(150)
+@pytest.mark.timeout(600)
 def test_dask_on_slurm_cluster_runs_the_sweep(tmp_path, slurm):
     """--executor dask --dask-cluster slurm: dask-jobqueue's SLURMCluster submits the Dask
     workers as Slurm jobs; the points run on them into the same run store."""
@@ -166,7 +166,7 @@ def test_dask_on_slurm_cluster_runs_the_sweep(tmp_path, slurm):
     out = subprocess.run([sys.executable, "-m", "harness.cli", "sweep", str(sw_file),
                           "--executor", "dask", "--dask-cluster", "slurm", "--jobs", "2",
                           "--runs-dir", str(tmp_path / "runs"), "--json"], cwd=REPO, env=env,
-                         capture_output=True, text=True, timeout=140)
+                         capture_output=True, text=True, timeout=LIMIT)
     assert out.returncode == 0, out.stderr[-3000:]
     lines = [json.loads(ln) for ln in out.stdout.strip().splitlines()]
     assert lines[-1]["n_done"] == 2 and lines[-1]["executor"] == "dask"
@@ -194,7 +194,7 @@ def test_options_the_cluster_refuses_exit_2_before_anything(tmp_path, slurm, cap
     assert not runs.exists()
 
 
-@pytest.mark.timeout(150)
+@pytest.mark.timeout(600)
 def test_controller_restart_mid_sweep_completes(tmp_path, slurm):
     """slurmctld stopped for 3 s and started again while the array runs: squeue fails
     meanwhile (the driver asks again, it does not take the tasks for lost), slurmctld
@@ -210,7 +210,7 @@ def test_controller_restart_mid_sweep_completes(tmp_path, slurm):
     t.start()
     assert wait_half_way(root, names, n_ck=1) is not None
     slurm.restart("slurmctld", down_s=3.0)
-    t.join(timeout=140)
+    t.join(timeout=LIMIT)
     assert not t.is_alive() and out["res"]["n_done"] == 2, out.get("res")
     segs = assert_complete_once(root, names)
     assert all(v == 1 for v in segs.values())                  # never interrupted
