@@ -35,6 +35,23 @@ class DaskHandle:
                 pass
 
 
+def check_slurm() -> None:
+    """A reachable Slurm (sbatch on PATH, squeue answers) before any worker job is asked for."""
+    import shutil
+    import subprocess
+    if not shutil.which("sbatch") or not shutil.which("squeue"):
+        raise InputError("executor", "slurm", "a Slurm client on PATH (sbatch, squeue)")
+    try:
+        r = subprocess.run(["squeue", "-h", "-o", "%i"], capture_output=True, text=True,
+                           timeout=20)
+        err = r.stderr.strip() if r.returncode else ""
+    except subprocess.TimeoutExpired:
+        err = "squeue did not answer in 20 s"
+    if err:
+        raise InputError("executor", "slurm", "a reachable slurmctld (squeue works)",
+                         err[-300:])
+
+
 def dask_client(scheduler: str | None = None, n_workers: int = 2, cluster: str = "local",
                 cores: int = 1, memory: str = "2GB", partition: str | None = None,
                 account: str | None = None, walltime: str | None = None,
@@ -70,6 +87,7 @@ def dask_client(scheduler: str | None = None, n_workers: int = 2, cluster: str =
                           dashboard_address=None, silence_logs=logging.ERROR)
         h = DaskHandle(Client(lc), lc, "local", lc.scheduler_address)
     else:
+        check_slurm()
         from dask_jobqueue import SLURMCluster
         sc = SLURMCluster(cores=int(cores), processes=1, memory=memory, queue=partition,
                           account=account, walltime=walltime, python=sys.executable,

@@ -326,15 +326,8 @@ class SlurmExecutor:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.log: list[dict] = []                     # submissions and requeues, in order
-        try:
-            r = subprocess.run([self.squeue, "-h", "-o", "%i"], capture_output=True,
-                               text=True, timeout=20)
-            err = r.stderr.strip() if r.returncode != 0 else ""
-        except subprocess.TimeoutExpired:
-            err = "squeue did not answer in 20 s"
-        if err:
-            raise InputError("executor", "slurm", "a reachable slurmctld (squeue works)",
-                             err[-300:])
+        from continuum.cluster import check_slurm
+        check_slurm()                                 # sbatch, squeue, a live slurmctld
         self._check_directives()
         self.dir.mkdir(parents=True, exist_ok=True)
 
