@@ -84,7 +84,7 @@ _SWEEP = {"n_freq": Num(1, 10_000, integer=True), "cells": Num(4, 100_000, integ
 
 RULES: dict[str, dict[str, Num | str]] = {
     "run": {"np": "cores"},
-    "sweep": {"np": "cores", "jobs": Num(1, 64, integer=True)},
+    "sweep": {"jobs": Num(1, 64, integer=True)},     # --np: cmd_sweep (local: <= cores)
     "demo": {"np": "cores"},
     "tracks": dict(_CAMERA),
     "compare": dict(_CAMERA, n_boot=BOOT),
