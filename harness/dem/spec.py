@@ -274,7 +274,7 @@ class Numerics:
 
     def validate(self, p: str = "numerics") -> None:
         if self.dt is not None:
-            check_range(f"{p}.dt", self.dt, 0.0, 1e-2, unit="s")
+            check_range(f"{p}.dt", self.dt, 1e-9, 1e-2, lo_open=False, unit="s")   # 1e-9: 1/(rate dt) stays an int
         check_range(f"{p}.dt_safety", self.dt_safety, 0.0, 0.2)
         if self.skin is not None:
             check_range(f"{p}.skin", self.skin, 0.0, 0.05, unit="m")
@@ -304,7 +304,8 @@ class Schedule:
 
     def validate(self, p: str = "schedule") -> None:
         for n in ("fill_chunk", "spinup_chunk", "record"):
-            check_range(f"{p}.{n}", getattr(self, n), 0.0, 1e4, unit="s")
+            # lower bounds keep every step count >= 1 and finite (1e-320 s divided by 0)
+            check_range(f"{p}.{n}", getattr(self, n), 1e-4, 1e4, lo_open=False, unit="s")
         check_range(f"{p}.settle", self.settle, 0.0, 1e4, lo_open=False, unit="s")
         check_range(f"{p}.spinup_tol", self.spinup_tol, 0.0, 1.0)
         for n, lo in (("fill_max_chunks", 1), ("spinup_min_chunks", 1),
@@ -325,9 +326,11 @@ class Output:
     mesh_dump: bool = True             # dump mesh/stl at every dump (engine's drum position)
 
     def validate(self, p: str = "output") -> None:
-        check_range(f"{p}.dump_rate", self.dump_rate, 0.0, 1e6, unit="1/s")
-        check_range(f"{p}.checkpoint_interval", self.checkpoint_interval, 0.0, 1e4, unit="s")
-        check_range(f"{p}.thermo_interval", self.thermo_interval, 0.0, 1e4, unit="s")
+        check_range(f"{p}.dump_rate", self.dump_rate, 1.0, 1e6, lo_open=False, unit="1/s")
+        check_range(f"{p}.checkpoint_interval", self.checkpoint_interval, 1e-4, 1e4,
+                    lo_open=False, unit="s")
+        check_range(f"{p}.thermo_interval", self.thermo_interval, 1e-6, 1e4, lo_open=False,
+                    unit="s")
         if not isinstance(self.mesh_dump, bool):
             raise InputError(f"{p}.mesh_dump", self.mesh_dump, "true | false")
 

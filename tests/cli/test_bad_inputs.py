@@ -89,7 +89,7 @@ FLOATS = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
                    st.sampled_from([0.0, -0.0, 1e-320, 1e300, -1.0, 0.1, 2.0, 1e6, 1e7]))
 
 
-@settings(max_examples=60, deadline=None,
+@settings(max_examples=60, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(tau=FLOATS)
 def test_linear_tau_any_float(tau, capsys):
@@ -102,7 +102,7 @@ def test_linear_tau_any_float(tau, capsys):
         assert rc == 2 and _one_error_naming(err, "--tau"), err
 
 
-@settings(max_examples=25, deadline=None,
+@settings(max_examples=25, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(ci=FLOATS)
 def test_phase_ci_any_float(ci, fixtures, capsys):
@@ -116,7 +116,7 @@ def test_phase_ci_any_float(ci, fixtures, capsys):
         assert rc == 2 and _one_error_naming(err, "--ci"), err
 
 
-@settings(max_examples=40, deadline=None,
+@settings(max_examples=40, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(n=st.integers(min_value=-10**12, max_value=10**12))
 def test_phase_n_boot_any_int_is_checked_before_work(n, fixtures, capsys):
@@ -138,7 +138,7 @@ VALUES = st.one_of(FLOATS, st.integers(min_value=-2**70, max_value=2**70),
                    st.none())
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(field=st.sampled_from(SPEC_FIELDS), value=VALUES)
 def test_any_spec_value_is_accepted_or_named(field, value):
     """A spec field set to anything: a valid Spec, or an InputError naming the field; never
@@ -162,7 +162,7 @@ def test_any_spec_value_is_accepted_or_named(field, value):
     assert all(math.isfinite(float(x)) for x in (s.dt, s.scene.radius, s.grains.density))
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(name=st.text(max_size=40))
 def test_any_run_name_stays_inside_the_runs_folder(name, tmp_path_factory):
     from harness.dem.store import check_name
@@ -177,7 +177,7 @@ def test_any_run_name_stays_inside_the_runs_folder(name, tmp_path_factory):
     assert all(ord(c) >= 32 and ord(c) != 127 for c in name)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(seed=st.integers(min_value=0, max_value=2**64))
 def test_seed_primality_is_fast_and_exact(seed):
     from harness.dem.spec import _is_prime

@@ -22,7 +22,8 @@ from harness.dem import rayleigh as ts
 from harness.dem.spec import Spec
 
 REPO = Path(__file__).resolve().parents[2]
-EXAMPLES = sorted((REPO / "dem_inputs" / "examples").glob("*.toml"))
+EXAMPLES = sorted(p for p in (REPO / "dem_inputs" / "examples").glob("*.toml")
+                  if not p.name.endswith("-sweep.toml"))     # sweeps: test_executors
 TINY = REPO / "dem_inputs" / "examples" / "tiny-drum.toml"
 
 
@@ -124,14 +125,14 @@ BAD = [
     ("accel>=g", base, {"forcing.components[0].peak_acceleration": 9.81},
      "forcing.components[0].peak_acceleration", "< 9.81"),
     ("dt-above-rayleigh", base, {"numerics.dt": 1e-4}, "numerics.dt", "dt <="),
-    ("dt<0", base, {"numerics.dt": -1e-5}, "numerics.dt", "0 <"),
+    ("dt<0", base, {"numerics.dt": -1e-5}, "numerics.dt", "1e-09 <="),
     ("skin=0", base, {"numerics.skin": 0.0}, "numerics.skin", "0 <"),
     ("seed-not-prime", base, {"numerics.seed": 12}, "numerics.seed", "prime"),
     ("rolling-model", base, {"numerics.rolling_model": "magic"}, "numerics.rolling_model",
      "off | cdt | epsd2"),
     ("unknown-key", base, {"grains.frcition": 0.5}, "grains.frcition", "known keys"),
     ("unknown-table", base, {"solver.x": 1}, "solver", "known keys"),
-    ("record=0", base, {"schedule.record": 0.0}, "schedule.record", "0 <"),
+    ("record=0", base, {"schedule.record": 0.0}, "schedule.record", "0.0001 <="),
     ("dump-rate-incommensurate", base, {"numerics.dt": 3.5e-5, "output.dump_rate": 333.0},
      "output.dump_rate", "an integer"),
     ("not-a-number", base, {"grains.density": "heavy"}, "grains.density", "a number"),
