@@ -71,6 +71,27 @@ def _render_kernel():
     return spots
 
 
+#: the bright-core optics of a glass bead (defaults of ``render_frame(optics="bright_core")``):
+#: a bright core (the specular highlight, Gaussian ``core_sigma``) inside a dark rim (a
+#: broader Gaussian ``rim_sigma`` removing ``rim_depth`` of the local background at the
+#: centre), i.e. a difference of Gaussians, each integrated exactly over the pixel (erf) and
+#: over the exposure; the highlight sits ``highlight_px`` from the centre toward the lamp.
+BRIGHT_CORE = dict(core_sigma=1.2, rim_sigma=2.6, rim_depth=0.8, highlight_px=0.0,
+                   lamp=(0.5, -1.0))
+
+
+def highlight_offsets(xs, ys, shape, highlight_px, lamp):
+    """Offset (hx, hy) of each bead's specular highlight from its centre: ``highlight_px``
+    toward a lamp at (lamp[0] * width, lamp[1] * height) in image coordinates (the drum's
+    lamp above the field: lamp = (0.5, -1)), so the offset changes across the field."""
+    h, w = shape
+    lx, ly = lamp[0] * w, lamp[1] * h
+    dx, dy = lx - np.asarray(xs, float), ly - np.asarray(ys, float)
+    n = np.hypot(dx, dy)
+    n[n == 0] = 1.0
+    return highlight_px * dx / n, highlight_px * dy / n
+
+
 def stripe_profile(width: int, x_drum: float, period: float, stripe_w: float,
                    offset: float = 0.0) -> np.ndarray:
     """Fraction of each pixel column [i-1/2, i+1/2] covered by black stripes at x_drum."""
@@ -89,8 +110,20 @@ def stripe_profile(width: int, x_drum: float, period: float, stripe_w: float,
 def render_frame(shape, xs, ys, *, sigma=2.5, amps=150.0, background=40.0, gradient=10.0,
                  blur_dx=None, blur_dy=None, n_sub=1, x_drum=None, stripe_rows=(0, 32),
                  stripe_period=32.0, stripe_width=12.0, drum_level=170.0, tape_level=25.0,
-                 gain=4.0, read_noise=1.5, rng=None, dtype=np.uint8):
-    """One frame (uint8 by default) with grains at (xs, ys) px and the drum at x_drum px."""
+                 gain=4.0, read_noise=1.5, rng=None, dtype=np.uint8, optics="gaussian",
+                 **bright_core):
+    """One frame (uint8 by default) with grains at (xs, ys) px and the drum at x_drum px.
+
+    ``optics="gaussian"``: each grain is a pixel-integrated Gaussian (``sigma``, peak
+    ``amps``); ``optics="bright_core"``: a glass bead, its centre ``amps`` above the
+    background, a bright core inside a dark rim, parameters as ``BRIGHT_CORE`` (override by
+    keyword; ``sigma`` unused). Values above 255 saturate in uint8 like a camera."""
+    from continuum.errors import InputError
+    if optics not in ("gaussian", "bright_core"):
+        raise InputError("optics", optics, "'gaussian' or 'bright_core'")
+    bad = set(bright_core) - set(BRIGHT_CORE)
+    if bad:
+        raise InputError("render_frame keyword", sorted(bad)[0], "one of " + ", ".join(BRIGHT_CORE))
     h, w = shape
     img = np.empty((h, w), np.float64)
     img[:] = background + gradient * (np.arange(h)[:, None] / max(h - 1, 1) - 0.5)
@@ -106,8 +139,18 @@ def render_frame(shape, xs, ys, *, sigma=2.5, amps=150.0, background=40.0, gradi
         np.asarray(blur_dx, np.float64), (n,)).copy()
     by = np.zeros(n) if blur_dy is None else np.broadcast_to(
         np.asarray(blur_dy, np.float64), (n,)).copy()
-    if n:
+    if n and optics == "gaussian":
         _render_kernel()(img, xs, ys, amps, float(sigma), bx, by, int(max(n_sub, 1)))
+    elif n:
+        o = dict(BRIGHT_CORE, **bright_core)
+        hx, hy = highlight_offsets(xs, ys, (h, w), o["highlight_px"], o["lamp"])
+        # the rim removes a fraction of the local background (the lamp's gradient included)
+        bl = img[np.clip(np.rint(ys).astype(int), 0, h - 1), np.clip(np.rint(xs).astype(int), 0, w - 1)]
+        rim = o["rim_depth"] * bl
+        k = _render_kernel()
+        ns = int(max(n_sub, 1))
+        k(img, xs + hx, ys + hy, amps + rim, float(o["core_sigma"]), bx, by, ns)
+        k(img, xs, ys, -rim, float(o["rim_sigma"]), bx, by, ns)
     if rng is not None:
         if gain and gain > 0:
             img = rng.poisson(np.clip(img, 0, None) * gain) / gain

@@ -75,13 +75,34 @@ def bandpass(image: np.ndarray, noise_size: float, smoothing_size: int,
     float32 and their correctly rounded quotient cannot cross an integer)."""
     import cv2
     raw = np.asarray(image)
+    m = smoothing_size
+    if raw.dtype == np.uint8 and m * 255 < 65536:
+        raw = np.ascontiguousarray(raw)
+        # fast exact path (3x the float path): integer box sums in uint16, and
+        # floor(S/m) = round(S/m - (m-1)/(2m)) for integer S (the offset keeps S/m away from
+        # a rounding tie by >= 1/(2m), far above float32's error), which convertScaleAbs does
+        if noise_size > 0:
+            k = gaussian_kernel(noise_size).astype(np.float32)
+            low = cv2.sepFilter2D(raw, cv2.CV_32F, k, k, borderType=cv2.BORDER_CONSTANT)
+        else:
+            low = raw.astype(np.float32)
+        beta = -(m - 1) / (2.0 * m)
+        s = cv2.boxFilter(raw, cv2.CV_16U, (1, m), normalize=False,
+                          borderType=cv2.BORDER_REPLICATE)
+        q = cv2.convertScaleAbs(s, alpha=1.0 / m, beta=beta)
+        s = cv2.boxFilter(q, cv2.CV_16U, (m, 1), normalize=False,
+                          borderType=cv2.BORDER_REPLICATE)
+        q = cv2.convertScaleAbs(s, alpha=1.0 / m, beta=beta)
+        low -= q
+        t = float(np.nextafter(np.float32(threshold), np.float32(-np.inf)))
+        cv2.threshold(low, t, 0.0, cv2.THRESH_TOZERO, dst=low)
+        return low
     img = raw.astype(np.float32)
     if noise_size > 0:
         k = gaussian_kernel(noise_size).astype(np.float32)
         low = cv2.sepFilter2D(img, cv2.CV_32F, k, k, borderType=cv2.BORDER_CONSTANT)
     else:
         low = img.copy()
-    m = smoothing_size
     if np.issubdtype(raw.dtype, np.integer):
         b = cv2.boxFilter(img, cv2.CV_32F, (1, m), normalize=False,
                           borderType=cv2.BORDER_REPLICATE)
@@ -113,6 +134,17 @@ def bandpass_numpy(image, noise_size, smoothing_size, threshold):
         uniform_filter1d(back, smoothing_size, ax, output=back, mode="nearest")
     low -= back
     return np.where(low >= threshold, low, 0.0)
+
+
+def grey_dilation(bp, k):
+    """Grey dilation with a k x k square, placed as scipy.ndimage.grey_dilation (trackpy's
+    local-maximum test): for even k the window is [p - k/2 + 1, p + k/2] on each axis.
+    OpenCV's default anchor (k/2) puts it at [p - k/2, p + k/2 - 1], one pixel up and left,
+    and the default separations give even k (d = 9: 14, d = 11: 16)."""
+    import cv2
+    a = (k - 1) // 2
+    return cv2.dilate(bp, np.ones((k, k), np.uint8), anchor=(a, a),
+                      borderType=cv2.BORDER_CONSTANT, borderValue=0)
 
 
 # ---------------------------------------------------------------- numpy twin (reference)
@@ -465,7 +497,7 @@ class Locator:
         m = self.margin
         if numba:
             kb = _NB
-            dil = cv2.dilate(bp, np.ones((k, k), np.uint8))
+            dil = grey_dilation(bp, k)
             ok = cv2.compare(bp, dil, cv2.CMP_EQ) & cv2.compare(bp, float(pthr), cv2.CMP_GT)
             ok[:m] = 0
             ok[-m:] = 0

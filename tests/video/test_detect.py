@@ -177,3 +177,59 @@ def test_colloids_agree_with_trackpy(data_dir, tmp_path):
     assert len(D) > 0.9 * n_tp
     assert np.sqrt(np.mean(D ** 2)) < 0.1
     assert np.percentile(np.abs(D), 95) < 0.1
+
+
+def bright_core_frames(n, seed, d_amp=90.0, **optics):
+    """Glass-bead optics: bright core in a dark rim on a grey, lamp-graded background."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        ys, xs = np.mgrid[24:488:17j, 24:488:17j]
+        xs = xs.ravel() + rng.uniform(-3, 3, xs.size)
+        ys = ys.ravel() + rng.uniform(-3, 3, ys.size)
+        amps = d_amp * rng.uniform(0.8, 1.2, xs.size)
+        img = render_frame((512, 512), xs, ys, amps=amps, background=110, gradient=20,
+                           x_drum=None, rng=rng, optics="bright_core", **optics)
+        out.append((img, np.c_[xs, ys]))
+    return out
+
+
+def test_local_maxima_are_trackpys_for_even_windows():
+    """The default separations give an even dilation square (d = 9: 14 px, d = 11: 16 px).
+    trackpy's scipy grey_dilation puts it at [p - k/2 + 1, p + k/2]; OpenCV's default anchor
+    one pixel up-left, which on bright-core beads (a halo outside the dark rim) changed the
+    candidate set: with trackpy's quantised bandpass 53 of 1277 features differed before."""
+    import trackpy as tp
+    from scipy import ndimage
+    rng = np.random.default_rng(3)
+    x = rng.random((40, 50)).astype(np.float32)
+    for k in (13, 14, 16):
+        np.testing.assert_array_equal(detect.grey_dilation(x, k),
+                                      ndimage.grey_dilation(x, (k, k), mode="constant"))
+    for d, frames_ in ((9, bright_core_frames(2, 1)), (11, bright_core_frames(2, 2))):
+        L = detect.Locator(d, minmass=100, quantize=True)
+        for img, _ in frames_:
+            ours = L.locate(img)
+            t = tp.locate(img, d, minmass=100)
+            assert len(ours) == len(t)
+            i, j = match_frame(ours[:, [1, 0]], t[["x", "y"]].to_numpy(), 0.5)
+            assert len(i) == len(t)
+            assert np.abs(ours[i][:, [1, 0]] - t[["x", "y"]].to_numpy()[j]).max() < 2e-3
+
+
+def test_uint8_bandpass_fast_path_is_exact():
+    """The uint8 bandpass (uint16 box sums, floor by a shifted rounding) has the float path's
+    truncated background bit for bit (noise_size 0 isolates it), including saturated and
+    black plateaus; the Gaussian from uint8 input differs only in float32 rounding."""
+    rng = np.random.default_rng(0)
+    raw = rng.integers(0, 256, (300, 310)).astype(np.uint8)
+    raw[50:120, 60:140] = 255
+    raw[200:260, 100:190] = 0
+    for m in (9, 11, 31):
+        fast = detect.bandpass(raw, 0.0, m, -1e9)
+        slow = detect.bandpass(raw.astype(np.uint16), 0.0, m, -1e9)    # the float32 path
+        np.testing.assert_array_equal(fast, slow)
+        assert np.array_equal(fast, detect.bandpass_numpy(raw, 0.0, m, -1e9))
+        fast = detect.bandpass(raw, 1.0, m, 1.0)
+        ref = detect.bandpass_numpy(raw, 1.0, m, 1.0)
+        assert np.abs(fast - ref).max() < 1e-4
