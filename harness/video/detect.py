@@ -237,7 +237,8 @@ def _kernels():
     import numba as nb
 
     @nb.njit(cache=True, nogil=True)
-    def refine(raw, bp, radius, coords, max_iterations, shift_thresh, dy, dx, r2, cm, sm):
+    def refine(raw, bp, radius, coords, max_iterations, shift_thresh, dy, dx, r2, cm, sm,
+               min_char):
         h, w = bp.shape
         nm = dy.shape[0]
         out = np.empty((coords.shape[0], 7))
@@ -278,6 +279,14 @@ def _kernels():
                     cx -= 1
                 cy = min(max(cy, radius), h - radius - 1)
                 cx = min(max(cx, radius), w - radius - 1)
+            out[f, 0] = y
+            out[f, 1] = x
+            out[f, 2] = m
+            if not m > min_char:
+                # below minmass: only position and mass matter (for the duplicate rule); the
+                # other columns of a feature that is filtered out anyway are not computed
+                out[f, 3:] = np.nan
+                continue
             by = sy - radius
             bx = sx - radius
             rg = 0.0
@@ -357,27 +366,24 @@ def _kernels():
         return np.nonzero(keep)[0]
 
     @nb.njit(cache=True, nogil=True)
-    def pct(bp, q, stride):
+    def pct(bp, q, stride, vmax):
+        # one pass: the bins span [0, vmax] with vmax the whole image's maximum (OpenCV's
+        # minMaxLoc, SIMD), so the sample's own maximum need not be found first
         h, w = bp.shape
-        vmax = 0.0
+        if not vmax > 0:
+            return np.nan
+        nb_ = 4096
+        hist = np.zeros(nb_ + 1, np.int64)
+        sc = nb_ / vmax
         n = 0
         for y in range(0, h, stride):
             for x in range(0, w, stride):
                 v = bp[y, x]
                 if v > 0:
+                    hist[int(v * sc)] += 1
                     n += 1
-                    if v > vmax:
-                        vmax = v
         if n == 0:
             return np.nan
-        nb_ = 4096
-        hist = np.zeros(nb_ + 1, np.int64)
-        sc = nb_ / vmax
-        for y in range(0, h, stride):
-            for x in range(0, w, stride):
-                v = bp[y, x]
-                if v > 0:
-                    hist[int(v * sc)] += 1
         r = q / 100.0 * (n - 1)          # rank (0-based), np.percentile's linear rule
         c = 0
         for i in range(nb_ + 1):
@@ -459,8 +465,25 @@ class Locator:
         self._disk = (np.hypot(*np.mgrid[-self.radius:self.radius + 1,
                                          -self.radius:self.radius + 1]) / self.radius <= 1
                       ).astype(np.uint8)
+        # the disk as a union of centred rectangles (one per distinct half-width): a binary
+        # dilation by each is separable (OpenCV's fast rectangular path), their OR is the
+        # dilation by the disk
+        half = {}
+        r = self.radius
+        for ddy in range(r + 1):
+            wdt = int(self._disk[r + ddy].sum()) // 2
+            half[wdt] = ddy
+        self._rects = [np.ones((2 * ddy + 1, 2 * wdt + 1), np.uint8) for wdt, ddy in half.items()]
         if engine == "numba":
             _kernels()
+
+    def _dilate_disk(self, mask):
+        cv2 = self._cv2
+        out = None
+        for k in self._rects:
+            d = cv2.dilate(mask, k)
+            out = d if out is None else cv2.bitwise_or(out, d, dst=out)
+        return out
 
     def _prepare(self, image):
         raw = np.asarray(image)
@@ -508,7 +531,7 @@ class Locator:
                       else np.ascontiguousarray(nz.reshape(-1, 2)[:, ::-1], dtype=np.int64))
             dy, dx, r2, cm, sm = self.masks
             ref = kb["refine"](raw, bp, self.radius, coords, self.max_iterations, 0.6,
-                               dy, dx, r2, cm, sm)
+                               dy, dx, r2, cm, sm, self.minmass * scale)
         else:
             from scipy import ndimage
             dil = ndimage.grey_dilation(bp, (k, k), mode="constant")
@@ -536,7 +559,7 @@ class Locator:
                                              self.gauss_iterations, dy, dx) if numba else
                           gauss_refine_numpy(bp, yx, self.radius, self.gauss_sigma,
                                              self.gauss_iterations))
-        support = cv2.dilate(cv2.compare(bp, 0.0, cv2.CMP_GT), self._disk)
+        support = self._dilate_disk(cv2.compare(bp, 0.0, cv2.CMP_GT))
         if numba:
             black, noise = _NB["noise"](raw, support)
         else:
@@ -548,9 +571,12 @@ class Locator:
 def percentile_threshold(bp, percentile, engine="numba"):
     """The percentile of the non-zero bandpassed pixels (trackpy's peak gate), on every other
     row and column (a 1/4 sample: the gate only removes faint noise peaks). numba: from a
-    4096-bin histogram, linear inside the bin (resolution max/4096); numpy: np.percentile."""
+    4096-bin histogram over [0, image max], linear inside the bin (resolution max/4096);
+    numpy: np.percentile."""
     if engine == "numba":
-        return float(_NB["pct"](bp, float(percentile), 2))
+        import cv2
+        vmax = float(cv2.minMaxLoc(bp)[1]) if bp.size else 0.0
+        return float(_NB["pct"](bp, float(percentile), 2, vmax))
     sub = bp[::2, ::2]
     nz = sub[sub > 0]
     if nz.size == 0:

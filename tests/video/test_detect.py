@@ -36,6 +36,7 @@ def frames():
 
 
 def test_kernels_match_numpy_twin(frames):
+    import cv2
     img = frames[0][0]
     L = detect.Locator(11, minmass=300)
     k = detect._kernels()
@@ -58,7 +59,7 @@ def test_kernels_match_numpy_twin(frames):
     coords = detect.maxima_numpy(bp, dil, pn, L.margin)
     assert 289 <= len(coords) < 3000              # every spot, plus noise peaks
     dy, dx, r2, cm, sm = L.masks
-    a = k["refine"](img, bp, 5, coords, 10, 0.6, dy, dx, r2, cm, sm)
+    a = k["refine"](img, bp, 5, coords, 10, 0.6, dy, dx, r2, cm, sm, -1.0)
     b = detect.refine_numpy(img, bp, 5, coords, 10)
     np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-9)
     keep_k = k["drop_close"](a[:, :2].copy(), a[:, 2].copy(), 12.0)
@@ -71,6 +72,8 @@ def test_kernels_match_numpy_twin(frames):
     sup = (ndimage.binary_dilation(bp > 0, structure=L._disk.astype(bool))).astype(np.uint8)
     np.testing.assert_allclose(k["noise"](img, sup), detect.noise_numpy(img, sup.astype(bool)),
                                rtol=1e-9)
+    np.testing.assert_array_equal(L._dilate_disk(sup0 := (bp > 0).astype(np.uint8) * 255),
+                                  cv2.dilate(sup0, L._disk))      # the disk as rectangles
     # whole pipeline: numba engine vs numpy engine
     fa = detect.Locator(11, minmass=300).locate(img)
     fb = detect.Locator(11, minmass=300, engine="numpy").locate(img)
