@@ -51,18 +51,22 @@ def _timing(frames, loc, diameter, minmass, repeats):
     tp.quiet()
     loc.locate(frames[0])
     tp.locate(frames[0], diameter, minmass=minmass, engine="numba")
-    td, tt = [], []
+    td, tt, cd, ct = [], [], [], []
     for _ in range(repeats):
-        t = time.perf_counter()
+        # wall time is the contract's frames/s; thread CPU time beside it is less disturbed
+        # by the other jobs of a shared machine
+        t, c = time.perf_counter(), time.thread_time()
         for im in frames:
             loc.locate(im)
         td.append(time.perf_counter() - t)
-        t = time.perf_counter()
+        cd.append(time.thread_time() - c)
+        t, c = time.perf_counter(), time.thread_time()
         for im in frames:
             tp.locate(im, diameter, minmass=minmass, engine="numba")
         tt.append(time.perf_counter() - t)
+        ct.append(time.thread_time() - c)
     n = len(frames)
-    return n / float(np.median(td)), n / float(np.median(tt)), td, tt
+    return n / float(np.median(td)), n / float(np.median(tt)), td, tt, cd, ct
 
 
 def _as_tracks(features, drum_x, truth_meta, name):
@@ -75,28 +79,45 @@ def _as_tracks(features, drum_x, truth_meta, name):
     return Tracks(features, drum[np.isfinite(drum_x)], meta).validate()
 
 
-def run(n_frames=1048, repeats=3, timing_frames=60, out_dir="runs/bench/tracker", seed=1,
-        progress=True, write=True, **over):
+#: the two rendered optics: the default movie (Gaussian specular spots on a dark drum) and
+#: glass beads in brightfield (a bright core inside a dark rim on a grey background), the
+#: optics of issue 16; detector parameters are the same for both detectors.
+OPTICS = {
+    "gaussian": dict(render=dict(), amp_scale=1.0, background=40.0, diameter=11,
+                     minmass=500.0),
+    "bright_core": dict(render=dict(optics="bright_core", background=110.0), amp_scale=0.6,
+                        background=110.0, diameter=9, minmass=170.0),
+}
+OPTICS_KEYS = JSON_KEYS + ("crlb_px",)
+
+
+def run_movie(optics="gaussian", n_frames=1048, repeats=3, timing_frames=60, seed=1,
+              progress=True, crlb_sample=200, **over):
+    """One rendered movie through both detectors: (out, extra, res) as in ``run``."""
     import cv2
+    import pandas as pd
     from harness.video.artificial import synthetic_movie, render_tracks
+    from harness.video.crlb import movie_crlb
     from harness.video.detect import Locator, COLUMNS
     from harness.video.link import link
     from harness.video.stripe import drum_displacement
     from harness.video import score as vs
-    p = dict(DEFAULTS, **over)
+    o = OPTICS[optics]
+    p = dict(DEFAULTS, diameter=o["diameter"], minmass=o["minmass"])
+    p.update(over)
     cv2.setNumThreads(1)
     t0 = time.perf_counter()
     truth, params = synthetic_movie(n_frames=n_frames, seed=seed, exposure=0.25)
+    amps = truth.features["signal"].to_numpy() * o["amp_scale"]
     movie = render_tracks(truth, seed=seed, n_sub=5, stripe_rows=tuple(params["stripe_rows"]),
-                          progress=progress)
+                          progress=progress, amps=amps, **o["render"])
     t_render = time.perf_counter() - t0
     shape = movie.shape[1:]
     sr = params["stripe_rows"]
     d, mm = p["diameter"], p["minmass"]
     loc = Locator(d, minmass=mm)
     nt = min(timing_frames, n_frames)
-    fps_d, fps_t, td, tt = _timing(movie[:nt], loc, d, mm, repeats)
-    import pandas as pd
+    fps_d, fps_t, td, tt, cd, ct = _timing(movie[:nt], loc, d, mm, repeats)
     t = time.perf_counter()
     parts = []
     for k in range(n_frames):
@@ -126,22 +147,32 @@ def run(n_frames=1048, repeats=3, timing_frames=60, out_dir="runs/bench/tracker"
         res[name] = ps
     edges = vs.band_edges(params["y_range"], p["n_bins"])
     ph = vs.phase_scores(truth, tracked, edges)
+    tf = truth.features[vs.scoring_region(truth.features, shape, d, tuple(sr))]
+    cr = movie_crlb(tf, shape, background=o["background"], gradient=10.0, n_sub=5,
+                    n_sample=crlb_sample, seed=seed, amp_scale=o["amp_scale"],
+                    optics=o["render"].get("optics", "gaussian"))
     out = dict(fps_drumrheo=fps_d, fps_trackpy=fps_t,
                rms_px_drumrheo=res["drumrheo"]["rms_px"], rms_px_trackpy=res["trackpy"]["rms_px"],
                recall_drumrheo=res["drumrheo"]["recall"], recall_trackpy=res["trackpy"]["recall"],
                lock_drumrheo=res["drumrheo"]["lock"], lock_trackpy=res["trackpy"]["lock"],
                dphi_err_drumrheo=ph["dphi_err_drumrheo"], dphi_err_trackpy=ph["dphi_err_trackpy"],
-               dphi_err_truth=ph["dphi_err_truth"])
+               dphi_err_truth=ph["dphi_err_truth"], crlb_px=cr["crlb_px"])
     extra = dict(
-        speed_ratio=fps_d / fps_t, timing_frames=nt, repeats=repeats,
-        timing_s_drumrheo=td, timing_s_trackpy=tt,
+        optics=optics, speed_ratio=fps_d / fps_t, speed_ratio_cpu=float(np.median(ct) / np.median(cd)),
+        timing_frames=nt, repeats=repeats,
+        timing_s_drumrheo=td, timing_s_trackpy=tt, cpu_s_drumrheo=cd, cpu_s_trackpy=ct,
         full_run_fps_drumrheo=n_frames / t_full_d, full_run_fps_trackpy=n_frames / t_full_t,
         render_s=t_render, n_frames=n_frames, shape=list(shape),
         grains_per_frame=len(truth.features) / n_frames,
+        crlb=cr,
         precision_drumrheo=res["drumrheo"]["precision"],
         precision_trackpy=res["trackpy"]["precision"],
         bias_x_px_drumrheo=res["drumrheo"]["bias_x_px"], bias_x_px_trackpy=res["trackpy"]["bias_x_px"],
+        rms_x_px_drumrheo=res["drumrheo"]["rms_x_px"], rms_y_px_drumrheo=res["drumrheo"]["rms_y_px"],
+        rms_x_px_trackpy=res["trackpy"]["rms_x_px"], rms_y_px_trackpy=res["trackpy"]["rms_y_px"],
         n_matched_drumrheo=res["drumrheo"]["n_matched"], n_matched_trackpy=res["trackpy"]["n_matched"],
+        n_detected_drumrheo=res["drumrheo"]["n_detected"],
+        n_detected_trackpy=res["trackpy"]["n_detected"],
         n_true=res["drumrheo"]["n_true"],
         stripe_rms_px=float(np.sqrt(np.nanmean(stripe_err ** 2))),
         stripe_max_px=float(np.nanmax(np.abs(stripe_err))),
@@ -152,11 +183,38 @@ def run(n_frames=1048, repeats=3, timing_frames=60, out_dir="runs/bench/tracker"
         dphi_bands=dict(edges=edges.tolist(), true=ph["dphi_true"], truthfed=ph["dphi_truthfed"],
                         drumrheo=ph["dphi_drumrheo"], trackpy=ph["dphi_trackpy"]),
         n_tracks_drumrheo=tracked["drumrheo"].n_tracks, n_tracks_trackpy=tracked["trackpy"].n_tracks,
-        params=dict(p, movie=params), cv2_threads=1,
+        n_tracks_true=int(truth.features["particle"].nunique()),
+        params=dict(p, movie=params, optics=optics), cv2_threads=1,
         note="absolute frames/s measured on a 2-core machine shared with other jobs; "
              "the ratio is measured side by side, interleaved, in one run")
+    return out, extra, res
+
+
+def run(n_frames=1048, repeats=3, timing_frames=60, out_dir="runs/bench/tracker", seed=1,
+        progress=True, write=True, optics=("gaussian", "bright_core"), bright_frames=None,
+        **over):
+    """Both optics, side by side: the default (Gaussian) movie's figures at the top level
+    (the original keys) plus ``crlb_px``, and the same figures for each other optics under
+    ``out["optics"][name]``."""
+    from continuum.errors import InputError
+    for name in optics:
+        if name not in OPTICS:
+            raise InputError("optics", name, " or ".join(OPTICS))
+    if not optics:
+        raise InputError("optics", "", "one or more of " + ", ".join(OPTICS))
+    runs = {}
+    for name in optics:
+        nf = n_frames if (name == optics[0] or bright_frames is None) else bright_frames
+        runs[name] = run_movie(name, n_frames=nf, repeats=repeats, timing_frames=timing_frames,
+                               seed=seed, progress=progress, **over)
+    out, extra, res = runs[optics[0]]
+    out = dict(out)
+    extra = dict(extra)
+    out["optics"] = {name: runs[name][0] for name in optics[1:]}
+    extra["optics"] = {name: runs[name][1] for name in optics[1:]}
+    extra["optics_default"] = optics[0]
     if write:
-        write_report(out, extra, res, out_dir)
+        write_report(out, extra, res, out_dir, {n: runs[n] for n in optics[1:]})
     return out, extra, res
 
 
