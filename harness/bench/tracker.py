@@ -14,8 +14,6 @@ harness.analysis.phase, scored by harness.video.score against the truth.
 """
 from __future__ import annotations
 
-import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -86,7 +84,7 @@ OPTICS = {
     "gaussian": dict(render=dict(), amp_scale=1.0, background=40.0, diameter=11,
                      minmass=500.0),
     "bright_core": dict(render=dict(optics="bright_core", background=110.0), amp_scale=0.6,
-                        background=110.0, diameter=9, minmass=170.0),
+                        background=110.0, diameter=9, minmass=150.0),
 }
 OPTICS_KEYS = JSON_KEYS + ("crlb_px",)
 
@@ -211,7 +209,7 @@ def run(n_frames=1048, repeats=3, timing_frames=60, out_dir="runs/bench/tracker"
     out = dict(out)
     extra = dict(extra)
     out["optics"] = {name: runs[name][0] for name in optics[1:]}
-    extra["optics"] = {name: runs[name][1] for name in optics[1:]}
+    extra["by_optics"] = {name: runs[name][1] for name in optics[1:]}
     extra["optics_default"] = optics[0]
     if write:
         write_report(out, extra, res, out_dir, {n: runs[n] for n in optics[1:]})
@@ -219,67 +217,88 @@ def run(n_frames=1048, repeats=3, timing_frames=60, out_dir="runs/bench/tracker"
 
 
 def table(out, extra) -> str:
+    """The side-by-side table of one optics (``out``/``extra`` of ``run_movie``)."""
     rows = [("frames/s", out["fps_drumrheo"], out["fps_trackpy"], "{:.1f}"),
             ("position RMS [px]", out["rms_px_drumrheo"], out["rms_px_trackpy"], "{:.4f}"),
+            ("  RMS x / y [px]", f"{extra['rms_x_px_drumrheo']:.3f}/{extra['rms_y_px_drumrheo']:.3f}",
+             f"{extra['rms_x_px_trackpy']:.3f}/{extra['rms_y_px_trackpy']:.3f}", "{}"),
             ("recall", out["recall_drumrheo"], out["recall_trackpy"], "{:.4f}"),
             ("precision", extra["precision_drumrheo"], extra["precision_trackpy"], "{:.4f}"),
             ("lock ratio (x,y mod 1, max/min of 10 bins)", out["lock_drumrheo"],
              out["lock_trackpy"], "{:.3f}"),
+            ("tracks (true: %d)" % extra["n_tracks_true"], extra["n_tracks_drumrheo"],
+             extra["n_tracks_trackpy"], "{:d}"),
             ("dphi error [rad]", out["dphi_err_drumrheo"], out["dphi_err_trackpy"], "{:.4f}"),
             ("dphi error - truth-fed floor [rad]", extra["dphi_excess_drumrheo"],
              extra["dphi_excess_trackpy"], "{:+.4f}"),
             ("RMS(dphi - dphi truth-fed) [rad]", extra["dphi_vs_truthfed_drumrheo"],
              extra["dphi_vs_truthfed_trackpy"], "{:.4f}")]
     w = max(len(r[0]) for r in rows)
-    lines = [f"| {'':{w}} | drumrheo | trackpy |", f"|{'-' * (w + 2)}|----------|---------|"]
+    lines = [f"| {'':{w}} |    drumrheo |     trackpy |", f"|{'-' * (w + 2)}|-------------|-------------|"]
     for name, a, b, fmt in rows:
-        lines.append(f"| {name:{w}} | {fmt.format(a):>8} | {fmt.format(b):>7} |")
-    lines.append(f"\nspeed ratio drumrheo/trackpy = {extra['speed_ratio']:.2f} "
-                 f"(median of {extra['repeats']} interleaved repeats over "
-                 f"{extra['timing_frames']} frames; full run "
+        lines.append(f"| {name:{w}} | {fmt.format(a):>11} | {fmt.format(b):>11} |")
+    lines.append(f"\nspeed ratio drumrheo/trackpy = {extra['speed_ratio']:.2f} wall clock, "
+                 f"{extra['speed_ratio_cpu']:.2f} thread CPU time (medians of {extra['repeats']} "
+                 f"interleaved repeats over {extra['timing_frames']} frames; full run "
                  f"{extra['full_run_fps_drumrheo']:.1f} vs {extra['full_run_fps_trackpy']:.1f} "
                  f"frames/s)")
+    cr = extra["crlb"]
+    lines.append(f"Cramer-Rao bound of the rendered optics: crlb_px = {out['crlb_px']:.4f} px "
+                 f"(x {cr['crlb_x_px']:.4f}, y {cr['crlb_y_px']:.4f}; {cr['n_sample']} grains)")
     lines.append(f"truth-fed dphi floor = {out['dphi_err_truth']:.4f} rad; stripe drum error "
                  f"RMS {extra['stripe_rms_px']:.4f} px, max {extra['stripe_max_px']:.4f} px")
+    pm = extra["params"]
     lines.append(f"{extra['n_frames']} frames {extra['shape'][1]}x{extra['shape'][0]}, "
-                 f"{extra['grains_per_frame']:.0f} grains/frame; {extra['note']}")
+                 f"{extra['grains_per_frame']:.0f} grains/frame, optics {extra['optics']}, "
+                 f"diameter {pm['diameter']}, minmass {pm['minmass']:g}; {extra['note']}")
     return "\n".join(lines)
 
 
-def write_report(out, extra, res, out_dir):
+def tables(out, extra) -> str:
+    """Every optics of a ``run``, one table each."""
+    parts = [f"## optics = {extra['optics']}", "", table(out, extra)]
+    for name, o in out.get("optics", {}).items():
+        parts += ["", f"## optics = {name}", "", table(o, extra["by_optics"][name])]
+    return "\n".join(parts)
+
+
+def write_report(out, extra, res, out_dir, others=None):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from continuum.io import atomic_write_text, to_json
     d = Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
-
-    def atomic(path, text):
-        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-        tmp.write_text(text)
-        os.replace(tmp, path)
-
-    atomic(d / "report.json", json.dumps(dict(out, extra=extra), indent=1, default=float))
-    md = ["# drumrheo bench tracker", "", table(out, extra), "",
-          "Definitions: harness/video/score.py; movie and protocol: harness/bench/tracker.py.",
+    atomic_write_text(d / "report.json", to_json(dict(out, extra=extra), indent=1))
+    md = ["# drumrheo bench tracker", "", tables(out, extra), "",
+          "Definitions: harness/video/score.py, harness/video/crlb.py; movies and protocol: "
+          "harness/bench/tracker.py, harness/video/artificial.py.",
           "", "![tracker](tracker.png)", ""]
-    atomic(d / "report.md", "\n".join(md))
-    fig, ax = plt.subplots(1, 3, figsize=(14, 4))
-    for name, c in (("drumrheo", "C0"), ("trackpy", "C1")):
-        e = res[name]["errors"]
-        ax[0].hist(e.ravel(), bins=120, range=(-0.2, 0.2), histtype="step", color=c,
-                   label=f"{name} rms {res[name]['rms_px']:.4f}")
-        ax[1].hist(res[name]["frac"].ravel(), bins=10, range=(0, 1), histtype="step", color=c,
-                   label=f"{name} lock {res[name]['lock']:.3f}")
-    ax[0].set(xlabel="position error [px]", ylabel="count")
-    ax[1].set(xlabel="fractional part of x, y", ylabel="count")
-    b = extra["dphi_bands"]
-    mid = 0.5 * (np.array(b["edges"][:-1]) + np.array(b["edges"][1:]))
-    for key, mk in (("true", "k-"), ("truthfed", "ks"), ("drumrheo", "C0o"), ("trackpy", "C1x")):
-        ax[2].plot(mid, b[key], mk, label=key)
-    ax[2].set(xlabel="y band centre [px]", ylabel="phase lag [rad]")
-    for a in ax:
-        a.legend(fontsize=8)
-    fig.suptitle(f"drumrheo {out['fps_drumrheo']:.0f} vs trackpy {out['fps_trackpy']:.0f} "
-                 f"frames/s (x{extra['speed_ratio']:.1f}, shared machine)")
+    atomic_write_text(d / "report.md", "\n".join(md))
+    panels = [(extra["optics"], out, extra, res)]
+    for name, (o2, e2, r2) in (others or {}).items():
+        panels.append((name, o2, e2, r2))
+    fig, axes = plt.subplots(len(panels), 3, figsize=(14, 4 * len(panels)), squeeze=False)
+    for ax, (name_o, o, e, r) in zip(axes, panels):
+        for name, c in (("drumrheo", "C0"), ("trackpy", "C1")):
+            err = r[name]["errors"]
+            ax[0].hist(err.ravel(), bins=120, range=(-0.25, 0.25), histtype="step", color=c,
+                       label=f"{name} rms {r[name]['rms_px']:.4f}")
+            ax[1].hist(r[name]["frac"].ravel(), bins=10, range=(0, 1), histtype="step", color=c,
+                       label=f"{name} lock {r[name]['lock']:.3f}")
+        ax[0].axvline(o["crlb_px"], color="k", ls=":", label=f"CRLB {o['crlb_px']:.4f}")
+        ax[0].axvline(-o["crlb_px"], color="k", ls=":")
+        ax[0].set(xlabel="position error [px]", ylabel="count", title=f"optics {name_o}")
+        ax[1].set(xlabel="fractional part of x, y", ylabel="count")
+        b = e["dphi_bands"]
+        mid = 0.5 * (np.array(b["edges"][:-1]) + np.array(b["edges"][1:]))
+        for key, mk in (("true", "k-"), ("truthfed", "ks"), ("drumrheo", "C0o"),
+                        ("trackpy", "C1x")):
+            ax[2].plot(mid, b[key], mk, label=key)
+        ax[2].set(xlabel="y band centre [px]", ylabel="phase lag [rad]",
+                  title=f"x{e['speed_ratio']:.1f} wall, x{e['speed_ratio_cpu']:.1f} CPU")
+        for a_ in ax:
+            a_.legend(fontsize=8)
+    fig.suptitle(f"drumrheo vs trackpy.locate on rendered movies (shared machine)")
     fig.tight_layout()
     save_png(fig, d / "tracker.png")

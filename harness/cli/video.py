@@ -36,6 +36,11 @@ def register(subparsers, bench_subparsers):
     b.add_argument("--repeats", type=int, default=3, help="timing repeats (3)")
     b.add_argument("--timing-frames", type=int, default=60,
                    help="frames per timing repeat (60)")
+    b.add_argument("--optics", default="gaussian,bright_core",
+                   help="rendered optics, comma-separated; the first is the top-level JSON, "
+                        "the others go under 'optics' (gaussian,bright_core)")
+    b.add_argument("--bright-frames", type=int, default=400,
+                   help="frames of the movies after the first (400)")
     b.add_argument("--out-dir", default="runs/bench/tracker")
     b.add_argument("--seed", type=int, default=1)
     b.add_argument("--json", action="store_true")
@@ -69,18 +74,27 @@ def cmd_track(args):
 
 def cmd_bench(args):
     from continuum.errors import InputError
-    from harness.bench.tracker import run, table, JSON_KEYS
+    from harness.bench.tracker import run, tables, JSON_KEYS, OPTICS_KEYS, OPTICS
     if args.frames < 20:
         raise InputError("frames", args.frames, ">= 20")
+    if args.bright_frames < 20:
+        raise InputError("bright_frames", args.bright_frames, ">= 20")
+    optics = tuple(o.strip() for o in args.optics.split(",") if o.strip())
+    for o in optics or ("",):
+        if o not in OPTICS:
+            raise InputError("optics", o, "comma-separated names from " + ", ".join(OPTICS))
     if args.repeats < 1:
         raise InputError("repeats", args.repeats, ">= 1")
     out, extra, _ = run(n_frames=args.frames, repeats=args.repeats,
                         timing_frames=args.timing_frames, out_dir=args.out_dir,
-                        seed=args.seed, progress=True)
+                        seed=args.seed, progress=True, optics=optics,
+                        bright_frames=args.bright_frames)
     if args.json:
         from harness.cli import emit_json
-        emit_json({k: out[k] for k in JSON_KEYS})
+        emit_json(dict({k: out[k] for k in OPTICS_KEYS},
+                       optics={n: {k: o[k] for k in OPTICS_KEYS}
+                               for n, o in out["optics"].items()}))
     else:
-        print(table(out, extra))
+        print(tables(out, extra))
         print(f"report: {args.out_dir}/report.md, report.json, tracker.png")
     return 0

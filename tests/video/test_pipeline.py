@@ -171,17 +171,31 @@ def test_cli_track_formats(tmp_path, small_movie, data_dir):
 
 
 def test_bench_tracker_json(tmp_path, capsys):
+    """The contract: the original keys, plus crlb_px, plus the same figures for the
+    bright-core movie under optics.bright_core."""
     from harness.cli import main
-    from harness.bench.tracker import JSON_KEYS
-    rc = main(["bench", "tracker", "--frames", "130", "--repeats", "1", "--timing-frames", "8",
-               "--out-dir", str(tmp_path), "--json"])
+    from harness.bench.tracker import JSON_KEYS, OPTICS_KEYS
+    rc = main(["bench", "tracker", "--frames", "130", "--bright-frames", "130", "--repeats",
+               "1", "--timing-frames", "8", "--out-dir", str(tmp_path), "--json"])
     assert rc == 0
     lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.strip()]
     assert len(lines) == 1                                 # one JSON object, nothing else
     obj = json.loads(lines[0])
-    assert tuple(obj) == JSON_KEYS
+    assert tuple(obj)[:len(JSON_KEYS)] == JSON_KEYS
+    assert tuple(obj) == OPTICS_KEYS + ("optics",)
     assert obj["rms_px_drumrheo"] < 0.06 and obj["recall_drumrheo"] > 0.98
     assert obj["rms_px_drumrheo"] <= obj["rms_px_trackpy"] * 1.02
     assert abs(obj["dphi_err_drumrheo"] - obj["dphi_err_truth"]) < 0.01
+    assert 0.5 * obj["rms_px_drumrheo"] < obj["crlb_px"] < obj["rms_px_drumrheo"]
+    bc = obj["optics"]["bright_core"]
+    assert tuple(bc) == OPTICS_KEYS
+    assert bc["recall_drumrheo"] > 0.97 and bc["rms_px_drumrheo"] <= bc["rms_px_trackpy"] * 1.02
+    assert bc["crlb_px"] < bc["rms_px_drumrheo"] < 0.1
     for f in ("report.md", "report.json", "tracker.png"):
         assert (tmp_path / f).exists()
+    rep = json.loads((tmp_path / "report.json").read_text())
+    assert rep["extra"]["by_optics"]["bright_core"]["n_tracks_true"] > 0
+    # bad input: one line naming the field, before any work
+    assert main(["bench", "tracker", "--optics", "gaussian,fisheye", "--out-dir",
+                 str(tmp_path / "x")]) == 2
+    assert "optics" in capsys.readouterr().err
