@@ -29,7 +29,8 @@ def _mu(x, y, amp, bg, patch, blur, n_sub, optics, optics_kw):
 
 
 def fisher(amp, bg, frac=(0.0, 0.0), blur=(0.0, 0.0), n_sub=1, gain=4.0, read_noise=1.5,
-           optics="gaussian", patch=33, step=1e-3, sat=255.0, **optics_kw) -> np.ndarray:
+           optics="gaussian", patch=33, step=1e-3, sat=255.0, quantisation=True,
+           **optics_kw) -> np.ndarray:
     """4x4 Fisher matrix for (x, y, amplitude, background) of one grain at the patch centre
     plus ``frac`` (sub-pixel offset), peak ``amp`` above a uniform background ``bg``."""
     c = patch // 2
@@ -45,7 +46,7 @@ def fisher(amp, bg, frac=(0.0, 0.0), blur=(0.0, 0.0), n_sub=1, gain=4.0, read_no
                   _mu(*b, patch, blur, n_sub, optics, optics_kw)).ravel() / (2 * steps[i]))
     J = np.array(J)
     mu = _mu(*th, patch, blur, n_sub, optics, optics_kw).ravel()
-    v = np.clip(mu, 0, None) / gain + read_noise ** 2 + 1.0 / 12.0
+    v = np.clip(mu, 0, None) / gain + read_noise ** 2 + (1.0 / 12.0 if quantisation else 0.0)
     ok = mu < sat - 3 * np.sqrt(v)
     Jw = J[:, ok] / v[ok]
     return Jw @ J[:, ok].T
