@@ -22,6 +22,11 @@ def register(subparsers, bench_subparsers):
     p.add_argument("--memory", type=int, default=3, help="frames a grain may vanish (3)")
     p.add_argument("--drift", default="0,0", help="initial drift dx,dy [px/frame] (0,0)")
     p.add_argument("--no-link", action="store_true", help="write unlinked features (particle -1)")
+    p.add_argument("--stitch-gap", type=int, default=0,
+                   help="join track fragments across gaps of up to N frames after linking "
+                        "(0: off)")
+    p.add_argument("--reader", default="opencv", choices=("opencv", "pyav"),
+                   help="movie decoder for AVI/MP4/... (opencv)")
     p.add_argument("--fps", type=float, default=None, help="frame rate (overrides the file's)")
     p.add_argument("--mm-per-px", type=float, default=None, help="image scale [mm/px]")
     p.add_argument("--stripe-roi", default=None,
@@ -61,7 +66,8 @@ def cmd_track(args):
         separation=args.separation, percentile=args.percentile, invert=args.invert,
         search_range=args.search_range, memory=args.memory, drift=drift,
         link=not args.no_link, fps=args.fps, mm_per_px=args.mm_per_px,
-        stripe_roi=args.stripe_roi, frames=args.frames)
+        stripe_roi=args.stripe_roi, frames=args.frames, reader=args.reader,
+        stitch_gap=args.stitch_gap)
     if args.json:
         from harness.cli import emit_json
         emit_json(summary)

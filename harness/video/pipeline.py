@@ -32,7 +32,7 @@ def track_video(video, out=None, *, diameter: int = 11, minmass=None, separation
                 percentile: float = 64.0, invert: bool = False, search_range=None,
                 memory: int = 3, drift=(0.0, 0.0), link: bool = True, fps=None,
                 mm_per_px=None, stripe_roi: str | None = None, frames: str | None = None,
-                progress: bool = True):
+                progress: bool = True, reader: str = "opencv", stitch_gap: int = 0):
     """Detect, link and (if ``out``) write the tracks of a video. Returns (Tracks, summary);
     warnings (unknown fps or scale) are printed to stderr and kept in the tracks' source."""
     from tqdm import tqdm
@@ -50,7 +50,10 @@ def track_video(video, out=None, *, diameter: int = 11, minmass=None, separation
                   invert=invert)
     sr = search_range if search_range is not None else max(diameter / 2, 1.0)
     check_range("search_range", sr, 0, None, unit="px")
-    reader = open_video(video, fps=fps)
+    if int(stitch_gap) != stitch_gap or stitch_gap < 0:
+        raise InputError("stitch_gap", stitch_gap, "an integer >= 0 [frames] (0: off)")
+    reader_name = reader
+    reader = open_video(video, fps=fps, reader=reader_name)
     meta_v = dict(reader.meta)
     warn = []
     fps_used = meta_v.get("fps")
@@ -68,10 +71,25 @@ def track_video(video, out=None, *, diameter: int = 11, minmass=None, separation
     fps_from_file = reader.meta.get("fps") if fps is None else None
     reader.close()
     n_link = 0
+    diag = None
     if link and len(feats):
-        from harness.video.link import link as link_features
+        from harness.video.link import diagnose, link as link_features, stitch
         feats = link_features(feats, sr, memory=memory, drift=drift)
+        st_info = None
+        if stitch_gap:
+            feats, st_info = stitch(feats, int(stitch_gap), sr)
         n_link = int(feats["particle"].nunique())
+        # grains enter and leave at the image border (or at the stripe band's edge)
+        edge = loc.diameter + sr
+        diag = diagnose(feats, (0, meta_v["width"], 0, meta_v["height"]), edge,
+                        frames=(0, b - a - 1))
+        if roi is not None:
+            r1 = roi[1] if roi[1] is not None else meta_v["height"]
+            diag = diagnose(feats, (0, meta_v["width"], r1, meta_v["height"]), edge,
+                            frames=(0, b - a - 1))
+        diag["stitch"] = st_info
+        if not diag["one_track_per_grain"]:
+            print(f"drumrheo track: warning: {diag['message']}", file=sys.stderr)
     dr = pd.DataFrame(drum, columns=["frame", "x_drum"]) if drum else None
     if dr is not None:
         dr = dr[np.isfinite(dr["x_drum"])]
@@ -84,8 +102,11 @@ def track_video(video, out=None, *, diameter: int = 11, minmass=None, separation
                 "detector": {"diameter": loc.diameter, "minmass": loc.minmass,
                              "separation": loc.separation, "percentile": loc.percentile,
                              "invert": loc.invert, "refine": loc.refine},
-                "link": {"search_range": sr, "memory": memory, "drift": list(drift)}
+                "link": {"search_range": sr, "memory": memory, "drift": list(drift),
+                         "stitch_gap": int(stitch_gap),
+                         "breaks": None if diag is None else diag["n_breaks"]}
                 if link else None,
+                "reader": reader_name,
                 "stripe_roi": stripe_roi})
     tr = Tracks(feats, dr, meta)
     if out is not None:
@@ -93,7 +114,9 @@ def track_video(video, out=None, *, diameter: int = 11, minmass=None, separation
     summary = dict(out=None if out is None else str(out), n_frames=b - a,
                    n_features=int(len(feats)), features_per_frame=len(feats) / max(b - a, 1),
                    n_tracks=n_link, drum_frames=0 if dr is None else int(len(dr)),
-                   fps=fps_used, mm_per_px=mm)
+                   fps=fps_used, mm_per_px=mm,
+                   n_breaks=None if diag is None else diag["n_breaks"],
+                   one_track_per_grain=None if diag is None else diag["one_track_per_grain"])
     return tr, summary
 
 

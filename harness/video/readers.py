@@ -160,8 +160,8 @@ class MovieReader(VideoReader):
         h = int(self._cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
         fps = float(self._cap.get(cv2.CAP_PROP_FPS)) or None
         self._pos = 0
-        self.meta = dict(kind="movie", path=self._path, fps=fps, bit_depth=8, container_bits=8,
-                         width=w, height=h, n_frames=n, dtype="uint8")
+        self.meta = dict(kind="movie", reader="opencv", path=self._path, fps=fps, bit_depth=8,
+                         container_bits=8, width=w, height=h, n_frames=n, dtype="uint8")
 
     def _read(self, k):
         cv2 = self._cv2
@@ -177,6 +177,75 @@ class MovieReader(VideoReader):
         if self._cap is not None:
             self._cap.release()
             self._cap = None
+
+
+class PyAVReader(VideoReader):
+    """AVI/MP4/MKV/... through PyAV (FFmpeg's libraries): a second decoding path beside
+    OpenCV's, with exact frame indexing. Opening demuxes the packets once (no decoding) to
+    list every frame's presentation time; ``reader[k]`` decodes forward when k follows the
+    last frame read, else seeks to the keyframe before frame k and decodes up to it. Frames
+    are converted to RGB by FFmpeg and to grey by ``to_grey`` (the same luminance as the
+    OpenCV path)."""
+
+    def __init__(self, path):
+        try:
+            import av
+        except ImportError:                                       # pragma: no cover
+            raise InputError("reader", "pyav", "an installed PyAV (pip install av)") from None
+        self._path = str(path)
+        try:
+            self._c = av.open(self._path)
+        except Exception as e:
+            raise InputError("video", self._path, "a movie file FFmpeg can open", str(e)) from None
+        if not self._c.streams.video:
+            raise InputError("video", self._path, "a file with a video stream")
+        st = self._c.streams.video[0]
+        pts = sorted(p.pts for p in self._c.demux(st) if p.pts is not None and p.size)
+        self._pts = np.asarray(pts, dtype=np.int64)
+        self._index = {int(t): i for i, t in enumerate(self._pts)}
+        rate = st.average_rate or st.guessed_rate
+        fps = float(rate) if rate else None
+        self._st = st
+        self._gen = None
+        self._next = None
+        self.meta = dict(kind="movie", reader="pyav", path=self._path, fps=fps, bit_depth=8,
+                         container_bits=8, width=int(st.codec_context.width),
+                         height=int(st.codec_context.height), n_frames=int(len(self._pts)),
+                         dtype="uint8", codec=st.codec_context.name)
+
+    def _restart(self, k):
+        self._c.seek(int(self._pts[k]), stream=self._st, backward=True, any_frame=False)
+        self._gen = self._c.decode(self._st)
+
+    def _read(self, k):
+        if self._gen is None or k != self._next:
+            self._restart(k)
+        target = int(self._pts[k])
+        for fr in self._gen:
+            if fr.pts is None or fr.pts < target:
+                continue
+            if fr.pts > target:                  # seek overshot (no keyframe before k)
+                break
+            self._next = k + 1
+            return to_grey(fr.to_ndarray(format="rgb24"))
+        if k > 0 and self._restart_from_start(k):
+            return self._read(k)
+        raise IndexError(f"frame {k} could not be decoded from {self._path}")
+
+    def _restart_from_start(self, k):
+        # a stream whose first keyframe is late: decode from the start instead of seeking
+        if getattr(self, "_from_start", False):
+            return False
+        self._from_start = True
+        self._c.seek(0, stream=self._st)
+        self._gen = self._c.decode(self._st)
+        self._next = k
+        return True
+
+    def close(self):
+        if self._c is not None:
+            self._c.close()
+            self._c = None
 
 
 class TiffReader(VideoReader):
@@ -270,11 +339,14 @@ class FolderReader(VideoReader):
         return a
 
 
-def open_video(path, fps: float | None = None) -> VideoReader:
+def open_video(path, fps: float | None = None, reader: str = "opencv") -> VideoReader:
     """Open a video by extension (.cihx/.cih/.mraw, .avi/.mp4/..., .tif/.tiff) or a folder.
 
-    ``fps`` overrides (or supplies) the frame rate in ``meta``.
+    ``fps`` overrides (or supplies) the frame rate in ``meta``; ``reader`` chooses the movie
+    decoder ("opencv" or "pyav"; other formats have one reader each).
     """
+    if reader not in ("opencv", "pyav"):
+        raise InputError("reader", reader, "'opencv' or 'pyav'")
     p = Path(path)
     if not p.exists():
         raise InputError("video", str(path), "an existing file or folder")
@@ -285,7 +357,7 @@ def open_video(path, fps: float | None = None) -> VideoReader:
         if ext in PHOTRON_EXT:
             r = PhotronReader(p)
         elif ext in MOVIE_EXT:
-            r = MovieReader(p)
+            r = PyAVReader(p) if reader == "pyav" else MovieReader(p)
         elif ext in TIFF_EXT:
             r = TiffReader(p)
         else:

@@ -11,6 +11,7 @@ import pytest
 
 from continuum.errors import InputError
 from harness.video.readers import open_video, unpack12, LUMA
+from harness.video.score import match_frame
 
 
 def sha(a):
@@ -157,3 +158,91 @@ def test_bad_paths(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(InputError, match="no image"):
         open_video(tmp_path / "empty")
+
+
+def _write_movie(path, frames, fps=50, codec="libx264", pix="yuv420p", opts=None):
+    import av
+    c = av.open(str(path), "w")
+    st = c.add_stream(codec, rate=fps)
+    st.height, st.width = frames[0].shape
+    st.pix_fmt = pix
+    if opts:
+        st.options = opts
+    for f in frames:
+        fr = av.VideoFrame.from_ndarray(np.repeat(f[:, :, None], 3, 2), format="rgb24")
+        for p in st.encode(fr):
+            c.mux(p)
+    for p in st.encode():
+        c.mux(p)
+    c.close()
+
+
+def _marked_frames(n, shape, seed=0):
+    """Rendered grains moving downhill, plus a frame-number bar code in the top rows."""
+    from harness.video.artificial import render_frame
+    rng = np.random.default_rng(seed)
+    h, w = shape
+    xs0 = np.linspace(16, w - 16, 6) + rng.uniform(-1, 1, 6)         # apart, inside
+    ys0 = np.where(np.arange(6) % 2, 26.0, 44.0) + rng.uniform(0, 1, 6)
+    out, truth = [], []
+    for k in range(n):
+        xs, ys = xs0 + 0.3 * np.sin(0.4 * k), ys0 + 0.35 * k
+        img = render_frame(shape, xs, ys, x_drum=None, rng=rng, background=50, gradient=0)
+        img[:10] = 0
+        for b in range(7):                          # 7 bits of k, 6 px per bit, bright = 1
+            if (k >> b) & 1:
+                img[2:8, 4 + 8 * b:10 + 8 * b] = 250
+        out.append(img)
+        truth.append(np.c_[xs, ys])
+    return out, truth
+
+
+def _code(img):
+    return sum(1 << b for b in range(7) if img[3:7, 5 + 8 * b:9 + 8 * b].mean() > 125)
+
+
+@pytest.mark.parametrize("shape,pix,opts", [((96, 128), "yuv420p", {"g": "12", "bf": "3"}),
+                                            ((77, 131), "yuv444p", {"g": "9", "bf": "2"})])
+def test_mp4_two_decoders_agree_and_seek_exactly(tmp_path, shape, pix, opts):
+    """H.264 with B-frames and short GOPs (also an odd frame size): OpenCV and PyAV give the
+    same frame count, fps, pixels, sequentially and in random order; every frame is the one
+    its bar code says; the detector finds the same grains on both."""
+    from harness.video.detect import Locator
+    from harness.video.readers import open_video
+    frames, truth = _marked_frames(40, shape)
+    p = tmp_path / "m.mp4"
+    _write_movie(p, frames, pix=pix, opts=dict(opts, crf="12"))
+    rc, ra = open_video(p), open_video(p, reader="pyav")
+    assert ra.meta["reader"] == "pyav" and rc.meta["reader"] == "opencv"
+    assert len(rc) == len(ra) == 40 and rc.meta["fps"] == ra.meta["fps"] == 50.0
+    assert (ra.meta["height"], ra.meta["width"]) == shape
+    seq_c, seq_a = [rc[k] for k in range(40)], [ra[k] for k in range(40)]
+    assert [_code(f) for f in seq_a] == list(range(40))
+    for a, c in zip(seq_a, seq_c):
+        assert a.shape == shape and np.abs(a.astype(int) - c.astype(int)).max() <= 1
+    order = np.random.default_rng(1).permutation(40)
+    for k in order[:15]:                             # random access on both
+        np.testing.assert_array_equal(ra[int(k)], seq_a[k])
+        np.testing.assert_array_equal(rc[int(k)], seq_c[k])
+    loc = Locator(11, minmass=200)
+    err = []
+    for k in range(0, 40, 5):
+        fa, fc = loc.locate(seq_a[k]), loc.locate(seq_c[k])
+        i, j = match_frame(fa[:, [1, 0]], truth[k], 2.0)
+        err.append(fa[i][:, [1, 0]] - truth[k][j])
+        assert len(fa) == len(fc) and np.abs(fa[:, :2] - fc[:, :2]).max() < 0.02
+    err = np.concatenate(err)
+    assert len(err) == 8 * 6 and np.sqrt(np.mean(err ** 2)) < 0.1   # lossy, but close
+    rc.close()
+    ra.close()
+
+
+def test_pyav_bad_input(tmp_path):
+    from continuum.errors import InputError
+    from harness.video.readers import open_video
+    bad = tmp_path / "x.mp4"
+    bad.write_bytes(b"not a movie")
+    with pytest.raises(InputError, match="video"):
+        open_video(bad, reader="pyav")
+    with pytest.raises(InputError, match="reader"):
+        open_video(bad, reader="gstreamer")
