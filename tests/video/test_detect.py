@@ -236,3 +236,44 @@ def test_uint8_bandpass_fast_path_is_exact():
         fast = detect.bandpass(raw, 1.0, m, 1.0)
         ref = detect.bandpass_numpy(raw, 1.0, m, 1.0)
         assert np.abs(fast - ref).max() < 1e-4
+
+
+def test_x_and_y_are_treated_alike():
+    """Transposing the frame transposes the features: no axis-specific step (filter order,
+    index, anchor, shift rule). The only asymmetric step is trackpy's truncation of the integer
+    boxcar after its first (row) pass, worth < 0.01 px RMS; on bright-core beads the RMS of
+    the x and y errors against truth agree."""
+    L = detect.Locator(9, minmass=150)
+    D, ex, ey = [], [], []
+    for seed in (7, 8):
+        for img, truth in bright_core_frames(2, seed):
+            a = L.locate(img)
+            b = L.locate(np.ascontiguousarray(img.T))[:, [1, 0]]
+            i, j = match_frame(a[:, [1, 0]], b[:, [1, 0]], 1.0)
+            assert len(i) == len(a) == len(b)
+            D.append(a[i, :2] - b[j])
+            e, _ = errors(a[:, :2], truth)
+            ex.append(e[:, 0])
+            ey.append(e[:, 1])
+    D = np.concatenate(D)
+    assert np.sqrt(np.mean(D ** 2)) < 0.01 and np.abs(D).max() < 0.05
+    rx, ry = np.sqrt(np.mean(np.concatenate(ex) ** 2)), np.sqrt(np.mean(np.concatenate(ey) ** 2))
+    assert abs(rx / ry - 1) < 0.1
+
+
+def test_highlight_off_centre_biases_both_detectors_alike():
+    """A lamp above the field puts each bead's highlight 1 px toward it: a centre-of-brightness
+    detector (drumrheo and trackpy alike) follows the highlight, not the bead, by more than the
+    offset in y (the dark rim's bandpassed halo is lopsided too); x errors stay small because
+    the lamp is far above the field's middle. Measured, not mended: the bias is a property of
+    the optics, the same for both detectors to 0.01 px."""
+    import trackpy as tp
+    L = detect.Locator(9, minmass=150)
+    eo, et = [], []
+    for img, truth in bright_core_frames(2, 9, highlight_px=1.0):
+        eo.append(errors(L.locate(img)[:, :2], truth)[0])
+        eo_t = tp.locate(img, 9, minmass=150)[["y", "x"]].to_numpy()
+        et.append(errors(eo_t, truth)[0])
+    eo, et = np.concatenate(eo), np.concatenate(et)
+    assert -1.5 < eo[:, 1].mean() < -1.0 and abs(eo[:, 0].mean()) < 0.05
+    assert np.abs(eo.mean(0) - et.mean(0)).max() < 0.01
