@@ -1,16 +1,21 @@
-"""``drumrheo bench tracker``: drumrheo's detector and trackpy.locate side by side on one
-rendered movie with known truth (speed against error, one run, same frames, same machine).
+"""``drumrheo bench tracker``: drumrheo's detector and trackpy.locate side by side on
+rendered movies with known truth (speed against error, one run, same frames, same machine).
 
-Movie: ``harness.video.artificial.synthetic_movie`` (default 1048 frames, 512 x 512, ~300 grains,
-500 fps, drum 2.5 px at 4 Hz, grains 1.6-2.5 px with a depth-dependent lag, ~2 px/frame
-downhill, grains entering and leaving, motion blur of a quarter frame, shot + read noise).
+Movies: ``harness.video.artificial.synthetic_movie`` (default 1048 frames, 512 x 512, ~300
+grains, 500 fps, drum 2.5 px at 4 Hz, grains 1.6-2.5 px with a depth-dependent lag, ~2
+px/frame downhill, grains entering and leaving, motion blur of a quarter frame, shot + read
+noise), rendered in two optics (``OPTICS``): Gaussian specular spots on a dark drum
+(diameter 11) and glass beads in brightfield, a bright core in a dark rim on grey
+(``bright_core``, diameter 9, 400 frames by default).
 
-Both detectors get the same uint8 frames and the same parameters (diameter 11, minmass,
+Both detectors get the same uint8 frames and the same parameters (diameter, minmass,
 separation = diameter + 1, percentile 64), run single-threaded (cv2.setNumThreads(1);
 trackpy.locate frame by frame, no multiprocessing). Speed: frames/s as the median of
-``repeats`` interleaved repeats over ``timing_frames`` frames. Accuracy: the full movie
-through detection -> stripe drum tracking -> linking (trackpy.link + drift predictor) ->
-harness.analysis.phase, scored by harness.video.score against the truth.
+``repeats`` repeats over ``timing_frames`` frames, each repeat timing both back to back; the
+ratio is the median of the repeats' ratios (wall clock, and thread CPU time beside it).
+Accuracy: the full movie through detection -> stripe drum tracking -> linking (trackpy.link +
+drift predictor) -> harness.analysis.phase, scored by harness.video.score against the truth,
+with the Cramer-Rao bound of the optics (harness.video.crlb) beside the RMS.
 """
 from __future__ import annotations
 
@@ -89,7 +94,7 @@ OPTICS = {
 OPTICS_KEYS = JSON_KEYS + ("crlb_px",)
 
 
-def run_movie(optics="gaussian", n_frames=1048, repeats=3, timing_frames=60, seed=1,
+def run_movie(optics="gaussian", n_frames=1048, repeats=5, timing_frames=60, seed=1,
               progress=True, crlb_sample=200, **over):
     """One rendered movie through both detectors: (out, extra, res) as in ``run``."""
     import cv2
@@ -156,7 +161,10 @@ def run_movie(optics="gaussian", n_frames=1048, repeats=3, timing_frames=60, see
                dphi_err_drumrheo=ph["dphi_err_drumrheo"], dphi_err_trackpy=ph["dphi_err_trackpy"],
                dphi_err_truth=ph["dphi_err_truth"], crlb_px=cr["crlb_px"])
     extra = dict(
-        optics=optics, speed_ratio=fps_d / fps_t, speed_ratio_cpu=float(np.median(ct) / np.median(cd)),
+        # paired: each repeat times both detectors back to back, so the ratio of a repeat
+        # sees one load; the median over repeats is the figure
+        optics=optics, speed_ratio=float(np.median(np.array(tt) / np.array(td))),
+        speed_ratio_cpu=float(np.median(np.array(ct) / np.array(cd))),
         timing_frames=nt, repeats=repeats,
         timing_s_drumrheo=td, timing_s_trackpy=tt, cpu_s_drumrheo=cd, cpu_s_trackpy=ct,
         full_run_fps_drumrheo=n_frames / t_full_d, full_run_fps_trackpy=n_frames / t_full_t,
@@ -188,7 +196,7 @@ def run_movie(optics="gaussian", n_frames=1048, repeats=3, timing_frames=60, see
     return out, extra, res
 
 
-def run(n_frames=1048, repeats=3, timing_frames=60, out_dir="runs/bench/tracker", seed=1,
+def run(n_frames=1048, repeats=5, timing_frames=60, out_dir="runs/bench/tracker", seed=1,
         progress=True, write=True, optics=("gaussian", "bright_core"), bright_frames=None,
         **over):
     """Both optics, side by side: the default (Gaussian) movie's figures at the top level
@@ -239,7 +247,7 @@ def table(out, extra) -> str:
         lines.append(f"| {name:{w}} | {fmt.format(a):>11} | {fmt.format(b):>11} |")
     lines.append(f"\nspeed ratio drumrheo/trackpy = {extra['speed_ratio']:.2f} wall clock, "
                  f"{extra['speed_ratio_cpu']:.2f} thread CPU time (medians of {extra['repeats']} "
-                 f"interleaved repeats over {extra['timing_frames']} frames; full run "
+                 f"paired repeats over {extra['timing_frames']} frames; full run "
                  f"{extra['full_run_fps_drumrheo']:.1f} vs {extra['full_run_fps_trackpy']:.1f} "
                  f"frames/s)")
     cr = extra["crlb"]

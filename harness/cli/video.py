@@ -38,7 +38,7 @@ def register(subparsers, bench_subparsers):
     b = bench_subparsers.add_parser(
         "tracker", help="drumrheo's detector vs trackpy.locate on a rendered movie with truth")
     b.add_argument("--frames", type=int, default=1048, help="movie length (1048)")
-    b.add_argument("--repeats", type=int, default=3, help="timing repeats (3)")
+    b.add_argument("--repeats", type=int, default=5, help="timing repeats (5)")
     b.add_argument("--timing-frames", type=int, default=60,
                    help="frames per timing repeat (60)")
     b.add_argument("--optics", default="gaussian,bright_core",
