@@ -102,7 +102,7 @@ def run_movie(optics="gaussian", n_frames=1048, repeats=5, timing_frames=60, see
     from harness.video.artificial import synthetic_movie, render_tracks
     from harness.video.crlb import movie_crlb
     from harness.video.detect import Locator, COLUMNS
-    from harness.video.link import link
+    from harness.video.link import diagnose, link, stitch
     from harness.video.stripe import drum_displacement
     from harness.video import score as vs
     o = OPTICS[optics]
@@ -147,6 +147,13 @@ def run_movie(optics="gaussian", n_frames=1048, repeats=5, timing_frames=60, see
                                 exclude_rows=tuple(sr))
         linked = link(det, p["search_range"], memory=p["memory"], drift=drift)
         tracked[name] = _as_tracks(linked, x_drum, truth.meta, name)
+        # breaks (tracks beginning or ending inside the field), before and after stitching
+        y0 = params["y_range"][0]
+        region = (0, shape[1], y0, y0 + int((params["y_range"][1] - y0) // 26.0) * 26.0)
+        edge = d + p["search_range"]
+        ps["link"] = diagnose(linked, region, edge, frames=(0, n_frames - 1))
+        st, info = stitch(linked, 10, p["search_range"])
+        ps["stitched"] = dict(diagnose(st, region, edge, frames=(0, n_frames - 1)), **info)
         res[name] = ps
     edges = vs.band_edges(params["y_range"], p["n_bins"])
     ph = vs.phase_scores(truth, tracked, edges)
@@ -190,6 +197,11 @@ def run_movie(optics="gaussian", n_frames=1048, repeats=5, timing_frames=60, see
                         drumrheo=ph["dphi_drumrheo"], trackpy=ph["dphi_trackpy"]),
         n_tracks_drumrheo=tracked["drumrheo"].n_tracks, n_tracks_trackpy=tracked["trackpy"].n_tracks,
         n_tracks_true=int(truth.features["particle"].nunique()),
+        **{f"{k}_{name}": v for name in ("drumrheo", "trackpy") for k, v in (
+            ("n_breaks", res[name]["link"]["n_breaks"]),
+            ("n_breaks_stitched", res[name]["stitched"]["n_breaks"]),
+            ("n_tracks_stitched", res[name]["stitched"]["n_tracks"]),
+            ("n_stitched", res[name]["stitched"]["n_stitched"]))},
         params=dict(p, movie=params, optics=optics), cv2_threads=1,
         note="absolute frames/s measured on a 2-core machine shared with other jobs; "
              "the ratio is measured side by side, interleaved, in one run")
@@ -236,6 +248,11 @@ def table(out, extra) -> str:
              out["lock_trackpy"], "{:.3f}"),
             ("tracks (true: %d)" % extra["n_tracks_true"], extra["n_tracks_drumrheo"],
              extra["n_tracks_trackpy"], "{:d}"),
+            ("breaks inside the field", extra["n_breaks_drumrheo"],
+             extra["n_breaks_trackpy"], "{:d}"),
+            ("tracks / breaks after stitching (gap 10)",
+             f"{extra['n_tracks_stitched_drumrheo']}/{extra['n_breaks_stitched_drumrheo']}",
+             f"{extra['n_tracks_stitched_trackpy']}/{extra['n_breaks_stitched_trackpy']}", "{}"),
             ("dphi error [rad]", out["dphi_err_drumrheo"], out["dphi_err_trackpy"], "{:.4f}"),
             ("dphi error - truth-fed floor [rad]", extra["dphi_excess_drumrheo"],
              extra["dphi_excess_trackpy"], "{:+.4f}"),
