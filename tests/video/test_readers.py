@@ -246,3 +246,24 @@ def test_pyav_bad_input(tmp_path):
         open_video(bad, reader="pyav")
     with pytest.raises(InputError, match="reader"):
         open_video(bad, reader="gstreamer")
+
+
+def test_track_cli_pyav_stitch(tmp_path, capsys):
+    """drumrheo track on an MP4 through PyAV, with stitching: one JSON line with the link
+    diagnostic (the six grains stay inside the field, so none may break)."""
+    import json
+    from harness.cli import main
+    frames, _ = _marked_frames(30, (96, 128))
+    for f in frames:
+        f[:10] = 50                                   # no bar code: grains only
+    p = tmp_path / "g.mp4"
+    _write_movie(p, frames, opts={"crf": "12"})
+    out = tmp_path / "g.h5"
+    rc = main(["track", str(p), "--out", str(out), "--diameter", "11", "--minmass", "200",
+               "--reader", "pyav", "--stitch-gap", "5", "--search-range", "4", "--json"])
+    assert rc == 0
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.strip()]
+    s = json.loads(lines[-1])
+    assert s["n_tracks"] == 6 and s["n_breaks"] == 0 and s["one_track_per_grain"] is True
+    assert main(["track", str(p), "--out", str(tmp_path / "b.h5"), "--stitch-gap", "-1"]) == 2
+    assert not (tmp_path / "b.h5").exists()
