@@ -24,8 +24,10 @@ Differences from trackpy, on purpose: the bandpassed image stays float32 (trackp
 it to the raw dtype, 8 bit for float input, and truncates before centroiding;
 ``quantize=True`` reproduces that exactly); the integer boxcar's truncation *is*
 reproduced (it shifts the background by ~1 grey level and decides which faint features
-pass the threshold); the percentile gate is taken from a 4096-bin histogram of every other
-row and column; the filters are OpenCV's separable filters; the hot parts (percentile,
+pass the threshold; for uint8 frames it is computed exactly in integers, see ``bandpass``);
+the percentile gate is taken from a 4096-bin histogram of every other row and column; the
+filters are OpenCV's separable filters, the dilation placed as scipy's (``grey_dilation``);
+size, ecc, signal and raw_mass are only computed above ``minmass``; the hot parts (percentile,
 refinement and characterisation, duplicate removal, noise) are numba kernels
 (``engine="numba"``) with a plain-numpy twin (``engine="numpy"``) that the tests use as
 the reference. ``refine="gauss"`` adds a Gaussian-weighted centroid after the COM
