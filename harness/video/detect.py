@@ -29,7 +29,7 @@ the percentile gate is taken from a 4096-bin histogram of every other row and co
 filters are OpenCV's separable filters, the dilation placed as scipy's (``grey_dilation``);
 size, ecc, signal and raw_mass are only computed above ``minmass``; the hot parts (percentile,
 refinement and characterisation, duplicate removal, noise) are numba kernels
-(``engine="numba"``) with a plain-numpy twin (``engine="numpy"``) that the tests use as
+(``backend="numba"``) with a plain-numpy twin (``backend="numpy"``) that the tests use as
 the reference. ``refine="gauss"`` adds a Gaussian-weighted centroid after the COM
 (an option; it did not beat COM under shot noise on the rendered frames, so COM is default). Output columns and definitions are trackpy's: y, x, mass, size, ecc,
 signal, raw_mass, ep (+ frame from ``batch``).
@@ -424,7 +424,7 @@ class Locator:
 
     def __init__(self, diameter, minmass=None, maxsize=None, separation=None, noise_size=1.0,
                  smoothing_size=None, threshold=None, invert=False, percentile=64.0,
-                 topn=None, max_iterations=10, engine="numba", refine="com",
+                 topn=None, max_iterations=10, backend="numba", refine="com",
                  gauss_sigma=None, gauss_iterations=4, quantize=False):
         d = int(diameter)
         if d != diameter or d < 3 or d % 2 == 0:
@@ -445,9 +445,9 @@ class Locator:
         if not 0 <= self.percentile <= 100:
             raise InputError("percentile", percentile, "0 <= percentile <= 100")
         self.topn, self.max_iterations = topn, max(int(max_iterations), 1)
-        if engine not in ("numba", "numpy"):
-            raise InputError("engine", engine, "'numba' or 'numpy'")
-        self.engine = engine
+        if backend not in ("numba", "numpy"):
+            raise InputError("backend", backend, "'numba' or 'numpy'")
+        self.backend = backend
         if refine not in ("gauss", "com"):
             raise InputError("refine", refine, "'gauss' or 'com'")
         self.refine = refine
@@ -476,7 +476,7 @@ class Locator:
             wdt = int(self._disk[r + ddy].sum()) // 2
             half[wdt] = ddy
         self._rects = [np.ones((2 * ddy + 1, 2 * wdt + 1), np.uint8) for wdt, ddy in half.items()]
-        if engine == "numba":
+        if backend == "numba":
             _kernels()
 
     def _dilate_disk(self, mask):
@@ -500,7 +500,7 @@ class Locator:
     def locate(self, image) -> np.ndarray:
         cv2 = self._cv2
         raw, thr = self._prepare(image)
-        numba = self.engine == "numba"
+        numba = self.backend == "numba"
         if numba:
             bp = bandpass(raw, self.noise_size, self.smoothing_size, thr)
         else:
@@ -515,7 +515,7 @@ class Locator:
                              else np.uint8).max
                 scale = q / imax
                 bp = np.floor(bp * np.float32(scale))
-        pthr = percentile_threshold(bp, self.percentile, self.engine)
+        pthr = percentile_threshold(bp, self.percentile, self.backend)
         if not np.isfinite(pthr):
             return np.empty((0, 8))
         k = max(self.dil_size, 1)
@@ -570,12 +570,12 @@ class Locator:
         return np.column_stack([ref, ep])
 
 
-def percentile_threshold(bp, percentile, engine="numba"):
+def percentile_threshold(bp, percentile, backend="numba"):
     """The percentile of the non-zero bandpassed pixels (trackpy's peak gate), on every other
     row and column (a 1/4 sample: the gate only removes faint noise peaks). numba: from a
     4096-bin histogram over [0, image max], linear inside the bin (resolution max/4096);
     numpy: np.percentile."""
-    if engine == "numba":
+    if backend == "numba":
         import cv2
         vmax = float(cv2.minMaxLoc(bp)[1]) if bp.size else 0.0
         return float(_NB["pct"](bp, float(percentile), 2, vmax))

@@ -76,7 +76,7 @@ def test_kernels_match_numpy_twin(frames):
                                   cv2.dilate(sup0, L._disk))      # the disk as rectangles
     # whole pipeline: numba engine vs numpy engine
     fa = detect.Locator(11, minmass=300).locate(img)
-    fb = detect.Locator(11, minmass=300, engine="numpy").locate(img)
+    fb = detect.Locator(11, minmass=300, backend="numpy").locate(img)
     assert abs(len(fa) - len(fb)) <= 2
     i, j = match_frame(fa[:, [1, 0]], fb[:, [1, 0]], 0.5)
     assert len(i) >= len(fb) - 2
