@@ -93,7 +93,7 @@ RULES: dict[str, dict[str, Num | str]] = {
     "track": {"diameter": Num(3, 201, odd=True), "minmass": NONNEG, "separation": POS,
               "percentile": Num(0, 100, hi_open=True), "search_range": POS,
               "memory": Num(0, 10_000, integer=True), "fps": Num(0, 1e6, lo_open=True),
-              "mm_per_px": POS},
+              "mm_per_px": POS, "stitch_gap": Num(0, 10_000, integer=True)},
     "continuum steady": dict(_LAYER),
     "continuum linear": {"tau": Num(0, 1e6, lo_open=True)},
     "continuum response": dict(_LAYER, **_SOLVE),
@@ -106,7 +106,8 @@ RULES: dict[str, dict[str, Num | str]] = {
     "bench dem": {"repeats": Num(1, 1000, integer=True), "steps": Num(1, 10**8, integer=True)},
     "bench tracker": {"frames": Num(2, 10**6, integer=True),
                       "repeats": Num(1, 1000, integer=True),
-                      "timing_frames": Num(1, 10**6, integer=True), "seed": SEED},
+                      "timing_frames": Num(1, 10**6, integer=True), "seed": SEED,
+                      "bright_frames": Num(20, 10**6, integer=True)},
     "bench continuum": {"workers": WORKERS},
 }
 
