@@ -95,7 +95,10 @@ def is_run_folder(path: Path) -> bool:
             return True
     except (OSError, ValueError):
         pass
-    entries = {e.name for e in path.iterdir()}
+    import re
+    # a kill -9 inside an atomic write leaves its hidden temp file (continuum.io: .NAME.tmpPID)
+    entries = {e.name for e in path.iterdir()
+               if not re.fullmatch(r"\..+\.tmp\d+(\.\w+)?|\.drumrheo-probe-.*", e.name)}
     return entries <= RUN_ENTRIES and "status.json" not in entries
 
 

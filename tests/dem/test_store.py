@@ -147,6 +147,7 @@ def test_foreign_folder_is_not_a_run(tmp_path):
     assert is_run_folder(tmp_path / "empty")
     killed_early = RunDir(tmp_path / "k").create()          # deck/, restart/, segments/
     (killed_early.path / ".lock").write_text("")
+    (killed_early.path / ".spec.toml.tmp4242").write_text("killed inside an atomic write")
     assert is_run_folder(killed_early.path)
     mine = tmp_path / "mine"
     (mine / "restart").mkdir(parents=True)
