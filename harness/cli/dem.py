@@ -19,6 +19,8 @@ def register(subparsers, bench_subparsers) -> None:
     p.add_argument("spec", type=Path, help="SPEC.toml")
     p.add_argument("--out", type=Path, required=True, help="folder for the deck")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.add_argument("--engine", choices=("liggghts", "lammps"), default="liggghts",
+                   help="deck for this engine (default liggghts)")
     p.set_defaults(func=cmd_deck)
 
     p = subparsers.add_parser("run", help="run a spec with LIGGGHTS into runs/<name>/")
@@ -28,6 +30,9 @@ def register(subparsers, bench_subparsers) -> None:
     p.add_argument("--name", default=None, help="run folder name (default: spec name-digest)")
     p.add_argument("--json", action="store_true", help="print the final status as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--engine", choices=("liggghts", "lammps"), default="liggghts",
+                   help="DEM engine (default liggghts); lammps runs the same spec with the "
+                        "LAMMPS decks into runs/<name>-lammps-<digest>/")
     p.set_defaults(func=cmd_run)
 
     p = subparsers.add_parser("sweep", help="run a grid of specs (SWEEP.toml), resumable")
@@ -56,6 +61,9 @@ def cmd_deck(args) -> int:
     from harness.dem import deck as deckmod
     from harness.cli import emit_json
     spec = _load(args.spec)
+    if getattr(args, "engine", "liggghts") == "lammps":
+        from harness.dem import lammps as deckmod            # noqa: F811 (same interface)
+        deckmod.check_supported(spec)
     args.out.mkdir(parents=True, exist_ok=True)
     rdk = deckmod.render_deck(spec, args.out)
     info = {"spec": str(args.spec), "digest": spec.digest(), "out": str(args.out),
@@ -78,8 +86,15 @@ def cmd_run(args) -> int:
     from harness.dem.runner import run_spec
     if args.np < 1:
         raise InputError("--np", args.np, "an integer >= 1")
+    from harness.dem import lammps
     spec = _load(args.spec)                     # raises InputError before any engine
-    st = run_spec(spec, args.runs_dir, name=args.name, nprocs=args.np,
+    eng = getattr(args, "engine", "liggghts")
+    if eng == "lammps":
+        lammps.check_supported(spec)
+    renderer = lammps.renderer_for(eng)
+    engine = lammps.find_engine(eng)
+    st = run_spec(spec, args.runs_dir, name=args.name or lammps.default_run_name(spec, eng),
+                  nprocs=args.np, renderer=renderer, engine=engine,
                   progress=not args.no_progress and not args.json)
     summary = _summary(args.runs_dir, st)
     if args.json:
@@ -99,6 +114,7 @@ def _summary(runs_dir: Path, st: dict) -> dict:
             "spec_digest": st.get("spec_digest"), "engine_version": st.get("engine_version"),
             "np": st.get("np"), "wall_time_s": float(st.get("wall_time_s") or 0.0),
             "n_dumps": int(st.get("n_dumps") or 0), "segments": len(st.get("segments", [])),
+            "engine": st.get("engine", "liggghts"),
             "redone": st.get("redone", True), "error": st.get("error")}
 
 

@@ -199,7 +199,8 @@ def stale_engine_alive(pid: int | None, run_dir: Path) -> bool:
         cwd = os.readlink(f"/proc/{pid}/cwd")
     except OSError:
         return False
-    return ("liggghts" in cmd or "mpirun" in cmd) and \
+    exe = Path(cmd.split("\0", 1)[0]).name
+    return ("liggghts" in cmd or "mpirun" in cmd or exe in ("lmp", "mpiexec.hydra")) and \
         os.path.realpath(cwd) == os.path.realpath(run_dir)
 
 

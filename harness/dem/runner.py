@@ -410,7 +410,8 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
                "restart_file": str(restart_file.relative_to(rd.path)) if restart_file else None,
                "np": nprocs, "argv": proc.argv, "started_at": now_iso()}
         rd.write_status(state="running", name=rd.path.name, spec_digest=digest, np=nprocs,
-                        engine_pid=proc.pid, drumrheo_commit=drumrheo_commit(),
+                        engine=getattr(renderer, "engine", "liggghts"), engine_pid=proc.pid,
+                        drumrheo_commit=drumrheo_commit(),
                         started_at=st.get("started_at") or now_iso(),
                         segments=segments + [seg], wall_time_s=wall, markers=plan.markers)
         last_marker_save = [dict(plan.markers)]
@@ -429,7 +430,8 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
         bar.close()
         wall += dtw
         text = screen.read_text(errors="replace") if screen.exists() else ""
-        version = parse_version(text) or version
+        # an engine profile may read its own banner (LAMMPS); LIGGGHTS' is the default
+        version = getattr(engine, "parse_version", parse_version)(text) or version
         plan.markers.update(parse_markers(text))
         errors = engine_errors(text)
         seg.update(rc=rc, wall_time_s=dtw, finished_at=now_iso())
@@ -496,6 +498,7 @@ def _finish(rd: RunDir, plan: Plan, writer: ResultsWriter, digest: str, version,
             if pref.get(k) is None:
                 pref[k] = v
     attrs = {"spec_digest": digest, "scene": plan.scene, "engine_version": version or "",
+             "engine": str(plan.scene_attrs.get("engine", "liggghts")),
              "dt": float(plan.dt), "phase_reference": pref,
              "drumrheo_commit": drumrheo_commit(), "spec_toml": rd.spec_toml.read_text(),
              "markers": plan.markers}
