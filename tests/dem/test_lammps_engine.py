@@ -1,0 +1,157 @@
+"""LAMMPS as the second engine: the tiny examples through ``drumrheo run --engine lammps``.
+
+Contract: ``drumrheo run dem_inputs/examples/tiny-drum.toml --engine lammps --runs-dir DIR``
+ends ``done`` with results.h5; the same for tiny-layer. The runs are real (the lammps wheel,
+one rank, ~5 s each); the checks are the physical ones of test_physics_engine.py for the
+LIGGGHTS decks: solid-body rotation at Omega of the deep grains, the oscillation's law as
+the engine evaluated it, the base grains on the law, a monotone u_y(z) in the layer.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harness.dem import deck as deckmod
+from harness.dem import lammps
+from harness.dem.spec import Spec
+from harness.dem.store import load_results
+
+REPO = Path(__file__).resolve().parents[2]
+EX = REPO / "dem_inputs" / "examples"
+DRUMRHEO = [sys.executable, "-m", "harness.cli"]
+
+pytestmark = pytest.mark.engine
+
+
+def cli_run(name: str, runs: Path) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    out = subprocess.run(DRUMRHEO + ["run", str(EX / f"{name}.toml"), "--engine", "lammps",
+                                     "--runs-dir", str(runs), "--json"],
+                         capture_output=True, text=True, cwd=REPO, env=env, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    info = json.loads(out.stdout.strip().splitlines()[-1])
+    return {"info": info, "spec": Spec.from_toml(EX / f"{name}.toml"),
+            "results": load_results(info["run_dir"]), "run_dir": Path(info["run_dir"])}
+
+
+@pytest.fixture(scope="module")
+def drum(tmp_path_factory):
+    return cli_run("tiny-drum", tmp_path_factory.mktemp("lammps-runs"))
+
+
+@pytest.fixture(scope="module")
+def layer(tmp_path_factory):
+    return cli_run("tiny-layer", tmp_path_factory.mktemp("lammps-runs"))
+
+
+@pytest.mark.parametrize("case", ["drum", "layer"])
+def test_contract_run_ends_done_with_results(case, request):
+    c = request.getfixturevalue(case)
+    info, rd = c["info"], c["run_dir"]
+    assert info["state"] == "done" and info["engine"] == "lammps"
+    assert (rd / "results.h5").is_file() and not (rd / "results.partial.h5").exists()
+    assert rd.name.startswith(f"tiny-{case}-lammps-")
+    st = json.loads((rd / "status.json").read_text())
+    assert st["engine"] == "lammps" and "LAMMPS" not in st["engine_version"]
+    assert "2025" in st["engine_version"]
+    r = c["results"]
+    assert r.attrs["engine"] == "lammps"
+    assert len(r) == info["n_dumps"] > 100
+    # the same spec's digest is kept in results.h5; the run store's digest names the engine
+    assert r.attrs["spec_digest"] == lammps.engine_digest(c["spec"], "lammps")
+
+
+def test_the_two_engines_never_share_a_run_folder():
+    s = Spec.from_toml(EX / "tiny-drum.toml")
+    assert lammps.engine_digest(s, "liggghts") == s.digest()
+    assert lammps.engine_digest(s, "lammps") != s.digest()
+    assert lammps.default_run_name(s, "liggghts") is None
+
+
+def test_drum_fills_stays_inside_and_rotates_at_omega(drum):
+    s, r = drum["spec"], drum["results"]
+    R, d, Om = s.scene.radius, s.grains.d_max, s.scene.omega
+    n = deckmod.n_grains(s)
+    ws, over = [], 0.0
+    for k in range(len(r)):
+        p = r.dump(k)
+        assert len(p["id"]) == n
+        y, z = p["pos"][:, 1], p["pos"][:, 2]
+        vy, vz = p["vel"][:, 1], p["vel"][:, 2]
+        rp = np.hypot(y, z)
+        over = max(over, float((rp + p["radius"]).max() - R))
+        deep = (rp > R - d) & (z < -0.5 * R)
+        ws.append(np.mean((y[deep] * vz[deep] - z[deep] * vy[deep]) / rp[deep] ** 2))
+    w = float(np.mean(ws))
+    print(f"lammps tiny drum: deep grains {w:.4f} rad/s (Omega {Om}), wall overlap "
+          f"{over / d:.3f} d")
+    assert over < 0.05 * d
+    assert abs(w / Om - 1) < 0.05            # the rotating region drags the bed, +x sense
+
+
+def test_drum_wall_law_is_the_phase_reference(drum):
+    # the region's offset variable as LAMMPS evaluated it (thermo v_xd, 8 digits) against
+    # the deck's law x_D(t) - x_D(t0) on the absolute step
+    s, r = drum["spec"], drum["results"]
+    n0 = r.attrs["phase_reference"]["osc_start_step"]
+    th = r.thermo
+    rec = np.isfinite(th["v_xd"])
+    steps, xd = th["step"][rec], th["v_xd"][rec]
+    law = deckmod.engine_offset(s, steps, n0)
+    A = s.forcing.table()[0][0]
+    print(f"lammps tiny drum: {rec.sum()} thermo rows, max |v_xd - law| = "
+          f"{np.abs(xd - law).max():.2e} m (A = {A:.2e} m)")
+    assert rec.sum() > 10 and np.abs(xd - law).max() < 1e-7 * A + 1e-15
+    # and the law in results.h5 is the one the LIGGGHTS runs carry
+    t = r.time
+    x_expect = deckmod.law_displacement(s, t, n0 * s.dt) - sum(
+        a * math.cos(p) for a, _, p in s.forcing.table())
+    assert np.abs(r.drum_displacement - x_expect).max() < 1e-12
+
+
+def test_oscillation_reaches_the_grains(drum):
+    s, r = drum["spec"], drum["results"]
+    n0 = r.attrs["phase_reference"]["osc_start_step"]
+    t = (np.asarray(r.step) - n0) * s.dt
+    ux = np.array([r.dump(k)["vel"][:, 0].mean() for k in range(len(r))])
+    (A, f, phiD), = s.forcing.table()
+    w = 2 * math.pi * f
+    M = np.c_[np.cos(w * t), np.sin(w * t), np.cos(1.37 * w * t), np.sin(1.37 * w * t),
+              np.ones_like(t), t]
+    c, *_ = np.linalg.lstsq(M, ux, rcond=None)
+    U, Un, UD = math.hypot(c[0], c[1]), math.hypot(c[2], c[3]), w * A
+    print(f"lammps tiny drum: mean u_x at {f} Hz {U:.3e} m/s, drum {UD:.3e}, unforced {Un:.1e}")
+    assert U <= UD + 3 * Un and U > 0.3 * UD and U > 5 * Un
+
+
+def test_layer_base_follows_the_law_and_flows(layer):
+    s, r = layer["spec"], layer["results"]
+    n0 = r.attrs["phase_reference"]["osc_start_step"]
+    L, d = s.slab_length, s.grains.d_max
+    p0 = r.dump(0)
+    base = p0["type"] == 3
+    assert r.step[0] == n0 and base.sum() == deckmod.deck_variables(
+        s, {"datafile": "x", "dumpdir": "d", "restartdir": "r"})["nbase"]
+    errs, z, vy = [], [], []
+    for k in range(len(r)):
+        p = r.dump(k)
+        dx = p["pos"][base, 0] - p0["pos"][base, 0]
+        dx = (dx + L / 2) % L - L / 2
+        errs.append(np.abs(dx - deckmod.engine_offset(s, p["step"], n0)).max())
+        assert np.abs(p["vel"][base, 1:]).max() == 0.0
+        z.append(p["pos"][~base, 2])
+        vy.append(p["vel"][~base, 1])
+    print(f"lammps tiny layer: base x vs law max {max(errs):.1e} m")
+    assert max(errs) < 1e-12
+    z, vy = np.concatenate(z), np.concatenate(vy)
+    edges = np.linspace(0.0, np.quantile(z, 0.98), 6)
+    prof = [vy[(z >= lo) & (z < hi)].mean() for lo, hi in zip(edges[:-1], edges[1:])]
+    print("lammps tiny layer u_y(z): " + ", ".join(f"{u:.3f}" for u in prof))
+    assert all(b > a for a, b in zip(prof[:-1], prof[1:])) and prof[-1] > 0.02
