@@ -155,3 +155,61 @@ def test_layer_base_follows_the_law_and_flows(layer):
     prof = [vy[(z >= lo) & (z < hi)].mean() for lo, hi in zip(edges[:-1], edges[1:])]
     print("lammps tiny layer u_y(z): " + ", ".join(f"{u:.3f}" for u in prof))
     assert all(b > a for a, b in zip(prof[:-1], prof[1:])) and prof[-1] > 0.02
+
+
+SHORT = {"schedule.settle": 0.02, "schedule.spinup_chunk": 0.02,
+         "schedule.spinup_min_chunks": 1, "schedule.spinup_max_chunks": 1,
+         "schedule.record": 0.1, "output.checkpoint_interval": 0.02}
+
+
+def test_kill9_then_run_again_is_bitwise(tmp_path):
+    """kill -9 of ``drumrheo run --engine lammps`` past a mid-record checkpoint, then the
+    same command again: every dump equals the uninterrupted run's, bit for bit (the deck
+    re-issues the pair style after read_restart, the wall fix restores its region's
+    motion, fix move its origin)."""
+    import signal
+    import time
+    from harness.dem.dump import read_thermo
+    from harness.dem.store import RunDir
+    spec = tmp_path / "s.toml"
+    spec.write_text(Spec.from_toml(EX / "tiny-drum.toml").replace(**SHORT).to_toml())
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    base = DRUMRHEO + ["run", str(spec), "--engine", "lammps", "--runs-dir",
+                       str(tmp_path / "runs"), "--no-progress"]
+    ref = subprocess.run(base + ["--name", "ref"], capture_output=True, text=True, env=env,
+                         timeout=300)
+    assert ref.returncode == 0, ref.stderr[-2000:]
+    rd = RunDir(tmp_path / "runs" / "k")
+    p = subprocess.Popen(base + ["--name", "k"], start_new_session=True, env=env,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    killed, t_end = False, time.monotonic() + 120
+    while time.monotonic() < t_end and p.poll() is None:
+        recs = [s for s, f in rd.checkpoints() if f.name.startswith("record-")] \
+            if rd.restart.is_dir() else []
+        scr = rd.segments / "screen.0.txt"
+        seen = read_thermo(scr.read_text(errors="replace"))["step"] \
+            if len(recs) >= 3 and scr.is_file() else []
+        if len(seen) and int(seen.max()) > sorted(recs)[1]:
+            os.killpg(p.pid, signal.SIGKILL)
+            killed = True
+            break
+        time.sleep(0.05)
+    p.wait()
+    assert killed, "the run ended before it could be killed"
+    assert rd.status()["state"] == "running" and not rd.results.exists()
+    again = subprocess.run(base + ["--name", "k", "--json"], capture_output=True, text=True,
+                           env=env, timeout=300)
+    assert again.returncode == 0, again.stderr[-2000:]
+    st = rd.status()
+    assert st["state"] == "done" and len(st["segments"]) == 2
+    k0 = st["segments"][1]["start_step"]
+    a, b = load_results(tmp_path / "runs" / "ref"), load_results(rd.path)
+    np.testing.assert_array_equal(a.step, b.step)
+    assert (a.step > k0).sum() >= 5
+    for k in range(len(a)):
+        da, db = a.dump(k), b.dump(k)
+        for key in ("id", "type", "radius", "pos", "vel"):
+            np.testing.assert_array_equal(da[key], db[key], err_msg=f"dump {k} {key}")
+    np.testing.assert_array_equal(a.drum_displacement, b.drum_displacement)
+    for col in ("c_kin", "c_rke", "v_xd"):
+        np.testing.assert_array_equal(a.thermo[col], b.thermo[col], err_msg=col)
