@@ -41,6 +41,8 @@ def register(subparsers, bench_subparsers) -> None:
     p.add_argument("--np", type=int, default=1, help="MPI ranks per run (default 1)")
     p.add_argument("--runs-dir", type=Path, default=Path("runs"), help="default runs/")
     p.add_argument("--json", action="store_true", help="one JSON object per run + summary")
+    p.add_argument("--engine", choices=("liggghts", "lammps"), default="liggghts",
+                   help="DEM engine (default liggghts; lammps runs into <sweep>-lammps/)")
     p.set_defaults(func=cmd_sweep)
 
     b = bench_subparsers.add_parser("dem", help="DEM particle-steps/s at 1 and 2 ranks; "
@@ -49,6 +51,11 @@ def register(subparsers, bench_subparsers) -> None:
     b.add_argument("--repeats", type=int, default=5, help="repeats per case (median)")
     b.add_argument("--steps", type=int, default=3000, help="engine steps per case")
     b.add_argument("--out", type=Path, default=Path("runs/bench/dem"))
+    b.add_argument("--engine", choices=("liggghts", "both"), default="liggghts",
+                   help="liggghts: speed and drumrheo's overhead (default); both: LIGGGHTS "
+                        "and LAMMPS side by side on the same scene (runs/bench/dem/engines/)")
+    b.add_argument("--ranks", default="1,2",
+                   help="with --engine both: rank counts, comma separated (default 1,2)")
     b.set_defaults(func=cmd_bench)
 
 
@@ -126,7 +133,7 @@ def cmd_sweep(args) -> int:
         raise InputError("--jobs", args.jobs, "an integer >= 1")
     swp = sw.load_sweep(args.sweep)               # validates every run's spec first
     res = sw.run_sweep(swp, args.runs_dir, jobs=args.jobs, nprocs=args.np,
-                       progress=not args.json)
+                       progress=not args.json, engine=getattr(args, "engine", "liggghts"))
     if args.json:
         for r in res["runs"]:
             emit_json(r)
@@ -140,5 +147,8 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_bench(args) -> int:
+    if getattr(args, "engine", "liggghts") == "both":
+        from harness.bench import dem_engines
+        return dem_engines.main(args)
     from harness.bench import dem as bench_dem
     return bench_dem.main(args)

@@ -191,16 +191,20 @@ class LocalExecutor:
 
 # ---- running ---------------------------------------------------------------------------
 def run_sweep(sweep: Sweep, runs_dir: str | Path = "runs", jobs: int = 1, nprocs: int = 1,
-              executor: Executor | None = None, progress: bool = True) -> dict:
-    """Run every run of ``sweep`` not finished yet; returns a summary (also sweep.json)."""
+              executor: Executor | None = None, progress: bool = True,
+              engine: str = "liggghts") -> dict:
+    """Run every run of ``sweep`` not finished yet; returns a summary (also sweep.json).
+
+    ``engine``: liggghts (runs in ``runs_dir/<sweep>/``) or lammps (``<sweep>-lammps/``)."""
     from tqdm import tqdm
-    root = Path(runs_dir) / sweep.name
+    from harness.dem.lammps import engine_digest
+    root = Path(runs_dir) / (sweep.name if engine == "liggghts" else f"{sweep.name}-{engine}")
     (root / "specs").mkdir(parents=True, exist_ok=True)
     manifest = root / "sweep.json"
     tasks, rows = [], []
     for r in sweep.runs:
         rd = RunDir(root / r.name)
-        digest = r.spec.digest()
+        digest = engine_digest(r.spec, engine)
         row = {"name": r.name, "run_dir": str(rd.path), "overrides": r.overrides,
                "spec_digest": digest}
         if rd.is_done(digest):
@@ -210,7 +214,7 @@ def run_sweep(sweep: Sweep, runs_dir: str | Path = "runs", jobs: int = 1, nprocs
             atomic_write_text(sp, r.spec.to_toml())
             argv = (sys.executable, "-m", "harness.cli", "run", str(sp), "--runs-dir",
                     str(root), "--name", r.name, "--np", str(int(nprocs)), "--json",
-                    "--no-progress")
+                    "--no-progress") + (("--engine", engine) if engine != "liggghts" else ())
             tasks.append((row, RunTask(r.name, argv, rd.path)))
             row.update(state=rd.status().get("state", "pending"), action="queued")
         rows.append(row)
@@ -244,6 +248,6 @@ def run_sweep(sweep: Sweep, runs_dir: str | Path = "runs", jobs: int = 1, nprocs
     bar.close()
     save()
     n_done = sum(r["state"] == "done" for r in rows)
-    return {"sweep": sweep.name, "sweep_dir": str(root), "n_runs": len(rows),
+    return {"sweep": sweep.name, "engine": engine, "sweep_dir": str(root), "n_runs": len(rows),
             "n_done": n_done, "n_ran": len(tasks),
             "n_skipped": len(rows) - len(tasks), "runs": rows}

@@ -1,0 +1,164 @@
+"""``drumrheo bench dem --engine both``: LIGGGHTS and LAMMPS side by side on one scene.
+
+The scene is ``bench dem``'s drum slab (harness.bench.dem.bench_spec: R = 5 cm, 2 mm beads,
+fill 0.5, 12 mm slab, ~6,750 grains). Each engine prepares it once with its own decks
+(``drumrheo run`` / ``--engine lammps``: fill, settle, one spin-up chunk; cached in
+``<out>/prep-<engine>/``), then every measurement runs the same record phase of ``--steps``
+steps from that engine's record-start checkpoint with its bare binary and its resume deck
+(dumps on, as in a run: LIGGGHTS binary, LAMMPS %.17g text). The engines alternate
+(liggghts, lammps, liggghts, ...) ``--repeats`` times at each rank count; the figures are
+medians, particle-steps/s = grains x steps / wall time, and the ratio is LAMMPS / LIGGGHTS
+of the medians and the median of the per-repeat ratios (robust to slow load drifts).
+
+Differences that belong to the engines and stay in the comparison: LIGGGHTS' wall is the
+120-gon STL mesh, LAMMPS' a smooth cylinder region; the dump formats above.
+Writes ``<out>/bench_dem_engines.json``, ``BENCH_DEM_ENGINES.md``, ``bench_dem_engines.png``.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import statistics
+import sys
+import time
+from pathlib import Path
+
+from continuum.figures import save_png
+
+ENGINES = ("liggghts", "lammps")
+
+
+def _prepare(engine: str, spec, out: Path, progress: bool) -> dict:
+    from harness.dem import lammps
+    from harness.dem.runner import run_spec
+    from harness.dem.store import RunDir, load_results
+    name = f"slab-{lammps.engine_digest(spec, engine)[:8]}"
+    st = run_spec(spec, out / f"prep-{engine}", name=name, progress=progress,
+                  renderer=lammps.renderer_for(engine), engine=lammps.find_engine(engine))
+    if st.get("state") != "done":
+        raise RuntimeError(f"bench preparation on {engine} failed: {st.get('error')}")
+    prep = out / f"prep-{engine}" / name
+    n0 = int(st["markers"]["oscillation_start_step"])
+    ck = next(p for s, p in RunDir(prep).checkpoints() if s == n0 and "record" in p.name)
+    natoms = int(len(load_results(prep).dump(0)["id"]))
+    return {"prep": prep, "n0": n0, "checkpoint": ck, "grains": natoms,
+            "engine_version": st.get("engine_version")}
+
+
+def _case(engine: str, spec, info: dict, dst: Path) -> Path:
+    """A fresh copy of the prepared run with its resume deck; returns the input file."""
+    from harness.dem import deck as deckmod
+    from harness.dem import lammps
+    if dst.exists():
+        shutil.rmtree(dst)
+    (dst / "restart").mkdir(parents=True)
+    shutil.copytree(info["prep"] / "deck", dst / "deck")
+    shutil.copy2(info["checkpoint"], dst / "restart" / info["checkpoint"].name)
+    for p in (info["prep"] / "restart").glob("settle.*.restart"):   # LAMMPS: spin start
+        shutil.copy2(p, dst / "restart" / p.name)
+    mod = lammps if engine == "lammps" else deckmod
+    rdk = mod.render_resume(spec, dst / "deck", dst / "restart" / info["checkpoint"].name,
+                            info["n0"], run_dir=dst)
+    return Path(rdk.input).resolve()
+
+
+def main(args) -> int:
+    from harness.bench.dem import bench_spec
+    from harness.cli import emit_json
+    from harness.dem import lammps
+    out = Path(args.out).absolute() / "engines"
+    out.mkdir(parents=True, exist_ok=True)
+    spec, steps = bench_spec(int(args.steps))
+    say = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
+    ranks = [int(x) for x in str(getattr(args, "ranks", "1")).split(",") if x]
+    infos, engines = {}, {}
+    for e in ENGINES:
+        say(f"bench dem --engine both: preparing {spec.name} on {e} (cached in "
+            f"{out / f'prep-{e}'}) ...")
+        t0 = time.monotonic()
+        infos[e] = _prepare(e, spec, out, progress=not args.json)
+        engines[e] = lammps.find_engine(e)
+        say(f"  {e}: {infos[e]['grains']} grains, prepared in {time.monotonic() - t0:.0f} s")
+    times = {(e, n): [] for e in ENGINES for n in ranks}
+    for rep in range(int(args.repeats)):
+        for n in ranks:
+            for e in ENGINES:
+                d = out / "cases" / f"{e}-np{n}"
+                inp = _case(e, spec, infos[e], d)
+                t0 = time.monotonic()
+                rc = engines[e].run_bare(inp, d, n, log_file=f"log.bare.{e}")
+                dt = time.monotonic() - t0
+                if rc != 0:
+                    raise RuntimeError(f"bare {e} failed in {d} (rc {rc})")
+                times[(e, n)].append(dt)
+                say(f"  repeat {rep + 1}, {n} rank(s), {e}: {dt:.2f} s")
+    rows = []
+    for n in ranks:
+        row = {"ranks": n, "steps": steps}
+        for e in ENGINES:
+            med = statistics.median(times[(e, n)])
+            row[e] = {"wall_s": med, "all_s": times[(e, n)], "grains": infos[e]["grains"],
+                      "particle_steps_per_s": infos[e]["grains"] * steps / med}
+        pairs = [b / a for a, b in zip(times[("liggghts", n)], times[("lammps", n)])]
+        row["lammps_over_liggghts_wall"] = row["lammps"]["wall_s"] / row["liggghts"]["wall_s"]
+        row["lammps_over_liggghts_wall_pairs"] = statistics.median(pairs)
+        row["lammps_over_liggghts_particle_steps"] = (
+            row["lammps"]["particle_steps_per_s"] / row["liggghts"]["particle_steps_per_s"])
+        rows.append(row)
+    summary = {"bench": "dem-engines", "case": "drum slab R=5cm L=12mm d=2mm fill 0.5",
+               "steps": steps, "dt": spec.dt, "repeats": int(args.repeats),
+               "engine_versions": {e: infos[e]["engine_version"] for e in ENGINES},
+               "grains": {e: infos[e]["grains"] for e in ENGINES},
+               "load_average": list(os.getloadavg()), "cpus": os.cpu_count(),
+               "differences": "LIGGGHTS wall: 120-gon STL mesh, binary dumps; LAMMPS wall: "
+                              "smooth cylinder region, %.17g text dumps",
+               "rows": rows}
+    (out / "bench_dem_engines.json").write_text(json.dumps(summary, indent=2) + "\n")
+    _markdown(out / "BENCH_DEM_ENGINES.md", summary)
+    _plot(out / "bench_dem_engines.png", summary)
+    if args.json:
+        emit_json({k: v for k, v in summary.items()})
+    else:
+        print((out / "BENCH_DEM_ENGINES.md").read_text())
+    return 0
+
+
+def _markdown(path: Path, s: dict) -> None:
+    v = s["engine_versions"]
+    lines = ["# drumrheo bench dem --engine both\n",
+             f"{s['case']}: {s['grains']['liggghts']} (LIGGGHTS) / {s['grains']['lammps']} "
+             f"(LAMMPS) grains, {s['steps']} record steps of dt = {s['dt']:.4g} s from each "
+             f"engine's record-start checkpoint, dumps on. LIGGGHTS {v['liggghts']}, LAMMPS "
+             f"{v['lammps']}. Medians of {s['repeats']} alternating repeats; load average "
+             f"{', '.join(f'{x:.1f}' for x in s['load_average'])} on {s['cpus']} CPUs. "
+             f"{s['differences']}.\n",
+             "| ranks | LIGGGHTS [s] | LAMMPS [s] | LIGGGHTS particle-steps/s "
+             "| LAMMPS particle-steps/s | LAMMPS / LIGGGHTS wall (medians) "
+             "| median of pair ratios |", "|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in s["rows"]:
+        lines.append(f"| {r['ranks']} | {r['liggghts']['wall_s']:.2f} | "
+                     f"{r['lammps']['wall_s']:.2f} | "
+                     f"{r['liggghts']['particle_steps_per_s']:.3g} | "
+                     f"{r['lammps']['particle_steps_per_s']:.3g} | "
+                     f"{r['lammps_over_liggghts_wall']:.3f} | "
+                     f"{r['lammps_over_liggghts_wall_pairs']:.3f} |")
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _plot(path: Path, s: dict) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    w = 0.38
+    xs = range(len(s["rows"]))
+    for k, e in enumerate(ENGINES):
+        ax.bar([x + (k - 0.5) * w for x in xs],
+               [r[e]["particle_steps_per_s"] / 1e6 for r in s["rows"]], w, label=e)
+    ax.set_xticks(list(xs), [f"{r['ranks']} rank(s)" for r in s["rows"]])
+    ax.set_ylabel("M particle-steps / s (median)")
+    ax.set_title(f"same spec, both engines ({s['steps']} steps)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    save_png(fig, path)
