@@ -20,11 +20,10 @@ import json
 import os
 import shutil
 import statistics
-import sys
 import time
 from pathlib import Path
 
-from continuum.figures import save_png
+from continuum.io import atomic_write_text, json_safe, save_png
 
 ENGINES = ("liggghts", "lammps")
 
@@ -63,25 +62,28 @@ def _case(engine: str, spec, info: dict, dst: Path) -> Path:
     return Path(rdk.input).resolve()
 
 
-def main(args) -> int:
+def run_bench_engines(out, steps: int = 3000, repeats: int = 5, ranks=(1, 2), say=print,
+                      progress: bool = True) -> dict:
+    """Measure both engines on the bench scene; writes the report under ``out/engines``."""
+    from continuum.errors import InputError
     from harness.bench.dem import bench_spec
-    from harness.cli import emit_json
     from harness.dem import lammps
-    out = Path(args.out).absolute() / "engines"
+    ranks = [int(n) for n in ranks]
+    if not ranks or min(ranks) < 1:
+        raise InputError("--ranks", ranks, "rank counts >= 1, comma separated")
+    out = Path(out).absolute() / "engines"
     out.mkdir(parents=True, exist_ok=True)
-    spec, steps = bench_spec(int(args.steps))
-    say = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
-    ranks = [int(x) for x in str(getattr(args, "ranks", "1")).split(",") if x]
+    spec, steps = bench_spec(int(steps))
     infos, engines = {}, {}
     for e in ENGINES:
         say(f"bench dem --engine both: preparing {spec.name} on {e} (cached in "
             f"{out / f'prep-{e}'}) ...")
         t0 = time.monotonic()
-        infos[e] = _prepare(e, spec, out, progress=not args.json)
+        infos[e] = _prepare(e, spec, out, progress=progress)
         engines[e] = lammps.find_engine(e)
         say(f"  {e}: {infos[e]['grains']} grains, prepared in {time.monotonic() - t0:.0f} s")
     times = {(e, n): [] for e in ENGINES for n in ranks}
-    for rep in range(int(args.repeats)):
+    for rep in range(int(repeats)):
         for n in ranks:
             for e in ENGINES:
                 d = out / "cases" / f"{e}-np{n}"
@@ -107,21 +109,18 @@ def main(args) -> int:
             row["lammps"]["particle_steps_per_s"] / row["liggghts"]["particle_steps_per_s"])
         rows.append(row)
     summary = {"bench": "dem-engines", "case": "drum slab R=5cm L=12mm d=2mm fill 0.5",
-               "steps": steps, "dt": spec.dt, "repeats": int(args.repeats),
+               "steps": steps, "dt": spec.dt, "repeats": int(repeats),
                "engine_versions": {e: infos[e]["engine_version"] for e in ENGINES},
                "grains": {e: infos[e]["grains"] for e in ENGINES},
                "load_average": list(os.getloadavg()), "cpus": os.cpu_count(),
                "differences": "LIGGGHTS wall: 120-gon STL mesh, binary dumps; LAMMPS wall: "
                               "smooth cylinder region, %.17g text dumps",
                "rows": rows}
-    (out / "bench_dem_engines.json").write_text(json.dumps(summary, indent=2) + "\n")
+    atomic_write_text(out / "bench_dem_engines.json",
+                      json.dumps(json_safe(summary), indent=2) + "\n")
     _markdown(out / "BENCH_DEM_ENGINES.md", summary)
     _plot(out / "bench_dem_engines.png", summary)
-    if args.json:
-        emit_json({k: v for k, v in summary.items()})
-    else:
-        print((out / "BENCH_DEM_ENGINES.md").read_text())
-    return 0
+    return json_safe(summary)
 
 
 def _markdown(path: Path, s: dict) -> None:
@@ -143,7 +142,7 @@ def _markdown(path: Path, s: dict) -> None:
                      f"{r['lammps']['particle_steps_per_s']:.3g} | "
                      f"{r['lammps_over_liggghts_wall']:.3f} | "
                      f"{r['lammps_over_liggghts_wall_pairs']:.3f} |")
-    path.write_text("\n".join(lines) + "\n")
+    atomic_write_text(path, "\n".join(lines) + "\n")
 
 
 def _plot(path: Path, s: dict) -> None:

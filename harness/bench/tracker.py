@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from continuum.figures import save_png
+from continuum.io import save_png
 
 DEFAULTS = dict(diameter=11, minmass=500.0, search_range=8.0, memory=3, n_bins=4)
 JSON_KEYS = ("fps_drumrheo", "fps_trackpy", "rms_px_drumrheo", "rms_px_trackpy",
@@ -202,7 +202,7 @@ def write_report(out, extra, res, out_dir):
 
     atomic(d / "report.json", json.dumps(dict(out, extra=extra), indent=1, default=float))
     md = ["# drumrheo bench tracker", "", table(out, extra), "",
-          "Definitions: harness/video_score.py; movie and protocol: harness/bench_tracker.py.",
+          "Definitions: harness/video/score.py; movie and protocol: harness/bench/tracker.py.",
           "", "![tracker](tracker.png)", ""]
     atomic(d / "report.md", "\n".join(md))
     fig, ax = plt.subplots(1, 3, figsize=(14, 4))

@@ -147,8 +147,23 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_bench(args) -> int:
+    say = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     if getattr(args, "engine", "liggghts") == "both":
-        from harness.bench import dem_engines
-        return dem_engines.main(args)
-    from harness.bench import dem as bench_dem
-    return bench_dem.main(args)
+        from harness.bench.dem_engines import run_bench_engines
+        ranks = [int(x) for x in str(args.ranks).split(",") if x.strip()]
+        s = run_bench_engines(args.out, steps=args.steps, repeats=args.repeats, ranks=ranks,
+                              say=say, progress=not args.json)
+        if args.json:
+            from harness.cli import emit_json
+            emit_json(s)
+        else:
+            print((Path(args.out) / "engines" / "BENCH_DEM_ENGINES.md").read_text())
+        return 0
+    from harness.bench.dem import run_bench
+    s = run_bench(args.out, steps=args.steps, repeats=args.repeats, say=say)
+    if args.json:
+        from harness.cli import emit_json
+        emit_json({k: v for k, v in s.items() if k != "rows"})
+    else:
+        print((Path(args.out) / "BENCH_DEM.md").read_text())
+    return 0
