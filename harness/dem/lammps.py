@@ -35,6 +35,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from continuum.errors import InputError
+from continuum.io import atomic_write_text
 from harness.dem import deck as deckmod
 from harness.dem import mesh as meshmod
 from harness.dem import rayleigh as ts
@@ -234,7 +235,7 @@ def _write(spec: Spec, out_dir, run_dir, resume: dict | None, name: str):
         f"rendered from dem_inputs/templates/{spec.scene.kind}.in",
         f"rendered from dem_inputs/templates/lammps/{spec.scene.kind}.in (LAMMPS)")
     text = head + (TEMPLATES / f"{spec.scene.kind}.in").read_text()
-    inp = meshmod.write_atomic(out_dir / name, text)
+    inp = atomic_write_text(out_dir / name, text)
     v = variables
     pre = v["fill_chunk_steps"] * v["fill_max_chunks"] + v["settle_steps"]
     spin = v["spin_chunk_steps"]

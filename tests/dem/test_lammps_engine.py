@@ -110,9 +110,10 @@ def test_drum_wall_law_is_the_phase_reference(drum):
           f"{np.abs(xd - law).max():.2e} m (A = {A:.2e} m)")
     assert rec.sum() > 10 and np.abs(xd - law).max() < 1e-7 * A + 1e-15
     # and the law in results.h5 is the one the LIGGGHTS runs carry
-    t = r.time
-    x_expect = deckmod.law_displacement(s, t, n0 * s.dt) - sum(
-        a * math.cos(p) for a, _, p in s.forcing.table())
+    from harness.dem import oscillation
+    comps = s.forcing.table()
+    x_expect = oscillation.displacement(comps, r.time, n0 * s.dt) \
+        + oscillation.written_offset(comps)
     assert np.abs(r.drum_displacement - x_expect).max() < 1e-12
 
 
