@@ -45,6 +45,18 @@ def register(subparsers, bench_subparsers) -> None:
                    help="DEM engine (default liggghts; lammps runs into <sweep>-lammps/)")
     p.set_defaults(func=cmd_sweep)
 
+    p = subparsers.add_parser("crosscheck", help="the same spec on LIGGGHTS and LAMMPS: "
+                                                 "profiles, I, delta_phi with 95 %% CIs")
+    p.add_argument("--liggghts", nargs="+", type=Path, required=True, metavar="RUN_DIR",
+                   help="finished LIGGGHTS run folders (seeds of one spec)")
+    p.add_argument("--lammps", nargs="+", type=Path, required=True, metavar="RUN_DIR",
+                   help="finished LAMMPS run folders of the same spec")
+    p.add_argument("--out", type=Path, required=True, help="folder for NAME.json + NAME.png")
+    p.add_argument("--name", default="crosscheck", help="report name (default crosscheck)")
+    p.add_argument("--blocks", type=int, default=4, help="time blocks per run (default 4)")
+    p.add_argument("--json", action="store_true", help="one JSON summary line")
+    p.set_defaults(func=cmd_crosscheck)
+
     b = bench_subparsers.add_parser("dem", help="DEM particle-steps/s at 1 and 2 ranks; "
                                                  "drumrheo overhead over a bare engine run")
     b.add_argument("--json", action="store_true", help="one JSON summary object")
@@ -144,6 +156,38 @@ def cmd_sweep(args) -> int:
         print(f"sweep {res['sweep']}: {res['n_done']}/{res['n_runs']} done, "
               f"{res['n_ran']} ran now, {res['n_skipped']} finished before")
     return 0 if res["n_done"] == res["n_runs"] else 1
+
+
+def cmd_crosscheck(args) -> int:
+    from continuum.errors import InputError
+    from harness.analysis import crosscheck as xc
+    from harness.dem.store import RunDir
+    if args.blocks < 2:
+        raise InputError("--blocks", args.blocks, "an integer >= 2")
+    for p in [*args.liggghts, *args.lammps]:
+        if not RunDir(p).is_done():
+            raise InputError("RUN_DIR", str(p), "a finished run folder (status done, results.h5)")
+    res = xc.crosscheck(args.liggghts, args.lammps, blocks=args.blocks)
+    data = xc.write_report(res, args.out, args.name)
+    if args.json:
+        from harness.cli import emit_json
+        emit_json({"report": str(args.out / f"{args.name}.json"), "scene": data["scene"],
+                   "all_agree": data["all_agree"],
+                   "agree": {k: v.get("agree") if k != "profile" else
+                             f"{v['n_agree']}/{v['n_bins']}"
+                             for k, v in data["quantities"].items()}})
+        return 0
+    print(f"{data['scene']}: LIGGGHTS vs LAMMPS, 95 % intervals ({args.blocks} blocks a run)")
+    for k, v in data["quantities"].items():
+        if k == "profile":
+            print(f"  u(depth): {v['n_agree']}/{v['n_bins']} bins agree, max |diff| "
+                  f"{v['max_abs_difference']:.4f} m/s")
+            continue
+        print(f"  {k:22s} {v['a']['mean']:10.4g} +- {v['a']['half_width']:<9.3g} "
+              f"{v['b']['mean']:10.4g} +- {v['b']['half_width']:<9.3g} "
+              f"{'agree' if v['agree'] else 'DIFFER' if v['agree'] is False else '?'}")
+    print(f"report: {args.out / (args.name + '.json')}, figure {args.out / data['figure']}")
+    return 0
 
 
 def cmd_bench(args) -> int:

@@ -1,0 +1,320 @@
+"""The engine cross-check: the same specs run on LIGGGHTS and on LAMMPS, compared with CIs.
+
+``crosscheck(runs_a, runs_b)`` takes the finished run folders of each engine (one or more
+seeds of one spec each) and compares, per scene:
+
+* inclined layer: the downhill velocity profile u(depth) (bins of d/2), u_top, the solid
+  fraction phi and the inertia number at mid-depth I = gammadot d / sqrt(phi g z cos theta)
+  (gammadot from a straight-line fit of u over 0.3 h..0.7 h, z = h/2: the README's P);
+* drum: the wall layer's angular velocity over Omega, the bed's mean u_x at each forcing
+  frequency (amplitude ratio and lag behind the drum);
+* both: the surface grains' phase lag delta_phi per forcing frequency from the unchanged
+  chain DEM -> virtual camera tracks -> ``harness.analysis.phase`` (with tau = t_eta f).
+
+Error bars. Profile, u_top, phi, I, the bed's u_x: the record of every run is cut into
+``blocks`` consecutive time blocks (1 s each for the campaign, >> the layer's t_eta ~ 0.07 s
+and the drum's forcing period), the block means of all seeds are the samples (so collective
+motion and time correlation are inside them), the CI is Student's t over those samples.
+delta_phi: the phase module's bootstrap interval of each run, combined with the scatter
+between seeds when there are several. Two engines agree on a quantity when
+|a - b| <= the half-width of the 95 % interval of the difference (both half-widths in
+quadrature).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from continuum.params import G
+
+
+# ----------------------------------------------------------------------------- statistics
+def t_quantile(p: float, dof: int) -> float:
+    from scipy.stats import t
+    return float(t.ppf(p, dof))
+
+
+def mean_ci(samples, level: float = 0.95) -> dict:
+    x = np.asarray([s for s in samples if np.isfinite(s)], float)
+    n = len(x)
+    if n == 0:
+        return {"mean": float("nan"), "half_width": float("nan"), "n": 0}
+    if n == 1:
+        return {"mean": float(x[0]), "half_width": float("nan"), "n": 1}
+    hw = t_quantile(0.5 + level / 2, n - 1) * float(x.std(ddof=1)) / math.sqrt(n)
+    return {"mean": float(x.mean()), "half_width": hw, "n": n}
+
+
+def agree(a: dict, b: dict) -> dict:
+    diff = a["mean"] - b["mean"]
+    hw = math.hypot(a["half_width"], b["half_width"])
+    return {"a": a, "b": b, "difference": diff, "half_width": hw,
+            "agree": bool(abs(diff) <= hw) if np.isfinite(hw) else None,
+            "relative_difference": diff / b["mean"] if b["mean"] else float("nan")}
+
+
+# ----------------------------------------------------------------------------- per run
+def _blocks(n: int, k: int) -> list[np.ndarray]:
+    return [b for b in np.array_split(np.arange(n), k) if len(b)]
+
+
+def layer_blocks(results, blocks: int = 4) -> dict:
+    """Per time block: profile (depth bins of d/2), u_top, phi and I at mid-depth."""
+    from harness.tracks import flowstate
+    sc = results.scene
+    theta, h = float(sc["theta"]), float(sc["h"])
+    area = float(sc["lx"]) * float(sc["ly"])
+    out = {"depth": None, "u": [], "u_top": [], "phi": [], "I": [], "gammadot": []}
+    frames = [results.dump(k) for k in range(len(results))]
+    d = None
+    for idx in _blocks(len(frames), blocks):
+        fr = [frames[k] for k in idx]
+        mob = [f["type"] != 3 for f in fr]
+        pos = np.concatenate([f["pos"][m] for f, m in zip(fr, mob)])
+        vel = np.concatenate([f["vel"][m] for f, m in zip(fr, mob)])
+        rad = np.concatenate([f["radius"][m] for f, m in zip(fr, mob)])
+        d = 2 * float(np.mean(rad))
+        surf = flowstate.layer_surface(pos, rad, theta)
+        z, u, c = flowstate.velocity_profile(pos, vel, surf, half_width=np.inf, d=d,
+                                             bin_width=0.5 * d)
+        nb = int(math.ceil(h / (0.5 * d))) + 2
+        zz = (np.arange(nb) + 0.5) * 0.5 * d
+        uu = np.full(nb, np.nan)
+        m = min(nb, len(u))
+        uu[:m] = np.where(c[:m] >= 3 * len(fr), u[:m], np.nan)
+        out["depth"] = zz
+        out["u"].append(uu)
+        top = zz < d
+        out["u_top"].append(float(np.nanmean(uu[top])))
+        # solid fraction between 0.25 h and 0.75 h below the surface, per frame
+        dep = surf.depth(pos)
+        sel = (dep > 0.25 * h) & (dep < 0.75 * h)
+        vol = float(np.sum(4.0 / 3.0 * math.pi * rad[sel] ** 3)) / len(fr)
+        phi = vol / (area * 0.5 * h)
+        out["phi"].append(phi)
+        win = (zz > 0.3 * h) & (zz < 0.7 * h) & np.isfinite(uu)
+        gd = -float(np.polyfit(zz[win], uu[win], 1)[0]) if win.sum() >= 3 else float("nan")
+        out["gammadot"].append(gd)
+        out["I"].append(gd * d / math.sqrt(phi * G * 0.5 * h * math.cos(theta)))
+    out["d"] = d
+    out["u"] = np.array(out["u"])
+    return out
+
+
+def drum_blocks(results, blocks: int = 4) -> dict:
+    """Per time block: wall layer's omega/Omega; the bed's mean u_x fitted at the forcing
+    frequencies (amplitude ratio to the drum's velocity amplitude and lag behind it)."""
+    sc = results.scene
+    R, Om = float(sc["radius"]), float(sc["omega"])
+    forcing = [tuple(c) for c in sc["forcing"]]
+    t = np.asarray(results.time, float)
+    frames = [results.dump(k) for k in range(len(results))]
+    ux = np.array([f["vel"][:, 0].mean() for f in frames])
+    out = {"omega_ratio": [], "ratio": {f: [] for _, f, _ in forcing},
+           "lag": {f: [] for _, f, _ in forcing}}
+    t0 = float(results.attrs["phase_reference"]["t0"])
+    for idx in _blocks(len(frames), blocks):
+        ws = []
+        for k in idx:
+            p = frames[k]
+            y, z = p["pos"][:, 1], p["pos"][:, 2]
+            rp = np.hypot(y, z)
+            deep = (rp > R - 2 * p["radius"].max()) & (z < -0.5 * R)
+            vy, vz = p["vel"][deep, 1], p["vel"][deep, 2]
+            ws.append(np.mean((y[deep] * vz - z[deep] * vy) / rp[deep] ** 2))
+        out["omega_ratio"].append(float(np.mean(ws)) / Om)
+        tt, uu = t[idx] - t0, ux[idx]
+        cols = []
+        for _, f, _ in forcing:
+            w = 2 * math.pi * f
+            cols += [np.cos(w * tt), np.sin(w * tt)]
+        M = np.c_[tuple(cols) + (np.ones_like(tt), tt)]
+        c, *_ = np.linalg.lstsq(M, uu, rcond=None)
+        for j, (A, f, phd) in enumerate(forcing):
+            U = math.hypot(c[2 * j], c[2 * j + 1])
+            php = math.atan2(-c[2 * j], -c[2 * j + 1])     # u = -U sin(w t + phi_P)
+            out["ratio"][f].append(U / (2 * math.pi * f * A))
+            out["lag"][f].append(float((phd - php + math.pi / 2) % (2 * math.pi) - math.pi / 2))
+    return out
+
+
+def surface_phase(run_dir, fps: float | None = None, n_boot: int = 200, seed: int = 0) -> list:
+    """delta_phi per forcing frequency of the camera-visible grains (the unchanged chain)."""
+    from harness.analysis import phase
+    from harness.dem.store import load_results
+    from continuum.params import tau_from_u_top
+    from harness.tracks import from_dem
+    from harness.tracks.camera import Camera
+    res = load_results(run_dir)
+    t = np.asarray(res.time, float)
+    dt_dump = float(np.median(np.diff(t)))
+    fps = fps or 1.0 / dt_dump
+    px, py = from_dem.periods(res)
+    mpp = Camera().mm_per_px * 1e-3            # as `drumrheo tracks` sizes the image
+    cam = Camera(fps=fps, duration=(len(t) - 1) * dt_dump * 0.999,
+                 image_width=min(512, int(0.9 * px / mpp)) if px else 512,
+                 image_height=min(512, int(0.9 * py / mpp)) if py else 512).validate()
+    tr = from_dem.dem_to_tracks(res, cam, run_path=str(run_dir), progress=False)
+    rows = phase.analyse(tr, n_boot=n_boot, seed=seed, progress=False,
+                         f_hint=[c[1] for c in res.scene["forcing"]])
+    flow = tr.meta.get("flow", {}) or {}
+    theta = float(flow.get("theta", res.scene.get("theta", 0.0)))
+    out = []
+    for r in rows:
+        j = r.to_json()
+        mu = math.tan(theta)
+        out.append({"f": j["f"], "phase_lag_rad": j["phase_lag_rad"], "ci_low": j["ci_low"],
+                    "ci_high": j["ci_high"], "u_top": j["u_top"],
+                    "tau": float(tau_from_u_top(j["u_top"], j["f"], mu, theta)) if mu else None,
+                    "n_tracks": j["n_tracks"]})
+    return out
+
+
+# ----------------------------------------------------------------------------- comparison
+def _engine_phase(per_run: list[list[dict]]) -> dict:
+    """Seeds of one engine -> {f: {mean, half_width, tau}} (bootstrap and seed scatter)."""
+    out = {}
+    freqs = sorted({round(r["f"], 6) for rows in per_run for r in rows})
+    for f in freqs:
+        vals, hws, taus = [], [], []
+        for rows in per_run:
+            r = min(rows, key=lambda x: abs(x["f"] - f))
+            if abs(r["f"] - f) > 1e-3 * f:
+                continue
+            vals.append(r["phase_lag_rad"])
+            hws.append(0.5 * (r["ci_high"] - r["ci_low"]))
+            taus.append(r["tau"])
+        n = len(vals)
+        boot = math.sqrt(sum(h * h for h in hws)) / n
+        seedsc = mean_ci(vals)["half_width"] if n > 1 else 0.0
+        out[f] = {"mean": float(np.mean(vals)), "half_width": math.hypot(boot, seedsc),
+                  "n": n, "tau": float(np.mean(taus)) if all(x is not None for x in taus)
+                  else None}
+    return out
+
+
+def crosscheck(runs_a, runs_b, names=("liggghts", "lammps"), blocks: int = 4,
+               phase: bool = True) -> dict:
+    from harness.dem.store import load_results
+    ra = [load_results(p) for p in runs_a]
+    rb = [load_results(p) for p in runs_b]
+    scene = str(ra[0].attrs.get("scene", ra[0].scene.get("kind")))
+    out: dict = {"scene": scene, "engines": list(names), "blocks_per_run": blocks,
+                 "runs": {names[0]: [str(p) for p in runs_a], names[1]: [str(p) for p in runs_b]},
+                 "engine_versions": {names[0]: ra[0].attrs.get("engine_version"),
+                                     names[1]: rb[0].attrs.get("engine_version")},
+                 "quantities": {}}
+    q = out["quantities"]
+    if scene == "layer":
+        la = [layer_blocks(r, blocks) for r in ra]
+        lb = [layer_blocks(r, blocks) for r in rb]
+        for key in ("u_top", "phi", "I", "gammadot"):
+            q[key] = agree(mean_ci(sum((x[key] for x in la), [])),
+                           mean_ci(sum((x[key] for x in lb), [])))
+        depth = la[0]["depth"]
+        ua, ub = np.vstack([x["u"] for x in la]), np.vstack([x["u"] for x in lb])
+        prof = []
+        for k, z in enumerate(depth):
+            a, b = mean_ci(ua[:, k]), mean_ci(ub[:, k])
+            if a["n"] >= 2 and b["n"] >= 2:
+                prof.append(dict(agree(a, b), depth=float(z)))
+        q["profile"] = {"bins": prof, "d": la[0]["d"],
+                        "n_bins": len(prof),
+                        "n_agree": int(sum(bool(p["agree"]) for p in prof)),
+                        "max_abs_difference": float(max(abs(p["difference"]) for p in prof))}
+        out["h"] = float(ra[0].scene["h"])
+        out["theta_deg"] = math.degrees(float(ra[0].scene["theta"]))
+    else:
+        da = [drum_blocks(r, blocks) for r in ra]
+        db = [drum_blocks(r, blocks) for r in rb]
+        q["omega_ratio"] = agree(mean_ci(sum((x["omega_ratio"] for x in da), [])),
+                                 mean_ci(sum((x["omega_ratio"] for x in db), [])))
+        for f in da[0]["ratio"]:
+            q[f"bed_ux_ratio_{f:g}Hz"] = agree(mean_ci(sum((x["ratio"][f] for x in da), [])),
+                                               mean_ci(sum((x["ratio"][f] for x in db), [])))
+            q[f"bed_ux_lag_{f:g}Hz"] = agree(mean_ci(sum((x["lag"][f] for x in da), [])),
+                                             mean_ci(sum((x["lag"][f] for x in db), [])))
+    if phase:
+        pa = _engine_phase([surface_phase(p) for p in runs_a])
+        pb = _engine_phase([surface_phase(p) for p in runs_b])
+        for f in pa:
+            if f in pb:
+                q[f"dphi_{f:g}Hz"] = dict(agree(pa[f], pb[f]), tau=(pa[f]["tau"], pb[f]["tau"]))
+    out["all_agree"] = all(v.get("agree") in (True, None) for k, v in q.items()
+                           if k != "profile") and (
+        "profile" not in q or q["profile"]["n_agree"] == q["profile"]["n_bins"])
+    out["_profiles"] = ({"depth": la[0]["depth"], names[0]: ua, names[1]: ub}
+                        if scene == "layer" else None)
+    return out
+
+
+def figure(res: dict, path) -> Path:
+    """Profiles with their 95 % bands (layer) and delta_phi per frequency, both engines."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from continuum.io import save_png
+    names = res["engines"]
+    q = res["quantities"]
+    dph = sorted((k for k in q if k.startswith("dphi_")), key=lambda k: float(k[5:-2]))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    ax = axes[0]
+    if res.get("_profiles") is not None:
+        p = res["_profiles"]
+        d = q["profile"]["d"]
+        for name, col in zip(names, ("C0", "C3")):
+            m = np.array([mean_ci(c)["mean"] for c in p[name].T])
+            hw = np.array([mean_ci(c)["half_width"] for c in p[name].T])
+            ax.plot(m, p["depth"] / d, "-", color=col, label=name)
+            ax.fill_betweenx(p["depth"] / d, m - hw, m + hw, color=col, alpha=0.25)
+        ax.invert_yaxis()
+        ax.set_xlabel("downhill u [m/s]")
+        ax.set_ylabel("depth below the surface [d]")
+        ax.set_title(f"layer theta = {res['theta_deg']:.1f} deg: u(depth), 95 % bands")
+    else:
+        keys = [k for k in q if k.startswith(("omega_ratio", "bed_ux_ratio"))]
+        for j, (name, col) in enumerate(zip(names, ("C0", "C3"))):
+            side = "a" if j == 0 else "b"
+            ax.errorbar(np.arange(len(keys)) + 0.1 * (2 * j - 1),
+                        [q[k][side]["mean"] for k in keys],
+                        yerr=[q[k][side]["half_width"] for k in keys], fmt="o", color=col,
+                        label=name, capsize=3)
+        ax.set_xticks(range(len(keys)), keys, rotation=15, fontsize=7)
+        ax.set_xlim(-0.6, len(keys) - 0.4)
+        ax.set_title("drum: wall layer / drum, bed u_x / drum u_x (95 %)")
+    ax.legend(fontsize=8)
+    ax = axes[1]
+    xs = np.arange(len(dph))
+    for j, (name, col) in enumerate(zip(names, ("C0", "C3"))):
+        side = "a" if j == 0 else "b"
+        ax.errorbar(xs + 0.1 * (2 * j - 1), [q[k][side]["mean"] for k in dph],
+                    yerr=[q[k][side]["half_width"] for k in dph], fmt="o", color=col,
+                    label=name, capsize=3)
+    labels = []
+    for k in dph:
+        ta = q[k].get("tau") or (None, None)
+        labels.append(f"{float(k[5:-2]):g} Hz" + (f"\ntau {ta[0]:.2f}/{ta[1]:.2f}"
+                                                  if ta[0] is not None else ""))
+    ax.set_xticks(xs, labels, fontsize=8)
+    ax.set_xlim(-0.6, len(dph) - 0.4)
+    ax.set_ylabel("surface phase lag delta_phi [rad] (95 %)")
+    ax.set_title("virtual camera -> tracks -> phase (tau with mu = tan theta)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return save_png(fig, path)
+
+
+def write_report(res: dict, out_dir, name: str) -> dict:
+    """summary JSON (NaN -> null) and the PNG into ``out_dir`` (atomic)."""
+    import json
+    from continuum.io import atomic_write_text, json_safe
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    png = figure(res, out_dir / f"{name}.png")
+    data = {k: v for k, v in res.items() if not k.startswith("_")}
+    data["figure"] = png.name
+    atomic_write_text(out_dir / f"{name}.json",
+                      json.dumps(json_safe(data), indent=1, allow_nan=False) + "\n")
+    return data
