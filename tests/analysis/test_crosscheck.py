@@ -1,0 +1,74 @@
+"""harness.analysis.crosscheck: its statistics and the layer's I against closed forms
+(synthetic grains, no engine)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from harness.analysis import crosscheck as xc
+
+
+def test_mean_ci_covers_the_mean_95_percent_of_the_time():
+    rng = np.random.default_rng(1)
+    n_rep, hits = 4000, 0
+    for _ in range(n_rep):
+        s = rng.normal(2.0, 0.3, size=8)
+        c = xc.mean_ci(s)
+        hits += abs(c["mean"] - 2.0) <= c["half_width"]
+    # binomial sd of the coverage: sqrt(0.95 0.05 / 4000) = 0.0034
+    assert abs(hits / n_rep - 0.95) < 0.012
+
+
+def test_agree_uses_both_intervals_in_quadrature():
+    a = {"mean": 1.0, "half_width": 0.3, "n": 5}
+    b = {"mean": 1.45, "half_width": 0.4, "n": 5}
+    r = xc.agree(a, b)
+    assert r["half_width"] == pytest.approx(0.5) and r["agree"] is True
+    assert xc.agree(a, dict(b, mean=1.51))["agree"] is False
+    assert xc.agree(a, dict(b, half_width=float("nan")))["agree"] is None
+
+
+class FakeResults:
+    """A layer of grains at random positions moving with u(depth) = u0 - g0 depth."""
+
+    def __init__(self, n=3000, frames=16, h=0.01, d=0.002, theta=0.45, u0=0.3, g0=20.0,
+                 seed=3):
+        rng = np.random.default_rng(seed)
+        self.lx = self.ly = 0.02
+        self.scene = {"kind": "layer", "theta": theta, "h": h, "lx": self.lx, "ly": self.ly}
+        self.attrs = {"scene": "layer"}
+        self._frames = []
+        self.top = h
+        for k in range(frames):
+            z = rng.uniform(0.5 * d, h - 0.5 * d, n)
+            z[:40] = h - 0.5 * d                    # a flat top: surface at z = h
+            pos = np.c_[rng.uniform(0, self.lx, n), rng.uniform(0, self.ly, n), z]
+            depth = h - z
+            vel = np.c_[np.zeros(n), u0 - g0 * depth, np.zeros(n)]
+            self._frames.append({"pos": pos, "vel": vel, "radius": np.full(n, d / 2),
+                                 "type": np.ones(n, int), "step": k})
+        self.n, self.h, self.d, self.theta, self.g0 = n, h, d, theta, g0
+
+    def __len__(self):
+        return len(self._frames)
+
+    def dump(self, k):
+        return self._frames[k]
+
+
+def test_layer_inertia_number_is_the_closed_form():
+    r = FakeResults()
+    out = xc.layer_blocks(r, blocks=4)
+    # the solid fraction between 0.25 h and 0.75 h: n grains spread uniformly over
+    # (h - d) in z, so n (0.5 h)/(h - d) of them in the slab, each pi d^3 / 6
+    phi = r.n * 0.5 * r.h / (r.h - r.d) * math.pi * r.d ** 3 / 6 / (r.lx * r.ly * 0.5 * r.h)
+    I_ref = r.g0 * r.d / math.sqrt(phi * 9.81 * 0.5 * r.h * math.cos(r.theta))
+    assert np.mean(out["phi"]) == pytest.approx(phi, rel=0.03)       # sampling noise ~1 %
+    # u is linear in depth: the binned means scatter only by the grains' depths within a bin
+    assert np.mean(out["gammadot"]) == pytest.approx(r.g0, rel=5e-3)
+    assert np.mean(out["I"]) == pytest.approx(I_ref, rel=0.03)
+    # u_top: the bins above one d of depth; the grains' centres sit d/2 or more below the
+    # surface, so only [d/2, d) holds grains: mean depth 3 d / 4
+    assert np.mean(out["u_top"]) == pytest.approx(0.3 - r.g0 * 0.75 * r.d, rel=0.01)
