@@ -214,3 +214,42 @@ def test_kill9_then_run_again_is_bitwise(tmp_path):
     np.testing.assert_array_equal(a.drum_displacement, b.drum_displacement)
     for col in ("c_kin", "c_rke", "v_xd"):
         np.testing.assert_array_equal(a.thermo[col], b.thermo[col], err_msg=col)
+
+
+def test_sweep_on_lammps_runs_into_its_own_folder_and_resumes(tmp_path):
+    """``drumrheo sweep SWEEP --engine lammps``: runs in <runs>/<sweep>-lammps/, each run
+    ``done``; the same sweep again skips them (digest of spec + engine)."""
+    spec = tmp_path / "layer.toml"
+    spec.write_text(Spec.from_toml(EX / "tiny-layer.toml").replace(**SHORT).to_toml())
+    (tmp_path / "s.sweep.toml").write_text(
+        'name = "sw"\nbase = "layer.toml"\n[grid]\n"numerics.seed" = [10007]\n')
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    argv = DRUMRHEO + ["sweep", str(tmp_path / "s.sweep.toml"), "--engine", "lammps",
+                       "--runs-dir", str(tmp_path / "runs"), "--json"]
+    out = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=300)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert summary["engine"] == "lammps" and summary["n_done"] == 1
+    assert summary["sweep_dir"].endswith("sw-lammps")
+    r = load_results(tmp_path / "runs" / "sw-lammps" / "000-seed10007")
+    assert r.attrs["engine"] == "lammps"
+    again = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=120)
+    s2 = json.loads(again.stdout.strip().splitlines()[-1])
+    assert again.returncode == 0 and s2["n_skipped"] == 1 and s2["n_ran"] == 0
+
+
+def test_deck_command_renders_the_lammps_deck(tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    out = subprocess.run(DRUMRHEO + ["deck", str(EX / "tiny-layer.toml"), "--engine", "lammps",
+                                     "--out", str(tmp_path / "deck"), "--json"],
+                         capture_output=True, text=True, env=env, timeout=60)
+    assert out.returncode == 0, out.stderr
+    info = json.loads(out.stdout.strip().splitlines()[-1])
+    text = Path(info["input"]).read_text()
+    assert Path(info["input"]).name == "in.lammps"
+    assert "pair_style      granular" in text and "damping coeff_restitution" in text
+    assert "templates/lammps/layer.in" in text
+    # the header is the LIGGGHTS deck's plus the LAMMPS-only values
+    v = lammps.lammps_variables(Spec.from_toml(EX / "tiny-layer.toml"))
+    for k in ("xgt", "kroll", "groll", "commcut"):
+        assert f"variable {k} equal" in text and k in v
