@@ -237,8 +237,10 @@ def crosscheck(runs_a, runs_b, names=("liggghts", "lammps"), blocks: int = 4,
             q[f"bed_ux_lag_{f:g}Hz"] = agree(mean_ci(sum((x["lag"][f] for x in da), [])),
                                              mean_ci(sum((x["lag"][f] for x in db), [])))
     if phase:
-        pa = _engine_phase([surface_phase(p) for p in runs_a])
-        pb = _engine_phase([surface_phase(p) for p in runs_b])
+        rows_a = [surface_phase(p) for p in runs_a]
+        rows_b = [surface_phase(p) for p in runs_b]
+        out["surface_phase_per_run"] = {names[0]: rows_a, names[1]: rows_b}
+        pa, pb = _engine_phase(rows_a), _engine_phase(rows_b)
         for f in pa:
             if f in pb:
                 q[f"dphi_{f:g}Hz"] = dict(agree(pa[f], pb[f]), tau=(pa[f]["tau"], pb[f]["tau"]))
@@ -300,7 +302,7 @@ def figure(res: dict, path) -> Path:
     ax.set_xticks(xs, labels, fontsize=8)
     ax.set_xlim(-0.6, len(dph) - 0.4)
     ax.set_ylabel("surface phase lag delta_phi [rad] (95 %)")
-    ax.set_title("virtual camera -> tracks -> phase (tau with mu = tan theta)")
+    ax.set_title("camera tracks -> phase (tau at mu = tan theta)")
     ax.legend(fontsize=8)
     fig.tight_layout()
     return save_png(fig, path)
