@@ -63,8 +63,11 @@ def _case(engine: str, spec, info: dict, dst: Path) -> Path:
 
 
 def run_bench_engines(out, steps: int = 3000, repeats: int = 5, ranks=(1, 2), say=print,
-                      progress: bool = True) -> dict:
-    """Measure both engines on the bench scene; writes the report under ``out/engines``."""
+                      progress: bool = True, slab: float | None = None) -> dict:
+    """Measure both engines on the bench scene; writes the report under ``out/engines``.
+
+    ``slab``: the slab length [m] (default: bench dem's 12 mm, ~6,750 grains; 0.004 is
+    demo-drum's 4 mm slab, ~2,250 grains, for a machine too busy for the large one)."""
     from continuum.errors import InputError
     from harness.bench.dem import bench_spec
     from harness.dem import lammps
@@ -74,6 +77,10 @@ def run_bench_engines(out, steps: int = 3000, repeats: int = 5, ranks=(1, 2), sa
     out = Path(out).absolute() / "engines"
     out.mkdir(parents=True, exist_ok=True)
     spec, steps = bench_spec(int(steps))
+    if slab is not None:
+        from continuum.errors import check_range
+        spec = spec.replace(**{"scene.length": check_range("--slab-mm", slab * 1e3, 2.0,
+                                                           100.0, unit="mm") * 1e-3})
     infos, engines = {}, {}
     for e in ENGINES:
         say(f"bench dem --engine both: preparing {spec.name} on {e} (cached in "
@@ -108,7 +115,8 @@ def run_bench_engines(out, steps: int = 3000, repeats: int = 5, ranks=(1, 2), sa
         row["lammps_over_liggghts_particle_steps"] = (
             row["lammps"]["particle_steps_per_s"] / row["liggghts"]["particle_steps_per_s"])
         rows.append(row)
-    summary = {"bench": "dem-engines", "case": "drum slab R=5cm L=12mm d=2mm fill 0.5",
+    summary = {"bench": "dem-engines",
+               "case": f"drum slab R=5cm L={spec.slab_length * 1e3:g}mm d=2mm fill 0.5",
                "steps": steps, "dt": spec.dt, "repeats": int(repeats),
                "engine_versions": {e: infos[e]["engine_version"] for e in ENGINES},
                "grains": {e: infos[e]["grains"] for e in ENGINES},

@@ -66,6 +66,8 @@ def register(subparsers, bench_subparsers) -> None:
     b.add_argument("--engine", choices=("liggghts", "both"), default="liggghts",
                    help="liggghts: speed and drumrheo's overhead (default); both: LIGGGHTS "
                         "and LAMMPS side by side on the same scene (runs/bench/dem/engines/)")
+    b.add_argument("--slab-mm", type=float, default=None,
+                   help="with --engine both: slab length [mm] (default 12, ~6,750 grains)")
     b.add_argument("--ranks", default="1,2",
                    help="with --engine both: rank counts, comma separated (default 1,2)")
     b.set_defaults(func=cmd_bench)
@@ -196,7 +198,8 @@ def cmd_bench(args) -> int:
         from harness.bench.dem_engines import run_bench_engines
         ranks = [int(x) for x in str(args.ranks).split(",") if x.strip()]
         s = run_bench_engines(args.out, steps=args.steps, repeats=args.repeats, ranks=ranks,
-                              say=say, progress=not args.json)
+                              say=say, progress=not args.json,
+                              slab=None if args.slab_mm is None else args.slab_mm * 1e-3)
         if args.json:
             from harness.cli import emit_json
             emit_json(s)
