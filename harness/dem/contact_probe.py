@@ -10,7 +10,12 @@ run both on the same grain parameters and measure what matters to the scenes:
 * ``wall``: a grain hitting a flat wall (LIGGGHTS: a primitive plane, the same contact code
   as its mesh walls; LAMMPS: a plane region with fix wall/gran/region, as its drum wall);
 * ``roll``: a grain rolling without slip on the flat wall under gravity: the rolling
-  friction's deceleration, -(5/7) mu_r g for a constant torque mu_r r F_n (cdt).
+  friction's deceleration, -(5/7) mu_r g for a constant torque mu_r r F_n (cdt);
+* ``oblique``: a grain without spin hitting the wall with normal speed v and tangential
+  speed v_t: the tangential velocity after the contact. When it slides throughout
+  (v_t > (7/2) mu (1 + e) v) Coulomb's law gives v_t' = v_t - mu (1 + e) v exactly; when
+  it sticks, v_t' depends on the tangential spring and its cap, which the engines write
+  differently (LIGGGHTS caps the spring, LAMMPS spring + dashpot): measured side by side.
 
 :func:`hertz_reference` integrates the model as written in the docs (Hertz force
 4/3 E* sqrt(R*) delta^(3/2), damping 2 sqrt(5/6) |beta| sqrt(2 E* m*) (R* delta)^(1/4),
@@ -31,7 +36,7 @@ import numpy as np
 from harness.dem import lammps as lmpmod
 from harness.dem.engine import Engine
 
-PROBES = ("pair", "wall", "roll")
+PROBES = ("pair", "wall", "roll", "oblique")
 
 
 @dataclass(frozen=True)
@@ -98,7 +103,8 @@ def hertz_reference(mat: Material, v: float, wall: bool) -> dict:
 
 
 # ----------------------------------------------------------------------------- decks
-def _liggghts_deck(mat: Material, probe: str, v: float, dt: float, steps: int) -> str:
+def _liggghts_deck(mat: Material, probe: str, v: float, dt: float, steps: int,
+                   vt: float = 0.0) -> str:
     r = mat.diameter / 2.0
     e, mu, mur = mat.restitution, mat.friction, mat.rolling
     L = 20 * mat.diameter
@@ -117,7 +123,7 @@ def _liggghts_deck(mat: Material, probe: str, v: float, dt: float, steps: int) -
              + " ".join([str(mur)] * 9),
              "pair_style gran model hertz tangential history rolling_friction cdt",
              "pair_coeff * *"]
-    lines += _atoms(mat, probe, v, liggghts=True)
+    lines += _atoms(mat, probe, v, vt)
     if probe != "pair":
         lines.append("fix wall all wall/gran model hertz tangential history rolling_friction "
                      "cdt primitive type 3 zplane 0.0")
@@ -127,7 +133,8 @@ def _liggghts_deck(mat: Material, probe: str, v: float, dt: float, steps: int) -
     return "\n".join(lines) + "\n"
 
 
-def _lammps_deck(mat: Material, probe: str, v: float, dt: float, steps: int) -> str:
+def _lammps_deck(mat: Material, probe: str, v: float, dt: float, steps: int,
+                 vt: float = 0.0) -> str:
     L = 20 * mat.diameter
     from types import SimpleNamespace
     fake = SimpleNamespace(grains=SimpleNamespace(diameters=(mat.diameter,),
@@ -143,7 +150,7 @@ def _lammps_deck(mat: Material, probe: str, v: float, dt: float, steps: int) -> 
              f"region box block {-L} {L} {-L} {L} {-L} {L} units box", "create_box 3 box",
              f"neighbor {0.5 * mat.diameter} bin", "neigh_modify delay 0",
              f"timestep {dt!r}", "pair_style granular", f"pair_coeff * * {model}"]
-    lines += _atoms(mat, probe, v, liggghts=False)
+    lines += _atoms(mat, probe, v, vt)
     if probe != "pair":
         lines += ["region floor plane 0 0 0 0 0 1 side in units box",
                   f"fix wall all wall/gran/region granular {model} region floor"]
@@ -153,7 +160,7 @@ def _lammps_deck(mat: Material, probe: str, v: float, dt: float, steps: int) -> 
     return "\n".join(lines) + "\n"
 
 
-def _atoms(mat: Material, probe: str, v: float, liggghts: bool) -> list[str]:
+def _atoms(mat: Material, probe: str, v: float, vt: float = 0.0) -> list[str]:
     r = mat.diameter / 2.0
     gap = 0.01 * r                       # contact starts within a few steps
     out = []
@@ -161,15 +168,15 @@ def _atoms(mat: Material, probe: str, v: float, liggghts: bool) -> list[str]:
         out += [f"create_atoms 1 single {-(r + gap / 2)!r} 0 0 units box",
                 f"create_atoms 1 single {(r + gap / 2)!r} 0 0 units box"]
     else:
-        z0 = r + (gap if probe == "wall" else 0.0)
+        z0 = r + (0.0 if probe == "roll" else gap)
         out.append(f"create_atoms 1 single 0 0 {z0!r} units box")
     out.append(f"set type 1 diameter {mat.diameter!r} density {mat.density!r}")
     if probe == "pair":
         out += ["group a id 1", "group b id 2",
                 f"velocity a set {v / 2!r} 0 0 units box",
                 f"velocity b set {-v / 2!r} 0 0 units box"]
-    elif probe == "wall":
-        out.append(f"velocity all set 0 0 {-v!r} units box")
+    elif probe in ("wall", "oblique"):
+        out.append(f"velocity all set {vt!r} 0 {-v!r} units box")
     else:       # sliding along +x without spin: friction brings it to rolling (LIGGGHTS'
         out.append(f"velocity all set {v!r} 0 0 units box")     # set has no omega)
     return out
@@ -196,14 +203,15 @@ def _probe_rows(text: str) -> np.ndarray:
 # ----------------------------------------------------------------------------- running
 def run_probe(engine: str, mat: Material, probe: str, v: float = 0.5,
               steps_per_contact: int = 400, duration: float = 0.15,
-              workdir: str | Path | None = None) -> dict:
+              workdir: str | Path | None = None, vt: float = 0.0) -> dict:
     """Run one probe on ``engine`` (liggghts | lammps) and measure it.
 
-    pair/wall: {"e", "t_c", "v_in"}; roll: {"decel", "v0", "v_end"} (first ``duration`` s).
+    pair/wall: {"e", "t_c", "v_in"}; roll: {"decel", "v0", "v_end"} (first ``duration`` s);
+    oblique (normal speed ``v``, tangential ``vt``): also {"vt_out", "sliding_closed_form"}.
     """
     r = mat.diameter / 2.0
-    if probe in ("pair", "wall"):
-        ref = hertz_reference(mat, v, wall=probe == "wall")
+    if probe in ("pair", "wall", "oblique"):
+        ref = hertz_reference(mat, v, wall=probe != "pair")
         dt = ref["t_c"] / steps_per_contact
         steps = int(3 * steps_per_contact)
     else:
@@ -211,7 +219,8 @@ def run_probe(engine: str, mat: Material, probe: str, v: float = 0.5,
         dt = ref["t_c"] / 50.0
         steps = int(duration / dt)
     eng = lmpmod.find_engine(engine)
-    deck = (_lammps_deck if engine == "lammps" else _liggghts_deck)(mat, probe, v, dt, steps)
+    deck = (_lammps_deck if engine == "lammps" else _liggghts_deck)(mat, probe, v, dt, steps,
+                                                                   vt)
     with tempfile.TemporaryDirectory(prefix=f"drumrheo-probe-{engine}-", dir=workdir) as d:
         (Path(d) / "in.probe").write_text(deck)
         out = subprocess.run(eng.argv("in.probe", "log.probe", 1), cwd=d, capture_output=True,
@@ -236,10 +245,16 @@ def run_probe(engine: str, mat: Material, probe: str, v: float = 0.5,
     t_c = (idx[-1] - idx[0] + 1) * dt
     v_in, v_out = abs(u[0]), abs(u[-1])          # normal speed before and after
     e = v_out / v_in
-    return {"e": float(e), "t_c": float(t_c), "v_in": float(abs(v_in)), "dt": dt,
-            "reference": ref}
+    out = {"e": float(e), "t_c": float(t_c), "v_in": float(abs(v_in)), "dt": dt,
+           "reference": ref}
+    if probe == "oblique":
+        out["vt_out"] = float(vx[-1])
+        out["sliding_closed_form"] = vt - mat.friction * (1.0 + mat.restitution) * v
+        out["slides_throughout"] = bool(vt > 3.5 * mat.friction * (1.0 + mat.restitution) * v)
+    return out
 
 
 def compare(mat: Material, v: float = 0.5, engines=lmpmod.ENGINES) -> dict:
     """Every probe on every engine with the reference: {probe: {engine: result}}."""
-    return {p: {e: run_probe(e, mat, p, v) for e in engines} for p in PROBES}
+    return {p: {e: run_probe(e, mat, p, v, vt=2.0 * v if p == "oblique" else 0.0)
+                for e in engines} for p in PROBES}

@@ -54,3 +54,28 @@ def test_rolling_friction_deceleration(engine, mat):
     print(f"{engine} roll {mat}: deceleration {r['decel']:.5f} m/s^2, closed form "
           f"{r['closed_form']:.5f}")
     assert r["decel"] == pytest.approx(r["closed_form"], rel=5e-3)
+
+
+@pytest.mark.parametrize("engine", ["liggghts", "lammps"])
+def test_oblique_impact_sliding_is_coulomb(engine):
+    # v_t > (7/2) mu (1 + e) v_n: the grain slides throughout, v_t' = v_t - mu (1 + e) v_n
+    m = MATS["tiny-grain"]
+    r = cp.run_probe(engine, m, "oblique", v=0.3, vt=2.0)
+    print(f"{engine} oblique sliding: v_t' {r['vt_out']:.6f} m/s, Coulomb "
+          f"{r['sliding_closed_form']:.6f}")
+    assert r["slides_throughout"]
+    # measured: LAMMPS 1.2e-5 relative, LIGGGHTS -6.1e-4 (its cap acts on the spring only)
+    assert r["vt_out"] == pytest.approx(r["sliding_closed_form"], rel=2e-3)
+
+
+def test_oblique_impact_sticking_engines_side_by_side():
+    # no closed form while it sticks: the tangential spring and where its cap acts differ;
+    # measured 0.2710 (LIGGGHTS) vs 0.2747 m/s (LAMMPS) at v_t = 0.5, v_n = 0.3 m/s
+    m = MATS["tiny-grain"]
+    a = cp.run_probe("liggghts", m, "oblique", v=0.3, vt=0.5)
+    b = cp.run_probe("lammps", m, "oblique", v=0.3, vt=0.5)
+    print(f"oblique sticking: v_t' LIGGGHTS {a['vt_out']:.5f}, LAMMPS {b['vt_out']:.5f} m/s "
+          f"(Coulomb sliding would give {a['sliding_closed_form']:.5f})")
+    assert not a["slides_throughout"]
+    assert a["vt_out"] > a["sliding_closed_form"] and b["vt_out"] > b["sliding_closed_form"]
+    assert b["vt_out"] == pytest.approx(a["vt_out"], rel=0.03)
