@@ -319,4 +319,24 @@ def write_report(res: dict, out_dir, name: str) -> dict:
     data["figure"] = png.name
     atomic_write_text(out_dir / f"{name}.json",
                       json.dumps(json_safe(data), indent=1, allow_nan=False) + "\n")
+    # summary.json: one small entry per report name (the campaign's headline figures)
+    summ_path = out_dir / "summary.json"
+    summ = json.loads(summ_path.read_text()) if summ_path.is_file() else {}
+    entry = {"scene": data["scene"], "all_agree": data["all_agree"], "report": f"{name}.json",
+             "figure": png.name, "engine_versions": data["engine_versions"],
+             "runs_per_engine": {k: len(v) for k, v in data["runs"].items()},
+             "blocks_per_run": data["blocks_per_run"], "quantities": {}}
+    for k, v in data["quantities"].items():
+        if k == "profile":
+            entry["quantities"][k] = {kk: v[kk] for kk in ("n_bins", "n_agree",
+                                                           "max_abs_difference")}
+        else:
+            entry["quantities"][k] = {"liggghts": [v["a"]["mean"], v["a"]["half_width"]],
+                                      "lammps": [v["b"]["mean"], v["b"]["half_width"]],
+                                      "difference": v["difference"],
+                                      "half_width_95": v["half_width"], "agree": v["agree"]}
+            if "tau" in v:
+                entry["quantities"][k]["tau"] = v["tau"]
+    summ[name] = entry
+    atomic_write_text(summ_path, json.dumps(json_safe(summ), indent=1, allow_nan=False) + "\n")
     return data

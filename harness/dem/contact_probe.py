@@ -25,7 +25,6 @@ both engines' e and t_c.
 from __future__ import annotations
 
 import math
-import os
 import subprocess
 import tempfile
 from dataclasses import dataclass
@@ -34,7 +33,6 @@ from pathlib import Path
 import numpy as np
 
 from harness.dem import lammps as lmpmod
-from harness.dem.engine import Engine
 
 PROBES = ("pair", "wall", "roll", "oblique")
 
@@ -105,7 +103,6 @@ def hertz_reference(mat: Material, v: float, wall: bool) -> dict:
 # ----------------------------------------------------------------------------- decks
 def _liggghts_deck(mat: Material, probe: str, v: float, dt: float, steps: int,
                    vt: float = 0.0) -> str:
-    r = mat.diameter / 2.0
     e, mu, mur = mat.restitution, mat.friction, mat.rolling
     L = 20 * mat.diameter
     lines = ["atom_style granular", "atom_modify map array", "boundary p p f",

@@ -31,7 +31,7 @@ import math
 import os
 import re
 import shutil
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 from continuum.errors import InputError

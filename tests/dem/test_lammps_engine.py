@@ -135,7 +135,7 @@ def test_oscillation_reaches_the_grains(drum):
 def test_layer_base_follows_the_law_and_flows(layer):
     s, r = layer["spec"], layer["results"]
     n0 = r.attrs["phase_reference"]["osc_start_step"]
-    L, d = s.slab_length, s.grains.d_max
+    L = s.slab_length
     p0 = r.dump(0)
     base = p0["type"] == 3
     assert r.step[0] == n0 and base.sum() == deckmod.deck_variables(
