@@ -163,17 +163,18 @@ SHORT = {"schedule.settle": 0.02, "schedule.spinup_chunk": 0.02,
          "schedule.record": 0.1, "output.checkpoint_interval": 0.02}
 
 
-def test_kill9_then_run_again_is_bitwise(tmp_path):
+@pytest.mark.parametrize("case", ["tiny-drum", "tiny-layer"])
+def test_kill9_then_run_again_is_bitwise(tmp_path, case):
     """kill -9 of ``drumrheo run --engine lammps`` past a mid-record checkpoint, then the
     same command again: every dump equals the uninterrupted run's, bit for bit (the deck
     re-issues the pair style after read_restart, the wall fix restores its region's
-    motion, fix move its origin)."""
+    motion, fix move the base's origin)."""
     import signal
     import time
     from harness.dem.dump import read_thermo
     from harness.dem.store import RunDir
     spec = tmp_path / "s.toml"
-    spec.write_text(Spec.from_toml(EX / "tiny-drum.toml").replace(**SHORT).to_toml())
+    spec.write_text(Spec.from_toml(EX / f"{case}.toml").replace(**SHORT).to_toml())
     env = dict(os.environ, PYTHONPATH=str(REPO))
     base = DRUMRHEO + ["run", str(spec), "--engine", "lammps", "--runs-dir",
                        str(tmp_path / "runs"), "--no-progress"]
