@@ -3,9 +3,10 @@
 ``crosscheck(runs_a, runs_b)`` takes the finished run folders of each engine (one or more
 seeds of one spec each) and compares, per scene:
 
-* inclined layer: the downhill velocity profile u(depth) (bins of d/2), u_top, the solid
-  fraction phi and the inertia number at mid-depth I = gammadot d / sqrt(phi g z cos theta)
-  (gammadot from a straight-line fit of u over 0.3 h..0.7 h, z = h/2: the README's P);
+* inclined layer: the downhill velocity profile u(z) (bins of d/2 above the base), u_top,
+  the bulk solid fraction phi, the dense-equivalent thickness H and the inertia number at
+  mid-height I = gammadot d / sqrt(P/rho_p), P the weight of the grains above
+  (:func:`layer_blocks`);
 * drum: the wall layer's angular velocity over Omega, the bed's mean u_x at each forcing
   frequency (amplitude ratio and lag behind the drum);
 * both: the surface grains' phase lag delta_phi per forcing frequency from the unchanged
@@ -61,45 +62,66 @@ def _blocks(n: int, k: int) -> list[np.ndarray]:
 
 
 def layer_blocks(results, blocks: int = 4) -> dict:
-    """Per time block: profile (depth bins of d/2), u_top, phi and I at mid-depth."""
-    from harness.tracks import flowstate
+    """Per time block, in bins of d/2 of the height z above the base (its top at z = 0):
+    the downhill velocity u(z) and the solid fraction phi(z); and from them
+
+    * H = the dense-equivalent thickness, (solid volume per area) / phi_bulk, phi_bulk the
+      mean phi over 0.25 H .. 0.75 H (two passes from the highest centre);
+    * P(z) = rho_p g cos(theta) * integral_z^top phi dz' (the weight above: no assumption
+      on phi), I = gammadot d / sqrt(P/rho_p) at z = H/2, gammadot the slope of a straight
+      line through u over 0.3 H .. 0.7 H;
+    * u_top = u over H - d .. H.
+    The bins are the same for every run of a spec (up to 1.6 h of the spec: dilation)."""
     sc = results.scene
     theta, h = float(sc["theta"]), float(sc["h"])
     area = float(sc["lx"]) * float(sc["ly"])
-    out = {"depth": None, "u": [], "u_top": [], "phi": [], "I": [], "gammadot": []}
     frames = [results.dump(k) for k in range(len(results))]
-    d = None
+    d = 2 * float(np.mean(frames[0]["radius"][frames[0]["type"] != 3]))
+    dz = 0.5 * d
+    nb = int(math.ceil(1.6 * h / dz))
+    zc = (np.arange(nb) + 0.5) * dz
+    out = {"z": zc, "d": d, "u": [], "phi_z": [], "u_top": [], "phi": [], "I": [],
+           "gammadot": [], "H": []}
     for idx in _blocks(len(frames), blocks):
         fr = [frames[k] for k in idx]
         mob = [f["type"] != 3 for f in fr]
-        pos = np.concatenate([f["pos"][m] for f, m in zip(fr, mob)])
-        vel = np.concatenate([f["vel"][m] for f, m in zip(fr, mob)])
-        rad = np.concatenate([f["radius"][m] for f, m in zip(fr, mob)])
-        d = 2 * float(np.mean(rad))
-        surf = flowstate.layer_surface(pos, rad, theta)
-        z, u, c = flowstate.velocity_profile(pos, vel, surf, half_width=np.inf, d=d,
-                                             bin_width=0.5 * d)
-        nb = int(math.ceil(h / (0.5 * d))) + 2
-        zz = (np.arange(nb) + 0.5) * 0.5 * d
-        uu = np.full(nb, np.nan)
-        m = min(nb, len(u))
-        uu[:m] = np.where(c[:m] >= 3 * len(fr), u[:m], np.nan)
-        out["depth"] = zz
-        out["u"].append(uu)
-        top = zz < d
-        out["u_top"].append(float(np.nanmean(uu[top])))
-        # solid fraction between 0.25 h and 0.75 h below the surface, per frame
-        dep = surf.depth(pos)
-        sel = (dep > 0.25 * h) & (dep < 0.75 * h)
-        vol = float(np.sum(4.0 / 3.0 * math.pi * rad[sel] ** 3)) / len(fr)
-        phi = vol / (area * 0.5 * h)
-        out["phi"].append(phi)
-        win = (zz > 0.3 * h) & (zz < 0.7 * h) & np.isfinite(uu)
-        gd = -float(np.polyfit(zz[win], uu[win], 1)[0]) if win.sum() >= 3 else float("nan")
+        z = np.concatenate([f["pos"][m, 2] for f, m in zip(fr, mob)])
+        uy = np.concatenate([f["vel"][m, 1] for f, m in zip(fr, mob)])
+        vol = np.concatenate([4.0 / 3.0 * math.pi * f["radius"][m] ** 3
+                              for f, m in zip(fr, mob)])
+        k = np.clip((z / dz).astype(int), 0, nb - 1)
+        ok = z >= 0
+        cnt = np.bincount(k[ok], minlength=nb)
+        su = np.bincount(k[ok], weights=uy[ok], minlength=nb)
+        sv = np.bincount(k[ok], weights=vol[ok], minlength=nb)
+        phi_z = sv / (area * dz * len(fr))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = np.where(cnt >= len(fr), su / cnt, np.nan)   # >= one grain a frame
+        solid = float(phi_z.sum() * dz)
+        H = float(z.max())
+        for _ in range(2):
+            mid = (zc > 0.25 * H) & (zc < 0.75 * H)
+            phib = float(phi_z[mid].mean())
+            H = solid / phib
+        above = np.cumsum(phi_z[::-1])[::-1] * dz            # integral from the bin up
+        zm = 0.5 * H
+        jm = min(int(zm / dz), nb - 1)
+        # integral from zm up: the bins above jm, and the part of bin jm above zm
+        pint = float(above[jm] - phi_z[jm] * (zm - jm * dz))
+        win = (zc > 0.3 * H) & (zc < 0.7 * H) & np.isfinite(u)
+        gd = float(np.polyfit(zc[win], u[win], 1)[0]) if win.sum() >= 3 else float("nan")
+        top = (zc > H - d) & (zc < H) & np.isfinite(u)
+        out["u"].append(u)
+        out["phi_z"].append(phi_z)
+        out["phi"].append(phib)
+        out["H"].append(H)
         out["gammadot"].append(gd)
-        out["I"].append(gd * d / math.sqrt(phi * G * 0.5 * h * math.cos(theta)))
-    out["d"] = d
+        out["I"].append(gd * d / math.sqrt(G * math.cos(theta) * pint))
+        out["u_top"].append(float(np.average(u[top], weights=cnt[top])) if top.any()
+                            else float("nan"))
     out["u"] = np.array(out["u"])
+    out["phi_z"] = np.array(out["phi_z"])
+    out["depth"] = zc          # kept for the figure (the height above the base)
     return out
 
 
@@ -210,7 +232,7 @@ def crosscheck(runs_a, runs_b, names=("liggghts", "lammps"), blocks: int = 4,
     if scene == "layer":
         la = [layer_blocks(r, blocks) for r in ra]
         lb = [layer_blocks(r, blocks) for r in rb]
-        for key in ("u_top", "phi", "I", "gammadot"):
+        for key in ("u_top", "phi", "H", "I", "gammadot"):
             q[key] = agree(mean_ci(sum((x[key] for x in la), [])),
                            mean_ci(sum((x[key] for x in lb), [])))
         depth = la[0]["depth"]
@@ -219,7 +241,7 @@ def crosscheck(runs_a, runs_b, names=("liggghts", "lammps"), blocks: int = 4,
         for k, z in enumerate(depth):
             a, b = mean_ci(ua[:, k]), mean_ci(ub[:, k])
             if a["n"] >= 2 and b["n"] >= 2:
-                prof.append(dict(agree(a, b), depth=float(z)))
+                prof.append(dict(agree(a, b), z=float(z)))
         q["profile"] = {"bins": prof, "d": la[0]["d"],
                         "n_bins": len(prof),
                         "n_agree": int(sum(bool(p["agree"]) for p in prof)),
@@ -271,10 +293,9 @@ def figure(res: dict, path) -> Path:
             hw = np.array([mean_ci(c)["half_width"] for c in p[name].T])
             ax.plot(m, p["depth"] / d, "-", color=col, label=name)
             ax.fill_betweenx(p["depth"] / d, m - hw, m + hw, color=col, alpha=0.25)
-        ax.invert_yaxis()
         ax.set_xlabel("downhill u [m/s]")
-        ax.set_ylabel("depth below the surface [d]")
-        ax.set_title(f"layer theta = {res['theta_deg']:.1f} deg: u(depth), 95 % bands")
+        ax.set_ylabel("height above the base z [d]")
+        ax.set_title(f"layer theta = {res['theta_deg']:.1f} deg: u(z), 95 % bands")
     else:
         keys = [k for k in q if k.startswith(("omega_ratio", "bed_ux_ratio"))]
         for j, (name, col) in enumerate(zip(names, ("C0", "C3"))):

@@ -31,7 +31,8 @@ def test_agree_uses_both_intervals_in_quadrature():
 
 
 class FakeResults:
-    """A layer of grains at random positions moving with u(depth) = u0 - g0 depth."""
+    """A layer of grains, centres uniform in d/2 < z < h - d/2 above the base (z = 0),
+    moving downhill with u(z) = u0 - g0 (h - z)."""
 
     def __init__(self, n=3000, frames=16, h=0.01, d=0.002, theta=0.45, u0=0.3, g0=20.0,
                  seed=3):
@@ -40,16 +41,13 @@ class FakeResults:
         self.scene = {"kind": "layer", "theta": theta, "h": h, "lx": self.lx, "ly": self.ly}
         self.attrs = {"scene": "layer"}
         self._frames = []
-        self.top = h
         for k in range(frames):
             z = rng.uniform(0.5 * d, h - 0.5 * d, n)
-            z[:40] = h - 0.5 * d                    # a flat top: surface at z = h
             pos = np.c_[rng.uniform(0, self.lx, n), rng.uniform(0, self.ly, n), z]
-            depth = h - z
-            vel = np.c_[np.zeros(n), u0 - g0 * depth, np.zeros(n)]
+            vel = np.c_[np.zeros(n), u0 - g0 * (h - z), np.zeros(n)]
             self._frames.append({"pos": pos, "vel": vel, "radius": np.full(n, d / 2),
                                  "type": np.ones(n, int), "step": k})
-        self.n, self.h, self.d, self.theta, self.g0 = n, h, d, theta, g0
+        self.n, self.h, self.d, self.theta, self.g0, self.u0 = n, h, d, theta, g0, u0
 
     def __len__(self):
         return len(self._frames)
@@ -61,14 +59,15 @@ class FakeResults:
 def test_layer_inertia_number_is_the_closed_form():
     r = FakeResults()
     out = xc.layer_blocks(r, blocks=4)
-    # the solid fraction between 0.25 h and 0.75 h: n grains spread uniformly over
-    # (h - d) in z, so n (0.5 h)/(h - d) of them in the slab, each pi d^3 / 6
-    phi = r.n * 0.5 * r.h / (r.h - r.d) * math.pi * r.d ** 3 / 6 / (r.lx * r.ly * 0.5 * r.h)
-    I_ref = r.g0 * r.d / math.sqrt(phi * 9.81 * 0.5 * r.h * math.cos(r.theta))
-    assert np.mean(out["phi"]) == pytest.approx(phi, rel=0.03)       # sampling noise ~1 %
-    # u is linear in depth: the binned means scatter only by the grains' depths within a bin
+    h, d = r.h, r.d
+    phi0 = r.n * math.pi * d ** 3 / 6 / (r.lx * r.ly * (h - d))     # uniform over h - d
+    # dense-equivalent thickness: solid / phi = h - d; the weight above H/2 is
+    # phi0 (h - d/2 - (h - d)/2) = phi0 h / 2
+    I_ref = r.g0 * d / math.sqrt(9.81 * math.cos(r.theta) * phi0 * h / 2)
+    assert np.mean(out["phi"]) == pytest.approx(phi0, rel=0.02)      # sampling noise ~1 %
+    assert np.mean(out["H"]) == pytest.approx(h - d, rel=0.02)
+    # u is linear in z: the binned means scatter only by the grains' heights within a bin
     assert np.mean(out["gammadot"]) == pytest.approx(r.g0, rel=5e-3)
-    assert np.mean(out["I"]) == pytest.approx(I_ref, rel=0.03)
-    # u_top: the bins above one d of depth; the grains' centres sit d/2 or more below the
-    # surface, so only [d/2, d) holds grains: mean depth 3 d / 4
-    assert np.mean(out["u_top"]) == pytest.approx(0.3 - r.g0 * 0.75 * r.d, rel=0.01)
+    assert np.mean(out["I"]) == pytest.approx(I_ref, rel=0.02)
+    # u_top: the bins of H - d .. H = h - 2d .. h - d, mean height h - 1.5 d
+    assert np.mean(out["u_top"]) == pytest.approx(r.u0 - r.g0 * 1.5 * d, rel=0.01)
