@@ -125,6 +125,75 @@ def layer_blocks(results, blocks: int = 4) -> dict:
     return out
 
 
+def _fit_lags(t, u, forcing):
+    """u(t) ~ sum_k -U_k sin(w_k t + phi_P,k) + c0 + c1 t: lags phi_D - phi_P (wrapped
+    to [-pi/2, 3 pi/2)), amplitude ratios U_k / (w_k A_k), and the residual."""
+    cols = []
+    for _, f, _ in forcing:
+        w = 2 * math.pi * f
+        cols += [np.cos(w * t), np.sin(w * t)]
+    M = np.c_[tuple(cols) + (np.ones_like(t), t)]
+    c, *_ = np.linalg.lstsq(M, u, rcond=None)
+    lags, ratios = [], []
+    for j, (A, f, phd) in enumerate(forcing):
+        php = math.atan2(-c[2 * j], -c[2 * j + 1])
+        lags.append(float((phd - php + math.pi / 2) % (2 * math.pi) - math.pi / 2))
+        ratios.append(math.hypot(c[2 * j], c[2 * j + 1]) / (2 * math.pi * f * A))
+    return lags, ratios, u - M @ c
+
+
+def surface_lag_dem(results, top: float | None = None, n_probe: int = 12) -> dict:
+    """delta_phi of the top grains (z in H - top .. H, top = d) straight from the dumps: their
+    mean u_x against the base's law, all forcing frequencies fitted jointly over the whole
+    record. The 95 % interval comes from the noise at nearby unforced frequencies: the
+    residual is fitted at ``n_probe`` probe frequencies f +- k/T (k >= 2, away from every
+    forcing frequency) and the spread of those coefficients, s, gives sd(lag) = s / U.
+    On synthetic AR(1) noise (correlation 5 frames, 60 seeds) the spread of the estimates
+    was 0.171 rad, this sd 0.140 (a moving-block bootstrap of the residual: 0.126, the fit
+    removes the residual's own power at f); coverage of the 95 % interval 52/60
+    (tests/analysis/test_crosscheck.py: 35/40)."""
+    lb = layer_blocks(results, blocks=1)
+    H, d = float(lb["H"][0]), lb["d"]
+    top = d if top is None else top
+    forcing = [tuple(c) for c in results.scene["forcing"]]
+    t0 = float(results.attrs["phase_reference"]["t0"])
+    t = np.asarray(results.time, float) - t0
+    ux = []
+    for k in range(len(results)):
+        f = results.dump(k)
+        m = (f["type"] != 3) & (f["pos"][:, 2] > H - top) & (f["pos"][:, 2] < H)
+        ux.append(f["vel"][m, 0].mean() if m.any() else np.nan)
+    ux = np.asarray(ux)
+    ok = np.isfinite(ux)
+    t, ux = t[ok], ux[ok]
+    lags, ratios, res = _fit_lags(t, ux, forcing)
+    T = float(t[-1] - t[0])
+    fmax = 0.5 / float(np.median(np.diff(t)))
+    forced = [c[1] for c in forcing]
+    out = {}
+    for j, (A, f, _) in enumerate(forcing):
+        probes, k = [], 2
+        while len(probes) < n_probe and k < 200:
+            for fp in (f - k / T, f + k / T):
+                if 0 < fp < fmax and all(abs(fp - g) >= 2 / T for g in forced):
+                    probes.append(fp)
+            k += 1
+        coef = []
+        for fp in probes[:n_probe]:
+            w = 2 * math.pi * fp
+            M = np.c_[np.cos(w * t), np.sin(w * t)]
+            c, *_ = np.linalg.lstsq(M, res, rcond=None)
+            coef += list(c)
+        s_coef = float(np.sqrt(np.mean(np.square(coef))))
+        U = ratios[j] * 2 * math.pi * f * A
+        hw = 1.96 * s_coef / U if U > 0 else float("inf")
+        out[f] = {"mean": lags[j], "half_width": float(min(hw, math.pi)), "n": int(len(t)),
+                  "ci_low": lags[j] - hw, "ci_high": lags[j] + hw,
+                  "amplitude_ratio": ratios[j], "noise_coef": s_coef,
+                  "probes": len(probes[:n_probe])}
+    return {"H": H, "top": top, "lags": out}
+
+
 def drum_blocks(results, blocks: int = 4) -> dict:
     """Per time block: wall layer's omega/Omega; the bed's mean u_x fitted at the forcing
     frequencies (amplitude ratio to the drum's velocity amplitude and lag behind it)."""
@@ -218,7 +287,10 @@ def _engine_phase(per_run: list[list[dict]]) -> dict:
 
 
 def crosscheck(runs_a, runs_b, names=("liggghts", "lammps"), blocks: int = 4,
-               phase: bool = True) -> dict:
+               phase: bool | None = None) -> dict:
+    """``phase``: the camera chain's delta_phi (default: drum only; the layer's top grains
+    move ~2 d per frame at the campaign's 100 dumps/s, too far for the linker, so the
+    layer's delta_phi is taken from the dumps, :func:`surface_lag_dem`)."""
     from harness.dem.store import load_results
     ra = [load_results(p) for p in runs_a]
     rb = [load_results(p) for p in runs_b]
@@ -246,6 +318,18 @@ def crosscheck(runs_a, runs_b, names=("liggghts", "lammps"), blocks: int = 4,
                         "n_bins": len(prof),
                         "n_agree": int(sum(bool(p["agree"]) for p in prof)),
                         "max_abs_difference": float(max(abs(p["difference"]) for p in prof))}
+        # the top grains' delta_phi straight from the dumps (one run each: bootstrap CI)
+        from continuum.params import tau_from_u_top
+        th = float(ra[0].scene["theta"])
+        sa, sb = surface_lag_dem(ra[0]), surface_lag_dem(rb[0])
+        out["surface_lag_dem"] = {names[0]: sa, names[1]: sb}
+        for f in sa["lags"]:
+            ta = float(tau_from_u_top(q["u_top"]["a"]["mean"], f, math.tan(th), th))
+            tb = float(tau_from_u_top(q["u_top"]["b"]["mean"], f, math.tan(th), th))
+            from continuum.linear import phase_lag
+            q[f"dphi_dem_{f:g}Hz"] = dict(agree(sa["lags"][f], sb["lags"][f]), tau=(ta, tb),
+                                          continuum_linear=(float(phase_lag(ta)),
+                                                            float(phase_lag(tb))))
         out["h"] = float(ra[0].scene["h"])
         out["theta_deg"] = math.degrees(float(ra[0].scene["theta"]))
     else:
@@ -258,6 +342,8 @@ def crosscheck(runs_a, runs_b, names=("liggghts", "lammps"), blocks: int = 4,
                                                mean_ci(sum((x["ratio"][f] for x in db), [])))
             q[f"bed_ux_lag_{f:g}Hz"] = agree(mean_ci(sum((x["lag"][f] for x in da), [])),
                                              mean_ci(sum((x["lag"][f] for x in db), [])))
+    if phase is None:
+        phase = scene != "layer"
     if phase:
         rows_a = [surface_phase(p) for p in runs_a]
         rows_b = [surface_phase(p) for p in runs_b]
@@ -282,7 +368,8 @@ def figure(res: dict, path) -> Path:
     from continuum.io import save_png
     names = res["engines"]
     q = res["quantities"]
-    dph = sorted((k for k in q if k.startswith("dphi_")), key=lambda k: float(k[5:-2]))
+    pref = "dphi_dem_" if any(k.startswith("dphi_dem_") for k in q) else "dphi_"
+    dph = sorted((k for k in q if k.startswith(pref)), key=lambda k: float(k[len(pref):-2]))
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     ax = axes[0]
     if res.get("_profiles") is not None:
@@ -318,12 +405,13 @@ def figure(res: dict, path) -> Path:
     labels = []
     for k in dph:
         ta = q[k].get("tau") or (None, None)
-        labels.append(f"{float(k[5:-2]):g} Hz" + (f"\ntau {ta[0]:.2f}/{ta[1]:.2f}"
+        labels.append(f"{float(k[len(pref):-2]):g} Hz" + (f"\ntau {ta[0]:.2f}/{ta[1]:.2f}"
                                                   if ta[0] is not None else ""))
     ax.set_xticks(xs, labels, fontsize=8)
     ax.set_xlim(-0.6, len(dph) - 0.4)
     ax.set_ylabel("surface phase lag delta_phi [rad] (95 %)")
-    ax.set_title("camera tracks -> phase (tau at mu = tan theta)")
+    ax.set_title(("top grains' u_x, from the dumps" if pref == "dphi_dem_" else
+                  "camera tracks -> phase") + " (tau at mu = tan theta)")
     ax.legend(fontsize=8)
     fig.tight_layout()
     return save_png(fig, path)

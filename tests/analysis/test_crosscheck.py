@@ -71,3 +71,37 @@ def test_layer_inertia_number_is_the_closed_form():
     assert np.mean(out["I"]) == pytest.approx(I_ref, rel=0.02)
     # u_top: the bins of H - d .. H = h - 2d .. h - d, mean height h - 1.5 d
     assert np.mean(out["u_top"]) == pytest.approx(r.u0 - r.g0 * 1.5 * d, rel=0.01)
+
+
+class FakeOscillated(FakeResults):
+    """FakeResults whose grains all move along x with -U sin(w t + phi_P) + AR(1) noise
+    (correlation time tau_c, the layer's collective fluctuation), the base law known."""
+
+    def __init__(self, lag=0.6, U_over=0.8, tau_c=0.05, noise=0.004, seed=0, frames=400,
+                 fps=100.0, A=0.5e-3, f=2.0):
+        super().__init__(n=200, frames=frames, seed=seed + 100)
+        rng = np.random.default_rng(seed)
+        self.scene["forcing"] = [[A, f, 0.0]]
+        self.attrs["phase_reference"] = {"t0": 0.0}
+        self.time = np.arange(frames) / fps
+        a = math.exp(-1.0 / (fps * tau_c))
+        eps = np.zeros(frames)
+        for k in range(1, frames):
+            eps[k] = a * eps[k - 1] + math.sqrt(1 - a * a) * noise * rng.standard_normal()
+        w = 2 * math.pi * f
+        ux = -U_over * w * A * np.sin(w * self.time - lag) + eps   # phi_P = phi_D - lag
+        for fr, u in zip(self._frames, ux):
+            fr["vel"][:, 0] = u
+        self.lag = lag
+
+
+def test_surface_lag_recovers_the_lag_with_honest_intervals():
+    hits, n = 0, 40
+    for s in range(n):
+        r = FakeOscillated(seed=s)
+        out = xc.surface_lag_dem(r)["lags"][2.0]
+        hits += out["ci_low"] <= r.lag <= out["ci_high"]
+    # correlated noise (tau_c = 5 frames): the interval from the noise at nearby unforced
+    # frequencies keeps the coverage near 95 % (a block bootstrap of the residual: 33/40)
+    print(f"surface_lag_dem: 95 % interval covered the true lag {hits}/{n} times")
+    assert hits >= 0.85 * n
