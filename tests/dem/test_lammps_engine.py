@@ -254,3 +254,29 @@ def test_deck_command_renders_the_lammps_deck(tmp_path):
     v = lammps.lammps_variables(Spec.from_toml(EX / "tiny-layer.toml"))
     for k in ("xgt", "kroll", "groll", "commcut"):
         assert f"variable {k} equal" in text and k in v
+
+
+def test_tracks_and_phase_run_unchanged_on_a_lammps_run(drum):
+    """results.h5 of a LAMMPS run through the unchanged chain: virtual camera -> tracks ->
+    phase. The drum's own fit must give back the law's frequency and phase (the camera sees
+    /drum/displacement), the grains' lag a finite interval."""
+    from harness.analysis import phase
+    from harness.tracks import from_dem
+    from harness.tracks.camera import Camera
+    r = drum["results"]
+    px, _ = from_dem.periods(r)
+    mpp = Camera().mm_per_px * 1e-3
+    cam = Camera(fps=500.0, duration=0.39, image_width=int(0.9 * px / mpp)).validate()
+    tr = from_dem.dem_to_tracks(r, cam, run_path=str(drum["run_dir"]), progress=False)
+    assert tr.n_tracks > 10
+    (A, f, ph), = drum["spec"].forcing.table()
+    res = phase.analyse(tr, n_boot=100, seed=0, progress=False, f_hint=[f])
+    j = res[0].to_json()
+    print(f"lammps tiny drum through the camera: {tr.n_tracks} tracks, f {j['f']:.4f} Hz, "
+          f"phi_D {j['phi_drum']:.4f} (law {ph}), dphi {j['phase_lag_rad']:.3f} "
+          f"[{j['ci_low']:.3f}, {j['ci_high']:.3f}]")
+    assert j["f"] == pytest.approx(f, rel=2e-3)
+    # tracks keep the phase reference: the drum's phase is the law's phi (t from t0)
+    assert abs((j["phi_drum"] - ph + math.pi) % (2 * math.pi) - math.pi) < 0.02
+    assert j["ci_low"] <= j["phase_lag_rad"] <= j["ci_high"]
+    assert np.isfinite(j["ci_low"]) and j["ci_high"] - j["ci_low"] < math.pi
