@@ -105,18 +105,23 @@ def _residual_pre_k(v, b, cr, cf, iv, e2d, ms, dm, q, R):
 
 
 @nb.njit(cache=True)
-def _period_k(hist, nhist, max_order, t0, dt, M, omega, amp, phase, sf, ds, vol,
-              ms, dm, q, eps2, tol, maxit, alpha, beta, extrap, lo, di, up, fstate, fc, fs):
+def _period_k(hist, nhist, max_order, t0, dt, M, bom, bamp, bph, sf, ds, vol,
+              ms, dm, q, eps2, tol, maxit, alpha, beta, extrap, lo, di, up, fstate, wk, nfull, fc, fs):
     """Advance M BDF steps from t0 (hist[0] = newest state). Returns (status, nhist, iters, maxits).
+
+    Base law b(t) = sum_k -bamp[k] sin(bom[k] t + bph[k]) (superposed sinusoids).
+    fc/fs rows kk are Fourier sums at the angular frequencies wk[kk] (rows < nfull at every node,
+    the others at the surface only).
 
     Newton with the factorised iteration matrix (lo, di, up) kept across steps and periods:
     fstate[0] = the beta*dt it was built with (0 = none), fstate[1] counts refreshes. It is rebuilt
     at the current iterate when beta*dt changes or the contraction rate exceeds 0.1 (so a hard
     step falls back to full Newton).
     status 0 = ok, k > 0 = Newton failed at step k. fc/fs (K+1, n+1, 2) receive
-    sum_n v_n cos(k w t_n), sum_n v_n sin(k w t_n) over the M new states (row n = the base).
+    sum_n v_n cos(wk t_n), sum_n v_n sin(wk t_n) over the M new states (row n = the base).
     """
     n = hist.shape[1]
+    nc = bom.shape[0]
     nh = fc.shape[0]
     R = np.empty((n, 2))
     db = np.empty((n, 2))
@@ -136,7 +141,9 @@ def _period_k(hist, nhist, max_order, t0, dt, M, omega, amp, phase, sf, ds, vol,
     maxits = 0
     for step in range(1, M + 1):
         t = t0 + step * dt
-        b = -amp * math.sin(omega * t + phase)
+        b = 0.0
+        for kc in range(nc):
+            b -= bamp[kc] * math.sin(bom[kc] * t + bph[kc])
         k = min(max_order, nhist)
         ke = min(4, nhist)
         bdt = beta[k - 1] * dt
@@ -216,9 +223,9 @@ def _period_k(hist, nhist, max_order, t0, dt, M, omega, amp, phase, sf, ds, vol,
                 hist[0, i, c] = v[i, c]
         nhist = min(nhist + 1, 4)
         for kk in range(nh):
-            ck = math.cos(kk * (omega * t))
-            sk = math.sin(kk * (omega * t))
-            if kk < 2:          # mean and first harmonic at every node; higher ones at the surface
+            ck = math.cos(wk[kk] * t)
+            sk = math.sin(wk[kk] * t)
+            if kk < nfull:      # mean and first harmonics at every node; higher ones at the surface
                 for i in range(n):
                     for c in range(2):
                         fc[kk, i, c] += v[i, c] * ck
@@ -247,14 +254,15 @@ def _refresh_np(v, b, grid, co, bdt, st):
     st.refreshes += 1
 
 
-def _period_np(hist, nhist, max_order, t0, dt, M, omega, amp, phase, grid, co, tol, maxit, st, fc, fs):
+def _period_np(hist, nhist, max_order, t0, dt, M, bom, bamp, bph, grid, co, tol, maxit, st, wk, nfull,
+               fc, fs):
     """numpy twin of _period_k: the same algorithm with the numpy residual/jacobian and LAPACK."""
-    n, nh = grid.n, fc.shape[0]
+    n = grid.n
     fc[:], fs[:] = 0.0, 0.0
     iters = maxits = 0
     for step in range(1, M + 1):
         t = t0 + step * dt
-        b = -amp * math.sin(omega * t + phase)
+        b = float(-np.sum(bamp * np.sin(bom * t + bph)))
         k, ke = min(max_order, nhist), min(4, nhist)
         bdt = BDF_BETA[k - 1] * dt
         rhs = np.tensordot(BDF_ALPHA[k - 1, :k], hist[:k], axes=1)
@@ -304,13 +312,12 @@ def _period_np(hist, nhist, max_order, t0, dt, M, omega, amp, phase, grid, co, t
         hist[1:] = hist[:-1].copy()
         hist[0] = v
         nhist = min(nhist + 1, 4)
-        kk = np.arange(nh)
-        ck = np.cos(kk * (omega * t))
-        sk = np.sin(kk * (omega * t))
-        fc[:2, :n] += ck[:2, None, None] * v[None]
-        fs[:2, :n] += sk[:2, None, None] * v[None]
-        fc[2:, 0] += ck[2:, None] * v[0][None]
-        fs[2:, 0] += sk[2:, None] * v[0][None]
+        ck = np.cos(wk * t)
+        sk = np.sin(wk * t)
+        fc[:nfull, :n] += ck[:nfull, None, None] * v[None]
+        fs[:nfull, :n] += sk[:nfull, None, None] * v[None]
+        fc[nfull:, 0] += ck[nfull:, None] * v[0][None]
+        fs[nfull:, 0] += sk[nfull:, None] * v[0][None]
         fc[:, n, 1] += b * ck
         fs[:, n, 1] += b * sk
     return 0, nhist, iters, maxits
@@ -384,24 +391,36 @@ def _start_k(vy0, sig, B, Mq, sf, ds, vol, ms, dm, q, eps2, rounds, mean_flow):
 
 
 def linear_periodic_history(grid, co, vy_nodes, a, omega, phase, dt, order, mean_flow=True, rounds=2,
-                            backend="numpy"):
+                            backend="numpy", harmonics=None):
     """History (4, n, 2) at t = 0, -dt, -2dt, -3dt: v_x the periodic solution of the BDF(order)-
     discretised problem linearised about v_y (see module docstring); with ``mean_flow`` the v_y of the
     history gets the second-order mean-flow correction J_yy dv_y = -<R_y(v_y, v_x(t))>_period (the
     oscillation's shear speeds up the mean downhill flow), ``rounds`` times, and v_x is recomputed
-    about the corrected v_y. backend "numba" = kernel _start_k, "numpy" = this function's twin."""
+    about the corrected v_y. backend "numba" = kernel _start_k, "numpy" = this function's twin.
+
+    Superposed base law: ``a``, ``omega``, ``phase`` may be sequences (one entry per sinusoid) and
+    ``harmonics`` the integers n_k with omega_k = n_k omega_0; the linear solutions superpose and the
+    mean-flow average runs over the common period 2 pi/omega_0 (numpy path for more than one
+    sinusoid: a one-off cost per solve)."""
     from scipy.linalg import solve_banded
     n = grid.n
-    z = np.exp(1j * omega * dt)
+    amps = np.atleast_1d(np.asarray(a, float))
+    oms = np.atleast_1d(np.asarray(omega, float))
+    phs = np.atleast_1d(np.asarray(phase, float)) * np.ones_like(amps)
+    ns = np.ones(1, int) if harmonics is None else np.atleast_1d(np.asarray(harmonics, int))
     k = order
-    sig = (1.0 - sum(BDF_ALPHA[k - 1, j] * z ** (-(j + 1)) for j in range(k))) / (BDF_BETA[k - 1] * dt)
-    B = 1j * a * np.exp(1j * phase)
+    zs = np.exp(1j * oms * dt)
+    sigs = np.array([(1.0 - sum(BDF_ALPHA[k - 1, j] * z ** (-(j + 1)) for j in range(k))) /
+                     (BDF_BETA[k - 1] * dt) for z in zs])
+    Bs = 1j * amps * np.exp(1j * phs)
     vy0 = np.asarray(vy_nodes, float)[:-1].copy()
-    Mq = max(16, int(round(2 * math.pi / (omega * dt))))
-    if backend == "numba":
+    om0 = float(oms[0] / ns[0])
+    Mq = max(16, int(round(2 * math.pi / (om0 * dt))))
+    if backend == "numba" and amps.size == 1:
         sf, ds, vol = grid.arrays()
-        vy, X = _start_k(vy0, complex(sig), complex(B), Mq, sf, ds, vol, *co.tuple(), int(rounds),
-                         bool(mean_flow))
+        vy, X = _start_k(vy0, complex(sigs[0]), complex(Bs[0]), Mq, sf, ds, vol, *co.tuple(),
+                         int(rounds), bool(mean_flow))
+        Xs = [X]
     else:
         def tri(lo, di, up, rhs):
             ab = np.zeros((3, n), dtype=complex)
@@ -410,33 +429,59 @@ def linear_periodic_history(grid, co, vy_nodes, a, omega, phase, dt, order, mean
 
         def x_about(vy):
             lo, di, up, db = D.jacobian(np.column_stack([vy, np.zeros(n)]), 0.0, grid, co)
-            return tri(-lo[:, 1, 1], sig - di[:, 1, 1], -up[:, 1, 1], db[:, 1] * B)
+            return [tri(-lo[:, 1, 1], sg - di[:, 1, 1], -up[:, 1, 1], db[:, 1] * B)
+                    for sg, B in zip(sigs, Bs)]
 
         vy = vy0.copy()
-        X = x_about(vy)
+        Xs = x_about(vy)
         if mean_flow:
             lo0, di0, up0, _ = D.jacobian(np.column_stack([vy0, np.zeros(n)]), 0.0, grid, co)
             for _rnd in range(rounds):
                 Ry = np.zeros(n)
                 for m in range(Mq):
-                    e = np.exp(2j * math.pi * m / Mq)
-                    Ry += D.residual(np.column_stack([vy, np.real(X * e)]), float(np.real(B * e)),
-                                     grid, co)[:, 0]
+                    vx = np.zeros(n)
+                    bb = 0.0
+                    for X, B, nk in zip(Xs, Bs, ns):
+                        e = np.exp(2j * math.pi * m * nk / Mq)
+                        vx += np.real(X * e)
+                        bb += float(np.real(B * e))
+                    Ry += D.residual(np.column_stack([vy, vx]), bb, grid, co)[:, 0]
                 vy = vy - np.real(tri(lo0[:, 0, 0], di0[:, 0, 0], up0[:, 0, 0], Ry / Mq))
-                X = x_about(vy)
+                Xs = x_about(vy)
     hist = np.zeros((4, n, 2))
     for j in range(4):
         hist[j, :, 0] = vy
-        hist[j, :, 1] = np.real(X * z ** (-j))
+        hist[j, :, 1] = sum(np.real(X * z ** (-j)) for X, z in zip(Xs, zs))
     return hist
 
 
+def slow_rate(grid, co, vy_nodes) -> float:
+    """Slowest decay rate (per t_eta) of the linearised downhill (mean-flow) problem about v_y:
+    smallest eigenvalue of -J_yy (symmetrised with the control volumes). The mean flow of the
+    oscillated layer relaxes at about this rate (measured 0.168 at a = 0.1, tau = 1 against 0.164
+    here for the reference layer; 0.0095 at atan mu_s + 0.1 deg), so it bounds the geometric tail of
+    the periodic-state test from below: the test cannot stop while a slow mode is still creeping."""
+    from scipy.linalg import eigh_tridiagonal
+    n = grid.n
+    v = np.zeros((n, 2))
+    v[:, 0] = np.asarray(vy_nodes, float)[:-1]
+    lo, di, up, _db = D.jacobian(v, 0.0, grid, co)
+    sv = np.sqrt(grid.vol)
+    d = -di[:, 0, 0]
+    off = -up[:-1, 0, 0] * sv[:-1] / sv[1:]
+    try:
+        w = eigh_tridiagonal(d, off, eigvals_only=True, select="i", select_range=(0, 0))
+        return float(w[0]) if np.isfinite(w[0]) and w[0] > 0 else 0.0
+    except Exception:  # pragma: no cover  (LAPACK failure: no floor, the measured rates remain)
+        return 0.0
+
+
 # ---- analysis ------------------------------------------------------------------------------
-def _quick(fc, fs, M, prev_lag):
-    """(phase lag, amplitude ratio, mean surface v_y) of one period, the lag continued from the
-    previous period's (exact while it changes by < pi per period)."""
-    c1s = complex(fc[1, 0, 1], -fs[1, 0, 1])
-    c1b = complex(fc[1, -1, 1], -fs[1, -1, 1])
+def _quick(fc, fs, M, prev_lag, row=1):
+    """(phase lag, amplitude ratio, mean surface v_y) of one period at Fourier row ``row``, the lag
+    continued from the previous period's (exact while it changes by < pi per period)."""
+    c1s = complex(fc[row, 0, 1], -fs[row, 0, 1])
+    c1b = complex(fc[row, -1, 1], -fs[row, -1, 1])
     rel = c1s / c1b
     th = math.atan2(rel.imag, rel.real)                # wrapped -lag
     d = th + prev_lag
@@ -444,33 +489,51 @@ def _quick(fc, fs, M, prev_lag):
     return prev_lag - d, abs(rel), fc[0, 0, 0] / M
 
 
-def analyse(fc, fs, M, a):
-    """Fourier sums of one period -> dict of phase lag, amplitude ratio, harmonics, mean flow.
-
-    c_k = (2/M) sum v_n e^{-i k w t_n} (c_0: mean = (1/M) sum). Phase lag = arg c1_base - arg c1_surf
-    unwrapped node by node from the base; lag positive."""
-    c = (fc - 1j * fs) * (2.0 / M)
-    c[0] *= 0.5
-    cx1 = c[1, :, 1]
+def _component(c, row):
+    """Lag and amplitude profiles of the u_x response at Fourier row ``row`` (c: coefficients)."""
+    cx1 = c[row, :, 1]
     rel = cx1 / cx1[-1]
     ph = np.unwrap(np.angle(rel[::-1]))[::-1]         # 0 at the base, continuous toward the surface
-    lagprof = -ph
-    surf_x1 = abs(cx1[0])
+    return -ph, np.abs(rel), abs(cx1[0])
+
+
+def analyse(fc, fs, M, a, layout=None):
+    """Fourier sums of one period -> dict of phase lag, amplitude ratio, harmonics, mean flow.
+
+    c_k = (2/M) sum v_n e^{-i w_k t_n} (c_0: mean = (1/M) sum). Phase lag = arg c1_base - arg c1_surf
+    unwrapped node by node from the base; lag positive. ``layout`` (superposed base law):
+    {"rows": [row of component k], "harm": {(k, h): row}}; then ``components`` lists each one's
+    lag, amplitude ratio, profiles and harmonics (|h-th|/|1st| of surface u_x)."""
+    c = (fc - 1j * fs) * (2.0 / M)
+    c[0] *= 0.5
+    lagprof, ampprof, surf_x1 = _component(c, 1)
     out = {
         "phase_lag_rad": float(lagprof[0]),
-        "amplitude_ratio": float(abs(rel[0])),
+        "amplitude_ratio": float(ampprof[0]),
         "mean_vy_surface": float(np.real(c[0, 0, 0])),
         "lag_profile": lagprof,
-        "amp_profile": np.abs(rel),
+        "amp_profile": ampprof,
         "cx": c[:, :, 1],
         "cy": c[:, :, 0],
     }
-    harm = {}
-    for kk in range(2, c.shape[0]):
-        harm[f"x{kk}_over_x1"] = float(abs(c[kk, 0, 1]) / surf_x1) if surf_x1 > 0 else float("nan")
-    for kk in range(1, min(c.shape[0], 4)):
-        harm[f"y{kk}_over_utop"] = float(abs(c[kk, 0, 0]))
-    out["harmonics"] = harm
+    if layout is None:
+        harm = {}
+        for kk in range(2, c.shape[0]):
+            harm[f"x{kk}_over_x1"] = float(abs(c[kk, 0, 1]) / surf_x1) if surf_x1 > 0 else float("nan")
+        for kk in range(1, min(c.shape[0], 4)):
+            harm[f"y{kk}_over_utop"] = float(abs(c[kk, 0, 0]))
+        out["harmonics"] = harm
+        return out
+    comps = []
+    for k, row in enumerate(layout["rows"]):
+        lp, ap, sx = _component(c, row)
+        harm = {f"x{h}_over_x1": (float(abs(c[r, 0, 1]) / sx) if sx > 0 else float("nan"))
+                for (kk, h), r in sorted(layout["harm"].items()) if kk == k}
+        harm["y1_over_utop"] = float(abs(c[row, 0, 0]))
+        comps.append({"phase_lag_rad": float(lp[0]), "amplitude_ratio": float(ap[0]),
+                      "lag_profile": lp, "amp_profile": ap, "harmonics": harm})
+    out["components"] = comps
+    out["harmonics"] = comps[0]["harmonics"]
     return out
 
 
@@ -493,6 +556,8 @@ class PeriodicSolution:
     lag_profile: np.ndarray | None = None
     amp_profile: np.ndarray | None = None
     final_state: np.ndarray | None = None
+    components: list | None = None    # superposed base law: one dict per sinusoid (see analyse)
+    slow_rate: float = 0.0            # floor of the mean-flow decay rate used by the tail test
 
     @property
     def delta_u_top_rel(self) -> float:
@@ -501,7 +566,8 @@ class PeriodicSolution:
 
 def _converged(hist_q, tol, rho_min=0.0):
     """Geometric-tail test on the sequence of per-period values of one quantity; the decay rate per
-    period is at least ``rho_min`` (the slow-mode rate measured on the whole state)."""
+    period is at least ``rho_min`` (the slow-mode rate measured on the whole state, and the floor
+    from the linearised mean-flow problem)."""
     if len(hist_q) < 2:
         return False
     d = [abs(hist_q[i] - hist_q[i - 1]) for i in range(1, len(hist_q))]
@@ -516,25 +582,88 @@ def _converged(hist_q, tol, rho_min=0.0):
     return dp < 0.1 * tol
 
 
+SLOW_RATE_SAFETY = 0.9      # the floor uses 0.9 x the linearised mean-flow rate (measured 0.98-1.0x)
+
+
 def integrate_periodic(grid, co, a, omega, phase=0.0, *, steps_per_period=50, order=4,
                        start="linear", backend="numba", newton_rtol=1e-7, newton_maxit=12,
                        tol_phase=1e-5, tol_amp=1e-5, tol_mean=None, min_periods=2,
                        max_periods=2000, nharm=6, on_fail="raise", vy_start=None, accelerate=False,
-                       progress=None) -> PeriodicSolution:
+                       progress=None, slow_floor=True) -> PeriodicSolution:
     """Time-step the scaled layer (grid, co) forced at the base by b = -a sin(omega t' + phase)
     until periodic. a = V/u_top > 0, omega = 2 pi tau. See the module docstring."""
-    t_wall = time.perf_counter()
     a, omega, phase = float(a), float(omega), float(phase)
     if not (a > 0 and math.isfinite(a)):
         raise SolverError(f"amplitude a = {a!r} must be > 0 (the phase is undefined at zero amplitude)")
+    wk = omega * np.arange(nharm, dtype=float)
+    return _integrate(grid, co, np.array([a]), np.array([1]), omega, np.array([phase]), wk, 2, None,
+                      steps_per_period=steps_per_period, order=order, start=start, backend=backend,
+                      newton_rtol=newton_rtol, newton_maxit=newton_maxit, tol_phase=tol_phase,
+                      tol_amp=tol_amp, tol_mean=tol_mean, min_periods=min_periods,
+                      max_periods=max_periods, on_fail=on_fail, vy_start=vy_start,
+                      accelerate=accelerate, progress=progress, slow_floor=slow_floor)
+
+
+def integrate_superposed(grid, co, amps, harmonics, omega0, phases, *, steps_per_period=50,
+                         harmonics_out=(3,), **kw) -> PeriodicSolution:
+    """Time-step the layer forced by a superposition b = sum_k -a_k sin(n_k omega0 t' + phase_k)
+    until periodic over the common period 2 pi/omega0 (n_k distinct positive integers).
+    ``steps_per_period`` counts steps per period of the FASTEST sinusoid (the common period gets
+    steps_per_period * max(n_k)). Returns a PeriodicSolution whose ``components`` hold each
+    sinusoid's lag, amplitude ratio, depth profiles and harmonics h in ``harmonics_out`` (|h-th|/|1st|
+    of surface u_x at h n_k omega0); the top-level lag/ratio are those of the first sinusoid. All
+    components' lag and amplitude ratio, and the mean flow, enter the periodic-state test."""
+    amps = np.asarray(amps, float)
+    ns = np.asarray(harmonics, int)
+    phases = np.asarray(phases, float) * np.ones_like(amps)
+    if amps.ndim != 1 or not (1 <= amps.size <= 8) or ns.shape != amps.shape:
+        raise SolverError(f"1..8 sinusoids with one harmonic number each; got {amps.size}, {ns.size}")
+    if not (np.all(amps > 0) and np.all(np.isfinite(amps))):
+        raise SolverError(f"amplitudes {amps.tolist()} must be > 0 (the phase is undefined at zero)")
+    if np.any(ns < 1) or len(set(ns.tolist())) != ns.size:
+        raise SolverError(f"harmonic numbers {ns.tolist()} must be distinct positive integers")
+    omega0 = float(omega0)
+    wk = [0.0] + [float(n) * omega0 for n in ns]
+    harm = {}
+    for k, n in enumerate(ns):
+        for h in harmonics_out:
+            harm[(k, int(h))] = len(wk)
+            wk.append(float(h * n) * omega0)
+    layout = {"rows": list(range(1, 1 + ns.size)), "harm": harm}
+    M = int(steps_per_period) * int(ns.max())
+    return _integrate(grid, co, amps, ns, omega0, phases, np.asarray(wk), 1 + ns.size, layout,
+                      steps_per_period=M, **kw)
+
+
+def _integrate(grid, co, amps, ns, omega0, phases, wk, nfull, layout, *, steps_per_period=50, order=4,
+               start="linear", backend="numba", newton_rtol=1e-7, newton_maxit=12,
+               tol_phase=1e-5, tol_amp=1e-5, tol_mean=None, min_periods=2,
+               max_periods=2000, on_fail="raise", vy_start=None, accelerate=False,
+               progress=None, slow_floor=True) -> PeriodicSolution:
+    """The driver of integrate_periodic / integrate_superposed (period = 2 pi / omega0, M steps)."""
+    t_wall = time.perf_counter()
     if order not in (1, 2, 3, 4):
         raise ValueError(f"order = {order!r}; valid: 1..4")
+    if backend not in ("numba", "numpy"):
+        raise ValueError(f"backend = {backend!r}; valid: 'numba', 'numpy'")
+    bom = np.ascontiguousarray(ns * omega0, dtype=float)
+    bamp = np.ascontiguousarray(amps, dtype=float)
+    bph = np.ascontiguousarray(phases, dtype=float)
+    wk = np.ascontiguousarray(wk, dtype=float)
+    nfull = int(nfull)
+    ncomp = bamp.size
+    amin = float(bamp.min())
     M = int(steps_per_period)
-    T = 2.0 * math.pi / omega
+    T = 2.0 * math.pi / omega0
     dt = T / M
     vy = D.steady_state(grid, co) if vy_start is None else np.asarray(vy_start, float)
     if start == "linear":
-        hist = linear_periodic_history(grid, co, vy, a, omega, phase, dt, order, backend=backend)
+        if layout is None:
+            hist = linear_periodic_history(grid, co, vy, bamp[0], bom[0], bph[0], dt, order,
+                                           backend=backend)
+        else:
+            hist = linear_periodic_history(grid, co, vy, bamp, bom, bph, dt, order, backend=backend,
+                                           harmonics=ns)
         nhist = 4
     elif start == "rest":
         hist = np.zeros((4, grid.n, 2))
@@ -542,10 +671,17 @@ def integrate_periodic(grid, co, a, omega, phase=0.0, *, steps_per_period=50, or
         nhist = 1
     else:
         raise ValueError(f"start = {start!r}; valid: 'linear', 'rest'")
+    asum = float(bamp.sum())
     if tol_mean is None:       # the mean-flow change is ~4 a^2; d(dphi)/d(du_top/u_top) ~ 1
-        tol_mean = min(1e-5, max(1e-8, 0.05 * a * a))
-    tol_abs = max(newton_rtol * min(a, 1.0), 2e-14)      # floor: round-off of O(1) v_y
-    fc = np.zeros((nharm, grid.n + 1, 2))
+        tol_mean = min(1e-5, max(1e-8, 0.05 * asum * asum))
+    # the Newton tolerance scales with the smallest amplitude (its phase must settle too)
+    tol_abs = max(newton_rtol * min(amin, 1.0), 2e-14)      # floor: round-off of O(1) v_y
+    # floor of the slow mean-flow decay per period (see slow_rate): without it a difference
+    # sequence that dips through zero (the phase overshoots, then creeps back) looked converged
+    lam = slow_rate(grid, co, vy) if slow_floor else 0.0
+    rho_floor = math.exp(-SLOW_RATE_SAFETY * lam * T) if lam > 0 else 0.0
+    nh = wk.size
+    fc = np.zeros((nh, grid.n + 1, 2))
     fs = np.zeros_like(fc)
     sf, ds, vol = grid.arrays()
     ms, dm, q, eps2 = co.tuple()
@@ -562,34 +698,45 @@ def integrate_periodic(grid, co, a, omega, phase=0.0, *, steps_per_period=50, or
     iters = maxits = 0
     converged = False
     res = None
+    crow = list(range(1, 1 + ncomp))
     for p in range(max_periods):
         t0 = p * T
         if backend == "numba":
-            st, nhist, it, mi = _period_k(hist, nhist, order, t0, dt, M, omega, a, phase, sf, ds, vol,
+            st, nhist, it, mi = _period_k(hist, nhist, order, t0, dt, M, bom, bamp, bph, sf, ds, vol,
                                           ms, dm, q, eps2, tol_abs, newton_maxit,
-                                          BDF_ALPHA, BDF_BETA, EXTRAP, flo, fdi, fup, fstate, fc, fs)
-        elif backend == "numpy":
-            st, nhist, it, mi = _period_np(hist, nhist, order, t0, dt, M, omega, a, phase, grid, co,
-                                           tol_abs, newton_maxit, npf, fc, fs)
+                                          BDF_ALPHA, BDF_BETA, EXTRAP, flo, fdi, fup, fstate, wk, nfull,
+                                          fc, fs)
         else:
-            raise ValueError(f"backend = {backend!r}; valid: 'numba', 'numpy'")
+            st, nhist, it, mi = _period_np(hist, nhist, order, t0, dt, M, bom, bamp, bph, grid, co,
+                                           tol_abs, newton_maxit, npf, wk, nfull, fc, fs)
         iters += it
         maxits = max(maxits, mi)
         if st != 0:
             raise SolverError(
                 f"Newton did not converge within {newton_maxit} iterations at step {st} of period "
-                f"{p + 1} (t' = {t0 + st * dt:.4g}, a = {a:g}, tau = {omega / 2 / math.pi:g}, "
-                f"{grid}); try more steps per period or a regularisation eps > 0")
+                f"{p + 1} (t' = {t0 + st * dt:.4g}, a = {bamp.tolist()}, tau = "
+                f"{(bom / 2 / math.pi).tolist()}, {grid}); try more steps per period or a "
+                f"regularisation eps > 0")
         if not np.all(np.isfinite(hist[0])):
             raise SolverError(f"non-finite state in period {p + 1}")
         if not rows or last_jump == p:
-            res = analyse(fc, fs, M, a)                   # unwrapped along depth from the base
-            q3 = (res["phase_lag_rad"], res["amplitude_ratio"], res["mean_vy_surface"])
+            res = analyse(fc, fs, M, amin, layout)        # unwrapped along depth from the base
+            cl = res["components"] if layout is not None else [res]
+            qs_now = [(c["phase_lag_rad"], c["amplitude_ratio"]) for c in cl]
+            mean = res["mean_vy_surface"]
         else:
-            q3 = _quick(fc, fs, M, rows[-1][0])          # continued from the previous period
-        if not (q3[1] > 0 and all(math.isfinite(x) for x in q3)):
+            qs_now = []
+            for k, r in enumerate(crow):
+                lg, am, mean = _quick(fc, fs, M, rows[-1][2 * k], r)   # continued from the last period
+                qs_now.append((lg, am))
+        if not all(q2[1] > 0 and math.isfinite(q2[0]) and math.isfinite(q2[1]) for q2 in qs_now) \
+                or not math.isfinite(mean):
             raise SolverError(f"non-finite or zero response in period {p + 1}")
-        rows.append((q3[0], math.log(q3[1]), q3[2]))
+        row = []
+        for lg, am in qs_now:
+            row += [lg, math.log(am)]
+        row.append(mean)
+        rows.append(tuple(row))
         if progress is not None:
             progress(p + 1, rows[-1])
         # slow-mode rate from consecutive end-of-period states (the periodic part cancels)
@@ -617,31 +764,35 @@ def integrate_periodic(grid, co, a, omega, phase=0.0, *, steps_per_period=50, or
                         ends.clear()
                         jumps += 1
         if p + 1 >= min_periods and len(rows) - conv_from >= (2 if jumps == 0 else 6):
-            rmin = max(rho_slow, rho_jump)
+            rmin = max(rho_slow, rho_jump, rho_floor)
             f = 1.0 if jumps == 0 else 0.2          # after a jump the tail is less regular: stricter
             qs = list(zip(*rows[conv_from:]))
-            if (_converged(qs[0], f * tol_phase, rmin) and _converged(qs[1], f * tol_amp, rmin)
-                    and _converged(qs[2], f * tol_mean, rmin)):
+            ok = _converged(qs[-1], f * tol_mean, rmin)
+            for k in range(ncomp):
+                ok = ok and _converged(qs[2 * k], f * tol_phase, rmin) and \
+                    _converged(qs[2 * k + 1], f * tol_amp, rmin)
+            if ok:
                 converged = True
                 break
-    res = analyse(fc, fs, M, a)                  # the reported lag: unwrapped along depth from the base
+    res = analyse(fc, fs, M, amin, layout)      # the reported lag: unwrapped along depth from the base
     sol = PeriodicSolution(
         phase_lag_rad=res["phase_lag_rad"], amplitude_ratio=res["amplitude_ratio"],
         mean_vy_surface=res["mean_vy_surface"], vy_steady_surface=float(vy[0]),
         harmonics=res["harmonics"], periods=len(rows), converged=converged, newton_iters=iters,
         accelerations=jumps,
         max_newton_iters=maxits, steps=len(rows) * M,
-        jacobian_updates=int(fstate[1]) if backend == "numba" else npf.refreshes, wall_s=time.perf_counter() - t_wall,
+        jacobian_updates=int(fstate[1]) if backend == "numba" else npf.refreshes,
+        wall_s=time.perf_counter() - t_wall,
         history=rows, lag_profile=res["lag_profile"], amp_profile=res["amp_profile"],
-        final_state=hist[0].copy())
+        final_state=hist[0].copy(), components=res.get("components"), slow_rate=lam)
     if not converged:
         last = ""
         if len(rows) > 1:
-            last = "; last change per period (phase, log amp, mean v_y): " + ", ".join(
+            last = "; last change per period (phase, log amp, ..., mean v_y): " + ", ".join(
                 f"{abs(x1 - x0):.2e}" for x0, x1 in zip(rows[-2], rows[-1]))
         msg = (f"no periodic steady state after max_periods = {max_periods} periods (tau = "
-               f"{omega / 2 / math.pi:g}, a = {a:g}){last}")
+               f"{(bom / 2 / math.pi).tolist()}, a = {bamp.tolist()}){last}")
         if on_fail == "raise":
             raise SolverError(msg)
-        warnings.warn(msg, RuntimeWarning, stacklevel=2)
+        warnings.warn(msg, RuntimeWarning, stacklevel=3)
     return sol

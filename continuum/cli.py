@@ -19,25 +19,72 @@ def _emit(obj) -> None:
     print(json.dumps(obj), flush=True)
 
 
+LAYER_DEFAULTS = {"d": 2e-3, "theta": 23.0, "h": 10e-3, "mu_s": 0.38, "mu_2": 0.60, "i0": 0.279,
+                  "rho_p": 2500.0, "phi": 0.6, "g": 9.81}
+
+
 def add_layer_args(p: argparse.ArgumentParser, theta_default: float | None = 23.0) -> None:
-    """The layer's parameters, shared by every continuum command (SI units, theta in deg)."""
+    """The layer's parameters, shared by every continuum command (SI units, theta in deg).
+    Unset values come from --material (law, d, rho_p, phi), then --run / --spec (theta, h, d),
+    then the reference layer's defaults (shown)."""
     g = p.add_argument_group("layer")
-    g.add_argument("--d", type=float, default=2e-3, help="grain diameter [m] (2e-3)")
-    g.add_argument("--theta", type=float, default=theta_default, help="inclination [deg] (23)")
-    g.add_argument("--h", type=float, default=10e-3, help="flowing-layer thickness [m] (10e-3)")
-    g.add_argument("--mu-s", type=float, default=0.38, help="static friction mu_s (0.38)")
-    g.add_argument("--mu-2", type=float, default=0.60, help="limiting friction mu_2 (0.60)")
-    g.add_argument("--i0", type=float, default=0.279, help="I0 of the mu(I) law (0.279)")
-    g.add_argument("--rho-p", type=float, default=2500.0, help="grain density [kg/m^3] (2500)")
-    g.add_argument("--phi", type=float, default=0.6,
+    g.add_argument("--d", type=float, default=None, help="grain diameter [m] (2e-3)")
+    g.add_argument("--theta", type=float, default=None,
+                   help=f"inclination [deg] ({theta_default if theta_default is not None else 'required'})")
+    g.add_argument("--h", type=float, default=None, help="flowing-layer thickness [m] (10e-3)")
+    g.add_argument("--mu-s", type=float, default=None, help="static friction mu_s (0.38)")
+    g.add_argument("--mu-2", type=float, default=None, help="limiting friction mu_2 (0.60)")
+    g.add_argument("--i0", type=float, default=None, help="I0 of the mu(I) law (0.279)")
+    g.add_argument("--rho-p", type=float, default=None, help="grain density [kg/m^3] (2500)")
+    g.add_argument("--phi", type=float, default=None,
                    help="solid fraction in P = phi rho_p g z cos(theta) (0.6; 1 = the paper's convention)")
-    g.add_argument("--g", type=float, default=9.81, help="gravity [m/s^2] (9.81)")
+    g.add_argument("--g", type=float, default=None, help="gravity [m/s^2] (9.81)")
+    g.add_argument("--material", metavar="FILE", default=None,
+                   help="the DEM material's fitted law (TOML: mu_s, mu_2, I0, phi with CIs, d, rho_p); "
+                        "gives the law and, where a solver runs, prediction bands")
+    p.set_defaults(_theta_default=theta_default)
 
 
-def layer_from_args(args):
+def layer_from_args(args, base: dict | None = None):
+    """LayerParams from the command line; ``base`` (from a spec or run: theta, h, d) fills what the
+    command line leaves unset, the material file the law, and LAYER_DEFAULTS the rest."""
+    from .errors import InputError
     from .params import LayerParams
-    return LayerParams(d=args.d, theta_deg=args.theta, h=args.h, mu_s=args.mu_s, mu_2=args.mu_2,
-                       i0=args.i0, rho_p=args.rho_p, phi=args.phi, g=args.g)
+    vals = dict(LAYER_DEFAULTS)
+    vals["theta"] = getattr(args, "_theta_default", 23.0)
+    mat = material_from_args(args)
+    if mat is not None:
+        vals.update({"d": mat.d, "rho_p": mat.rho_p, "mu_s": mat.mu_s, "mu_2": mat.mu_2, "i0": mat.I0,
+                     "phi": mat.phi})
+    for k, v in (base or {}).items():
+        if v is not None:
+            vals[k] = v
+    for k in LAYER_DEFAULTS:
+        v = getattr(args, k, None)
+        if v is not None:
+            vals[k] = v
+    if vals["theta"] is None:
+        raise InputError("theta", None, "--theta DEG", "no inclination given (a drum spec does not "
+                         "state one: its surface angle is measured; use --run or --theta)")
+    if mat is not None and mat.phi_of_I and getattr(args, "phi", None) is None:
+        lay = mat.layer(vals["theta"], vals["h"], d=vals["d"], g=vals["g"],
+                        law={"mu_s": vals["mu_s"], "mu_2": vals["mu_2"], "I0": vals["i0"]})
+        vals["phi"] = lay.phi
+    return LayerParams(d=vals["d"], theta_deg=vals["theta"], h=vals["h"], mu_s=vals["mu_s"],
+                       mu_2=vals["mu_2"], i0=vals["i0"], rho_p=vals["rho_p"], phi=vals["phi"],
+                       g=vals["g"])
+
+
+def material_from_args(args):
+    path = getattr(args, "material", None)
+    if not path:
+        return None
+    cache = getattr(args, "_material_obj", None)
+    if cache is None:
+        from .material import load_material
+        cache = load_material(path)
+        args._material_obj = cache
+    return cache
 
 
 # ---- continuum linear -----------------------------------------------------------------------
@@ -99,6 +146,9 @@ def _cmd_steady(args) -> int:
     out = layer.summary()
     lo, hi = layer.admissible_theta_deg
     out.update({"theta_min_deg": lo, "theta_max_deg": hi})
+    mat = material_from_args(args)
+    if mat is not None:
+        out.update(steady_bands(layer, mat, n_samples=args.band_samples))
     if args.json:
         _emit(out)
     else:
@@ -106,6 +156,28 @@ def _cmd_steady(args) -> int:
         for k, v in out.items():
             print(f"  {k:>14} = {v:.6g}")
     return 0
+
+
+def steady_bands(layer, mat, n_samples: int = 200) -> dict:
+    """95 % bands of the steady state's I*, u_top, t_eta, C over laws sampled from the material's
+    uncertainty (samples without steady flow at this theta are dropped and counted)."""
+    from .errors import InputError
+    from .material import band
+    vals = {"i_star": [], "u_top": [], "t_eta": [], "C": []}
+    dropped = 0
+    samples = mat.samples(n_samples)
+    for s_ in samples:
+        try:
+            lay = mat.layer(layer.theta_deg, layer.h, d=layer.d, g=layer.g, law=s_)
+        except InputError:
+            dropped += 1
+            continue
+        for k in vals:
+            vals[k].append(getattr(lay, k))
+    out = {f"{k}_band": band(v) for k, v in vals.items()}
+    out.update({"material": mat.name, "material_file": mat.path, "band_source": mat.band_source,
+                "band_samples": len(samples), "band_dropped_no_flow": dropped, "band_level": 0.95})
+    return out
 
 
 def register(subparsers, bench_subparsers) -> None:
@@ -121,6 +193,8 @@ def register(subparsers, bench_subparsers) -> None:
 
     ps = csub.add_parser("steady", help="steady Bagnold state: I*, C, u_top, t_eta, admissible theta")
     add_layer_args(ps)
+    ps.add_argument("--band-samples", type=int, default=200,
+                    help="with --material: laws sampled for the 95%% bands of I*, u_top, t_eta (200)")
     ps.add_argument("--json", action="store_true")
     ps.set_defaults(func=_cmd_steady)
 

@@ -20,7 +20,7 @@ def _cells(text: str):
     try:
         return int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"--cells must be 'auto' or an integer, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"must be 'auto' or an integer, got {text!r}") from None
 
 
 def register(continuum_subparsers, bench_subparsers=None) -> None:
@@ -41,8 +41,11 @@ def register(continuum_subparsers, bench_subparsers=None) -> None:
                    help="phase phi_D of the base law x = A cos(2 pi f t + phi_D) [rad] (0)")
     s = p.add_argument_group("solver")
     s.add_argument("--cells", type=_cells, default="auto",
-                   help="grid cells, or 'auto' (120 up to tau = 3, ~tau^0.75 beyond)")
-    s.add_argument("--steps-per-period", type=int, default=50, help="time steps per period (50)")
+                   help="grid cells, or 'auto' (default: from tau and the amplitude; 120 up to tau ~ 2 "
+                        "at small amplitude)")
+    s.add_argument("--steps-per-period", type=_cells, default="auto",
+                   help="time steps per period of the fastest sinusoid, or 'auto' (default: from tau "
+                        "and the amplitude, 50-110 for tau <= 3, a <= 1)")
     s.add_argument("--method", choices=["bdf4", "bdf3", "bdf2"], default="bdf4",
                    help="BDF order (bdf4)")
     s.add_argument("--backend", choices=["numba", "numpy"], default="numba",
@@ -65,7 +68,7 @@ def _cmd_response(args) -> int:
 
     from .cli import layer_from_args
     from .errors import InputError, check_range
-    from .params import Forcing
+    from .params import BaseOscillation
 
     layer = layer_from_args(args)                       # validates theta etc. first
     kw = {}
@@ -76,7 +79,7 @@ def _cmd_response(args) -> int:
     else:
         kw["ratio"] = 1e-3 if args.amplitude_ratio is None else args.amplitude_ratio
     check_range("phase", args.phase, None, None, unit="rad")
-    forcings = [Forcing(f, phase=args.phase, **kw) for f in args.freq]
+    forcings = [BaseOscillation(f, phase=args.phase, **kw) for f in args.freq]
     for fo in forcings:
         if not fo.velocity_amplitude(layer) > 0:
             raise InputError("amplitude", kw, "> 0", "zero amplitude: the phase lag is undefined")

@@ -152,11 +152,11 @@ def _cmd_fit(args) -> int:
 
 def _cmd_periodic(args) -> int:
     from .cli import layer_from_args
-    from .params import Forcing
+    from .params import BaseOscillation
     from .periodic import periodic_response
     layer = layer_from_args(args)
     for f in args.freq:
-        fo = Forcing(f=f, ratio=args.amplitude_ratio)
+        fo = BaseOscillation(f=f, ratio=args.amplitude_ratio)
         d = periodic_response(layer, fo, n_cells=args.cells, nt=args.nt if args.nt == "auto" else int(args.nt))
         if args.json:
             _emit(d)

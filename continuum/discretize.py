@@ -59,18 +59,31 @@ __all__ = ["Grid", "Coeffs", "residual", "jacobian", "residual_nb", "jacobian_nb
            "block_factor", "block_factor_solve"]
 
 
-class Grid:
-    """Vertex-centred grid on s in [0, 1], graded toward the free surface s = 0."""
+DEFAULT_BASE_REFINE = 0.8    # the solvers' default grid (response, periodic): see SOLVER.md "Default grid"
 
-    def __init__(self, n: int, grading: float = 4.0 / 3.0):
+
+class Grid:
+    """Vertex-centred grid on s in [0, 1], graded toward the free surface s = 0.
+
+    s = w(sigma^grading), w(x) = x + (base/pi) sin(pi x): ``base`` = 0 is the plain power grading;
+    0 < base < 1 also refines toward the base (w'(1) = 1 - base) without changing the surface
+    behaviour (w'(0) = 1 + base, still s ~ sigma^grading), where the finite-amplitude shear of the
+    u_x wave concentrates (see SOLVER.md "Default grid")."""
+
+    def __init__(self, n: int, grading: float = 4.0 / 3.0, base: float = 0.0):
         if not (isinstance(n, (int, np.integer)) and 4 <= int(n) <= 100000):
             raise InputError("cells", n, "integer 4 <= cells <= 100000")
         if not (math.isfinite(grading) and 1.0 <= grading <= 3.0):
             raise InputError("grading", grading, "1 <= grading <= 3 (s = sigma^grading)")
+        if not (math.isfinite(base) and 0.0 <= base < 1.0):
+            raise InputError("grid_base", base, "0 <= grid_base < 1 (base refinement)")
         self.n = int(n)
         self.grading = float(grading)
+        self.base = float(base)
         sig = np.linspace(0.0, 1.0, self.n + 1)
-        self.s = sig ** self.grading
+        x = sig ** self.grading
+        self.s = x + (self.base / math.pi) * np.sin(math.pi * x) if self.base else x
+        self.s[0] = 0.0
         self.s[-1] = 1.0
         self.ds = np.diff(self.s)
         self.sf = 0.5 * (self.s[1:] + self.s[:-1])
@@ -85,7 +98,7 @@ class Grid:
                 np.ascontiguousarray(self.vol))
 
     def __repr__(self):
-        return f"Grid(n={self.n}, grading={self.grading:g})"
+        return f"Grid(n={self.n}, grading={self.grading:g}, base={self.base:g})"
 
 
 @dataclass(frozen=True)

@@ -183,8 +183,8 @@ def response_curve(layer, freqs, amplitude="linear", n_cells: int | str = "auto"
     a = amplitude_ratio(amp, layer, f)
     grids = {}
 
-    def grid_for(t):
-        n = P.resolve_cells(n_cells, t)
+    def grid_for(t, aa):
+        n = P.resolve_cells(n_cells, t, aa)
         if n not in grids:
             grids[n] = P.make_grid(n)
         return grids[n]
@@ -193,7 +193,7 @@ def response_curve(layer, freqs, amplitude="linear", n_cells: int | str = "auto"
     corr = None          # nonlinear correction (state - linear start) of the previous frequency
     for j in np.argsort(tau):
         ntj = nt_for_amplitude(nt, a[j], tau[j])
-        grid = grid_for(float(tau[j]))
+        grid = grid_for(float(tau[j]), float(a[j]))
         guess = None
         lin = P._initial_state(grid, float(tau[j]), float(a[j]), ntj) \
             if ntj != "auto" and a[j] > 0 else None
@@ -229,7 +229,8 @@ def _curve_rows(idx, layer, freqs, amp, n_cells, nt, backend):
         c = {k: np.full(f.size, np.nan) for k in ("phase_lag_rad", "amplitude_ratio", "du_top_rel",
                                                    "harmonic3_rel", "newton_iters")}
         from .periodic import resolve_cells
-        c["n_cells"] = np.array([resolve_cells(n_cells, t) for t in layer.tau(f)], float)
+        c["n_cells"] = np.array([resolve_cells(n_cells, t, aa) for t, aa in
+                                 zip(layer.tau(f), amplitude_ratio(amp, layer, f))], float)
         ok = np.zeros(f.size)
         for j in range(f.size):
             try:

@@ -32,6 +32,13 @@ from .errors import InputError, check_range
 G_EARTH = 9.81
 
 
+def t_eta_from_u_top(u_top: float, theta_deg: float, g: float = G_EARTH) -> float:
+    """t_eta = 3 u_top / (2 mu g cos theta) with mu = tan theta (steady flow); LayerParams.t_eta
+    is this at the layer's own Bagnold u_top, a measured u_top gives the measured t_eta."""
+    th = math.radians(theta_deg)
+    return 3.0 * u_top / (2.0 * math.tan(th) * g * math.cos(th))
+
+
 @dataclass(frozen=True)
 class LayerParams:
     """A flowing layer: grains, inclination, friction law. SI units, theta in degrees.
@@ -109,7 +116,7 @@ class LayerParams:
     @property
     def t_eta(self) -> float:
         """t_eta = C h^{3/2} / (mu g cos theta) = 3 u_top / (2 mu g cos theta)."""
-        return self.C * self.h ** 1.5 / (self.mu * self.g * math.cos(self.theta))
+        return t_eta_from_u_top(self.u_top, self.theta_deg, self.g)
 
     def tau(self, f):
         """tau = t_eta / t_f = t_eta f (array-friendly)."""
@@ -153,11 +160,12 @@ class LayerParams:
 
 
 @dataclass(frozen=True)
-class Forcing:
-    """Base oscillation along x: x_b(t) = A cos(2 pi f t + phase), u_b = -2 pi A f sin(...).
+class BaseOscillation:
+    """One sinusoid of the base along x: x_b(t) = A cos(2 pi f t + phase), u_b = -2 pi A f sin(...).
 
     Give exactly one of velocity amplitude V = 2 pi A f [m/s], displacement A [m], or
-    ratio = V / u_top (a fraction of the steady surface speed).
+    ratio = V / u_top (a fraction of the steady surface speed). (Named apart from the DEM spec's
+    ``Forcing`` of harness.dem.spec, whose components are these sinusoids.)
     """
 
     f: float
@@ -175,13 +183,86 @@ class Forcing:
         k = given[0]
         check_range(k, getattr(self, k), 0.0, None, lo_open=False,
                     unit={"velocity": "m/s", "displacement": "m", "ratio": "of u_top"}[k])
+        check_range("phase", self.phase, None, None, unit="rad")
 
-    def velocity_amplitude(self, layer: LayerParams) -> float:
+    def velocity_amplitude(self, layer: LayerParams, u_top: float | None = None) -> float:
         if self.velocity is not None:
             return float(self.velocity)
         if self.displacement is not None:
             return 2.0 * math.pi * self.f * float(self.displacement)
-        return float(self.ratio) * layer.u_top
+        return float(self.ratio) * (layer.u_top if u_top is None else float(u_top))
 
-    def ratio_to_utop(self, layer: LayerParams) -> float:
-        return self.velocity_amplitude(layer) / layer.u_top
+    def ratio_to_utop(self, layer: LayerParams, u_top: float | None = None) -> float:
+        return self.velocity_amplitude(layer, u_top) / (layer.u_top if u_top is None else float(u_top))
+
+
+MAX_COMPONENTS = 8            # as many sinusoids as a DEM spec's [[forcing.components]] carries
+COMMENSURATE_RTOL = 1e-5      # f_k / f_min within this of p/q: treated as commensurate
+MAX_DENOMINATOR = 64          # q <= 64, and at most 64 x 8 periods of the fastest sinusoid
+
+
+@dataclass(frozen=True)
+class BaseLaw:
+    """A base law of superposed sinusoids (1..8 :class:`BaseOscillation`), as the DEM drives it.
+
+    The continuum solves it to its periodic state over the common period T = 1/f0 (every f_k = n_k f0
+    with integers n_k). Frequencies whose ratios are rational with denominator <= 64 to a relative
+    1e-5 are commensurate (then f_k is snapped to n_k f0: a relative change <= 1e-5). Otherwise give
+    ``record`` [s]: the frequencies are then analysed over that record, i.e. snapped to the nearest
+    multiple of 1/record (as a DEM record of that length resolves them), and the snapped values are
+    reported beside the given ones.
+    """
+
+    components: tuple
+    record: float | None = None
+
+    def __post_init__(self):
+        comps = tuple(self.components)
+        object.__setattr__(self, "components", comps)
+        if not (1 <= len(comps) <= MAX_COMPONENTS):
+            raise InputError("forcing.components", len(comps), f"1 to {MAX_COMPONENTS} sinusoids")
+        for i, c in enumerate(comps):
+            if not isinstance(c, BaseOscillation):
+                raise InputError(f"forcing.components[{i}]", c, "a continuum.params.BaseOscillation")
+        if self.record is not None:
+            check_range("record", self.record, 0.0, 1e6, unit="s")
+        self.harmonics()           # validates commensurability / distinctness
+
+    def harmonics(self) -> tuple[float, tuple[int, ...]]:
+        """(f0 [Hz], (n_1, ..., n_K)): every component is solved at n_k f0."""
+        fs = [float(c.f) for c in self.components]
+        if self.record is not None:
+            f0 = 1.0 / float(self.record)
+            ns = tuple(int(round(f / f0)) for f in fs)
+            bad = [i for i, n in enumerate(ns) if n < 1]
+            if bad:
+                raise InputError(f"forcing.components[{bad[0]}].frequency", fs[bad[0]],
+                                 f">= 0.5/record = {0.5 * f0:.4g} Hz (at least one period in the record)")
+        else:
+            fmin = min(fs)
+            for q in range(1, MAX_DENOMINATOR + 1):
+                ns = tuple(int(round(q * f / fmin)) for f in fs)
+                if all(abs(n * fmin / q - f) <= COMMENSURATE_RTOL * f for n, f in zip(ns, fs)):
+                    f0 = fmin / q
+                    break
+            else:
+                raise InputError("forcing.components", [round(f, 9) for f in fs],
+                                 f"commensurate frequencies (f_k/f_min = p/q with q <= {MAX_DENOMINATOR} "
+                                 f"to a relative {COMMENSURATE_RTOL:g}), or give a record length",
+                                 "the superposition has no common period")
+        if len(set(ns)) != len(ns):
+            raise InputError("forcing.components", [round(f, 9) for f in fs],
+                             "distinct frequencies (after snapping to multiples of 1/record)")
+        if max(ns) > MAX_DENOMINATOR * 8:
+            raise InputError("forcing.components", [round(f, 9) for f in fs],
+                             f"a common period of at most {MAX_DENOMINATOR * 8} periods of the fastest "
+                             f"sinusoid (here {max(ns)})")
+        return f0, ns
+
+    @property
+    def common_period(self) -> float:
+        return 1.0 / self.harmonics()[0]
+
+    def solved_frequencies(self) -> tuple[float, ...]:
+        f0, ns = self.harmonics()
+        return tuple(n * f0 for n in ns)

@@ -52,32 +52,32 @@ class Grid:
     vol: np.ndarray      # (N,) control volumes of the unknown nodes 0..N-1
 
 
-def cells_for_tau(tau: float) -> int:
-    """The default grid, the time-domain solver's rule (continuum.response.auto_cells): 120 cells up
-    to tau = 3, 120 (tau/3)^{3/4} above. The phase error of this scheme grows like tau^{1.6}/N^{2.2}
-    (cont-td's measurement), so N ~ tau^{3/4} keeps it roughly constant: measured here (harmonic
-    balance, no time error) < 5e-4 rad against the closed form up to tau = 11 (see SWEEP.md)."""
+def cells_for_tau(tau: float, a: float = 0.0) -> int:
+    """The default grid, the time-domain solver's rule (continuum.response.auto_cells): from the
+    measured 120-cell error envelope at (tau, a), enough cells for <= 5e-5 rad of spatial
+    error (120 up to tau ~ 2 at small amplitude, 236 at tau = 3, 953 at tau = 11.2; SOLVER.md)."""
     from .response import auto_cells
-    # rounded: tau = t_eta * (tau/t_eta) may land 1e-16 above 3 (the tau window's top), and the
-    # same scaled point must get the same grid in every curve (dedup relies on it)
-    return auto_cells(round(float(tau), 9))
+    # rounded: tau = t_eta * (tau/t_eta) may land 1e-16 above a table point, and the same scaled
+    # point must get the same grid in every curve (dedup relies on it)
+    return auto_cells(round(float(tau), 9), round(float(a), 12))
 
 
-def resolve_cells(n_cells, tau: float) -> int:
-    """``n_cells`` = an integer or "auto" (-> cells_for_tau(tau))."""
+def resolve_cells(n_cells, tau: float, a: float = 0.0) -> int:
+    """``n_cells`` = an integer or "auto" (-> cells_for_tau(tau, a))."""
     if isinstance(n_cells, str):
         if n_cells != "auto":
             raise InputError("n_cells", n_cells, "an integer 4 <= n_cells <= 100000, or 'auto'")
-        return cells_for_tau(tau)
+        return cells_for_tau(tau, a)
     return n_cells
 
 
-def make_grid(n_cells: int, grading: float = GRADING) -> Grid:
+def make_grid(n_cells: int, grading: float = GRADING, base: float | None = None) -> Grid:
     """The grid of continuum.discretize (same nodes, faces, volumes), in this module's names."""
     from .discretize import Grid as _DGrid
     if not isinstance(n_cells, (int, np.integer)):
         raise InputError("n_cells", n_cells, "integer 4 <= n_cells <= 100000")
-    g = _DGrid(int(n_cells), grading)
+    from .discretize import DEFAULT_BASE_REFINE
+    g = _DGrid(int(n_cells), grading, DEFAULT_BASE_REFINE if base is None else base)
     return Grid(g.n, g.s.copy(), g.sf.copy(), g.ds.copy(), g.vol.copy())
 
 
@@ -98,21 +98,16 @@ _BAGNOLD_CACHE: dict = {}
 def bagnold(grid: Grid) -> np.ndarray:
     """Exact discrete steady state: face shear v_y,s = -(3/2) sqrt(s_f) (m = 1 on every face).
     Cached per grid (called for every start and every sweep point); a read-only array."""
-    key = (grid.n_cells, float(grid.s[1]), float(grid.s[grid.n_cells // 2]))
+    key = (grid.n_cells, float(grid.s[1]), float(grid.s[grid.n_cells // 2]), float(grid.s[-2]))
     out = _BAGNOLD_CACHE.get(key)
     if out is None:
-        from .discretize import Grid as _DGrid, bagnold_discrete
-        out = bagnold_discrete(_DGrid(grid.n_cells, GRADING)) if _is_std(grid) else \
-            np.concatenate([np.cumsum((1.5 * np.sqrt(grid.sf) * grid.hf)[::-1])[::-1], [0.0]])
+        # the same formula as discretize.bagnold_discrete, on this grid's faces
+        out = np.concatenate([np.cumsum((1.5 * np.sqrt(grid.sf) * grid.hf)[::-1])[::-1], [0.0]])
         out = np.array(out, dtype=float)
         out.setflags(write=False)
         if len(_BAGNOLD_CACHE) < 64:
             _BAGNOLD_CACHE[key] = out
     return out
-
-
-def _is_std(grid):
-    return np.allclose(grid.s, (np.arange(grid.n_cells + 1) / grid.n_cells) ** GRADING)
 
 
 def linear_periodic(grid: Grid, tau: float) -> complex | np.ndarray:
@@ -554,7 +549,7 @@ def solve_periodic(theta_deg: float, mu_s: float, mu_2: float, tau: float, a: fl
     """Periodic state of the scaled problem (depends on theta, mu_s, mu_2, tau, a only).
 
     tau = t_eta f (0 < tau <= 100), a = base velocity amplitude / u_top (0 <= a <= 10).
-    n_cells: grid cells, or "auto" (default: cells_for_tau(tau), the time-domain solver's rule;
+    n_cells: grid cells, or "auto" (default: cells_for_tau(tau, a), the time-domain solver's rule;
     ignored when ``grid`` is given).
     nt: collocation times per period (even) or "auto" (double until delta_phi changes
     < phase_tol or the spectral tail < 1e-7). backend "numba" | "numpy" (the twin). Raises ConvergenceError (never NaN).
@@ -564,7 +559,7 @@ def solve_periodic(theta_deg: float, mu_s: float, mu_2: float, tau: float, a: fl
     tan_t, q = _scaled_law(theta_deg, mu_s, mu_2)
     if backend not in ("numba", "numpy"):
         raise InputError("backend", backend, "'numba' or 'numpy'")
-    grid = grid or make_grid(resolve_cells(n_cells, tau))
+    grid = grid or make_grid(resolve_cells(n_cells, tau, a))
     if a == 0.0:
         from .linear import phase_lag
         U0 = linear_periodic(grid, tau)[0]
@@ -626,7 +621,7 @@ def solve_periodic(theta_deg: float, mu_s: float, mu_2: float, tau: float, a: fl
 
 def periodic_response(layer, forcing, n_cells: int | str = "auto", nt: int | str = 8,
                       backend: str = "numba", **kw) -> dict:
-    """Physical front end: LayerParams + Forcing -> dict with f, tau, phase_lag_rad, ..."""
+    """Physical front end: LayerParams + BaseOscillation -> dict with f, tau, phase_lag_rad, ..."""
     tau = float(layer.tau(forcing.f))
     a = forcing.ratio_to_utop(layer)
     r = solve_periodic(layer.theta_deg, layer.mu_s, layer.mu_2, tau, a, n_cells=n_cells, nt=nt,
@@ -635,3 +630,144 @@ def periodic_response(layer, forcing, n_cells: int | str = "auto", nt: int | str
     d.update(f=float(forcing.f), t_eta=layer.t_eta, u_top=layer.u_top,
              du_top=r.du_top_rel * layer.u_top)
     return d
+
+
+# ---------------------------------------------------------------------------------------------
+# superposed sinusoids over the common period
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class SuperposedPeriodic:
+    """Periodic state under b = sum_k -a_k sin(n_k 2 pi tau0 t' + phase_k) (scaled, common period
+    1/tau0). Per component k: phase lag, amplitude ratio, third harmonic, depth profiles."""
+
+    tau0: float
+    harmonics_n: tuple
+    a: tuple
+    phase_lag_rad: list
+    amplitude_ratio: list
+    harmonic3_rel: list
+    lag_profiles: list
+    amp_profiles: list
+    du_top_rel: float
+    spectral_tail: float
+    nt: int
+    n_cells: int
+    newton_iters: int
+    s_nodes: np.ndarray | None = field(default=None, repr=False)
+    v: np.ndarray | None = field(default=None, repr=False)
+
+
+def _base_superposed(amps, ns, phases, nt):
+    th = 2.0 * np.pi * np.arange(nt) / nt
+    bx = np.zeros(nt)
+    for a_, n_, p_ in zip(amps, ns, phases):
+        bx -= a_ * np.sin(n_ * th + p_)
+    return np.stack([bx, np.zeros(nt)])
+
+
+def _initial_superposed(grid, tau0, amps, ns, phases, nt):
+    th = 2.0 * np.pi * np.arange(nt) / nt
+    vx = np.zeros((grid.n_cells, nt))
+    for a_, n_, p_ in zip(amps, ns, phases):
+        U = linear_periodic(grid, n_ * tau0)
+        vx += np.real(1j * a_ * U[:-1, None] * np.exp(1j * (n_ * th + p_))[None, :])
+    vy = np.repeat(bagnold(grid)[:-1, None], nt, axis=1)
+    return np.stack([vx, vy], axis=1)
+
+
+def solve_periodic_superposed(theta_deg: float, mu_s: float, mu_2: float, tau0: float, ns, amps,
+                              phases=None, n_cells: int | str = "auto", nt: int | str = "auto",
+                              backend: str = "numba", rtol: float = 1e-9, max_iter: int = 40,
+                              phase_tol: float = 1e-5, eps: float = 1e-12,
+                              grid: Grid | None = None) -> SuperposedPeriodic:
+    """Harmonic balance over the common period for a superposition of sinusoids n_k tau0.
+
+    n_cells "auto": the largest cells_for_tau(n_k tau0, sum a) over the components (the summed
+    amplitude sets the nonlinearity). nt "auto": 8 (16 above a sum of 0.3, 32 above 1) collocation
+    times per period of the fastest sinusoid, doubled until every component's delta_phi moves
+    < phase_tol or the spectral tail is < 1e-7 (at most 256). Raises ConvergenceError (never NaN)."""
+    tau0 = check_range("tau0", tau0, 0.0, 100.0)
+    ns = tuple(int(n) for n in ns)
+    amps = tuple(float(check_range(f"a[{k}]", a_, 0.0, 10.0, unit="of u_top")) for k, a_ in enumerate(amps))
+    phases = tuple(0.0 for _ in ns) if phases is None else tuple(float(p) for p in phases)
+    if not (1 <= len(ns) == len(amps) == len(phases) <= 8) or min(ns) < 1 or len(set(ns)) != len(ns):
+        raise InputError("harmonics", ns, "1..8 distinct positive integers, one amplitude and phase each")
+    if max(ns) * tau0 > 100.0:
+        raise InputError("tau", max(ns) * tau0, "tau <= 100 for every component")
+    tan_t, q = _scaled_law(theta_deg, mu_s, mu_2)
+    if backend not in ("numba", "numpy"):
+        raise InputError("backend", backend, "'numba' or 'numpy'")
+    asum = float(sum(amps))
+    if grid is None:
+        n = max(resolve_cells(n_cells, n_ * tau0, asum) for n_ in ns)
+        grid = make_grid(n)
+    nmax = max(ns)
+    if nt == "auto":
+        per = 8 if asum <= 0.3 else (16 if asum <= 1.0 else 32)
+        cur = nmax * per
+        cur += cur % 2
+        prev = solve_periodic_superposed(theta_deg, mu_s, mu_2, tau0, ns, amps, phases, nt=cur,
+                                         backend=backend, rtol=rtol, max_iter=max_iter, eps=eps,
+                                         grid=grid)
+        while prev.spectral_tail >= 1e-7:
+            if 2 * prev.nt > 256:
+                raise ConvergenceError(f"harmonic balance not converged in Nt up to 256 (spectral "
+                                       f"tail {prev.spectral_tail:.2e}) at tau0 = {tau0:g}, n = {ns}")
+            nxt = solve_periodic_superposed(theta_deg, mu_s, mu_2, tau0, ns, amps, phases,
+                                            nt=2 * prev.nt, backend=backend, rtol=rtol,
+                                            max_iter=max_iter, eps=eps, grid=grid)
+            if max(abs(x - y) for x, y in zip(nxt.phase_lag_rad, prev.phase_lag_rad)) < phase_tol:
+                return nxt
+            prev = nxt
+        return prev
+    nt = int(nt)
+    if nt < 2 * nmax + 2 or nt % 2:
+        raise InputError("nt", nt, f"an even integer >= {2 * nmax + 2} (the fastest sinusoid is "
+                         f"harmonic {nmax} of the common period), or 'auto'")
+    step_fn = _newton_step_nb if backend == "numba" else _newton_step_np
+    D = fourier_diff_matrix(nt, 1.0 / tau0)
+    law = (float(mu_s), float(mu_2), tan_t, q, eps)
+    amin = min(a_ for a_ in amps)
+    if amin <= 0:
+        raise InputError("a", amps, "every amplitude > 0 (the phase is undefined at zero amplitude)")
+    vb = _base_superposed(amps, ns, phases, nt)
+    v, total, ok = None, 0, False
+    for k in (1, 4, 16):                       # continuation in amplitude when a run fails
+        v = _initial_superposed(grid, tau0, [a_ / k for a_ in amps], ns, phases, nt)
+        for j in range(1, k + 1):
+            sc = j / k
+            if j > 1:
+                v = v.copy()
+                v[:, 0] *= j / (j - 1.0)
+            v, it, ok = _newton(v, _base_superposed([a_ * sc for a_ in amps], ns, phases, nt), D, grid,
+                                law, amin * sc, rtol, max_iter, step_fn)
+            total += it
+            if not ok:
+                break
+        if ok:
+            break
+    if not ok:
+        raise ConvergenceError(f"harmonic balance Newton did not converge for the superposition "
+                               f"n = {ns}, a = {amps} at tau0 = {tau0:g} (Nt = {nt}, N = {grid.n_cells})")
+    from .linear import phase_lag
+    cn = np.fft.rfft(v[:, 0], axis=1) / nt          # (N, nt/2+1): u_x at every node
+    cb = np.fft.rfft(vb[0]) / nt
+    lags, ratios, h3, lprof, aprof = [], [], [], [], []
+    for n_ in ns:
+        rel = np.concatenate([cn[:, n_] / cb[n_], [1.0 + 0j]])
+        prof = -np.unwrap(np.angle(rel[::-1]))[::-1]
+        raw = float(prof[0])
+        lag = _closest_branch(raw, float(phase_lag(n_ * tau0)))
+        lags.append(lag)
+        ratios.append(float(abs(rel[0])))
+        h3.append(float(abs(cn[0, 3 * n_]) / abs(cn[0, n_])) if 3 * n_ < nt // 2 else float("nan"))
+        lprof.append(prof + (lag - raw))
+        aprof.append(np.abs(rel))
+    top = np.abs(cn[0, 1:nt // 2])
+    hi = top[max(0, int(0.75 * (nt // 2 - 1))):]
+    tail = float(hi.max() / max(abs(cn[0, n_]) for n_ in ns)) if hi.size else 1.0
+    du = float(np.mean(v[0, 1]) / bagnold(grid)[0] - 1.0)
+    if not all(math.isfinite(x) for x in lags + [du]):
+        raise ConvergenceError(f"non-finite periodic state at tau0 = {tau0:g}, n = {ns}")
+    return SuperposedPeriodic(float(tau0), ns, amps, lags, ratios, h3, lprof, aprof, du, tail, nt,
+                              grid.n_cells, total, grid.s.copy(), v)

@@ -25,19 +25,63 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from .errors import InputError, check_range
-from .params import Forcing, LayerParams
+from .params import BaseOscillation, LayerParams
 
 METHODS = {"bdf2": 2, "bdf3": 3, "bdf4": 4}
 BACKENDS = ("numba", "numpy")
 DEFAULT_CELLS = 120
 DEFAULT_STEPS = 50
+from .discretize import DEFAULT_BASE_REFINE as BASE_REFINE   # the default grid also refines toward the base
+
+# |delta_phi error| of the default 120-cell grid (grading 4/3, base refinement 0.8) against the
+# same scheme on 1600 cells (harmonic balance, Nt 8-32: no time error), reference layer; rows a,
+# columns tau. Made monotone in tau and a (running max) so that it is an envelope; reproduced by
+# ``continuum.bench.grid_error_table`` (SOLVER.md "Default grid").
+_ERR_TAU = (0.2, 0.5, 1.0, 2.0, 3.0, 5.0, 11.2)
+_ERR_A = (0.0, 0.1, 0.5, 1.0)
+_ERR120 = ((2.26e-5, 3.32e-5, 3.08e-5, 4.14e-5, 1.92e-4, 6.60e-4, 3.15e-3),
+           (2.26e-5, 3.21e-5, 2.61e-5, 5.67e-5, 2.14e-4, 6.90e-4, 3.20e-3),
+           (2.27e-5, 1.78e-5, 3.08e-5, 1.88e-4, 3.81e-4, 8.99e-4, 3.64e-3),
+           (2.04e-5, 7.13e-6, 9.72e-5, 2.95e-4, 5.17e-4, 1.12e-3, 4.46e-3))
+SPACE_TARGET_RAD = 5e-5      # spatial share of the 1e-4 rad budget of the defaults
+TIME_TARGET_RAD = 3e-5       # time-step share (the periodic-state tolerance takes the rest)
 
 
-def auto_cells(tau: float, base: int = DEFAULT_CELLS) -> int:
-    """Default number of cells: ``base`` for tau <= 3, base (tau/3)^{3/4} above (capped at 1280)."""
-    if tau <= 3.0:
-        return int(base)
-    return int(min(1280, math.ceil(base * (tau / 3.0) ** 0.75)))
+def _err120(tau: float, a: float) -> float:
+    """Envelope of the 120-cell phase error at (tau, a): log-linear in tau, linear in a, running
+    max over both; extrapolated as tau^2 above tau = 11.2 and held above a = 1 (measured rows end
+    there: the error beyond a = 1 is not covered)."""
+    tab = np.maximum.accumulate(np.maximum.accumulate(np.asarray(_ERR120), axis=1), axis=0)
+    lt = np.log(np.asarray(_ERR_TAU))
+    x = math.log(min(max(tau, _ERR_TAU[0]), _ERR_TAU[-1]))
+    rows = [math.exp(np.interp(x, lt, np.log(r))) for r in tab]
+    e = float(np.interp(min(max(a, 0.0), _ERR_A[-1]), _ERR_A, rows))
+    if tau > _ERR_TAU[-1]:
+        e *= (tau / _ERR_TAU[-1]) ** 2
+    return e
+
+
+def auto_cells(tau: float, a: float = 0.0, base: int = DEFAULT_CELLS) -> int:
+    """Default number of cells for a phase error <= SPACE_TARGET_RAD (5e-5 rad) at (tau, a):
+    ``base`` (120) where the measured 120-cell error envelope is below the target, else
+    120 sqrt(err120/target) (order 2, conservative: measured 2.1-2.2), capped at 4000.
+    120 cells up to tau ~ 2 at small amplitude; 210 at tau = 3 (a -> 0), 390 at tau = 3, a = 1."""
+    tau = round(float(tau), 9)      # the same scaled point always gets the same grid (dedup)
+    e = _err120(tau, float(a))
+    n = base * math.sqrt(max(e, 0.0) / SPACE_TARGET_RAD)
+    return int(min(4000, max(base, math.ceil(n))))
+
+
+def auto_steps(tau: float, a: float = 0.0) -> int:
+    """Default BDF4 steps per period for a time error <= TIME_TARGET_RAD (3e-5 rad):
+    error ~ C(a) dphi (2 pi/M)^4 with C = 0.08 + 0.35 a (measured against harmonic balance:
+    tau = 0.2-3, a = 0.1-1, M = 50-200), rounded up to a multiple of 10, at least 50.
+    50 in the linear regime up to tau ~ 1, 60 up to tau = 3; 100 at tau = 3, a = 1."""
+    from .linear import phase_lag
+    dphi = float(phase_lag(max(float(tau), 1e-6))) + 0.5 * float(a)
+    c = 0.08 + 0.35 * float(a)
+    m = 2.0 * math.pi * (c * dphi / TIME_TARGET_RAD) ** 0.25
+    return int(max(DEFAULT_STEPS, 10 * math.ceil(m / 10.0)))
 
 
 @dataclass
@@ -77,12 +121,15 @@ class Response:
         return d
 
 
-def _check_solver_args(cells, steps_per_period, method, backend, eps_phys, grading):
+def _check_solver_args(cells, steps_per_period, method, backend, eps_phys, grading, grid_base=0.0):
     if cells != "auto":
         if not (isinstance(cells, (int, np.integer)) and 8 <= int(cells) <= 20000):
             raise InputError("cells", cells, "'auto' or an integer 8 <= cells <= 20000")
-    if not (isinstance(steps_per_period, (int, np.integer)) and 8 <= int(steps_per_period) <= 100000):
-        raise InputError("steps_per_period", steps_per_period, "integer 8 <= steps_per_period <= 100000")
+    if steps_per_period != "auto" and not (isinstance(steps_per_period, (int, np.integer))
+                                            and 8 <= int(steps_per_period) <= 100000):
+        raise InputError("steps_per_period", steps_per_period,
+                         "'auto' or an integer 8 <= steps_per_period <= 100000")
+    check_range("grid_base", grid_base, 0.0, 1.0, lo_open=False, hi_open=True)
     if method not in METHODS:
         raise InputError("method", method, " | ".join(METHODS))
     if backend not in BACKENDS:
@@ -91,11 +138,16 @@ def _check_solver_args(cells, steps_per_period, method, backend, eps_phys, gradi
     check_range("grading", grading, 1.0, 3.0, lo_open=False)
 
 
-def solve_response(layer: LayerParams, forcing: Forcing, *, cells="auto", steps_per_period=DEFAULT_STEPS,
+def solve_response(layer: LayerParams, forcing: BaseOscillation, *, cells="auto", steps_per_period="auto",
                    method="bdf4", backend="numba", eps_phys=0.0, grading=4.0 / 3.0,
-                   max_periods=5000, on_fail="raise", tol_phase=1e-5, tol_amp=1e-5, tol_mean=None,
-                   start="linear", newton_rtol=1e-7, accelerate=False) -> Response:
+                   grid_base=BASE_REFINE, max_periods=5000, on_fail="raise", tol_phase=1e-5,
+                   tol_amp=1e-5, tol_mean=None, start="linear", newton_rtol=1e-7,
+                   accelerate=False) -> Response:
     """Time-domain response of ``layer`` to the base oscillation ``forcing`` (see module docstring).
+
+    Defaults: ``cells="auto"`` = auto_cells(tau, a), ``steps_per_period="auto"`` = auto_steps(tau, a),
+    the grid refined toward the base (``grid_base`` 0.8): within 1e-4 rad of the refined answer
+    for tau <= 3, a <= 1 (SOLVER.md "Default grid").
 
     Raises InputError (zero amplitude: the phase is undefined; bad solver options) before any work,
     continuum.bdf.SolverError if Newton fails or (``on_fail="raise"``) no periodic state is
@@ -106,9 +158,9 @@ def solve_response(layer: LayerParams, forcing: Forcing, *, cells="auto", steps_
 
     if not isinstance(layer, LayerParams):
         raise InputError("layer", type(layer).__name__, "a continuum.params.LayerParams")
-    if not isinstance(forcing, Forcing):
-        raise InputError("forcing", type(forcing).__name__, "a continuum.params.Forcing")
-    _check_solver_args(cells, steps_per_period, method, backend, eps_phys, grading)
+    if not isinstance(forcing, BaseOscillation):
+        raise InputError("forcing", type(forcing).__name__, "a continuum.params.BaseOscillation")
+    _check_solver_args(cells, steps_per_period, method, backend, eps_phys, grading, grid_base)
     V = forcing.velocity_amplitude(layer)
     a = V / layer.u_top
     if not a > 0:
@@ -120,9 +172,10 @@ def solve_response(layer: LayerParams, forcing: Forcing, *, cells="auto", steps_
     if not (1e-4 <= tau <= 100):
         raise InputError("f", forcing.f, f"{1e-4 / layer.t_eta:.4g} <= f <= {100 / layer.t_eta:.4g} Hz "
                          f"(1e-4 <= tau = t_eta f <= 100, t_eta = {layer.t_eta:.4g} s)")
-    n = auto_cells(tau) if cells == "auto" else int(cells)
+    n = auto_cells(tau, a) if cells == "auto" else int(cells)
+    steps_per_period = auto_steps(tau, a) if steps_per_period == "auto" else int(steps_per_period)
     t0 = time.perf_counter()
-    grid = D.Grid(n, grading=grading)
+    grid = D.Grid(n, grading=grading, base=grid_base)
     co = D.Coeffs.from_layer(layer, eps_phys=eps_phys)
     sol = integrate_periodic(grid, co, a, 2.0 * math.pi * tau, forcing.phase,
                              steps_per_period=int(steps_per_period), order=METHODS[method],
@@ -146,7 +199,7 @@ def response_curve(layer, freqs, *, ratio=None, velocity=None, displacement=None
                    progress=False, **kw) -> list[Response]:
     """One :class:`Response` per frequency; the amplitude is given once (ratio / velocity / displacement)."""
     freqs = [float(f) for f in np.atleast_1d(freqs)]
-    forcings = [Forcing(f, ratio=ratio, velocity=velocity, displacement=displacement, phase=phase)
+    forcings = [BaseOscillation(f, ratio=ratio, velocity=velocity, displacement=displacement, phase=phase)
                 for f in freqs]
     for fo in forcings:        # validate everything before any work
         if not fo.velocity_amplitude(layer) > 0:

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from continuum.errors import InputError
-from continuum.params import Forcing, LayerParams
+from continuum.params import BaseOscillation, LayerParams
 
 
 def test_reference_set_i_star():
@@ -70,9 +70,9 @@ def test_nonphysical_input_is_named(kw, field):
 
 def test_forcing_amplitude_forms():
     p = LayerParams()
-    assert Forcing(f=2.0, ratio=0.1).velocity_amplitude(p) == pytest.approx(0.1 * p.u_top)
-    assert Forcing(f=2.0, displacement=1e-3).velocity_amplitude(p) == pytest.approx(2 * math.pi * 2e-3)
+    assert BaseOscillation(f=2.0, ratio=0.1).velocity_amplitude(p) == pytest.approx(0.1 * p.u_top)
+    assert BaseOscillation(f=2.0, displacement=1e-3).velocity_amplitude(p) == pytest.approx(2 * math.pi * 2e-3)
     with pytest.raises(InputError, match="amplitude"):
-        Forcing(f=1.0, ratio=0.1, velocity=0.1)
+        BaseOscillation(f=1.0, ratio=0.1, velocity=0.1)
     with pytest.raises(InputError, match="f = "):
-        Forcing(f=-1.0, ratio=0.1)
+        BaseOscillation(f=-1.0, ratio=0.1)

@@ -12,7 +12,7 @@ import pytest
 
 from continuum import linear
 from continuum.errors import InputError
-from continuum.params import Forcing, LayerParams
+from continuum.params import BaseOscillation, LayerParams
 from continuum.response import solve_response
 from harness.cli import main
 
@@ -30,11 +30,11 @@ def test_near_static_theta_within_0p1_deg_of_atan_mu_s():
     assert layer.i_star < 0.005
     # linear regime: the scaled linear problem does not depend on the rheology -> closed form
     for tau in (0.05, 1.0):
-        r = solve_response(layer, Forcing(layer.freq(tau), ratio=1e-3))
+        r = solve_response(layer, BaseOscillation(layer.freq(tau), ratio=1e-3))
         assert r.converged and _finite(r)
         assert abs(r.phase_lag_rad - linear.phase_lag(tau)) < 5e-4
     # finite amplitude: the mean flow relaxes very slowly (hundreds of periods) but converges
-    r = solve_response(layer, Forcing(layer.freq(1.0), ratio=0.1), cells=60)
+    r = solve_response(layer, BaseOscillation(layer.freq(1.0), ratio=0.1), cells=60)
     assert r.converged and _finite(r) and r.periods > 100
     assert r.delta_u_top_rel > 0.1                    # near the static limit the oscillation speeds the flow a lot
     assert r.phase_lag_rad > linear.phase_lag(1.0)
@@ -42,7 +42,7 @@ def test_near_static_theta_within_0p1_deg_of_atan_mu_s():
 
 @pytest.mark.parametrize("tau", [0.3, 2.0])
 def test_amplitude_two_u_top(tau):
-    r = solve_response(LAYER, Forcing(LAYER.freq(tau), ratio=2.0), cells=60)
+    r = solve_response(LAYER, BaseOscillation(LAYER.freq(tau), ratio=2.0), cells=60)
     assert r.converged and _finite(r)
     assert r.phase_lag_rad > linear.phase_lag(tau)    # the sped-up mean flow lengthens t_eta
     assert r.delta_u_top_rel > 0.5
@@ -51,7 +51,7 @@ def test_amplitude_two_u_top(tau):
 
 def test_tau_ten_thin_layer_at_the_base():
     """tau = 10: penetration depth ~ sqrt(2/omega) ~ 0.18 h; the auto grid (297 cells) resolves it."""
-    r = solve_response(LAYER, Forcing(LAYER.freq(10.0), ratio=1e-3))
+    r = solve_response(LAYER, BaseOscillation(LAYER.freq(10.0), ratio=1e-3))
     assert r.converged and _finite(r) and r.cells >= 250
     assert abs(r.phase_lag_rad - linear.phase_lag(10.0)) < 5e-4      # unwrapped: ~7.3 rad > 2 pi
     assert linear.phase_lag(10.0) > 2 * math.pi
@@ -59,14 +59,14 @@ def test_tau_ten_thin_layer_at_the_base():
 
 
 def test_640_cells():
-    r = solve_response(LAYER, Forcing(LAYER.freq(1.0), ratio=1e-3), cells=640, steps_per_period=100)
+    r = solve_response(LAYER, BaseOscillation(LAYER.freq(1.0), ratio=1e-3), cells=640, steps_per_period=100)
     assert r.converged and _finite(r)
     assert abs(r.phase_lag_rad - linear.phase_lag(1.0)) < 2e-5
 
 
 def test_zero_amplitude_is_a_clear_input_error():
     with pytest.raises(InputError, match="amplitude.*phase lag is undefined"):
-        solve_response(LAYER, Forcing(1.0, ratio=0.0))
+        solve_response(LAYER, BaseOscillation(1.0, ratio=0.0))
 
 
 @pytest.mark.parametrize("kw,field", [({"theta_deg": 18.0}, "theta"), ({"d": -1e-3}, "d"),
@@ -79,7 +79,7 @@ def test_non_physical_layers_raise_naming_the_field(kw, field):
 
 
 def test_bad_solver_options_raise_before_work():
-    f = Forcing(1.0, ratio=1e-3)
+    f = BaseOscillation(1.0, ratio=1e-3)
     for kw, field in (({"cells": 3}, "cells"), ({"steps_per_period": 2}, "steps_per_period"),
                       ({"method": "rk4"}, "method"), ({"eps_phys": -1.0}, "epsilon")):
         with pytest.raises(InputError) as ei:
