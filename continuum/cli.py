@@ -7,16 +7,14 @@ Never imports ``harness``. Solver and sweep commands are registered by ``cli_sol
 from __future__ import annotations
 
 import argparse
-import importlib
-import json
 import math
 import sys
 
-from .figures import save_png
+from .io import save_png, to_json
 
 
 def _emit(obj) -> None:
-    print(json.dumps(obj), flush=True)
+    print(to_json(obj), flush=True)
 
 
 LAYER_DEFAULTS = {"d": 2e-3, "theta": 23.0, "h": 10e-3, "mu_s": 0.38, "mu_2": 0.60, "i0": 0.279,
@@ -198,13 +196,6 @@ def register(subparsers, bench_subparsers) -> None:
     ps.add_argument("--json", action="store_true")
     ps.set_defaults(func=_cmd_steady)
 
-    for name in ("continuum.cli_solve", "continuum.cli_sweep"):
-        try:
-            mod = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:
-                continue
-            raise
-        import inspect
-        nargs = len(inspect.signature(mod.register).parameters)
-        mod.register(*(csub, bench_subparsers)[:max(1, min(nargs, 2))])
+    from . import cli_solve, cli_sweep
+    cli_solve.register(csub, bench_subparsers)
+    cli_sweep.register(csub, bench_subparsers)

@@ -9,7 +9,6 @@ Exit codes: 0 ok, 2 bad input (before any work), 3 solver failure / no periodic 
 """
 from __future__ import annotations
 
-import json
 import sys
 
 
@@ -35,8 +34,8 @@ def uses_law(args) -> bool:
 
 
 def _emit(obj) -> None:
-    from .io_json import json_safe
-    print(json.dumps(json_safe(obj)), flush=True)
+    from .io import to_json
+    print(to_json(obj), flush=True)
 
 
 def run_law_command(args, solver: str) -> int:

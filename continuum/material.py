@@ -59,13 +59,13 @@ class Material:
               law: dict | None = None):
         """LayerParams of this material at inclination theta_deg and thickness h (d: the grain
         diameter, by default the material's; ``law``: override mu_s, mu_2, I0, phi, e.g. a sample)."""
-        from .params import G_EARTH, LayerParams
+        from .params import G, LayerParams
         lw = {"mu_s": self.mu_s, "mu_2": self.mu_2, "I0": self.I0, "phi": self.phi}
         if law:
             lw.update(law)
         kw = dict(d=self.d if d is None else float(d), theta_deg=float(theta_deg), h=float(h),
                   mu_s=float(lw["mu_s"]), mu_2=float(lw["mu_2"]), i0=float(lw["I0"]),
-                  rho_p=self.rho_p, phi=float(lw["phi"]), g=G_EARTH if g is None else float(g))
+                  rho_p=self.rho_p, phi=float(lw["phi"]), g=G if g is None else float(g))
         if self.phi_of_I and not (law and "phi" in law):
             lay = LayerParams(**kw)
             kw["phi"] = self.phi_at(lay.i_star)

@@ -10,7 +10,7 @@ period (continuum.bdf.integrate_superposed); ``"periodic"``: harmonic balance ov
 (test: tests/continuum/test_superposed.py).
 
 Scaling: with ``u_top`` (a run's measured surface speed) t_eta = 3 u_top/(2 tan(theta) g cos(theta))
-(params.t_eta_from_u_top), a_k = V_k/u_top; otherwise the layer's own steady u_top and t_eta.
+(params.t_eta_from_u_top, mu = tan theta in steady flow), a_k = V_k/u_top; otherwise the layer's own steady u_top and t_eta.
 
 Defaults (cells, steps) come from the error model of response.auto_cells / auto_steps evaluated at
 each component's tau and the SUMMED amplitude (the nonlinearity sees the total base shear); the
@@ -39,7 +39,7 @@ def scaled_law(layer: LayerParams, law: BaseLaw, u_top: float | None = None) -> 
     if not isinstance(law, BaseLaw):
         raise InputError("law", type(law).__name__, "a continuum.params.BaseLaw")
     u = layer.u_top if u_top is None else float(u_top)
-    t_eta = layer.t_eta if u_top is None else t_eta_from_u_top(u, layer.theta_deg, layer.g)
+    t_eta = layer.t_eta if u_top is None else t_eta_from_u_top(u, layer.mu, layer.theta, layer.g)
     f0, ns = law.harmonics()
     amps, V = [], []
     for i, c in enumerate(law.components):

@@ -46,12 +46,26 @@ class Camera:
     fps: float = 500.0
     duration: float = 2.096                  # s, record length (Photron: 1048 frames)
     mm_per_px: float = 0.1
-    image_width: int = 512                   # px, along x (drum axis)
-    image_height: int = 512                  # px, downhill
+    image_width: int | None = 512            # px, along x (drum axis); None: see resolve()
+    image_height: int | None = 512           # px, downhill; None: see resolve()
     center: tuple | None = None              # (x, y, z) lab m; None = slab and chord middle
     min_visible: float = 0.5                 # visible-fraction threshold
     oversample: int = 1                      # z-buffer cells per pixel (per axis)
     start: float | None = None               # s sim time of frame 0; None = last `duration`
+
+    def resolve(self, period_x: float | None = None, period_y: float | None = None) -> "Camera":
+        """Fill an image size left as None: 90 % of a periodic slab/layer along that axis
+        (at most 512 px), else 512 px; then validate."""
+        check_range("camera.mm_per_px", self.mm_per_px, 0, 100, unit="mm/px")
+
+        def size(given, period):
+            if given is not None:
+                return given
+            if period:
+                return min(512, int(0.9 * period / (self.mm_per_px * 1e-3)))
+            return 512
+        return replace(self, image_width=size(self.image_width, period_x),
+                       image_height=size(self.image_height, period_y)).validate()
 
     def validate(self) -> "Camera":
         if self.view not in VIEWS:
@@ -198,11 +212,13 @@ def _numba_kernel():
     return _NUMBA
 
 
-def zbuffer(u, v, depth, r, width, height, use_numba=True):
+def zbuffer(u, v, depth, r, width, height, backend="numba"):
     args = (np.ascontiguousarray(u, float), np.ascontiguousarray(v, float),
             np.ascontiguousarray(depth, float), np.ascontiguousarray(r, float),
             int(width), int(height))
-    if use_numba:
+    if backend not in ("numba", "numpy"):
+        raise InputError("backend", backend, "'numba' or 'numpy'")
+    if backend == "numba":
         return _numba_kernel()(*args)
     return zbuffer_numpy(*args)
 
@@ -220,7 +236,7 @@ class View:
 
 
 def observe(pos, radius, frame: Frame, cam: Camera, period_x: float | None = None,
-            use_numba: bool = True, period_y: float | None = None) -> View:
+            backend: str = "numba", period_y: float | None = None) -> View:
     """Visible grains of one dump (positions (n,3) m, radii (n,) m). ``period_x``/``period_y``:
     lengths of a periodic box along x / y (the periodic images are drawn as occluders)."""
     pos = np.asarray(pos, float)
@@ -252,7 +268,7 @@ def observe(pos, radius, frame: Frame, cam: Camera, period_x: float | None = Non
     # trackpy's pixel convention: pixel i covers [i - 1/2, i + 1/2); z-buffer cell j covers
     # [j, j + 1) in cell units, so a pixel coordinate p maps to (p + 1/2) * oversample
     owner, total, owned = zbuffer((u[sel] + 0.5) * o, (v[sel] + 0.5) * o, dep[sel] / s * o,
-                                  rp[sel] * o, W * o, H * o, use_numba=use_numba)
+                                  rp[sel] * o, W * o, H * o, backend=backend)
     with np.errstate(invalid="ignore", divide="ignore"):
         frac = np.where(total > 0, owned / np.maximum(total, 1), 0.0)
     inside = (u[sel] >= -0.5) & (u[sel] < W - 0.5) & (v[sel] >= -0.5) & (v[sel] < H - 0.5)
