@@ -60,6 +60,10 @@ def run_law_command(args, solver: str) -> int:
     if di.measured:
         base.update(theta=di.measured["theta_deg"], h=di.measured["h"], d=di.measured["d"])
         u_top = di.measured["u_top"]
+    if di.scene != "layer" and not di.measured and (args.theta is None or args.h is None):
+        raise InputError("theta" if args.theta is None else "h", None,
+                         "--theta DEG and --h H with a drum spec (or --run RUN_DIR with its measured "
+                         "flow state)", "a drum spec states no layer inclination or thickness")
     layer = layer_from_args(args, base)
     mat = material_from_args(args)
     nb = args.band_samples

@@ -30,7 +30,10 @@ def register(continuum_subparsers, bench_subparsers=None) -> None:
                     "on a graded finite-volume grid), run to its periodic steady state. One result "
                     "per frequency; compared with the closed-form linear response.")
     add_layer_args(p)
-    p.add_argument("--freq", type=float, nargs="+", required=True, help="forcing frequencies f [Hz]")
+    p.add_argument("--freq", type=float, nargs="+", default=None,
+                   help="forcing frequencies f [Hz], one solve each (or --spec / --run)")
+    from .cli_law import add_law_args
+    add_law_args(p)
     amp = p.add_mutually_exclusive_group()
     amp.add_argument("--amplitude-ratio", type=float,
                      help="base velocity amplitude as a fraction of u_top (default 1e-3)")
@@ -69,6 +72,15 @@ def _cmd_response(args) -> int:
     from .errors import InputError, check_range
     from .params import BaseOscillation
 
+    from .cli_law import run_law_command, uses_law
+    if uses_law(args):
+        if any(getattr(args, k) is not None for k in ("amplitude_ratio", "amplitude_velocity",
+                                                        "amplitude_displacement")):
+            raise InputError("amplitude", "--amplitude-*", "not with --spec/--run (the spec's "
+                             "[[forcing.components]] give the amplitudes)")
+        return run_law_command(args, "response")
+    if not args.freq:
+        raise InputError("freq", None, "--freq F [F ...], or --spec SPEC.toml, or --run RUN_DIR")
     layer = layer_from_args(args)                       # validates theta etc. first
     kw = {}
     if args.amplitude_velocity is not None:

@@ -144,8 +144,19 @@ def _cmd_fit(args) -> int:
 
 def _cmd_periodic(args) -> int:
     from .cli import layer_from_args
+    from .cli_law import run_law_command, uses_law
+    from .errors import InputError
     from .params import BaseOscillation
     from .periodic import periodic_response
+    if uses_law(args):
+        if args.amplitude_ratio is not None:
+            raise InputError("amplitude_ratio", args.amplitude_ratio, "not with --spec/--run (the "
+                             "spec's [[forcing.components]] give the amplitudes)")
+        return run_law_command(args, "periodic")
+    if not args.freq:
+        raise InputError("freq", None, "--freq F [F ...], or --spec SPEC.toml, or --run RUN_DIR")
+    if args.amplitude_ratio is None:
+        args.amplitude_ratio = 0.1
     layer = layer_from_args(args)
     for f in args.freq:
         fo = BaseOscillation(f=f, ratio=args.amplitude_ratio)
@@ -220,10 +231,13 @@ def register(subparsers, bench_subparsers=None) -> None:
     p = subparsers.add_parser("periodic", help="finite-amplitude periodic state (harmonic balance)")
     from .cli import add_layer_args
     add_layer_args(p)
-    p.add_argument("--freq", type=float, nargs="+", required=True, help="frequencies [Hz]")
-    p.add_argument("--amplitude-ratio", type=float, default=0.1, help="base velocity / u_top (0.1)")
+    p.add_argument("--freq", type=float, nargs="+", default=None,
+                   help="frequencies [Hz], one solve each (or --spec / --run)")
+    from .cli_law import add_law_args
+    add_law_args(p)
+    p.add_argument("--amplitude-ratio", type=float, default=None, help="base velocity / u_top (0.1)")
     p.add_argument("--cells", type=_cells, default="auto",
-                   help="grid cells, or 'auto' (default: 120 up to tau = 3, 120 (tau/3)^0.75 above)")
+                   help="grid cells, or 'auto' (default: from tau and the amplitude, see SOLVER.md)")
     p.add_argument("--nt", default="auto", help="collocation times (even) or 'auto' (default)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_periodic)
