@@ -125,10 +125,10 @@ def test_fixed_displacement_curve_large_amplitude_matches_auto_nt():
         assert abs(c["phase_lag_rad"][j] - r.phase_lag_rad) < 1e-4
 
 
-def test_worst_physical_sweep_point_within_5e4_of_closed_form():
+def test_worst_physical_sweep_point_within_1e4_of_closed_form():
     """The physical-frequency sweep reaches tau ~ 11 (slowest layer at 4 Hz). With the per-point
-    grid (n_cells='auto', the time-domain rule 120 (tau/3)^0.75 above tau = 3) every point of that
-    curve is within 5e-4 rad of the closed form at small amplitude, in the a -> 0 limit and through
+    grid (n_cells='auto', the time-domain rule response.auto_cells(tau, a)) every point of that
+    curve is within 1e-4 rad of the closed form at small amplitude, in the a -> 0 limit and through
     the nonlinear harmonic-balance Newton at a = 1e-4; the old fixed 120-cell grid is not (the
     check can fail: 2.6e-3 rad at tau = 11)."""
     plan = S.plan_sweep(amplitude="linear")
@@ -140,8 +140,8 @@ def test_worst_physical_sweep_point_within_5e4_of_closed_form():
     for amp in ("linear", 1e-4):
         c = S.response_curve(L, f, amp)
         err = np.abs(c["phase_lag_rad"] - exact)
-        assert np.max(err) < 5e-4, (amp, err)
-        assert c["n_cells"][np.argmax(tau)] > 300 and c["n_cells"][np.argmin(tau)] == 120
+        assert np.max(err) < 1e-4, (amp, err)
+        assert c["n_cells"][np.argmax(tau)] > 600 and c["n_cells"][np.argmin(tau)] == 120
     fixed = S.response_curve(L, f, "linear", n_cells=120)
     assert np.max(np.abs(fixed["phase_lag_rad"] - exact)) > 2e-3
     # finite amplitude at the same point: the sweep's Nt (16 above tau = 3) equals nt="auto"

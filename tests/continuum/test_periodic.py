@@ -28,14 +28,17 @@ def test_small_amplitude_matches_closed_form():
         assert r.newton_iters <= 6
 
 
-def test_default_grid_follows_tau_above_3():
-    """n_cells='auto' (default) = the time-domain rule: 120 cells to tau = 3, 120 (tau/3)^0.75 above;
-    < 5e-4 rad from the closed form at tau = 10 where 120 cells err by ~2.6e-3."""
-    assert P.cells_for_tau(3.0) == P.cells_for_tau(3.0 + 1e-14) == 120
+def test_default_grid_follows_tau_and_amplitude():
+    """n_cells='auto' (default) = the time-domain rule response.auto_cells(tau, a): 120 cells where
+    the 120-cell error envelope is below 5e-5 rad, more above (stable under round-off of tau);
+    within 1e-4 rad of the closed form at tau = 5 and 10 where 120 cells err by ~2.6e-3."""
+    assert P.cells_for_tau(3.0) == P.cells_for_tau(3.0 + 1e-14) == P.cells_for_tau(3.0 - 1e-14)
+    assert P.cells_for_tau(1.0) == P.cells_for_tau(1.0, 0.1) == 120
+    assert P.cells_for_tau(3.0, 1.0) > P.cells_for_tau(3.0, 0.1) > P.cells_for_tau(1.0)
     for tau in (5.0, 10.0):
         r = P.solve_periodic(tau=tau, a=1e-4, **REF)
-        assert r.n_cells == P.cells_for_tau(tau) > 120
-        assert abs(r.phase_lag_rad - linear.phase_lag(tau)) < 5e-4, tau
+        assert r.n_cells == P.cells_for_tau(tau, 1e-4) > 120
+        assert abs(r.phase_lag_rad - linear.phase_lag(tau)) < 1e-4, tau
     r120 = P.solve_periodic(tau=10.0, a=0.0, n_cells=120, **REF)
     assert abs(r120.phase_lag_rad - linear.phase_lag(10.0)) > 1.5e-3
     with pytest.raises(InputError, match="n_cells"):
@@ -76,7 +79,7 @@ def test_collocation_residual_is_discretize_residual():
     from continuum.params import LayerParams
     layer = LayerParams(theta_deg=23.0, mu_s=0.38, mu_2=0.6)
     g = P.make_grid(30)
-    dg = DZ.Grid(30)
+    dg = DZ.Grid(30, base=DZ.DEFAULT_BASE_REFINE)   # the grid make_grid builds
     co = DZ.Coeffs.from_layer(layer)
     tan_t, q = layer.mu, layer.q
     nt, tau, a = 8, 0.8, 0.4

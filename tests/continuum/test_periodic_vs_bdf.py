@@ -19,7 +19,7 @@ DZ = pytest.importorskip("continuum.discretize")
 @pytest.mark.parametrize("a,tau", [(0.1, 0.3), (0.1, 2.0), (0.5, 0.3), (0.5, 2.0)])
 def test_periodic_state_equals_time_stepping_limit(a, tau):
     layer = LayerParams(theta_deg=23.0, mu_s=0.38, mu_2=0.60)
-    grid, co = DZ.Grid(80), DZ.Coeffs.from_layer(layer)
+    grid, co = DZ.Grid(80, base=DZ.DEFAULT_BASE_REFINE), DZ.Coeffs.from_layer(layer)   # = make_grid(80)
     hb = P.solve_periodic(23.0, 0.38, 0.60, tau, a, n_cells=80, nt="auto")
     errs = []
     for M in (100, 200):
