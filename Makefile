@@ -5,14 +5,14 @@ SHELL := /bin/bash
 VENV  := .venv
 PY    := $(VENV)/bin/python
 SUDO  := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
-DEB_PACKAGES := liggghts openmpi-bin
+DEB_PACKAGES := liggghts openmpi-bin gcc python3-dev   # gcc, python3-dev: the continuum's AOT kernels
 
-.PHONY: setup deb venv demo test bench clean
+.PHONY: setup deb venv aot demo test bench clean
 
-setup: deb venv
+setup: deb venv aot
 
 deb:
-	@if ! command -v liggghts >/dev/null || ! command -v mpirun >/dev/null; then \
+	@if ! command -v liggghts >/dev/null || ! command -v mpirun >/dev/null || ! command -v gcc >/dev/null; then \
 	  echo "installing Debian packages: $(DEB_PACKAGES)"; \
 	  $(SUDO) apt-get update -qq && \
 	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $(DEB_PACKAGES); \
@@ -25,6 +25,14 @@ $(VENV)/.installed: pyproject.toml
 	$(VENV)/bin/pip install -q --upgrade pip
 	$(VENV)/bin/pip install -q -e '.[test]'
 	touch $@
+
+# The harmonic-balance kernels compiled ahead of time (continuum/aot.py): a fresh process's first
+# curve then skips numba's run-time set-up. Rebuilt when their source changes; if the build fails
+# the numba JIT kernels (cached) are used.
+aot: continuum/_hb_aot.digest
+
+continuum/_hb_aot.digest: continuum/periodic.py continuum/discretize.py continuum/aot.py $(VENV)/.installed
+	$(PY) -m continuum.aot || echo "AOT build failed: the numba JIT kernels are used"
 
 demo: setup
 	$(VENV)/bin/drumrheo demo

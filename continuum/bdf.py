@@ -324,22 +324,7 @@ def _period_np(hist, nhist, max_order, t0, dt, M, bom, bamp, bph, grid, co, tol,
 
 
 # ---- start -------------------------------------------------------------------------------------
-@nb.njit(cache=True)
-def _tri_c(lo, di, up, rhs):
-    """Scalar tridiagonal solve (complex): row i = lo[i] x[i-1] + di[i] x[i] + up[i] x[i+1]."""
-    n = di.shape[0]
-    c = np.empty(n, dtype=np.complex128)
-    x = np.empty(n, dtype=np.complex128)
-    piv = di[0]
-    c[0] = up[0] / piv
-    x[0] = rhs[0] / piv
-    for i in range(1, n):
-        piv = di[i] - lo[i] * c[i - 1]
-        c[i] = up[i] / piv if i < n - 1 else 0.0
-        x[i] = (rhs[i] - lo[i] * x[i - 1]) / piv
-    for i in range(n - 2, -1, -1):
-        x[i] -= c[i] * x[i + 1]
-    return x
+_tri_c = D._tri_c
 
 
 @nb.njit(cache=True)

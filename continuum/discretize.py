@@ -471,3 +471,21 @@ def block_solve_nb(lo, di, up, rhs):
     _block_solve_k(np.ascontiguousarray(lo, dtype=float), np.array(di, dtype=float),
                    np.array(up, dtype=float), x)
     return x
+
+
+@_nb.njit(cache=True, fastmath=False)
+def _tri_c(lo, di, up, rhs):
+    """Scalar tridiagonal solve (complex): row i = lo[i] x[i-1] + di[i] x[i] + up[i] x[i+1]."""
+    n = di.shape[0]
+    c = np.empty(n, dtype=np.complex128)
+    x = np.empty(n, dtype=np.complex128)
+    piv = di[0]
+    c[0] = up[0] / piv
+    x[0] = rhs[0] / piv
+    for i in range(1, n):
+        piv = di[i] - lo[i] * c[i - 1]
+        c[i] = up[i] / piv if i < n - 1 else 0.0
+        x[i] = (rhs[i] - lo[i] * x[i - 1]) / piv
+    for i in range(n - 2, -1, -1):
+        x[i] -= c[i] * x[i + 1]
+    return x

@@ -40,7 +40,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import special
 
 _B = 2.0 / 3.0
 _LGAMMA_B = math.lgamma(_B)
@@ -60,6 +59,7 @@ def _log_0f1_b(xi: np.ndarray) -> np.ndarray:
     big = ~small
     if np.any(big):
         z = xi[big]
+        from scipy import special       # imported here: a first curve of the solvers needs no scipy
         w = special.ive(-1.0 / 3.0, z) * np.exp(-1j * z.imag)   # = I(z) e^{-z}
         out[big] = _LGAMMA_B + np.log(z / 2.0) / 3.0 + z + np.log(w)
     return out
@@ -116,6 +116,13 @@ def linear_regime_limit(rel: float = 0.03) -> float:
     from scipy.optimize import brentq
     g = lambda t: abs(phase_lag(t) / (linear_regime_slope() * t) - 1.0) - rel
     return float(brentq(g, 1e-4, 1.0, xtol=1e-10))
+
+
+def branch_guess(tau):
+    """A scipy-free guess of the phase lag, good to well within pi (linear regime 4 pi tau/3 below
+    tau = 0.5, the large-tau asymptote above): picks the 2 pi branch of a computed lag."""
+    t = np.asarray(tau, dtype=float)
+    return np.where(t < 0.5, linear_regime_slope() * t, large_tau_phase_lag(np.maximum(t, 0.5)))
 
 
 def large_tau_phase_lag(tau):

@@ -89,7 +89,7 @@ def fourier_diff_matrix(nt: int, period: float) -> np.ndarray:
     k[nt // 2] = 0.0                              # drop the Nyquist mode (keeps D real)
     ik = 2j * np.pi / period * k
     eye = np.eye(nt)
-    return np.real(np.fft.ifft(ik[:, None] * np.fft.fft(eye, axis=0), axis=0))
+    return np.ascontiguousarray(np.real(np.fft.ifft(ik[:, None] * np.fft.fft(eye, axis=0), axis=0)))
 
 
 _BAGNOLD_CACHE: dict = {}
@@ -111,19 +111,19 @@ def bagnold(grid: Grid) -> np.ndarray:
 
 
 def linear_periodic(grid: Grid, tau: float) -> complex | np.ndarray:
-    """Discrete linear response U(s)/U_base (complex, nodes 0..N) of du/dt' = d/ds(sqrt(s) u_s)."""
-    from scipy.linalg import solve_banded
+    """Discrete linear response U(s)/U_base (complex, nodes 0..N) of du/dt' = d/ds(sqrt(s) u_s).
+    Solved by the tridiagonal kernel (AOT or numba; no scipy on the path of a first curve)."""
     n = grid.n_cells
     w = 2.0 * np.pi * tau
     c = np.sqrt(grid.sf) / grid.hf               # face conductances
     diag = 1j * w * grid.vol + c + np.concatenate([[0.0], c[:-1]])
-    ab = np.zeros((3, n), dtype=complex)
-    ab[1] = diag
-    ab[0, 1:] = -c[:-1]
-    ab[2, :-1] = -c[:-1]
+    off = np.zeros(n, dtype=complex)
+    off[:-1] = -c[:-1]
+    lo = np.zeros(n, dtype=complex)
+    lo[1:] = -c[:-1]
     rhs = np.zeros(n, dtype=complex)
     rhs[-1] = c[-1] * 1.0                        # U_N = 1
-    u = solve_banded((1, 1), ab, rhs)
+    u = _kernels()[2](lo, np.ascontiguousarray(diag, dtype=complex), off, rhs)
     return np.concatenate([u, [1.0 + 0j]])
 
 
@@ -405,9 +405,27 @@ def _merit_k(v, vb, D, hf, sf, vol, mu_s, mu_2, tan_t, q, eps, ax):
     return mx / ax + my
 
 
+def _kernels():
+    """(step, merit, tridiagonal solve): the ahead-of-time build of _step_k/_merit_k when it matches the current
+    source (continuum.aot: no numba set-up on a fresh process's first call), else the JIT ones."""
+    k = _KERNELS.get("k")
+    if k is None:
+        from . import aot
+        mod = aot.load()
+        from .discretize import _tri_c
+        k = (mod.step_k, mod.merit_k, mod.tri_c) if mod is not None else (_step_k, _merit_k, _tri_c)
+        _KERNELS["k"] = k
+    return k
+
+
+_KERNELS: dict = {}
+
+
 def _newton_step_nb(v, vb, D, grid, mu_s, mu_2, tan_t, q, eps):
-    return _step_k(np.ascontiguousarray(v), np.ascontiguousarray(vb), D, grid.hf, grid.sf,
-                grid.vol, mu_s, mu_2, tan_t, q, eps)
+    c = np.ascontiguousarray
+    return _kernels()[0](c(v, dtype=float), c(vb, dtype=float), c(D, dtype=float), c(grid.hf),
+                         c(grid.sf), c(grid.vol), float(mu_s), float(mu_2), float(tan_t), float(q),
+                         float(eps))
 
 
 def _residual_norm(v, vb, D, grid, mu_s, mu_2, tan_t, q, eps):
@@ -490,8 +508,10 @@ def _newton(v, vb, D, grid, law, a, rtol, max_iter, step_fn):
 
     def merit(w):
         if step_fn is _newton_step_nb:
-            return float(_merit_k(np.ascontiguousarray(w), vb, D, grid.hf, grid.sf, grid.vol,
-                                  mu_s, mu_2, tan_t, q, eps, ax))
+            c = np.ascontiguousarray
+            return float(_kernels()[1](c(w, dtype=float), c(vb, dtype=float), c(D, dtype=float),
+                                       c(grid.hf), c(grid.sf), c(grid.vol), float(mu_s), float(mu_2),
+                                       float(tan_t), float(q), float(eps), float(ax)))
         R, _ = _residual_np(w, vb, D, grid, mu_s, mu_2, tan_t, q, eps)
         if not np.all(np.isfinite(R)):
             return math.inf
@@ -530,8 +550,8 @@ def _postprocess(v, grid, tau, a, nt, iters):
     cs = np.fft.rfft(v[0, 0]) / nt
     cb = np.fft.rfft(vb[0]) / nt
     R = cs[1] / cb[1]
-    from .linear import phase_lag
-    dphi = _closest_branch(-math.atan2(R.imag, R.real), float(phase_lag(tau)))
+    from .linear import branch_guess
+    dphi = _closest_branch(-math.atan2(R.imag, R.real), float(branch_guess(tau)))
     harm = np.abs(cs[1:nt // 2]) / abs(cs[1])
     nmax = (nt // 2 - 1) if (nt // 2 - 1) % 2 else (nt // 2 - 2)   # highest resolved odd harmonic
     tail = float(harm[nmax - 1]) if nmax >= 3 else 1.0
@@ -749,7 +769,7 @@ def solve_periodic_superposed(theta_deg: float, mu_s: float, mu_2: float, tau0: 
     if not ok:
         raise ConvergenceError(f"harmonic balance Newton did not converge for the superposition "
                                f"n = {ns}, a = {amps} at tau0 = {tau0:g} (Nt = {nt}, N = {grid.n_cells})")
-    from .linear import phase_lag
+    from .linear import branch_guess
     cn = np.fft.rfft(v[:, 0], axis=1) / nt          # (N, nt/2+1): u_x at every node
     cb = np.fft.rfft(vb[0]) / nt
     lags, ratios, h3, lprof, aprof = [], [], [], [], []
@@ -757,7 +777,7 @@ def solve_periodic_superposed(theta_deg: float, mu_s: float, mu_2: float, tau0: 
         rel = np.concatenate([cn[:, n_] / cb[n_], [1.0 + 0j]])
         prof = -np.unwrap(np.angle(rel[::-1]))[::-1]
         raw = float(prof[0])
-        lag = _closest_branch(raw, float(phase_lag(n_ * tau0)))
+        lag = _closest_branch(raw, float(branch_guess(n_ * tau0)))
         lags.append(lag)
         ratios.append(float(abs(rel[0])))
         h3.append(float(abs(cn[0, 3 * n_]) / abs(cn[0, n_])) if 3 * n_ < nt // 2 else float("nan"))

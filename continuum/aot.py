@@ -1,0 +1,104 @@
+"""Ahead-of-time build of the harmonic-balance kernels (cold start of a fresh process).
+
+Why: a numba JIT kernel loaded from numba's cache still pays numba's one-off runtime set-up on the
+first call of a process (its typing/lowering registries, which import scipy.linalg too): measured
+~0.3 s of CPU (several s of wall on the loaded 2-core machine) before the first curve, against
+~10 ms of CPU for the curve itself. The same kernel source compiled ahead of time by numba.pycc into a
+plain CPython extension (``continuum/_hb_aot*.so``) loads in < 1 ms and needs no numba at run time.
+
+``python -m continuum.aot`` (``make`` runs it after installing; needs a C compiler) builds
+``continuum/_hb_aot`` from ``periodic._step_k`` / ``periodic._merit_k`` and the complex tridiagonal
+solve ``discretize._tri_c`` of the linear start (the very kernels the JIT uses, same explicit types) and records a digest of their source files. ``load()`` returns the module only
+if that digest matches the current files: after an edit of either file the stale extension is ignored
+and the JIT kernels (numba cache) are used until ``python -m continuum.aot`` runs again.
+``DRUMRHEO_NO_AOT=1`` disables it (the bench's JIT rows).
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib
+import os
+import sys
+from pathlib import Path
+
+MODULE = "_hb_aot"
+SIG_STEP = ("Tuple((f8[:,:,::1], f8))(f8[:,:,::1], f8[:,::1], f8[:,::1], f8[::1], f8[::1], f8[::1], "
+            "f8, f8, f8, f8, f8)")
+SIG_MERIT = ("f8(f8[:,:,::1], f8[:,::1], f8[:,::1], f8[::1], f8[::1], f8[::1], f8, f8, f8, f8, f8, "
+             "f8)")
+SIG_TRI = "c16[::1](c16[::1], c16[::1], c16[::1], c16[::1])"
+_SOURCES = ("periodic.py", "discretize.py")      # where _step_k, _merit_k and _tri_c are defined
+
+
+def source_digest() -> str:
+    """Digest of the source files the kernels live in and the signatures (what the extension was
+    built from); a file hash, not the functions' source: cheap enough for the first call."""
+    pkg = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for name in _SOURCES:
+        h.update((pkg / name).read_bytes())
+    h.update((SIG_STEP + SIG_MERIT + SIG_TRI).encode())
+    return h.hexdigest()[:16]
+
+
+def _digest_file(pkg_dir: Path) -> Path:
+    return pkg_dir / f"{MODULE}.digest"
+
+
+def build(out_dir: str | os.PathLike | None = None, verbose: bool = True) -> Path:
+    """Compile the extension into ``out_dir`` (default: this package) and write its digest."""
+    from numba.pycc import CC
+    from . import discretize as D
+    from . import periodic as P
+    pkg = Path(out_dir) if out_dir else Path(__file__).resolve().parent
+    cc = CC(MODULE)
+    cc.output_dir = str(pkg)
+    cc.verbose = bool(verbose)
+    cc.export("step_k", SIG_STEP)(P._step_k.py_func)
+    cc.export("merit_k", SIG_MERIT)(P._merit_k.py_func)
+    cc.export("tri_c", SIG_TRI)(D._tri_c.py_func)
+    cc.compile()
+    tmp = _digest_file(pkg).with_suffix(".digest.tmp")
+    tmp.write_text(source_digest() + "\n")
+    os.replace(tmp, _digest_file(pkg))
+    return pkg
+
+
+_CACHE: dict = {}
+
+
+def load():
+    """The AOT module if built from the current kernel source, else None (JIT kernels are used)."""
+    if "mod" in _CACHE:
+        return _CACHE["mod"]
+    mod = None
+    if os.environ.get("DRUMRHEO_NO_AOT", "") not in ("1", "true", "yes"):
+        pkg = Path(__file__).resolve().parent
+        df = _digest_file(pkg)
+        try:
+            if df.is_file() and df.read_text().strip() == source_digest():
+                mod = importlib.import_module(f"{__package__}.{MODULE}")
+        except ImportError:
+            mod = None
+    _CACHE["mod"] = mod
+    return mod
+
+
+def main() -> int:
+    import time
+    t0 = time.perf_counter()
+    try:
+        pkg = build(verbose=False)
+    except Exception as exc:          # no C compiler etc.: the JIT kernels remain (numba cache)
+        print(f"drumrheo: AOT build of the harmonic-balance kernels failed ({exc}); the numba JIT "
+              f"kernels (cached) are used instead", file=sys.stderr)
+        return 1
+    _CACHE.clear()
+    ok = load() is not None
+    print(f"built {pkg / MODULE} in {time.perf_counter() - t0:.1f} s (digest {source_digest()}, "
+          f"loadable: {ok})", file=sys.stderr)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
