@@ -95,12 +95,159 @@ def work_precision(quick=False, log=print):
                               backends=("numba",), repeats=1 if quick else 3)
     td += curve_work_precision(cells=(120,) if quick else (80, 120), steps=(50,), methods=("bdf4",),
                                backends=("numpy",), repeats=1)
+    # the time-domain defaults over this curve: solve_response(cells="auto", steps_per_period="auto")
+    from . import linear
+    from .params import BaseOscillation, LayerParams
+    from .response import solve_response
+    layer = LayerParams(**REF)
+    times, lag, cells, steps = [], [], set(), set()
+    for _ in range(1 if quick else 3):
+        t0 = time.perf_counter()
+        lag = []
+        for tau in TAUS:
+            r = solve_response(layer, BaseOscillation(layer.freq(float(tau)), ratio=1e-3))
+            lag.append(r.phase_lag_rad)
+            cells.add(r.cells)
+            steps.add(r.steps_per_period)
+        times.append(time.perf_counter() - t0)
+    rows.append({"solver": "time stepping bdf4", "cells": "/".join(map(str, sorted(cells))),
+                 "nt": "/".join(map(str, sorted(steps))), "backend": "numba", "defaults": True,
+                 "curve_ms": 1e3 * statistics.median(times), "repeats": len(times), "a": 1e-3,
+                 "max_err_rad": float(np.max(np.abs(np.asarray(lag) - linear.phase_lag(TAUS))))})
+    log(f"  TS bdf4 defaults (cells {rows[-1]['cells']}, steps {rows[-1]['nt']}): "
+        f"{rows[-1]['curve_ms']:.1f} ms, err {rows[-1]['max_err_rad']:.2e}")
     for r in td:
         rows.append({"solver": f"time stepping {r['method']}", "cells": r["cells"],
                      "nt": r["steps_per_period"], "backend": r["backend"], "curve_ms": r["curve_ms"],
                      "max_err_rad": r["max_err_rad"], "repeats": r["repeats"], "a": r["a"]})
         log(f"  TS {r['method']} {r['backend']} N={r['cells']} M={r['steps_per_period']}: "
             f"{r['curve_ms']:.1f} ms, err {r['max_err_rad']:.2e}")
+    return rows
+
+
+_COLD_SCRIPT = r"""
+import json, sys, time
+w0, c0 = time.perf_counter(), time.process_time()
+import numpy as np
+from continuum import periodic as P
+from continuum import linear
+w1, c1 = time.perf_counter(), time.process_time()
+taus = np.geomspace(0.02, 2.0, 10)
+def curve():
+    g = P.make_grid(120); guess = None; lag = []
+    for tau in taus:
+        r = P.solve_periodic(23.0, 0.38, 0.60, float(tau), 1e-3, nt=8, grid=g, guess=guess)
+        guess = r.v; lag.append(r.phase_lag_rad)
+    return lag
+w2, c2 = time.perf_counter(), time.process_time()
+lag = curve()
+w3, c3 = time.perf_counter(), time.process_time()
+warm, warm_cpu = [], []
+for _ in range(3):
+    a, b = time.perf_counter(), time.process_time(); curve()
+    warm.append(time.perf_counter() - a); warm_cpu.append(time.process_time() - b)
+from continuum import aot
+print(json.dumps({"import_ms": 1e3 * (w1 - w0), "import_cpu_ms": 1e3 * (c1 - c0),
+                  "first_curve_ms": 1e3 * (w3 - w2), "first_curve_cpu_ms": 1e3 * (c3 - c2),
+                  "warm_curve_ms": 1e3 * float(np.median(warm)),
+                  "warm_curve_cpu_ms": 1e3 * float(np.median(warm_cpu)),
+                  "max_err_rad": float(np.max(np.abs(np.asarray(lag) - linear.phase_lag(taus)))),
+                  "aot_used": P._kernels()[0] is not P._step_k, "numba_in_process": "numba" in sys.modules}))
+"""
+
+
+def cold_start(quick=False, log=print):
+    """First curve of a FRESH process (one 10-frequency HB curve, 120 cells, Nt 8, a = 1e-3) against
+    the warm curve in the same process, side by side: with the ahead-of-time kernels (the default
+    after ``make``), with the JIT kernels loaded from numba's cache (DRUMRHEO_NO_AOT=1), and (once)
+    with the JIT compiling into an empty cache. Medians over repeated fresh processes."""
+    import json
+    import subprocess
+    import sys
+    import tempfile
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env0 = dict(os.environ)
+    env0["PYTHONPATH"] = root + (os.pathsep + env0["PYTHONPATH"] if env0.get("PYTHONPATH") else "")
+    rows = []
+    reps = 2 if quick else 5
+    modes = [("AOT kernels (default)", {}, reps), ("JIT from numba cache", {"DRUMRHEO_NO_AOT": "1"}, reps)]
+    tmp = tempfile.mkdtemp(prefix="drumrheo-numba-")
+    if not quick:
+        modes.append(("JIT compiling (empty numba cache)", {"DRUMRHEO_NO_AOT": "1", "NUMBA_CACHE_DIR": tmp}, 1))
+    # warm the numba cache of this source first, so that "from cache" is what it says
+    subprocess.run([sys.executable, "-c", _COLD_SCRIPT], env={**env0, "DRUMRHEO_NO_AOT": "1"},
+                   capture_output=True, text=True, cwd=root, timeout=1800)
+    runs = {m: [] for m, _e, _r in modes}
+    for rep in range(max(r for _m, _e, r in modes)):          # interleaved over the modes
+        for mode, extra, r in modes:
+            if rep >= r:
+                continue
+            out = subprocess.run([sys.executable, "-c", _COLD_SCRIPT], env={**env0, **extra},
+                                 capture_output=True, text=True, cwd=root, timeout=1800)
+            if out.returncode != 0:
+                log(f"  cold start ({mode}) failed: {out.stderr.strip().splitlines()[-1:]}")
+                continue
+            runs[mode].append(json.loads(out.stdout.strip().splitlines()[-1]))
+    for mode, _e, _r in modes:
+        rr = runs[mode]
+        if not rr:
+            continue
+        row = {"mode": mode, "repeats": len(rr)}
+        for k in ("import_ms", "import_cpu_ms", "first_curve_ms", "first_curve_cpu_ms", "warm_curve_ms",
+                  "warm_curve_cpu_ms", "max_err_rad"):
+            row[k] = float(np.median([x[k] for x in rr]))
+        row["aot_used"] = all(x["aot_used"] for x in rr)
+        rows.append(row)
+        log(f"  {mode}: first curve {row['first_curve_ms']:.0f} ms wall / {row['first_curve_cpu_ms']:.0f} ms "
+            f"CPU, warm {row['warm_curve_ms']:.0f} / {row['warm_curve_cpu_ms']:.0f} ms, import "
+            f"{row['import_ms']:.0f} / {row['import_cpu_ms']:.0f} ms (median of {len(rr)})")
+    import shutil
+    shutil.rmtree(tmp, ignore_errors=True)
+    return rows
+
+
+FINITE_TAUS = (0.2, 1.0, 3.0)
+FINITE_AMPS = (0.1, 0.5, 1.0)
+
+
+def finite_defaults(quick=False, log=print):
+    """Finite-amplitude rows: a = 0.1, 0.5, 1 at tau = 0.2, 1, 3 (reference layer) against a refined
+    reference (harmonic balance, 1600 cells, base-refined grid, Nt = 32: no time error), for the
+    defaults of ``continuum response`` (BDF4, cells and steps from tau and a) and ``continuum
+    periodic`` (harmonic balance, cells from tau and a, Nt auto), and the former defaults (120 cells,
+    grid graded toward the surface only; 50 steps per period) beside them."""
+    from . import periodic as P
+    from .params import BaseOscillation, LayerParams
+    from .response import solve_response
+    layer = LayerParams(**{"theta_deg": 23.0, "mu_s": 0.38, "mu_2": 0.60})
+    rows = []
+    pts = [(t, a) for a in FINITE_AMPS for t in FINITE_TAUS]
+    if quick:
+        pts = [(1.0, 0.5), (3.0, 1.0)]
+    for tau, a in pts:
+        ref = P.solve_periodic(tau=tau, a=a, nt=32, grid=P.make_grid(1600), **REF).phase_lag_rad
+        fo = BaseOscillation(layer.freq(tau), ratio=a)
+        for label, kw, dflt in (("response (BDF4)", {}, True),
+                                ("response, former defaults", {"cells": 120, "steps_per_period": 50,
+                                                               "grid_base": 0.0}, False)):
+            t0, c0 = time.perf_counter(), time.process_time()
+            r = solve_response(layer, fo, **kw)
+            rows.append({"solver": label, "default": dflt, "tau": tau, "a": a, "cells": r.cells,
+                         "steps_or_nt": r.steps_per_period, "periods": r.periods,
+                         "err_rad": r.phase_lag_rad - ref, "wall_ms": 1e3 * (time.perf_counter() - t0),
+                         "cpu_ms": 1e3 * (time.process_time() - c0),
+                         "x3_over_x1": r.harmonics.get("x3_over_x1")})
+        for label, kw, dflt in (("periodic (harmonic balance)", {}, True),
+                                ("periodic, former defaults", {"grid": P.make_grid(120, base=0.0)}, False)):
+            t0, c0 = time.perf_counter(), time.process_time()
+            h = P.solve_periodic(tau=tau, a=a, nt="auto", **kw, **REF)
+            rows.append({"solver": label, "default": dflt, "tau": tau, "a": a, "cells": h.n_cells,
+                         "steps_or_nt": h.nt, "periods": 0, "err_rad": h.phase_lag_rad - ref,
+                         "wall_ms": 1e3 * (time.perf_counter() - t0),
+                         "cpu_ms": 1e3 * (time.process_time() - c0),
+                         "x3_over_x1": float(h.harmonics[2]) if h.harmonics.size > 2 else None})
+        log("  tau = %g, a = %g: " % (tau, a) + ", ".join(
+            f"{r['solver']} {r['err_rad']:+.1e}" for r in rows[-4:]))
     return rows
 
 
@@ -250,7 +397,7 @@ def _plot(rows, path):
                         (max(r["max_err_rad"], 1e-9), r["curve_ms"]), fontsize=6)
     dd = [r for r in rows if is_default(r)]
     ax.loglog([max(r["max_err_rad"], 1e-9) for r in dd], [r["curve_ms"] for r in dd], "o", ms=13,
-              mfc="none", mec="k", mew=0.8, ls="none", label="default settings (120 cells)")
+              mfc="none", mec="k", mew=0.8, ls="none", label="default settings")
     ax.axvline(5e-4, color="r", ls=":", lw=1)
     ax.axhline(30, color="r", ls=":", lw=1)
     ax.set_xlabel("max |delta_phi - closed form| over tau = 0.02..2 [rad]")
@@ -263,43 +410,88 @@ def _plot(rows, path):
     save_png(fig, path)
 
 
-def run_bench(quick=False, out_dir=os.path.join("runs", "bench", "continuum"), workers=2, verbose=True):
+SECTIONS = ("work_precision", "cold_start", "finite_defaults", "finite_curve", "sweeps")
+
+
+def run_bench(quick=False, out_dir=os.path.join("runs", "bench", "continuum"), workers=2, verbose=True,
+              sections=None):
     import sys
     log = (lambda s: print(s, file=sys.stderr, flush=True)) if verbose or True else (lambda s: None)
     os.makedirs(out_dir, exist_ok=True)
     t_start = time.perf_counter()
-    log("work-precision (one 10-frequency curve):")
-    wp = work_precision(quick=quick, log=log)
-    log("finite-amplitude curve (a = 0.1 u_top), side by side:")
-    fc = finite_curve(quick=quick, log=log)
-    log("sweeps:")
-    sw = sweep_times(quick=quick, workers=workers, log=log)
-    log("finite amplitude vs time stepping on a sample:")
-    fe = finite_errors(sw.pop("_finite_table"), quick=quick, log=log)
+    secs = set(SECTIONS if sections is None else sections)
+    bad = secs - set(SECTIONS)
+    if bad:
+        from .errors import InputError
+        raise InputError("sections", sorted(bad), ", ".join(SECTIONS))
+    wp = cs = fd = fc = fe = []
+    sw = {}
+    if "work_precision" in secs:
+        log("work-precision (one 10-frequency curve):")
+        wp = work_precision(quick=quick, log=log)
+    if "cold_start" in secs:
+        log("cold start (fresh processes):")
+        cs = cold_start(quick=quick, log=log)
+    if "finite_defaults" in secs:
+        log("finite amplitude: defaults vs a refined reference:")
+        fd = finite_defaults(quick=quick, log=log)
+    if "finite_curve" in secs:
+        log("finite-amplitude curve (a = 0.1 u_top), side by side:")
+        fc = finite_curve(quick=quick, log=log)
+    if "sweeps" in secs:
+        log("sweeps:")
+        sw = sweep_times(quick=quick, workers=workers, log=log)
+        log("finite amplitude vs time stepping on a sample:")
+        fe = finite_errors(sw.pop("_finite_table"), quick=quick, log=log)
+    summary = {}
     chosen = [r for r in wp if r["solver"] == "harmonic balance" and r["backend"] == "numba"
-              and r["cells"] == 120 and r["nt"] == 8][0]
-    summary = {"curve_ms": chosen["curve_ms"], "curve_max_err_rad": chosen["max_err_rad"],
-               "sweep_curves": sw["finite"]["curves"], "sweep_linear_s": sw["linear"]["wall_s"],
-               "sweep_finite_s": sw["finite"]["wall_s"],
-               "sweep_finite_max_err_rad": max(r["err_vs_ts_rad"] for r in fe)}
-    report = {"summary": summary, "quick": quick, "work_precision": wp, "finite_curve": fc, "sweeps": sw,
+              and r["cells"] == 120 and r["nt"] == 8]
+    chosen = chosen[0] if chosen else None
+    if chosen:
+        summary.update(curve_ms=chosen["curve_ms"], curve_max_err_rad=chosen["max_err_rad"])
+    if sw:
+        summary.update(sweep_curves=sw["finite"]["curves"], sweep_linear_s=sw["linear"]["wall_s"],
+                       sweep_finite_s=sw["finite"]["wall_s"],
+                       sweep_linear_max_err_rad=sw["linear"]["max_dev_from_closed_form_rad"],
+                       sweep_finite_max_err_rad=max(r["err_vs_ts_rad"] for r in fe))
+    aot_row = next((r for r in cs if r["mode"].startswith("AOT")), None)
+    jit_row = next((r for r in cs if r["mode"].startswith("JIT from")), None)
+    if aot_row:
+        summary.update(cold_first_curve_ms=aot_row["first_curve_ms"],
+                       cold_first_curve_cpu_ms=aot_row["first_curve_cpu_ms"],
+                       warm_curve_ms=aot_row["warm_curve_ms"],
+                       warm_curve_cpu_ms=aot_row["warm_curve_cpu_ms"], cold_aot_used=aot_row["aot_used"])
+    if jit_row:
+        summary.update(cold_first_curve_jit_cache_ms=jit_row["first_curve_ms"],
+                       cold_first_curve_jit_cache_cpu_ms=jit_row["first_curve_cpu_ms"])
+    for lab, key in (("response (BDF4)", "finite_default_response_max_err_rad"),
+                     ("periodic (harmonic balance)", "finite_default_periodic_max_err_rad")):
+        errs = [abs(r["err_rad"]) for r in fd if r["solver"] == lab]
+        if errs:
+            summary[key] = max(errs)
+    report = {"summary": summary, "quick": quick, "sections": sorted(secs), "work_precision": wp,
+              "cold_start": cs, "finite_defaults": fd, "finite_curve": fc, "sweeps": sw,
               "finite_vs_time_stepping": fe, "chosen_curve_config": chosen,
               "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
+                          "load_average": list(os.getloadavg()),
                           "note": "shared with other helpers' jobs while measured"},
               "bench_wall_s": time.perf_counter() - t_start}
     write_json(os.path.join(out_dir, "report.json"), report, indent=1)
-    _plot(wp, os.path.join(out_dir, "work_precision.png"))
+    if wp:
+        _plot(wp, os.path.join(out_dir, "work_precision.png"))
     atomic_write_text(os.path.join(out_dir, "report.md"), _markdown(report))
     return summary
 
 
 def is_default(r) -> bool:
-    """The solvers' default settings over the bench curve (tau <= 2): 120 cells; BDF4 with 50 steps
-    per period (time stepping), Nt = 8 (harmonic balance), the discrete linear limit."""
+    """The solvers' default settings over the bench curve (tau <= 2, a = 1e-3): the time-domain row
+    run with solve_response's defaults (cells and steps from tau and a: 120 cells, 50-70 steps per
+    period here); harmonic balance with 120 cells (cells "auto" is 120 over this curve), Nt = 8;
+    the discrete linear limit on 120 cells."""
+    if r["solver"].startswith("time stepping"):
+        return bool(r.get("defaults"))
     if r["cells"] != 120:
         return False
-    if r["solver"].startswith("time stepping"):
-        return r["solver"].endswith("bdf4") and r["nt"] == 50
     return r["solver"] != "harmonic balance" or r["nt"] == 8
 
 
@@ -314,9 +506,9 @@ def _markdown(rep) -> str:
         L.append(f"| {k} | {v:.4g} |" if isinstance(v, float) else f"| {k} | {v} |")
     L += ["", "Chosen configuration for `curve_ms`: harmonic balance, numba, 120 cells, Nt = 8 "
           "(the sweep's settings).", "",
-          "Defaults in the table: 120 cells for every solver (the default grid `cells=\"auto\"` is "
-          "120 cells for tau <= 3, so over this curve), time stepping BDF4 with 50 steps per period "
-          "(numba and numpy twin), harmonic balance Nt = 8 (numba and numpy twin).", "",
+          "Defaults in the table: time stepping run with `solve_response`'s defaults (cells and steps "
+          "per period from tau and a: 120 cells and 50-70 steps over this curve); harmonic balance "
+          "120 cells (the default grid over this curve), Nt = 8; the other rows are alternatives.", "",
           "## Work-precision: one 10-frequency curve, tau = 0.02..2, a = 1e-3 u_top, reference layer", "",
           "| solver | backend | cells | Nt or M | curve ms (wall, median) | CPU ms (median) | max err vs closed form [rad] | repeats |",
           "|---|---|---|---|---|---|---|---|"]
@@ -325,6 +517,23 @@ def _markdown(rep) -> str:
         dflt = " **(default)**" if is_default(r) else ""
         L.append(f"| {r['solver']}{dflt} | {r['backend']} | {r['cells']} | {r['nt']} | {r['curve_ms']:.1f} | {cpu} | "
                  f"{r['max_err_rad']:.2e} | {r['repeats']} |")
+    L += ["", "## Cold start: the first curve of a fresh process (HB, 120 cells, Nt 8, a = 1e-3, 10 tau)", "",
+          "Each row: median over fresh processes, modes interleaved; wall and CPU time (CPU is what the "
+          "shared machine's load inflates least).", "",
+          "| mode | first curve ms (wall / CPU) | warm curve ms (wall / CPU) | import ms (wall / CPU) | "
+          "max err [rad] | AOT used | processes |", "|---|---|---|---|---|---|---|"]
+    for r in rep.get("cold_start", []):
+        L.append(f"| {r['mode']} | {r['first_curve_ms']:.0f} / {r['first_curve_cpu_ms']:.0f} | "
+                 f"{r['warm_curve_ms']:.0f} / {r['warm_curve_cpu_ms']:.0f} | {r['import_ms']:.0f} / "
+                 f"{r['import_cpu_ms']:.0f} | {r['max_err_rad']:.2e} | {r['aot_used']} | {r['repeats']} |")
+    L += ["", "## Finite amplitude: defaults vs a refined reference (HB, 1600 cells, Nt 32)", "",
+          "| solver | tau | a | cells | steps/period or Nt | periods | error [rad] | wall ms | CPU ms | 3rd/1st |",
+          "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rep.get("finite_defaults", []):
+        dflt = " **(default)**" if r["default"] else ""
+        h3 = f"{r['x3_over_x1']:.3e}" if r.get("x3_over_x1") is not None else "-"
+        L.append(f"| {r['solver']}{dflt} | {r['tau']:g} | {r['a']:g} | {r['cells']} | {r['steps_or_nt']} | "
+                 f"{r['periods']} | {r['err_rad']:+.2e} | {r['wall_ms']:.0f} | {r['cpu_ms']:.0f} | {h3} |")
     L += ["", "## Finite amplitude a = 0.1 u_top: one 10-frequency curve (tau = 0.02..2), 120 cells, side by side", "",
           "| solver | curve ms | max abs diff vs HB [rad] | max abs err vs 480-cell HB [rad] | periods stepped | repeats |",
           "|---|---|---|---|---|---|"]
@@ -335,7 +544,7 @@ def _markdown(rep) -> str:
           "| case | curves | solved curves | points | failed | wall s (median) | walls | workers | "
           "worker CPU s | CPU / worker wall | max cells | tau max | max abs dphi - closed form [rad] (at tau) |",
           "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for k, v in rep["sweeps"].items():
+    for k, v in (rep["sweeps"] or {}).items():
         L.append(f"| {k} | {v['curves']} | {v['solved_curves']} | {v['points']} | {v['failed_points']} | "
                  f"{v['wall_s']:.1f} | {', '.join(f'{w:.1f}' for w in v['walls'])} | {v['workers']} | "
                  f"{v['worker_cpu_s']:.1f} | {v['cpu_per_worker_wall']:.2f} | {v['max_cells']} | "

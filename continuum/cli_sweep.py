@@ -173,7 +173,8 @@ def _cmd_periodic(args) -> int:
 def _cmd_bench(args) -> int:
     from .bench import run_bench
     summary = run_bench(quick=args.quick, out_dir=args.out, workers=args.workers,
-                        verbose=not args.json)
+                        verbose=not args.json,
+                        sections=args.sections.split(",") if args.sections else None)
     if args.json:
         _emit(summary)
     return 0
@@ -247,5 +248,8 @@ def register(subparsers, bench_subparsers=None) -> None:
         b.add_argument("--json", action="store_true", help="also print one summary JSON object")
         b.add_argument("--quick", action="store_true", help="fewer repeats / configurations / sweep subset")
         b.add_argument("--workers", type=int, default=2)
+        b.add_argument("--sections", default=None,
+                       help="comma list of work_precision, cold_start, finite_defaults, finite_curve, "
+                            "sweeps (default: all)")
         b.add_argument("--out", default=os.path.join("runs", "bench", "continuum"))
         b.set_defaults(func=_cmd_bench)

@@ -180,3 +180,27 @@ def with_band(result: dict, layer_for, material, law: BaseLaw, *, n_samples: int
                           "band_dropped_no_flow": dropped, "band_failed": failed,
                           "band_source": material.band_source, "band_level": 0.95})
     return result
+
+
+def cross_talk(theta_deg: float = 23.0, mu_s: float = 0.38, mu_2: float = 0.60, tau0: float = 0.3,
+               ns=(1, 3), amps=(0.01, 0.03, 0.1, 0.3), n_cells: int = 120) -> list[dict]:
+    """How far each component's delta_phi moves when the others are on (harmonic balance over the
+    common period): for equal amplitudes a of every component, shift_k = dphi_k(all on) -
+    dphi_k(alone at the same a), and the same with the others at a while component k is at 0.01
+    (its own nonlinearity small). Also each component's solo nonlinear shift dphi_k(a) - dphi_k(a->0)."""
+    from .periodic import make_grid, solve_periodic, solve_periodic_superposed
+    grid = make_grid(n_cells)
+    lin = {n: solve_periodic(theta_deg, mu_s, mu_2, n * tau0, 0.0, grid=grid).phase_lag_rad for n in ns}
+    rows = []
+    for a in amps:
+        sup = solve_periodic_superposed(theta_deg, mu_s, mu_2, tau0, ns, [a] * len(ns), grid=grid)
+        for k, n in enumerate(ns):
+            solo = solve_periodic(theta_deg, mu_s, mu_2, n * tau0, a, nt="auto", grid=grid).phase_lag_rad
+            probe = [0.01 if j == k else a for j in range(len(ns))]
+            sp = solve_periodic_superposed(theta_deg, mu_s, mu_2, tau0, ns, probe, grid=grid)
+            solo01 = solve_periodic(theta_deg, mu_s, mu_2, n * tau0, 0.01, nt="auto", grid=grid).phase_lag_rad
+            rows.append({"a_others": a, "component": k, "tau": n * tau0, "a_self": a,
+                         "solo_shift_rad": solo - lin[n], "cross_talk_rad": sup.phase_lag_rad[k] - solo,
+                         "cross_talk_small_self_rad": sp.phase_lag_rad[k] - solo01,
+                         "du_top_rel_all": sup.du_top_rel})
+    return rows

@@ -169,3 +169,22 @@ def test_accelerated_mean_flow_agrees_with_plain_time_stepping():
     assert acc.periods < plain.periods / 2
     assert abs(acc.phase_lag_rad - plain.phase_lag_rad) < 5e-5
     assert abs(acc.delta_u_top_rel - plain.delta_u_top_rel) < 5e-5
+
+
+@pytest.mark.parametrize("M", [50, 200, 400])
+def test_periodic_state_test_does_not_stop_early_with_more_steps(M):
+    """tau = 1, a = 0.1: the phase overshoots and creeps back with the slow mean flow, so the
+    per-period change dips through zero; without the slow-mode floor the test stopped after 6
+    periods at >= 200 steps per period, 4e-5 rad off (4x its own tolerance). With it every M stays
+    within the 1e-5 tolerance of the tightly converged state."""
+    g = D.Grid(80)
+    co = D.Coeffs.from_layer(LAYER)
+    tight = T.integrate_periodic(g, co, 0.1, 2 * math.pi, steps_per_period=M, tol_phase=1e-9,
+                                 tol_amp=1e-9, tol_mean=1e-10, max_periods=3000)
+    s = T.integrate_periodic(g, co, 0.1, 2 * math.pi, steps_per_period=M)
+    assert s.converged and s.periods >= 15
+    assert abs(s.phase_lag_rad - tight.phase_lag_rad) < 1e-5
+    assert s.slow_rate == pytest.approx(0.164, abs=0.005)      # the linearised mean-flow rate
+    if M >= 200:
+        early = T.integrate_periodic(g, co, 0.1, 2 * math.pi, steps_per_period=M, slow_floor=False)
+        assert early.periods < 10 and abs(early.phase_lag_rad - tight.phase_lag_rad) > 2e-5
