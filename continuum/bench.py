@@ -210,7 +210,26 @@ FINITE_TAUS = (0.2, 1.0, 3.0)
 FINITE_AMPS = (0.1, 0.5, 1.0)
 
 
-def finite_defaults(quick=False, log=print):
+def grid_error_table(taus=None, amps=None, n_cells=120, n_ref=1600, log=print) -> list[dict]:
+    """The measurement behind response._ERR120: |delta_phi(n_cells) - delta_phi(n_ref)| of the
+    harmonic balance (no time error) on the default base-refined grid, reference layer.
+    ``python -c "from continuum.bench import grid_error_table; grid_error_table()"`` (~2 min)."""
+    from . import periodic as P
+    from .response import _ERR_A, _ERR_TAU
+    taus = _ERR_TAU if taus is None else taus
+    amps = [1e-3 if a == 0 else a for a in _ERR_A] if amps is None else amps
+    rows = []
+    for a in amps:
+        nt = 8 if a < 0.05 else (16 if a <= 0.3 else 32)
+        for tau in taus:
+            ref = P.solve_periodic(tau=tau, a=a, nt=nt, grid=P.make_grid(n_ref), **REF).phase_lag_rad
+            r = P.solve_periodic(tau=tau, a=a, nt=nt, grid=P.make_grid(n_cells), **REF).phase_lag_rad
+            rows.append({"tau": tau, "a": a, "cells": n_cells, "err_rad": r - ref})
+            log(f"  tau = {tau:g}, a = {a:g}: {r - ref:+.2e} rad on {n_cells} cells")
+    return rows
+
+
+def finite_defaults(quick=False, log=print, taus=None, amps=None):
     """Finite-amplitude rows: a = 0.1, 0.5, 1 at tau = 0.2, 1, 3 (reference layer) against a refined
     reference (harmonic balance, 1600 cells, base-refined grid, Nt = 32: no time error), for the
     defaults of ``continuum response`` (BDF4, cells and steps from tau and a) and ``continuum
@@ -221,7 +240,7 @@ def finite_defaults(quick=False, log=print):
     from .response import solve_response
     layer = LayerParams(**{"theta_deg": 23.0, "mu_s": 0.38, "mu_2": 0.60})
     rows = []
-    pts = [(t, a) for a in FINITE_AMPS for t in FINITE_TAUS]
+    pts = [(t, a) for a in (amps or FINITE_AMPS) for t in (taus or FINITE_TAUS)]
     if quick:
         pts = [(1.0, 0.5), (3.0, 1.0)]
     for tau, a in pts:
