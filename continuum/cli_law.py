@@ -79,7 +79,8 @@ def run_law_command(args, solver: str) -> int:
         kw.update(nt=args.nt if args.nt == "auto" else int(args.nt))
     scaled_law(layer, law, u_top)                        # every range check before any work
     try:
-        res = solve_law(layer, law, on_fail="warn", profiles=bool(getattr(args, "profiles", False)), **kw)
+        want_prof = bool(getattr(args, "profiles", False) or getattr(args, "plot", None))
+        res = solve_law(layer, law, on_fail="warn", profiles=want_prof, **kw)
         if mat is not None:
             def layer_for(s_):
                 return mat.layer(layer.theta_deg, layer.h, d=layer.d, g=layer.g, law=s_)
@@ -117,8 +118,55 @@ def run_law_command(args, solver: str) -> int:
                   f"{c['closed_form_phase_lag_rad']:11.6f} {c['amplitude_ratio']:8.5f} "
                   f"{c['harmonic3_rel']:9.2e}")
         print(f"mean flow: du_top/u_top = {glob['delta_u_top_rel']:.4g}")
+    if getattr(args, "plot", None):
+        plot_law(args.plot, res, layer, di.name)
+        print(f"plot: {args.plot}", file=sys.stderr)
     if not glob["converged"]:
         print("drumrheo: no converged periodic state (converged=false; raise --max-periods)",
               file=sys.stderr)
         return 3
     return 0
+
+
+def plot_law(path, res, layer, name) -> None:
+    """delta_phi per component (with the band and the closed form) and the depth profiles."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from . import linear
+    from .io import save_png
+    comps = res["components"]
+    fig, ax = plt.subplots(1, 3, figsize=(14, 4.5))
+    f = np.array([c["f"] for c in comps])
+    tau_f = comps[0]["t_eta"]
+    ff = np.geomspace(0.7 * f.min(), 1.4 * f.max(), 200)
+    ax[0].plot(ff, linear.phase_lag(tau_f * ff), "k:", lw=1, label="closed form (linear)")
+    ax[0].plot(f, [c["phase_lag_rad"] for c in comps], "o", color="C0", label=f"{res['law']['solver']}")
+    for c in comps:
+        b = c.get("phase_lag_band")
+        if b:
+            ax[0].plot([c["f"]] * 2, b, "-", color="C0", lw=3, alpha=0.4)
+    ax[0].set_xscale("log")
+    from matplotlib.ticker import NullFormatter, ScalarFormatter
+    ax[0].xaxis.set_major_formatter(ScalarFormatter())
+    ax[0].xaxis.set_minor_formatter(NullFormatter())
+    ax[0].set_xlabel("f [Hz]")
+    ax[0].set_ylabel("phase lag of the surface [rad]")
+    ax[0].legend(fontsize=7)
+    s = np.asarray(res.get("s_nodes", []))
+    for i, c in enumerate(comps):
+        if "lag_profile" in c and s.size:
+            ax[1].plot(c["lag_profile"], s, color=f"C{i % 10}", label=f"f = {c['f']:.4g} Hz, a = {c['a']:.3g}")
+            ax[2].plot(c["amp_profile"], s, color=f"C{i % 10}")
+    for a_ in ax[1:]:
+        a_.invert_yaxis()
+        a_.set_ylabel("s = z/h (0 = free surface)")
+    ax[1].set_xlabel("phase lag behind the base [rad]")
+    ax[2].set_xlabel("|u_x| / |u_base| (component)")
+    ax[1].legend(fontsize=7)
+    fig.suptitle(f"{name}: the mu(I) layer under the DEM's superposed forcing; phi = {layer.phi:g}, "
+                 f"theta = {layer.theta_deg:.3g} deg, u_top = {res['law']['u_top']:.3g} m/s, "
+                 f"du_top/u_top = {res['law']['delta_u_top_rel']:.2g}", fontsize=9)
+    fig.tight_layout()
+    save_png(fig, path)

@@ -241,6 +241,9 @@ def register(subparsers, bench_subparsers=None) -> None:
                    help="grid cells, or 'auto' (default: from tau and the amplitude, see SOLVER.md)")
     p.add_argument("--nt", default="auto", help="collocation times (even) or 'auto' (default)")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--profiles", action="store_true", help="with --spec/--run and --json: depth profiles")
+    p.add_argument("--plot", metavar="PNG", default=None,
+                   help="with --spec/--run: delta_phi per component (band, closed form) and depth profiles")
     p.set_defaults(func=_cmd_periodic)
 
     if bench_subparsers is not None:

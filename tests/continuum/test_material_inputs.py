@@ -152,8 +152,10 @@ def test_cli_response_spec_material_json_contract(tmp_path):
 
 def test_cli_run_uses_the_measured_u_top(tmp_path):
     rd = _run_dir(tmp_path, "json")
-    r = _cli("continuum", "response", "--run", rd, "--json")
+    png = tmp_path / "law.png"
+    r = _cli("continuum", "response", "--run", rd, "--json", "--plot", png)
     assert r.returncode == 0, r.stderr
+    assert png.stat().st_size > 10000
     row = json.loads(r.stdout.splitlines()[0])
     th = math.radians(27.5)
     assert row["u_top"] == 0.4 and row["d"] == 0.0041 and row["h"] == 0.02
