@@ -41,7 +41,7 @@ def _emit(obj) -> None:
 def run_law_command(args, solver: str) -> int:
     """The --spec / --run path of ``continuum response`` (solver "response") and ``periodic``."""
     from .bdf import SolverError
-    from .cli import layer_from_args, material_from_args
+    from .cli_args import layer_from_args, material_from_args
     from .dem_input import law_from_run, law_from_spec
     from .errors import InputError, check_range
     from .params import BaseLaw
