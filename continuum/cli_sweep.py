@@ -184,8 +184,8 @@ def _sweep_args(p, amplitude_default=True):
                         "tau in 0.01-3")
     p.add_argument("--n-freq", type=int, default=10, help="frequencies per curve (10)")
     p.add_argument("--cells", type=_cells, default="auto",
-                   help="grid cells, or 'auto' (default): per point from tau, 120 up to tau = 3, "
-                        "120 (tau/3)^0.75 above (the time-domain solver's rule)")
+                   help="grid cells, or 'auto' (default): per point from tau and a (the time-domain "
+                        "solver's rule, response.auto_cells; 120 up to tau ~ 2 at small amplitude)")
     p.add_argument("--nt", type=int, default=8, help="collocation times per period (8)")
     p.add_argument("--workers", type=int, default=2, help="processes (2)")
     p.add_argument("--dedup", action="store_true",

@@ -14,9 +14,10 @@ Amplitude (``amplitude``): "linear" (the exact a -> 0 limit: discrete linear sol
 fraction of u_top (e.g. 0.1), or "disp:<A in m>" = a fixed physical displacement A (base velocity
 2 pi f A, so a = 2 pi f A / u_top varies from curve to curve and collapse fails where a is large).
 
-Grid: per point from tau (``n_cells="auto"``, the time-domain solver's rule response.auto_cells:
-120 cells up to tau = 3, 120 (tau/3)^{3/4} above; 318 cells at the sweep's largest tau = 11.2), so
-every point is within 5e-4 rad of the closed form at small amplitude; column ``n_cells``.
+Grid: per point from (tau, a) (``n_cells="auto"``, the time-domain solver's rule response.auto_cells:
+120 cells up to tau ~ 2 at small amplitude, 953 at the sweep's largest tau = 11.2; refined toward the
+base), so every point is within 1e-4 rad of the closed form at small amplitude (worst 5.3e-5);
+column ``n_cells``.
 
 The scaled problem depends only on (theta, mu_s, mu_2, tau, a). ``dedup=True`` solves each distinct
 scaled point once (exact matches of the key; effective in "tau" mode, useless in "physical" mode
@@ -168,8 +169,8 @@ def response_curve(layer, freqs, amplitude="linear", n_cells: int | str = "auto"
     """delta_phi(f) of one layer: arrays f, tau, a, phase_lag_rad, amplitude_ratio, du_top_rel, ...
 
     n_cells: "auto" (default) chooses the grid per point from tau with the time-domain solver's rule
-    (periodic.cells_for_tau = response.auto_cells: 120 cells up to tau = 3, 120 (tau/3)^{3/4}
-    above), so every point stays within 5e-4 rad of the closed form at small amplitude up to the
+    (periodic.cells_for_tau = response.auto_cells(tau, a)), so every point stays within 1e-4 rad of
+    the closed form at small amplitude up to the
     sweep's tau ~ 11; an integer fixes the grid for the whole curve.
     Frequencies are solved in increasing tau; Newton starts from the linear periodic state at this
     tau plus the nonlinear correction of the previous frequency (scaled by (a/a_prev)^3 for u_x and
