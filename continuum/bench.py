@@ -292,7 +292,7 @@ def finite_curve(quick=False, log=print):
     rows.append({"solver": "harmonic balance (numba, Nt 8)", "cells": 120, "curve_ms": 1e3 * statistics.median(times),
                  "max_diff_vs_hb_rad": 0.0, "max_err_vs_480_rad": float(np.max(np.abs(hb - fine))),
                  "periods": 0, "repeats": len(times)})
-    grid, co = DZ.Grid(120), DZ.Coeffs.from_layer(layer)
+    grid, co = DZ.Grid(120, base=DZ.DEFAULT_BASE_REFINE), DZ.Coeffs.from_layer(layer)   # = make_grid(120)
     for M in ((100,) if quick else (50, 100, 200)):
         t0 = time.perf_counter()
         lag, per = [], 0
@@ -381,7 +381,8 @@ def finite_errors(table, quick=False, log=print):
         layer = LayerParams(theta_deg=th, mu_s=ms, mu_2=m2)
         n_cells = int(table[i, c["n_cells"]])
         t0 = time.perf_counter()
-        s = TS.integrate_periodic(DZ.Grid(n_cells), DZ.Coeffs.from_layer(layer), a, 2 * math.pi * tau,
+        grid = DZ.Grid(n_cells, base=DZ.DEFAULT_BASE_REFINE)       # the sweep's grid (make_grid)
+        s = TS.integrate_periodic(grid, DZ.Coeffs.from_layer(layer), a, 2 * math.pi * tau,
                                   steps_per_period=200, tol_phase=1e-7, tol_mean=1e-7, max_periods=5000,
                                   on_fail="warn")
         t_ts = time.perf_counter() - t0

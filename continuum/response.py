@@ -231,7 +231,7 @@ def curve_work_precision(cells=(40, 80, 120, 160, 320), steps=(25, 50, 100), met
     integrate_periodic(Grid(16), co, a, 2 * math.pi * 0.5, steps_per_period=16)     # compile/warm up
     settings = [(be, meth, int(n), int(M)) for be in backends for meth in methods for n in cells
                 for M in steps if not (be == "numpy" and n > numpy_max_cells)]
-    grids = {n: Grid(n) for (_b, _m, n, _M) in settings}
+    grids = {n: Grid(n, base=BASE_REFINE) for (_b, _m, n, _M) in settings}   # the solvers' grid
     times = {k: [] for k in settings}
     errs, pers = {}, {}
     # repeats interleaved round-robin over the settings, so that a shared machine's load drifts
