@@ -5,7 +5,8 @@ SHELL := /bin/bash
 VENV  := .venv
 PY    := $(VENV)/bin/python
 SUDO  := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
-DEB_PACKAGES := liggghts openmpi-bin gcc python3-dev   # gcc, python3-dev: the continuum's AOT kernels
+# gcc, python3-dev: to build the continuum's AOT kernels (continuum/aot.py)
+DEB_PACKAGES := liggghts openmpi-bin gcc python3-dev
 
 .PHONY: setup deb venv aot demo test bench clean
 

@@ -113,3 +113,19 @@ def test_single_sinusoid_law_equals_solve_response():
     r = solve_law(LAYER, law, solver="response")["components"][0]
     s = solve_response(LAYER, BaseOscillation(LAYER.freq(1.0), ratio=0.1))
     assert abs(r["phase_lag_rad"] - s.phase_lag_rad) < 2e-6
+
+
+def test_superposed_numba_kernel_equals_numpy_twin():
+    grid, co = D.Grid(24, base=0.8), D.Coeffs.from_layer(LAYER)
+    kw = dict(steps_per_period=24, min_periods=3, max_periods=3, on_fail="warn")
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        a = integrate_superposed(grid, co, (0.2, 0.3), (1, 2), 2 * math.pi * 0.4, (0.0, 1.0),
+                                 backend="numba", **kw)
+        b = integrate_superposed(grid, co, (0.2, 0.3), (1, 2), 2 * math.pi * 0.4, (0.0, 1.0),
+                                 backend="numpy", **kw)
+    assert np.max(np.abs(a.final_state - b.final_state)) < 1e-11
+    for ca, cb in zip(a.components, b.components):
+        assert abs(ca["phase_lag_rad"] - cb["phase_lag_rad"]) < 1e-11
+        assert abs(ca["harmonics"]["x3_over_x1"] - cb["harmonics"]["x3_over_x1"]) < 1e-9
