@@ -106,6 +106,15 @@ def _cmd_response(args) -> int:
 
     from tqdm import tqdm
     from .bdf import SolverError
+    from .cli_args import material_from_args
+    mat = material_from_args(args)
+    band_layers = None
+    nb = args.band_samples
+    if nb is not None and (mat is None or not 2 <= nb <= 10000):
+        raise InputError("band_samples", nb, "2 <= band_samples <= 10000, with --material FILE")
+    if mat is not None:
+        from .material import sample_layers
+        band_layers, dropped = sample_layers(mat, layer, args.band_samples)
     results, failed = [], []
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RuntimeWarning)
@@ -123,8 +132,11 @@ def _cmd_response(args) -> int:
             results.append(r)
             if not r.converged:
                 failed.append(fo.f)
+            d = r.to_dict(profiles=args.profiles)
+            if band_layers is not None:       # the same solve for laws from the material's uncertainty
+                d.update(_band(band_layers, fo, args, mat, dropped))
+                r.phase_lag_band = d["phase_lag_band"]
             if args.json:
-                d = r.to_dict(profiles=args.profiles)
                 print(to_json(d), flush=True)
     for w in caught:
         print(f"drumrheo: warning: {w.message}", file=sys.stderr)
@@ -138,6 +150,27 @@ def _cmd_response(args) -> int:
               f"(see converged=false; raise --max-periods or refine)", file=sys.stderr)
         return 3
     return 0
+
+
+def _band(layers, fo, args, mat, dropped) -> dict:
+    from .bdf import SolverError
+    from .errors import InputError
+    from .material import band
+    from .response import solve_response
+    lags, amps, failed = [], [], 0
+    for lay in layers:
+        try:
+            r = solve_response(lay, fo, cells=args.cells, steps_per_period=args.steps_per_period,
+                               method=args.method, backend=args.backend, eps_phys=args.epsilon,
+                               max_periods=args.max_periods, on_fail="raise", accelerate=args.accelerate)
+        except (SolverError, InputError):
+            failed += 1
+            continue
+        lags.append(r.phase_lag_rad)
+        amps.append(r.amplitude_ratio)
+    return {"phase_lag_band": band(lags), "amplitude_ratio_band": band(amps), "band_used": len(lags),
+            "band_dropped_no_flow": dropped, "band_failed": failed, "band_source": mat.band_source,
+            "material": mat.name}
 
 
 def _print_table(layer, results) -> None:

@@ -99,6 +99,20 @@ class Material:
                 "band_source": self.band_source}
 
 
+def sample_layers(material: Material, layer, n: int | None = None) -> tuple[list, int]:
+    """LayerParams of ``layer``'s theta, h, d, g for laws sampled from ``material`` (module
+    docstring); samples without steady flow at this theta (outside atan mu_s < theta < atan mu_2) are
+    dropped and counted: returns (layers, dropped)."""
+    from .errors import InputError as _IE
+    out, dropped = [], 0
+    for s in material.samples(BAND_SAMPLES if n is None else int(n)):
+        try:
+            out.append(material.layer(layer.theta_deg, layer.h, d=layer.d, g=layer.g, law=s))
+        except _IE:
+            dropped += 1
+    return out, dropped
+
+
 def _normal(rng, centre, ci):
     lo, hi = ci
     sd = (hi - lo) / (2 * 1.959964)

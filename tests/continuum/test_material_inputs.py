@@ -150,6 +150,16 @@ def test_cli_response_spec_material_json_contract(tmp_path):
     assert "phase_lag_band" not in prow or prow["phase_lag_band"] is None or len(prow["phase_lag_band"]) == 2
 
 
+def test_cli_response_freq_with_material_band(tmp_path):
+    mat = _material(tmp_path, boot=False)
+    r = _cli("continuum", "response", "--freq", "2", "--theta", "24", "--material", mat, "--band-samples",
+             "6", "--json")
+    assert r.returncode == 0, r.stderr
+    row = json.loads(r.stdout.splitlines()[0])
+    lo, hi = row["phase_lag_band"]
+    assert lo < row["phase_lag_rad"] < hi and row["band_source"] == "ci95" and row["band_used"] == 6
+
+
 def test_cli_run_uses_the_measured_u_top(tmp_path):
     rd = _run_dir(tmp_path, "json")
     png = tmp_path / "law.png"
