@@ -27,12 +27,12 @@ $(VENV)/.installed: pyproject.toml
 	$(VENV)/bin/pip install -q -e '.[test]'
 	touch $@
 
-# The harmonic-balance kernels compiled ahead of time (continuum/aot.py): a fresh process's first
+# The continuum kernels compiled ahead of time (continuum/aot.py): a fresh process's first
 # curve then skips numba's run-time set-up. Rebuilt when their source changes; if the build fails
 # the numba JIT kernels (cached) are used.
-aot: continuum/_hb_aot.digest
+aot: continuum/_aot_kernels.digest
 
-continuum/_hb_aot.digest: continuum/periodic.py continuum/discretize.py continuum/aot.py $(VENV)/.installed
+continuum/_aot_kernels.digest: continuum/periodic.py continuum/discretize.py continuum/bdf.py continuum/aot.py $(VENV)/.installed
 	$(PY) -m continuum.aot || echo "AOT build failed: the numba JIT kernels are used"
 
 demo: setup

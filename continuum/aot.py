@@ -1,14 +1,15 @@
-"""Ahead-of-time build of the harmonic-balance kernels (cold start of a fresh process).
+"""Ahead-of-time build of the continuum's kernels (cold start of a fresh process).
 
 Why: a numba JIT kernel loaded from numba's cache still pays numba's one-off runtime set-up on the
 first call of a process (its typing/lowering registries, which import scipy.linalg too): measured
 ~0.3 s of CPU (several s of wall on the loaded 2-core machine) before the first curve, against
 ~10 ms of CPU for the curve itself. The same kernel source compiled ahead of time by numba.pycc into a
-plain CPython extension (``continuum/_hb_aot*.so``) loads in < 1 ms and needs no numba at run time.
+plain CPython extension (``continuum/_aot_kernels*.so``) loads in < 1 ms and needs no numba at run time.
 
 ``python -m continuum.aot`` (``make`` runs it after installing; needs a C compiler) builds
-``continuum/_hb_aot`` from ``periodic._step_k`` / ``periodic._merit_k`` and the complex tridiagonal
-solve ``discretize._tri_c`` of the linear start (the very kernels the JIT uses, same explicit types) and records a digest of their source files. ``load()`` returns the module only
+``continuum/_aot_kernels`` from the harmonic balance's ``periodic._step_k`` / ``periodic._merit_k``,
+the complex tridiagonal solve ``discretize._tri_c``, and the time stepping's ``bdf._period_k`` /
+``bdf._start_k`` (the very kernels the JIT uses, with explicit types) and records a digest of their source files. ``load()`` returns the module only
 if that digest matches the current files: after an edit of either file the stale extension is ignored
 and the JIT kernels (numba cache) are used until ``python -m continuum.aot`` runs again.
 ``DRUMRHEO_NO_AOT=1`` disables it (the bench's JIT rows).
@@ -21,13 +22,21 @@ import os
 import sys
 from pathlib import Path
 
-MODULE = "_hb_aot"
+MODULE = "_aot_kernels"
 SIG_STEP = ("Tuple((f8[:,:,::1], f8))(f8[:,:,::1], f8[:,::1], f8[:,::1], f8[::1], f8[::1], f8[::1], "
             "f8, f8, f8, f8, f8)")
 SIG_MERIT = ("f8(f8[:,:,::1], f8[:,::1], f8[:,::1], f8[::1], f8[::1], f8[::1], f8, f8, f8, f8, f8, "
              "f8)")
 SIG_TRI = "c16[::1](c16[::1], c16[::1], c16[::1], c16[::1])"
-_SOURCES = ("periodic.py", "discretize.py")      # where _step_k, _merit_k and _tri_c are defined
+# time stepping (bdf._period_k, bdf._start_k): arrays C-contiguous, integers int64
+_A1, _A2, _A3 = "f8[::1]", "f8[:,::1]", "f8[:,:,::1]"
+SIG_PERIOD = ("UniTuple(i8, 4)(" + ", ".join([_A3, "i8", "i8", "f8", "f8", "i8", _A1, _A1, _A1, _A1, _A1, _A1,
+                                             "f8", "f8", "f8", "f8", "f8", "i8", _A2, _A1, _A2, _A3, _A3, _A3,
+                                             _A1, _A1, "i8", _A3, _A3]) + ")")
+SIG_START = ("Tuple((f8[::1], c16[::1]))(" + ", ".join([_A1, "c16", "c16", "i8", _A1, _A1, _A1, "f8", "f8",
+                                                         "f8", "f8", "i8", "b1"]) + ")")
+_SIGS = SIG_STEP + SIG_MERIT + SIG_TRI + SIG_PERIOD + SIG_START
+_SOURCES = ("periodic.py", "discretize.py", "bdf.py")      # where the compiled kernels are defined
 
 
 def source_digest() -> str:
@@ -37,7 +46,7 @@ def source_digest() -> str:
     h = hashlib.sha256()
     for name in _SOURCES:
         h.update((pkg / name).read_bytes())
-    h.update((SIG_STEP + SIG_MERIT + SIG_TRI).encode())
+    h.update(_SIGS.encode())
     return h.hexdigest()[:16]
 
 
@@ -48,6 +57,7 @@ def _digest_file(pkg_dir: Path) -> Path:
 def build(out_dir: str | os.PathLike | None = None, verbose: bool = True) -> Path:
     """Compile the extension into ``out_dir`` (default: this package) and write its digest."""
     from numba.pycc import CC
+    from . import bdf as B
     from . import discretize as D
     from . import periodic as P
     pkg = Path(out_dir) if out_dir else Path(__file__).resolve().parent
@@ -57,6 +67,8 @@ def build(out_dir: str | os.PathLike | None = None, verbose: bool = True) -> Pat
     cc.export("step_k", SIG_STEP)(P._step_k.py_func)
     cc.export("merit_k", SIG_MERIT)(P._merit_k.py_func)
     cc.export("tri_c", SIG_TRI)(D._tri_c.py_func)
+    cc.export("period_k", SIG_PERIOD)(B._period_k.py_func)
+    cc.export("start_k", SIG_START)(B._start_k.py_func)
     cc.compile()
     tmp = _digest_file(pkg).with_suffix(".digest.tmp")
     tmp.write_text(source_digest() + "\n")

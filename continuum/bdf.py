@@ -239,6 +239,21 @@ def _period_k(hist, nhist, max_order, t0, dt, M, bom, bamp, bph, sf, ds, vol,
     return 0, nhist, iters, maxits
 
 
+_KERNELS: dict = {}
+
+
+def _kernels():
+    """(period, start): the ahead-of-time build of _period_k/_start_k when it matches the current
+    source (continuum.aot: no numba set-up on a fresh process's first call), else the JIT ones."""
+    k = _KERNELS.get("k")
+    if k is None:
+        from . import aot
+        mod = aot.load()
+        k = (mod.period_k, mod.start_k) if mod is not None else (_period_k, _start_k)
+        _KERNELS["k"] = k
+    return k
+
+
 class _NpFactor:
     """State of the numpy twin's iteration matrix (mirrors lo/di/up + fstate of the kernel)."""
     def __init__(self):
@@ -387,7 +402,6 @@ def linear_periodic_history(grid, co, vy_nodes, a, omega, phase, dt, order, mean
     ``harmonics`` the integers n_k with omega_k = n_k omega_0; the linear solutions superpose and the
     mean-flow average runs over the common period 2 pi/omega_0 (numpy path for more than one
     sinusoid: a one-off cost per solve)."""
-    from scipy.linalg import solve_banded
     n = grid.n
     amps = np.atleast_1d(np.asarray(a, float))
     oms = np.atleast_1d(np.asarray(omega, float))
@@ -403,10 +417,13 @@ def linear_periodic_history(grid, co, vy_nodes, a, omega, phase, dt, order, mean
     Mq = max(16, int(round(2 * math.pi / (om0 * dt))))
     if backend == "numba" and amps.size == 1:
         sf, ds, vol = grid.arrays()
-        vy, X = _start_k(vy0, complex(sigs[0]), complex(Bs[0]), Mq, sf, ds, vol, *co.tuple(),
-                         int(rounds), bool(mean_flow))
+        ms, dm, q, eps2 = (float(x) for x in co.tuple())
+        vy, X = _kernels()[1](np.ascontiguousarray(vy0), complex(sigs[0]), complex(Bs[0]), int(Mq),
+                              sf, ds, vol, ms, dm, q, eps2, int(rounds), bool(mean_flow))
         Xs = [X]
     else:
+        from scipy.linalg import solve_banded
+
         def tri(lo, di, up, rhs):
             ab = np.zeros((3, n), dtype=complex)
             ab[0, 1:], ab[1], ab[2, :-1] = up[:-1], di, lo[1:]
@@ -446,7 +463,6 @@ def slow_rate(grid, co, vy_nodes) -> float:
     oscillated layer relaxes at about this rate (measured 0.168 at a = 0.1, tau = 1 against 0.164
     here for the reference layer; 0.0095 at atan mu_s + 0.1 deg), so it bounds the geometric tail of
     the periodic-state test from below: the test cannot stop while a slow mode is still creeping."""
-    from scipy.linalg import eigh_tridiagonal
     n = grid.n
     v = np.zeros((n, 2))
     v[:, 0] = np.asarray(vy_nodes, float)[:-1]
@@ -454,11 +470,40 @@ def slow_rate(grid, co, vy_nodes) -> float:
     sv = np.sqrt(grid.vol)
     d = -di[:, 0, 0]
     off = -up[:-1, 0, 0] * sv[:-1] / sv[1:]
-    try:
-        w = eigh_tridiagonal(d, off, eigvals_only=True, select="i", select_range=(0, 0))
-        return float(w[0]) if np.isfinite(w[0]) and w[0] > 0 else 0.0
-    except Exception:  # pragma: no cover  (LAPACK failure: no floor, the measured rates remain)
-        return 0.0
+    return _smallest_eig_spd_tridiag(d, off)
+
+
+def _smallest_eig_spd_tridiag(d, off, iters=60):
+    """Smallest eigenvalue of the symmetric positive definite tridiagonal matrix (d, off) by inverse
+    iteration with Rayleigh quotients (the tridiagonal kernel; no scipy on the first call's path;
+    checked against scipy.linalg.eigh_tridiagonal in the tests). 0 if it is not positive."""
+    n = d.size
+    if n == 1:
+        return float(d[0]) if d[0] > 0 else 0.0
+    lo = np.zeros(n, complex)
+    lo[1:] = off
+    up = np.zeros(n, complex)
+    up[:-1] = off
+    dd = np.ascontiguousarray(d, dtype=complex)
+    x = np.ones(n, complex) / math.sqrt(n)
+    lam = 0.0
+    from .periodic import _kernels as _pk
+    tri = _pk()[2]
+    for _ in range(iters):
+        y = tri(lo, dd, up, x)
+        nrm = float(np.sqrt(np.sum(np.abs(y) ** 2)))
+        if not (nrm > 0 and math.isfinite(nrm)):
+            return 0.0
+        x = y / nrm
+        sx = d * x.real
+        sx[:-1] += off * x.real[1:]
+        sx[1:] += off * x.real[:-1]
+        new = float(np.dot(x.real, sx))
+        if abs(new - lam) <= 1e-13 * abs(new):
+            lam = new
+            break
+        lam = new
+    return lam if lam > 0 and math.isfinite(lam) else 0.0
 
 
 # ---- analysis ------------------------------------------------------------------------------
@@ -684,13 +729,18 @@ def _integrate(grid, co, amps, ns, omega0, phases, wk, nfull, layout, *, steps_p
     converged = False
     res = None
     crow = list(range(1, 1 + ncomp))
+    period_k = _kernels()[0]
+    ms, dm, q, eps2 = (float(x) for x in (ms, dm, q, eps2))
+    order, M, newton_maxit, nhist = int(order), int(M), int(newton_maxit), int(nhist)
+    t_f, dt = float(T), float(dt)
+    tol_abs = float(tol_abs)
     for p in range(max_periods):
-        t0 = p * T
+        t0 = float(p * t_f)
         if backend == "numba":
-            st, nhist, it, mi = _period_k(hist, nhist, order, t0, dt, M, bom, bamp, bph, sf, ds, vol,
-                                          ms, dm, q, eps2, tol_abs, newton_maxit,
-                                          BDF_ALPHA, BDF_BETA, EXTRAP, flo, fdi, fup, fstate, wk, nfull,
-                                          fc, fs)
+            st, nhist, it, mi = period_k(hist, nhist, order, t0, dt, M, bom, bamp, bph, sf, ds, vol,
+                                         ms, dm, q, eps2, tol_abs, newton_maxit,
+                                         BDF_ALPHA, BDF_BETA, EXTRAP, flo, fdi, fup, fstate, wk, nfull,
+                                         fc, fs)
         else:
             st, nhist, it, mi = _period_np(hist, nhist, order, t0, dt, M, bom, bamp, bph, grid, co,
                                            tol_abs, newton_maxit, npf, wk, nfull, fc, fs)

@@ -156,6 +156,15 @@ print(json.dumps({"import_ms": 1e3 * (w1 - w0), "import_cpu_ms": 1e3 * (c1 - c0)
 """
 
 
+_COLD_SCRIPT_TD = _COLD_SCRIPT.replace("from continuum import periodic as P", "from continuum import periodic as P\nfrom continuum.params import BaseOscillation, LayerParams\nfrom continuum.response import solve_response\nL = LayerParams()").replace(
+    """    g = P.make_grid(120); guess = None; lag = []
+    for tau in taus:
+        r = P.solve_periodic(23.0, 0.38, 0.60, float(tau), 1e-3, nt=8, grid=g, guess=guess)
+        guess = r.v; lag.append(r.phase_lag_rad)
+    return lag""", """    return [solve_response(L, BaseOscillation(L.freq(float(t)), ratio=1e-3)).phase_lag_rad for t in taus]""").replace(
+    '"aot_used": P._kernels()[0] is not P._step_k', '"aot_used": __import__("continuum.bdf").bdf._kernels()[0] is not __import__("continuum.bdf").bdf._period_k')
+
+
 def cold_start(quick=False, log=print):
     """First curve of a FRESH process (one 10-frequency HB curve, 120 cells, Nt 8, a = 1e-3) against
     the warm curve in the same process, side by side: with the ahead-of-time kernels (the default
@@ -170,19 +179,23 @@ def cold_start(quick=False, log=print):
     env0["PYTHONPATH"] = root + (os.pathsep + env0["PYTHONPATH"] if env0.get("PYTHONPATH") else "")
     rows = []
     reps = 2 if quick else 5
-    modes = [("AOT kernels (default)", {}, reps), ("JIT from numba cache", {"DRUMRHEO_NO_AOT": "1"}, reps)]
+    modes = [("AOT kernels (default)", {}, reps), ("JIT from numba cache", {"DRUMRHEO_NO_AOT": "1"}, reps),
+             ("time stepping (response defaults), AOT kernels", {}, reps),
+             ("time stepping (response defaults), JIT from numba cache", {"DRUMRHEO_NO_AOT": "1"}, reps)]
     tmp = tempfile.mkdtemp(prefix="drumrheo-numba-")
     if not quick:
         modes.append(("JIT compiling (empty numba cache)", {"DRUMRHEO_NO_AOT": "1", "NUMBA_CACHE_DIR": tmp}, 1))
     # warm the numba cache of this source first, so that "from cache" is what it says
-    subprocess.run([sys.executable, "-c", _COLD_SCRIPT], env={**env0, "DRUMRHEO_NO_AOT": "1"},
-                   capture_output=True, text=True, cwd=root, timeout=1800)
+    for script in (_COLD_SCRIPT, _COLD_SCRIPT_TD):
+        subprocess.run([sys.executable, "-c", script], env={**env0, "DRUMRHEO_NO_AOT": "1"},
+                       capture_output=True, text=True, cwd=root, timeout=1800)
     runs = {m: [] for m, _e, _r in modes}
     for rep in range(max(r for _m, _e, r in modes)):          # interleaved over the modes
         for mode, extra, r in modes:
             if rep >= r:
                 continue
-            out = subprocess.run([sys.executable, "-c", _COLD_SCRIPT], env={**env0, **extra},
+            script = _COLD_SCRIPT_TD if mode.startswith("time stepping") else _COLD_SCRIPT
+            out = subprocess.run([sys.executable, "-c", script], env={**env0, **extra},
                                  capture_output=True, text=True, cwd=root, timeout=1800)
             if out.returncode != 0:
                 log(f"  cold start ({mode}) failed: {out.stderr.strip().splitlines()[-1:]}")
