@@ -6,14 +6,15 @@ VENV  := .venv
 PY    := $(VENV)/bin/python
 SUDO  := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 # gcc, python3-dev: to build the continuum's AOT kernels (continuum/aot.py)
-DEB_PACKAGES := liggghts openmpi-bin gcc python3-dev
+DEB_PACKAGES := liggghts openmpi-bin slurm-wlm munge libpmix-dev gcc python3-dev
 
 .PHONY: setup deb venv aot demo test bench clean
 
 setup: deb venv aot
 
 deb:
-	@if ! command -v liggghts >/dev/null || ! command -v mpirun >/dev/null || ! command -v gcc >/dev/null; then \
+	@if ! command -v liggghts >/dev/null || ! command -v mpirun >/dev/null || \
+	    ! dpkg -s slurm-wlm munge libpmix-dev gcc python3-dev >/dev/null 2>&1; then \
 	  echo "installing Debian packages: $(DEB_PACKAGES)"; \
 	  $(SUDO) apt-get update -qq && \
 	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $(DEB_PACKAGES); \
