@@ -450,13 +450,13 @@ def run_bench(quick=False, out_dir=os.path.join("runs", "bench", "continuum"), w
               sections=None):
     import sys
     log = (lambda s: print(s, file=sys.stderr, flush=True)) if verbose or True else (lambda s: None)
-    os.makedirs(out_dir, exist_ok=True)
-    t_start = time.perf_counter()
     secs = set(SECTIONS if sections is None else sections)
     bad = secs - set(SECTIONS)
     if bad:
         from .errors import InputError
         raise InputError("sections", sorted(bad), ", ".join(SECTIONS))
+    os.makedirs(out_dir, exist_ok=True)
+    t_start = time.perf_counter()
     wp = cs = fd = fc = fe = []
     sw = {}
     if "work_precision" in secs:

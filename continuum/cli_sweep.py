@@ -191,10 +191,15 @@ def _cmd_periodic(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from .bench import run_bench
+    from .bench import SECTIONS, run_bench
+    from .errors import InputError
+    if not (isinstance(args.workers, int) and 1 <= args.workers <= 64):       # before any work
+        raise InputError("workers", args.workers, "an integer 1 <= workers <= 64")
+    secs = [x.strip() for x in args.sections.split(",")] if args.sections else None
+    if secs is not None and (not secs or any(x not in SECTIONS for x in secs)):
+        raise InputError("sections", args.sections, "a comma list of " + ", ".join(SECTIONS))
     summary = run_bench(quick=args.quick, out_dir=args.out, workers=args.workers,
-                        verbose=not args.json,
-                        sections=args.sections.split(",") if args.sections else None)
+                        verbose=not args.json, sections=secs)
     if args.json:
         _emit(summary)
     return 0

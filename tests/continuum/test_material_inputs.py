@@ -179,11 +179,15 @@ def test_cli_bad_inputs_one_line_exit_2(tmp_path):
                  ["continuum", "response", "--spec", DRUM_SPEC, "--json"],
                  ["continuum", "periodic", "--spec", tmp_path / "missing.toml"],
                  ["continuum", "response", "--json"],
-                 ["continuum", "steady", "--material", mat, "--theta", "23", "--h", "0.01"]):
+                 ["continuum", "steady", "--material", mat, "--theta", "23", "--h", "0.01"],
+                 ["continuum", "response", "--freq", "2", "--band-samples", "5"],
+                 ["bench", "continuum", "--workers", "0", "--out", tmp_path / "b"],
+                 ["bench", "continuum", "--sections", "cold_start,nope", "--out", tmp_path / "b"]):
         r = _cli(*args)
         assert r.returncode == 2, (args, r.stderr)
         assert "Traceback" not in r.stderr and r.stdout == ""
         assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert not (tmp_path / "b").exists()                 # refused before any work
 
 
 def test_cli_steady_material_bands(tmp_path):
