@@ -76,7 +76,7 @@ def run_law_command(args, solver: str) -> int:
         kw.update(steps_per_period=args.steps_per_period, method=args.method, backend=args.backend,
                   max_periods=args.max_periods)
     else:
-        kw.update(nt=args.nt if args.nt == "auto" else int(args.nt))
+        kw.update(nt=args.nt)                      # "auto" or an even integer (checked by the caller)
     scaled_law(layer, law, u_top)                        # every range check before any work
     try:
         want_prof = bool(getattr(args, "profiles", False) or getattr(args, "plot", None))

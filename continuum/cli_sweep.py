@@ -168,6 +168,14 @@ def _cmd_periodic(args) -> int:
     from .errors import InputError
     from .params import BaseOscillation
     from .periodic import periodic_response
+    if args.nt != "auto":                       # one clear line, before any work
+        try:
+            nt = int(args.nt)
+        except (TypeError, ValueError):
+            nt = None
+        if nt is None or nt < 4 or nt % 2:
+            raise InputError("nt", args.nt, "an even integer >= 4, or 'auto'")
+        args.nt = nt
     if uses_law(args):
         if args.amplitude_ratio is not None:
             raise InputError("amplitude_ratio", args.amplitude_ratio, "not with --spec/--run (the "
@@ -180,7 +188,7 @@ def _cmd_periodic(args) -> int:
     layer = layer_from_args(args)
     for f in args.freq:
         fo = BaseOscillation(f=f, ratio=args.amplitude_ratio)
-        d = periodic_response(layer, fo, n_cells=args.cells, nt=args.nt if args.nt == "auto" else int(args.nt))
+        d = periodic_response(layer, fo, n_cells=args.cells, nt=args.nt)
         if args.json:
             _emit(d)
         else:

@@ -181,6 +181,8 @@ def test_cli_bad_inputs_one_line_exit_2(tmp_path):
                  ["continuum", "response", "--json"],
                  ["continuum", "steady", "--material", mat, "--theta", "23", "--h", "0.01"],
                  ["continuum", "response", "--freq", "2", "--band-samples", "5"],
+                 ["continuum", "periodic", "--freq", "1", "--nt", "abc"],
+                 ["continuum", "periodic", "--spec", TINY_SPEC, "--nt", "7"],
                  ["bench", "continuum", "--workers", "0", "--out", tmp_path / "b"],
                  ["bench", "continuum", "--sections", "cold_start,nope", "--out", tmp_path / "b"]):
         r = _cli(*args)
