@@ -183,8 +183,7 @@ def load_material(path) -> Material:
         lo, hi = float(v[0]), float(v[1])
         if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
             raise InputError(f"law.ci95.{k}", v, "finite low <= high")
-        if not (lo <= central[k] <= hi):
-            raise InputError(f"law.ci95.{k}", v, f"an interval containing law.{k} = {central[k]:g}")
+        # (a percentile interval need not contain the point estimate: not required)
         ci95[k] = (lo, hi)
     boot = lw.get("bootstrap")
     if boot is not None:
