@@ -170,7 +170,6 @@ def load_material(path) -> Material:
         raise InputError("law.mu_2", mu_2, f"mu_2 > mu_s = {mu_s:g}", "the friction law must increase with I")
     i0 = _num(lw, "law", "I0", 0.0, 1e3)
     phi = _num(lw, "law", "phi", 0.0, 1.0, unit="solid fraction")
-    central = {"mu_s": mu_s, "mu_2": mu_2, "I0": i0, "phi": phi}
     ci = lw.get("ci95")
     if not isinstance(ci, dict):
         raise InputError("law.ci95", ci, "a [law.ci95] table with mu_s, mu_2, I0, phi = [low, high]")
