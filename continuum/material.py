@@ -6,8 +6,9 @@ Format (shared with the harness, which writes it with ``tomli_w``; e.g.
     [material]   name, d [m], rho_p [kg/m^3]
     [law]        mu_s, mu_2, I0, phi          mu(I) = mu_s + (mu_2 - mu_s)/(I0/I + 1),
                                               P = phi rho_p g z cos(theta)
-    [law.ci95]   mu_s, mu_2, I0, phi = [low, high]
-    [law.bootstrap]  mu_s, mu_2, I0 (optional, joint samples of equal length; phi optional)
+    [law.ci95]   mu_s, mu_2, I0, phi = [low, high]   ([nan, nan]: unknown, no spread drawn)
+    [law.bootstrap]  mu_s, mu_2, I0 (optional, joint samples of equal length; phi optional;
+                 non-finite samples or samples outside the law's domain are dropped and counted)
     [phi_of_I]   phi_max, b (optional: phi(I) = phi_max - b I, da Cruz et al. 2005)
     [provenance] free-form
 
@@ -49,6 +50,7 @@ class Material:
     phi_of_I: dict | None = None
     provenance: dict = field(default_factory=dict)
     path: str = ""
+    bootstrap_dropped: int = 0       # joint samples outside the law's domain or non-finite
 
     def phi_at(self, i_star: float) -> float:
         if self.phi_of_I:
@@ -96,7 +98,7 @@ class Material:
     def summary(self) -> dict:
         return {"material": self.name, "material_file": self.path, "d": self.d, "rho_p": self.rho_p,
                 "mu_s": self.mu_s, "mu_2": self.mu_2, "I0": self.I0, "phi": self.phi,
-                "band_source": self.band_source}
+                "band_source": self.band_source, "bootstrap_dropped": self.bootstrap_dropped}
 
 
 def sample_layers(material: Material, layer, n: int | None = None) -> tuple[list, int]:
@@ -114,6 +116,8 @@ def sample_layers(material: Material, layer, n: int | None = None) -> tuple[list
 
 
 def _normal(rng, centre, ci):
+    if ci is None:                  # unknown interval: the point estimate
+        return centre
     lo, hi = ci
     sd = (hi - lo) / (2 * 1.959964)
     return centre + sd * rng.standard_normal() if sd > 0 else centre
@@ -180,11 +184,15 @@ def load_material(path) -> Material:
                                                              and not isinstance(x, bool) for x in v)):
             raise InputError(f"law.ci95.{k}", v, "a two-element list [low, high]")
         lo, hi = float(v[0]), float(v[1])
+        if math.isnan(lo) and math.isnan(hi):
+            ci95[k] = None                    # unknown (the fit had no bootstrap): no spread drawn
+            continue
         if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
-            raise InputError(f"law.ci95.{k}", v, "finite low <= high")
+            raise InputError(f"law.ci95.{k}", v, "finite low <= high (or [nan, nan]: unknown)")
         # (a percentile interval need not contain the point estimate: not required)
         ci95[k] = (lo, hi)
     boot = lw.get("bootstrap")
+    boot_dropped = 0
     if boot is not None:
         if not isinstance(boot, dict):
             raise InputError("law.bootstrap", boot, "a [law.bootstrap] table of equal-length lists")
@@ -196,31 +204,31 @@ def load_material(path) -> Material:
         if len(lens) != 1 or -1 in lens:
             raise InputError("law.bootstrap", {k: (len(boot[k]) if isinstance(boot[k], list) else boot[k])
                                                for k in keys}, "lists of the same length")
-        nb = lens.pop()
-        if nb == 0:
-            boot = None                       # the format's empty placeholder: no samples
-        elif nb < 2:
-            raise InputError("law.bootstrap.mu_s", nb, "at least 2 samples (or empty lists)")
-        else:
-            for k in keys:
-                arr = np.asarray(boot[k], float)
-                if not np.all(np.isfinite(arr)):
-                    raise InputError(f"law.bootstrap.{k}", "non-finite sample", "finite numbers")
-            if np.any(np.asarray(boot["mu_2"], float) <= np.asarray(boot["mu_s"], float)):
-                raise InputError("law.bootstrap.mu_2", "a sample <= mu_s", "mu_2 > mu_s in every sample")
-            if np.any(np.asarray(boot["I0"], float) <= 0):
-                raise InputError("law.bootstrap.I0", "a sample <= 0", "I0 > 0 in every sample")
-            boot = {k: [float(x) for x in boot[k]] for k in keys}
+        try:
+            arr = {k: np.asarray(boot[k], float) for k in keys}
+        except (TypeError, ValueError):
+            raise InputError("law.bootstrap", "non-numeric sample", "lists of numbers") from None
+        # a bootstrap fit may fail or wander out of the law's domain: such joint samples are
+        # dropped (and counted), the others kept with their correlations
+        ok = np.ones(len(arr["mu_s"]), bool)
+        for k in keys:
+            ok &= np.isfinite(arr[k])
+        ok &= (arr["mu_2"] > arr["mu_s"]) & (arr["I0"] > 0) & (arr["mu_s"] >= 0)
+        if "phi" in arr:
+            ok &= (arr["phi"] > 0) & (arr["phi"] <= 1)
+        boot_dropped = int((~ok).sum())
+        boot = {k: [float(x) for x in arr[k][ok]] for k in keys} if ok.sum() >= 2 else None
     poi = doc.get("phi_of_I")
     if poi is not None:
         if not isinstance(poi, dict):
             raise InputError("phi_of_I", poi, "a [phi_of_I] table with phi_max, b")
-        if poi.get("phi_max", 0.0) == 0.0 and poi.get("b", 0.0) == 0.0:
-            poi = None                        # the format's empty placeholder
+        pm_, b_ = poi.get("phi_max", 0.0), poi.get("b", 0.0)
+        if (pm_ == 0.0 and b_ == 0.0) or any(isinstance(x, float) and math.isnan(x) for x in (pm_, b_)):
+            poi = None                        # the format's empty placeholder, or not fitted
         else:
             pm = _num(poi, "phi_of_I", "phi_max", 0.0, 1.0)
-            b = _num(poi, "phi_of_I", "b", 0.0, 100.0, lo_open=False)
+            b = _num(poi, "phi_of_I", "b", -100.0, 100.0)
             poi = {"phi_max": pm, "b": b}
     prov = doc.get("provenance", {})
     return Material(name, d, rho, mu_s, mu_2, i0, phi, ci95, boot, poi,
-                    prov if isinstance(prov, dict) else {"note": prov}, str(p))
+                    prov if isinstance(prov, dict) else {"note": prov}, str(p), boot_dropped)

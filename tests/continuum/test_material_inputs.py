@@ -80,6 +80,19 @@ def test_material_loads_validates_and_samples(tmp_path):
         with pytest.raises(InputError) as e:
             load_material(_material(tmp_path, **{bad: repl}))
         assert e.value.field == field
+    # as the harness writes it (tomli_w): unknown intervals as nan, a failed bootstrap draw, phi(I)
+    m3 = load_material(_material(tmp_path, **{"phi = [0.58, 0.62]": "phi = [nan, nan]",
+                                              "[provenance]": "[phi_of_I]\nphi_max = 0.62\nb = 0.2\n[provenance]"}))
+    assert m3.ci95["phi"] is None and m3.phi_of_I == {"phi_max": 0.62, "b": 0.2}
+    assert m3.layer(23.0, 0.01).phi == pytest.approx(0.62 - 0.2 * m3.layer(23.0, 0.01).i_star)
+    assert all(s_["phi"] == 0.6 for s_ in m3.samples(5))            # bootstrap has no phi; CI unknown
+    p4 = _material(tmp_path)
+    head, boot = p4.read_text().split("[law.bootstrap]")
+    boot = boot.replace("I0 = [", "I0 = [nan, -1.0, ", 1)
+    boot = boot.replace("mu_s = [", "mu_s = [0.38, 0.38, ", 1).replace("mu_2 = [", "mu_2 = [0.6, 0.6, ", 1)
+    p4.write_text(head + "[law.bootstrap]" + boot)
+    m4 = load_material(p4)
+    assert m4.bootstrap_dropped == 2 and len(m4.bootstrap["mu_s"]) == 30
     assert band([1.0, 2.0, 3.0, 4.0]) == pytest.approx([1.075, 3.925])
     assert band([1.0]) is None
 
