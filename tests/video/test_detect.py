@@ -36,6 +36,7 @@ def frames():
 
 
 def test_kernels_match_numpy_twin(frames):
+    import cv2
     img = frames[0][0]
     L = detect.Locator(11, minmass=300)
     k = detect._kernels()
@@ -58,7 +59,7 @@ def test_kernels_match_numpy_twin(frames):
     coords = detect.maxima_numpy(bp, dil, pn, L.margin)
     assert 289 <= len(coords) < 3000              # every spot, plus noise peaks
     dy, dx, r2, cm, sm = L.masks
-    a = k["refine"](img, bp, 5, coords, 10, 0.6, dy, dx, r2, cm, sm)
+    a = k["refine"](img, bp, 5, coords, 10, 0.6, dy, dx, r2, cm, sm, -1.0)
     b = detect.refine_numpy(img, bp, 5, coords, 10)
     np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-9)
     keep_k = k["drop_close"](a[:, :2].copy(), a[:, 2].copy(), 12.0)
@@ -71,9 +72,11 @@ def test_kernels_match_numpy_twin(frames):
     sup = (ndimage.binary_dilation(bp > 0, structure=L._disk.astype(bool))).astype(np.uint8)
     np.testing.assert_allclose(k["noise"](img, sup), detect.noise_numpy(img, sup.astype(bool)),
                                rtol=1e-9)
+    np.testing.assert_array_equal(L._dilate_disk(sup0 := (bp > 0).astype(np.uint8) * 255),
+                                  cv2.dilate(sup0, L._disk))      # the disk as rectangles
     # whole pipeline: numba engine vs numpy engine
     fa = detect.Locator(11, minmass=300).locate(img)
-    fb = detect.Locator(11, minmass=300, engine="numpy").locate(img)
+    fb = detect.Locator(11, minmass=300, backend="numpy").locate(img)
     assert abs(len(fa) - len(fb)) <= 2
     i, j = match_frame(fa[:, [1, 0]], fb[:, [1, 0]], 0.5)
     assert len(i) >= len(fb) - 2
@@ -177,3 +180,100 @@ def test_colloids_agree_with_trackpy(data_dir, tmp_path):
     assert len(D) > 0.9 * n_tp
     assert np.sqrt(np.mean(D ** 2)) < 0.1
     assert np.percentile(np.abs(D), 95) < 0.1
+
+
+def bright_core_frames(n, seed, d_amp=90.0, **optics):
+    """Glass-bead optics: bright core in a dark rim on a grey, lamp-graded background."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        ys, xs = np.mgrid[24:488:17j, 24:488:17j]
+        xs = xs.ravel() + rng.uniform(-3, 3, xs.size)
+        ys = ys.ravel() + rng.uniform(-3, 3, ys.size)
+        amps = d_amp * rng.uniform(0.8, 1.2, xs.size)
+        img = render_frame((512, 512), xs, ys, amps=amps, background=110, gradient=20,
+                           x_drum=None, rng=rng, optics="bright_core", **optics)
+        out.append((img, np.c_[xs, ys]))
+    return out
+
+
+def test_local_maxima_are_trackpys_for_even_windows():
+    """The default separations give an even dilation square (d = 9: 14 px, d = 11: 16 px).
+    trackpy's scipy grey_dilation puts it at [p - k/2 + 1, p + k/2]; OpenCV's default anchor
+    one pixel up-left, which on bright-core beads (a halo outside the dark rim) changed the
+    candidate set: with trackpy's quantised bandpass 53 of 1277 features differed before."""
+    import trackpy as tp
+    from scipy import ndimage
+    rng = np.random.default_rng(3)
+    x = rng.random((40, 50)).astype(np.float32)
+    for k in (13, 14, 16):
+        np.testing.assert_array_equal(detect.grey_dilation(x, k),
+                                      ndimage.grey_dilation(x, (k, k), mode="constant"))
+    for d, frames_ in ((9, bright_core_frames(2, 1)), (11, bright_core_frames(2, 2))):
+        L = detect.Locator(d, minmass=100, quantize=True)
+        for img, _ in frames_:
+            ours = L.locate(img)
+            t = tp.locate(img, d, minmass=100)
+            assert len(ours) == len(t)
+            i, j = match_frame(ours[:, [1, 0]], t[["x", "y"]].to_numpy(), 0.5)
+            assert len(i) == len(t)
+            assert np.abs(ours[i][:, [1, 0]] - t[["x", "y"]].to_numpy()[j]).max() < 2e-3
+
+
+def test_uint8_bandpass_fast_path_is_exact():
+    """The uint8 bandpass (uint16 box sums, floor by a shifted rounding) has the float path's
+    truncated background bit for bit (noise_size 0 isolates it), including saturated and
+    black plateaus; the Gaussian from uint8 input differs only in float32 rounding."""
+    rng = np.random.default_rng(0)
+    raw = rng.integers(0, 256, (300, 310)).astype(np.uint8)
+    raw[50:120, 60:140] = 255
+    raw[200:260, 100:190] = 0
+    for m in (9, 11, 31):
+        fast = detect.bandpass(raw, 0.0, m, -1e9)
+        slow = detect.bandpass(raw.astype(np.uint16), 0.0, m, -1e9)    # the float32 path
+        np.testing.assert_array_equal(fast, slow)
+        assert np.array_equal(fast, detect.bandpass_numpy(raw, 0.0, m, -1e9))
+        fast = detect.bandpass(raw, 1.0, m, 1.0)
+        ref = detect.bandpass_numpy(raw, 1.0, m, 1.0)
+        assert np.abs(fast - ref).max() < 1e-4
+
+
+def test_x_and_y_are_treated_alike():
+    """Transposing the frame transposes the features: no axis-specific step (filter order,
+    index, anchor, shift rule). The only asymmetric step is trackpy's truncation of the integer
+    boxcar after its first (row) pass, worth < 0.01 px RMS; on bright-core beads the RMS of
+    the x and y errors against truth agree."""
+    L = detect.Locator(9, minmass=150)
+    D, ex, ey = [], [], []
+    for seed in (7, 8):
+        for img, truth in bright_core_frames(2, seed):
+            a = L.locate(img)
+            b = L.locate(np.ascontiguousarray(img.T))[:, [1, 0]]
+            i, j = match_frame(a[:, [1, 0]], b[:, [1, 0]], 1.0)
+            assert len(i) == len(a) == len(b)
+            D.append(a[i, :2] - b[j])
+            e, _ = errors(a[:, :2], truth)
+            ex.append(e[:, 0])
+            ey.append(e[:, 1])
+    D = np.concatenate(D)
+    assert np.sqrt(np.mean(D ** 2)) < 0.01 and np.abs(D).max() < 0.05
+    rx, ry = np.sqrt(np.mean(np.concatenate(ex) ** 2)), np.sqrt(np.mean(np.concatenate(ey) ** 2))
+    assert abs(rx / ry - 1) < 0.1
+
+
+def test_highlight_off_centre_biases_both_detectors_alike():
+    """A lamp above the field puts each bead's highlight 1 px toward it: a centre-of-brightness
+    detector (drumrheo and trackpy alike) follows the highlight, not the bead, by more than the
+    offset in y (the dark rim's bandpassed halo is lopsided too); x errors stay small because
+    the lamp is far above the field's middle. Measured, not mended: the bias is a property of
+    the optics, the same for both detectors to 0.01 px."""
+    import trackpy as tp
+    L = detect.Locator(9, minmass=150)
+    eo, et = [], []
+    for img, truth in bright_core_frames(2, 9, highlight_px=1.0):
+        eo.append(errors(L.locate(img)[:, :2], truth)[0])
+        eo_t = tp.locate(img, 9, minmass=150)[["y", "x"]].to_numpy()
+        et.append(errors(eo_t, truth)[0])
+    eo, et = np.concatenate(eo), np.concatenate(et)
+    assert -1.5 < eo[:, 1].mean() < -1.0 and abs(eo[:, 0].mean()) < 0.05
+    assert np.abs(eo.mean(0) - et.mean(0)).max() < 0.01
