@@ -33,8 +33,8 @@ $(VENV)/.installed: pyproject.toml
 # the numba JIT kernels (cached) are used.
 aot: continuum/_aot_kernels.digest
 
-continuum/_aot_kernels.digest: continuum/periodic.py continuum/discretize.py continuum/bdf.py continuum/aot.py $(VENV)/.installed
-	$(PY) -m continuum.aot || echo "AOT build failed: the numba JIT kernels are used"
+continuum/_aot_kernels.digest: continuum/periodic.py continuum/discretize.py continuum/bdf.py continuum/aot.py continuum/aot_build.py $(VENV)/.installed
+	$(PY) -m continuum.aot_build || echo "AOT build failed: the numba JIT kernels are used"
 
 demo: setup
 	$(VENV)/bin/drumrheo demo

@@ -6,12 +6,13 @@ first call of a process (its typing/lowering registries, which import scipy.lina
 ~10 ms of CPU for the curve itself. The same kernel source compiled ahead of time by numba.pycc into a
 plain CPython extension (``continuum/_aot_kernels*.so``) loads in < 1 ms and needs no numba at run time.
 
-``python -m continuum.aot`` (``make`` runs it after installing; needs a C compiler) builds
+``python -m continuum.aot_build`` (``make`` runs it after installing; needs a C compiler) builds
 ``continuum/_aot_kernels`` from the harmonic balance's ``periodic._step_k`` / ``periodic._merit_k``,
 the complex tridiagonal solve ``discretize._tri_c``, and the time stepping's ``bdf._period_k`` /
 ``bdf._start_k`` (the very kernels the JIT uses, with explicit types) and records a digest of their source files. ``load()`` returns the module only
 if that digest matches the current files: after an edit of either file the stale extension is ignored
-and the JIT kernels (numba cache) are used until ``python -m continuum.aot`` runs again.
+and the JIT kernels (numba cache) are used until ``python -m continuum.aot_build`` runs again.
+This module only loads (the kernels' modules import it); building is ``aot_build``.
 ``DRUMRHEO_NO_AOT=1`` disables it (the bench's JIT rows).
 """
 from __future__ import annotations
@@ -19,7 +20,6 @@ from __future__ import annotations
 import hashlib
 import importlib
 import os
-import sys
 from pathlib import Path
 
 MODULE = "_aot_kernels"
@@ -54,28 +54,6 @@ def _digest_file(pkg_dir: Path) -> Path:
     return pkg_dir / f"{MODULE}.digest"
 
 
-def build(out_dir: str | os.PathLike | None = None, verbose: bool = True) -> Path:
-    """Compile the extension into ``out_dir`` (default: this package) and write its digest."""
-    from numba.pycc import CC
-    from . import bdf as B
-    from . import discretize as D
-    from . import periodic as P
-    pkg = Path(out_dir) if out_dir else Path(__file__).resolve().parent
-    cc = CC(MODULE)
-    cc.output_dir = str(pkg)
-    cc.verbose = bool(verbose)
-    cc.export("step_k", SIG_STEP)(P._step_k.py_func)
-    cc.export("merit_k", SIG_MERIT)(P._merit_k.py_func)
-    cc.export("tri_c", SIG_TRI)(D._tri_c.py_func)
-    cc.export("period_k", SIG_PERIOD)(B._period_k.py_func)
-    cc.export("start_k", SIG_START)(B._start_k.py_func)
-    cc.compile()
-    tmp = _digest_file(pkg).with_suffix(".digest.tmp")
-    tmp.write_text(source_digest() + "\n")
-    os.replace(tmp, _digest_file(pkg))
-    return pkg
-
-
 _CACHE: dict = {}
 
 
@@ -94,23 +72,3 @@ def load():
             mod = None
     _CACHE["mod"] = mod
     return mod
-
-
-def main() -> int:
-    import time
-    t0 = time.perf_counter()
-    try:
-        pkg = build(verbose=False)
-    except Exception as exc:          # no C compiler etc.: the JIT kernels remain (numba cache)
-        print(f"drumrheo: AOT build of the harmonic-balance kernels failed ({exc}); the numba JIT "
-              f"kernels (cached) are used instead", file=sys.stderr)
-        return 1
-    _CACHE.clear()
-    ok = load() is not None
-    print(f"built {pkg / MODULE} in {time.perf_counter() - t0:.1f} s (digest {source_digest()}, "
-          f"loadable: {ok})", file=sys.stderr)
-    return 0 if ok else 1
-
-
-if __name__ == "__main__":
-    sys.exit(main())

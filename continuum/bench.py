@@ -228,7 +228,7 @@ def grid_error_table(taus=None, amps=None, n_cells=120, n_ref=1600, log=print) -
     harmonic balance (no time error) on the default base-refined grid, reference layer.
     ``python -c "from continuum.bench import grid_error_table; grid_error_table()"`` (~2 min)."""
     from . import periodic as P
-    from .response import _ERR_A, _ERR_TAU
+    from .resolution import _ERR_A, _ERR_TAU
     taus = _ERR_TAU if taus is None else taus
     amps = [1e-3 if a == 0 else a for a in _ERR_A] if amps is None else amps
     rows = []

@@ -56,7 +56,7 @@ def cells_for_tau(tau: float, a: float = 0.0) -> int:
     """The default grid, the time-domain solver's rule (continuum.response.auto_cells): from the
     measured 120-cell error envelope at (tau, a), enough cells for <= 5e-5 rad of spatial
     error (120 up to tau ~ 2 at small amplitude, 236 at tau = 3, 953 at tau = 11.2; SOLVER.md)."""
-    from .response import auto_cells
+    from .resolution import auto_cells
     # rounded: tau = t_eta * (tau/t_eta) may land 1e-16 above a table point, and the same scaled
     # point must get the same grid in every curve (dedup relies on it)
     return auto_cells(round(float(tau), 9), round(float(a), 12))

@@ -65,7 +65,7 @@ def scaled_law(layer: LayerParams, law: BaseLaw, u_top: float | None = None) -> 
 
 
 def default_cells_steps(sc: dict) -> tuple[int, int]:
-    from .response import auto_cells, auto_steps
+    from .resolution import auto_cells, auto_steps
     asum = float(sum(sc["a"]))
     taus = [n * sc["tau0"] for n in sc["ns"]]
     cells = max(auto_cells(t, asum) for t in taus)

@@ -13,7 +13,7 @@ from continuum.discretize import _tri_c
 def _module():
     mod = aot.load()
     if mod is None:
-        pytest.skip("AOT kernels not built for this source (make builds them: python -m continuum.aot)")
+        pytest.skip("AOT kernels not built for this source (make builds them: python -m continuum.aot_build)")
     return mod
 
 
