@@ -164,12 +164,31 @@ def _cmd_fit(args) -> int:
 
 def _cmd_periodic(args) -> int:
     from .cli_args import layer_from_args
-    from .params import Forcing
+    from .cli_law import run_law_command, uses_law
+    from .errors import InputError
+    from .params import BaseOscillation
     from .periodic import periodic_response
+    if args.nt != "auto":                       # one clear line, before any work
+        try:
+            nt = int(args.nt)
+        except (TypeError, ValueError):
+            nt = None
+        if nt is None or nt < 4 or nt % 2:
+            raise InputError("nt", args.nt, "an even integer >= 4, or 'auto'")
+        args.nt = nt
+    if uses_law(args):
+        if args.amplitude_ratio is not None:
+            raise InputError("amplitude_ratio", args.amplitude_ratio, "not with --spec/--run (the "
+                             "spec's [[forcing.components]] give the amplitudes)")
+        return run_law_command(args, "periodic")
+    if not args.freq:
+        raise InputError("freq", None, "--freq F [F ...], or --spec SPEC.toml, or --run RUN_DIR")
+    if args.amplitude_ratio is None:
+        args.amplitude_ratio = 0.1
     layer = layer_from_args(args)
     for f in args.freq:
-        fo = Forcing(f=f, ratio=args.amplitude_ratio)
-        d = periodic_response(layer, fo, n_cells=args.cells, nt=args.nt if args.nt == "auto" else int(args.nt))
+        fo = BaseOscillation(f=f, ratio=args.amplitude_ratio)
+        d = periodic_response(layer, fo, n_cells=args.cells, nt=args.nt)
         if args.json:
             _emit(d)
         else:
@@ -180,9 +199,15 @@ def _cmd_periodic(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from .bench import run_bench
+    from .bench import SECTIONS, run_bench
+    from .errors import InputError
+    if not (isinstance(args.workers, int) and 1 <= args.workers <= 64):       # before any work
+        raise InputError("workers", args.workers, "an integer 1 <= workers <= 64")
+    secs = [x.strip() for x in args.sections.split(",")] if args.sections else None
+    if secs is not None and (not secs or any(x not in SECTIONS for x in secs)):
+        raise InputError("sections", args.sections, "a comma list of " + ", ".join(SECTIONS))
     summary = run_bench(quick=args.quick, out_dir=args.out, workers=args.workers,
-                        verbose=not args.json)
+                        verbose=not args.json, sections=secs)
     if args.json:
         _emit(summary)
     return 0
@@ -194,8 +219,8 @@ def _sweep_args(p, amplitude_default=True):
                         "tau in 0.01-3")
     p.add_argument("--n-freq", type=int, default=10, help="frequencies per curve (10)")
     p.add_argument("--cells", type=_cells, default="auto",
-                   help="grid cells, or 'auto' (default): per point from tau, 120 up to tau = 3, "
-                        "120 (tau/3)^0.75 above (the time-domain solver's rule)")
+                   help="grid cells, or 'auto' (default): per point from tau and a (the time-domain "
+                        "solver's rule, response.auto_cells; 120 up to tau ~ 2 at small amplitude)")
     p.add_argument("--nt", type=int, default=8, help="collocation times per period (8)")
     p.add_argument("--workers", type=int, default=2, help="processes / Dask workers (2)")
     p.add_argument("--executor", choices=("local", "dask", "slurm"), default="local",
@@ -247,12 +272,18 @@ def register(subparsers, bench_subparsers=None) -> None:
     p = subparsers.add_parser("periodic", help="finite-amplitude periodic state (harmonic balance)")
     from .cli_args import add_layer_args
     add_layer_args(p)
-    p.add_argument("--freq", type=float, nargs="+", required=True, help="frequencies [Hz]")
-    p.add_argument("--amplitude-ratio", type=float, default=0.1, help="base velocity / u_top (0.1)")
+    p.add_argument("--freq", type=float, nargs="+", default=None,
+                   help="frequencies [Hz], one solve each (or --spec / --run)")
+    from .cli_law import add_law_args
+    add_law_args(p)
+    p.add_argument("--amplitude-ratio", type=float, default=None, help="base velocity / u_top (0.1)")
     p.add_argument("--cells", type=_cells, default="auto",
-                   help="grid cells, or 'auto' (default: 120 up to tau = 3, 120 (tau/3)^0.75 above)")
+                   help="grid cells, or 'auto' (default: from tau and the amplitude, see SOLVER.md)")
     p.add_argument("--nt", default="auto", help="collocation times (even) or 'auto' (default)")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--profiles", action="store_true", help="with --spec/--run and --json: depth profiles")
+    p.add_argument("--plot", metavar="PNG", default=None,
+                   help="with --spec/--run: delta_phi per component (band, closed form) and depth profiles")
     p.set_defaults(func=_cmd_periodic)
 
     if bench_subparsers is not None:
@@ -260,5 +291,8 @@ def register(subparsers, bench_subparsers=None) -> None:
         b.add_argument("--json", action="store_true", help="also print one summary JSON object")
         b.add_argument("--quick", action="store_true", help="fewer repeats / configurations / sweep subset")
         b.add_argument("--workers", type=int, default=2)
+        b.add_argument("--sections", default=None,
+                       help="comma list of work_precision, cold_start, finite_defaults, finite_curve, "
+                            "sweeps (default: all)")
         b.add_argument("--out", default=os.path.join("runs", "bench", "continuum"))
         b.set_defaults(func=_cmd_bench)

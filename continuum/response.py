@@ -25,20 +25,12 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from .errors import InputError, check_range
-from .params import Forcing, LayerParams
+from .params import BaseOscillation, LayerParams
 
 METHODS = {"bdf2": 2, "bdf3": 3, "bdf4": 4}
 BACKENDS = ("numba", "numpy")
-DEFAULT_CELLS = 120
-DEFAULT_STEPS = 50
-
-
-def auto_cells(tau: float, base: int = DEFAULT_CELLS) -> int:
-    """Default number of cells: ``base`` for tau <= 3, base (tau/3)^{3/4} above (capped at 1280)."""
-    if tau <= 3.0:
-        return int(base)
-    return int(min(1280, math.ceil(base * (tau / 3.0) ** 0.75)))
-
+from .discretize import DEFAULT_BASE_REFINE as BASE_REFINE   # the default grid also refines toward the base
+from .resolution import DEFAULT_CELLS, DEFAULT_STEPS, auto_cells, auto_steps  # noqa: F401 (re-exported)
 
 @dataclass
 class Response:
@@ -77,12 +69,15 @@ class Response:
         return d
 
 
-def _check_solver_args(cells, steps_per_period, method, backend, eps_phys, grading):
+def _check_solver_args(cells, steps_per_period, method, backend, eps_phys, grading, grid_base=0.0):
     if cells != "auto":
         if not (isinstance(cells, (int, np.integer)) and 8 <= int(cells) <= 20000):
             raise InputError("cells", cells, "'auto' or an integer 8 <= cells <= 20000")
-    if not (isinstance(steps_per_period, (int, np.integer)) and 8 <= int(steps_per_period) <= 100000):
-        raise InputError("steps_per_period", steps_per_period, "integer 8 <= steps_per_period <= 100000")
+    if steps_per_period != "auto" and not (isinstance(steps_per_period, (int, np.integer))
+                                            and 8 <= int(steps_per_period) <= 100000):
+        raise InputError("steps_per_period", steps_per_period,
+                         "'auto' or an integer 8 <= steps_per_period <= 100000")
+    check_range("grid_base", grid_base, 0.0, 1.0, lo_open=False, hi_open=True)
     if method not in METHODS:
         raise InputError("method", method, " | ".join(METHODS))
     if backend not in BACKENDS:
@@ -91,11 +86,16 @@ def _check_solver_args(cells, steps_per_period, method, backend, eps_phys, gradi
     check_range("grading", grading, 1.0, 3.0, lo_open=False)
 
 
-def solve_response(layer: LayerParams, forcing: Forcing, *, cells="auto", steps_per_period=DEFAULT_STEPS,
+def solve_response(layer: LayerParams, forcing: BaseOscillation, *, cells="auto", steps_per_period="auto",
                    method="bdf4", backend="numba", eps_phys=0.0, grading=4.0 / 3.0,
-                   max_periods=5000, on_fail="raise", tol_phase=1e-5, tol_amp=1e-5, tol_mean=None,
-                   start="linear", newton_rtol=1e-7, accelerate=False) -> Response:
+                   grid_base=BASE_REFINE, max_periods=5000, on_fail="raise", tol_phase=1e-5,
+                   tol_amp=1e-5, tol_mean=None, start="linear", newton_rtol=1e-7,
+                   accelerate=False) -> Response:
     """Time-domain response of ``layer`` to the base oscillation ``forcing`` (see module docstring).
+
+    Defaults: ``cells="auto"`` = auto_cells(tau, a), ``steps_per_period="auto"`` = auto_steps(tau, a),
+    the grid refined toward the base (``grid_base`` 0.8): within 1e-4 rad of the refined answer
+    for tau <= 3, a <= 1 (SOLVER.md "Default grid").
 
     Raises InputError (zero amplitude: the phase is undefined; bad solver options) before any work,
     continuum.bdf.SolverError if Newton fails or (``on_fail="raise"``) no periodic state is
@@ -106,9 +106,9 @@ def solve_response(layer: LayerParams, forcing: Forcing, *, cells="auto", steps_
 
     if not isinstance(layer, LayerParams):
         raise InputError("layer", type(layer).__name__, "a continuum.params.LayerParams")
-    if not isinstance(forcing, Forcing):
-        raise InputError("forcing", type(forcing).__name__, "a continuum.params.Forcing")
-    _check_solver_args(cells, steps_per_period, method, backend, eps_phys, grading)
+    if not isinstance(forcing, BaseOscillation):
+        raise InputError("forcing", type(forcing).__name__, "a continuum.params.BaseOscillation")
+    _check_solver_args(cells, steps_per_period, method, backend, eps_phys, grading, grid_base)
     V = forcing.velocity_amplitude(layer)
     a = V / layer.u_top
     if not a > 0:
@@ -120,9 +120,10 @@ def solve_response(layer: LayerParams, forcing: Forcing, *, cells="auto", steps_
     if not (1e-4 <= tau <= 100):
         raise InputError("f", forcing.f, f"{1e-4 / layer.t_eta:.4g} <= f <= {100 / layer.t_eta:.4g} Hz "
                          f"(1e-4 <= tau = t_eta f <= 100, t_eta = {layer.t_eta:.4g} s)")
-    n = auto_cells(tau) if cells == "auto" else int(cells)
+    n = auto_cells(tau, a) if cells == "auto" else int(cells)
+    steps_per_period = auto_steps(tau, a) if steps_per_period == "auto" else int(steps_per_period)
     t0 = time.perf_counter()
-    grid = D.Grid(n, grading=grading)
+    grid = D.Grid(n, grading=grading, base=grid_base)
     co = D.Coeffs.from_layer(layer, eps_phys=eps_phys)
     sol = integrate_periodic(grid, co, a, 2.0 * math.pi * tau, forcing.phase,
                              steps_per_period=int(steps_per_period), order=METHODS[method],
@@ -146,7 +147,7 @@ def response_curve(layer, freqs, *, ratio=None, velocity=None, displacement=None
                    progress=False, **kw) -> list[Response]:
     """One :class:`Response` per frequency; the amplitude is given once (ratio / velocity / displacement)."""
     freqs = [float(f) for f in np.atleast_1d(freqs)]
-    forcings = [Forcing(f, ratio=ratio, velocity=velocity, displacement=displacement, phase=phase)
+    forcings = [BaseOscillation(f, ratio=ratio, velocity=velocity, displacement=displacement, phase=phase)
                 for f in freqs]
     for fo in forcings:        # validate everything before any work
         if not fo.velocity_amplitude(layer) > 0:
@@ -178,7 +179,7 @@ def curve_work_precision(cells=(40, 80, 120, 160, 320), steps=(25, 50, 100), met
     integrate_periodic(Grid(16), co, a, 2 * math.pi * 0.5, steps_per_period=16)     # compile/warm up
     settings = [(be, meth, int(n), int(M)) for be in backends for meth in methods for n in cells
                 for M in steps if not (be == "numpy" and n > numpy_max_cells)]
-    grids = {n: Grid(n) for (_b, _m, n, _M) in settings}
+    grids = {n: Grid(n, base=BASE_REFINE) for (_b, _m, n, _M) in settings}   # the solvers' grid
     times = {k: [] for k in settings}
     errs, pers = {}, {}
     # repeats interleaved round-robin over the settings, so that a shared machine's load drifts
