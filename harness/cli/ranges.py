@@ -74,7 +74,7 @@ _LAYER = {"d": Num(0, 0.05, lo_open=True), "theta": DEG, "h": Num(0, 10, lo_open
           "i0": Num(0, 100, lo_open=True), "rho_p": Num(1, 1e5), "phi": PROB,
           "g": Num(0, 1000, lo_open=True)}
 _SOLVE = {"cells": Num(4, 100_000, integer=True, auto=True),
-          "steps_per_period": Num(8, 1_000_000, integer=True),
+          "steps_per_period": Num(8, 1_000_000, integer=True, auto=True),
           "epsilon": NONNEG, "max_periods": Num(1, 1e6, integer=True),
           "amplitude_ratio": POS, "amplitude_velocity": POS, "amplitude_displacement": POS,
           "phase": Num(-1e3, 1e3), "freq": FREQ, "nt": Num(4, 4096, even=True, auto=True)}

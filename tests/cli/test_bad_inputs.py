@@ -187,3 +187,25 @@ def test_seed_primality_is_fast_and_exact(seed):
         assert p == (seed > 1 and all(seed % k for k in range(2, int(seed**0.5) + 1)))
     elif p:                                       # Fermat witness for the claimed primes
         assert all(pow(a, seed - 1, seed) == 1 for a in (2, 3, 5, 7, 11, 13))
+
+
+def test_every_default_is_inside_its_range():
+    """The range table never refuses a command's own defaults (main's 'auto' defaults)."""
+    import argparse
+    from harness.cli import build_parser
+    from harness.cli.ranges import RULES, Num
+
+    def walk(parser, prefix, seen):
+        for a in parser._actions:
+            if isinstance(a, argparse._SubParsersAction):
+                for name, sp in a.choices.items():
+                    walk(sp, f"{prefix} {name}".strip(), seen)
+        for a in parser._actions:
+            r = RULES.get(prefix, {}).get(a.dest)
+            if isinstance(r, Num) and a.default is not None:
+                for v in (a.default if isinstance(a.default, list) else [a.default]):
+                    r.check("--" + a.dest, v)
+                    seen.append((prefix, a.dest))
+    seen: list = []
+    walk(build_parser(), "", seen)
+    assert len(seen) >= 40
