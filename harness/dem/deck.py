@@ -51,6 +51,7 @@ class RenderedDeck:
     extra: dict = field(default_factory=dict)
     dump_pattern: str = "dump/dump.*.bin"         # relative to run_dir (binary dump custom)
     mesh_dump_pattern: str | None = "dump/mesh.*.stl"   # drum only (engine's mesh)
+    contact_dump_pattern: str | None = None   # "dump/contacts.*.txt" with output.contact_rate
     scene_attrs: dict = field(default_factory=dict)
 
     @property
@@ -212,6 +213,8 @@ def deck_variables(spec: Spec, paths: dict, resume: dict | None = None) -> dict:
     v["dump_every"] = de
     v["restart_every"] = _steps(out.checkpoint_interval, dt, de)
     v["mesh_dump"] = 1 if (out.mesh_dump and sc.kind == "drum") else 0
+    v["contact_every"] = (de * int(round(out.dump_rate / out.contact_rate))
+                          if out.contact_rate else 0)
     return v
 
 
@@ -367,6 +370,8 @@ def _write(spec: Spec, out_dir, run_dir, resume: dict | None, name: str) -> Rend
                         scene=spec.scene.kind, max_steps=max_steps, nominal_steps=nominal,
                         extra={"timestep": ts.report(spec), "n_grains": v["ngrains"]},
                         mesh_dump_pattern=("dump/mesh.*.stl" if v["mesh_dump"] else None),
+                        contact_dump_pattern=("dump/contacts.*.txt" if v["contact_every"]
+                                              else None),
                         scene_attrs=scene_attrs(spec))
 
 

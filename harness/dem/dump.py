@@ -284,3 +284,51 @@ def thermo_progress(line: str, ncols_seen: list) -> int | None:
     if ncols_seen and len(s) == ncols_seen[0] and s[0].isdigit():
         return int(s[0])
     return None
+
+
+# ---- contacts (dump local of compute pair/gran/local pos id force) ----------------------
+CONTACT_COLUMNS = 12     # x y z of i, x y z of j, id_i, id_j, periodic flag, force on i
+
+
+def read_contacts(path: str | Path) -> dict:
+    """One ``dump local`` snapshot of the decks' contact dump -> {"step", "box" (3, 2),
+    "periodic" (3,), "pos_i" (n, 3), "pos_j" (n, 3), "id" (n, 2), "force" (n, 3)}.
+
+    The engine writes j's position wrapped into the box (measured): ``pos_j`` is put at the
+    minimum image of i, so pos_i - pos_j is the branch vector. Each pair appears once, with
+    id_i < id_j (the force flipped when swapped; a pair listed by two ranks is kept once).
+    """
+    import pandas as pd
+    p = Path(path)
+    with open(p) as fh:
+        head = [fh.readline() for _ in range(9)]
+    if not head[0].startswith("ITEM: TIMESTEP") or not head[8].startswith("ITEM: ENTRIES"):
+        raise ValueError(f"{p}: not a dump local file")
+    step = int(head[1])
+    n = int(head[3])
+    periodic = np.array([c == "pp" for c in head[4].split()[3:6]])
+    box = np.array([[float(v) for v in head[k].split()[:2]] for k in (5, 6, 7)])
+    if n:
+        a = pd.read_csv(p, sep=r"\s+", skiprows=9, header=None,
+                        usecols=range(CONTACT_COLUMNS), dtype=np.float64).to_numpy()
+    else:
+        a = np.zeros((0, CONTACT_COLUMNS))
+    if len(a) != n:
+        raise ValueError(f"{p}: {len(a)} contacts of {n} (being written?)")
+    pi, pj, ids, f = a[:, 0:3].copy(), a[:, 3:6].copy(), a[:, 6:8].astype(np.int64), a[:, 9:12].copy()
+    swap = ids[:, 0] > ids[:, 1]
+    pi[swap], pj[swap] = a[swap, 3:6], a[swap, 0:3]
+    ids[swap] = ids[swap][:, ::-1]
+    f[swap] = -f[swap]
+    if n:
+        key = ids[:, 0] * (int(ids.max()) + 1) + ids[:, 1]
+        _, keep = np.unique(key, return_index=True)
+        keep.sort()
+        pi, pj, ids, f = pi[keep], pj[keep], ids[keep], f[keep]
+    L = box[:, 1] - box[:, 0]
+    for ax in range(3):
+        if periodic[ax]:
+            dlt = pj[:, ax] - pi[:, ax]
+            pj[:, ax] -= L[ax] * np.round(dlt / L[ax])
+    return {"step": step, "box": box, "periodic": periodic, "pos_i": pi, "pos_j": pj,
+            "id": ids, "force": f}

@@ -54,6 +54,7 @@ class Plan:
     scene_attrs: dict = field(default_factory=dict)
     dump_pattern: str = "post/dump.*.txt"
     mesh_pattern: str | None = "post/mesh.*.stl"
+    contact_pattern: str | None = None    # contact dumps (dump local), converted at the end
     mesh_file: Path | None = None         # the mesh at rest (the deck's STL)
     x_offset: float = 0.0                 # law constant: x_mesh - x_rest = offset + sum(...)
     resume: Callable[[Path, int], Path] | None = None
@@ -354,7 +355,7 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
         for d in (rd.restart, rd.segments):
             for p in d.glob("*"):
                 p.unlink()
-        for pat in (plan.dump_pattern, plan.mesh_pattern):
+        for pat in (plan.dump_pattern, plan.mesh_pattern, plan.contact_pattern):
             for _, p in (dumpmod.dump_files(rd.path, pat) if pat else []):
                 p.unlink()
         rd.partial.unlink(missing_ok=True)
@@ -378,7 +379,8 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
         k = len(_segment_screens(rd))
         screen = rd.segments / f"screen.{k}.txt"
         if restart_file is not None:      # stale dumps of the killed segment go: the
-            for pat in (plan.dump_pattern, plan.mesh_pattern):   # engine rewrites them
+            for pat in (plan.dump_pattern, plan.mesh_pattern,   # the engine rewrites them
+                        plan.contact_pattern):
                 for stp, p in (dumpmod.dump_files(rd.path, pat) if pat else []):
                     if stp > start_step:
                         p.unlink()
@@ -502,6 +504,10 @@ def _finish(rd: RunDir, plan: Plan, writer: ResultsWriter, digest: str, version,
     scene = dict(plan.scene_attrs)
     scene["forcing"] = [list(map(float, c)) for c in plan.forcing]
     n = len(t)
+    if plan.contact_pattern:
+        snaps = [dumpmod.read_contacts(p)
+                 for _, p in dumpmod.dump_files(rd.path, plan.contact_pattern)]
+        writer.write_contacts(snaps, plan.dt)
     writer.finalize(attrs, scene, thermo)
     return rd.write_status(state="done", engine_version=version, wall_time_s=wall,
                            segments=segments, engine_pid=None, finished_at=now_iso(),
@@ -561,6 +567,7 @@ def plan_from_rendered(spec, rdk, deck_dir: Path) -> Plan:
         scene_attrs=dict(_field(rdk, "scene_attrs", default={}) or {}) or _scene_attrs(spec),
         dump_pattern=_field(rdk, "dump_pattern", default="dump/dump.*.bin"),
         mesh_pattern=_field(rdk, "mesh_dump_pattern", default=None),
+        contact_pattern=_field(rdk, "contact_dump_pattern", default=None),
         mesh_file=(Path(geom).resolve() if geom and str(geom).endswith(".stl") else None),
         x_offset=x_off, resume=resume)
 

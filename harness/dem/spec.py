@@ -301,6 +301,9 @@ class Output:
     checkpoint_interval: float = 0.5   # s of simulated time between restarts in record
     thermo_interval: float = 0.01      # s
     mesh_dump: bool = True             # dump mesh/stl at every dump (engine's drum position)
+    # contact snapshots (dump local of compute pair/gran/local) per simulated second in the
+    # record phase; None = none. dump_rate / contact_rate must be an integer
+    contact_rate: float | None = None
 
     def validate(self, p: str = "output") -> None:
         check_range(f"{p}.dump_rate", self.dump_rate, 0.0, 1e6, unit="1/s")
@@ -308,6 +311,14 @@ class Output:
         check_range(f"{p}.thermo_interval", self.thermo_interval, 0.0, 1e4, unit="s")
         if not isinstance(self.mesh_dump, bool):
             raise InputError(f"{p}.mesh_dump", self.mesh_dump, "true | false")
+        if self.contact_rate is not None:
+            check_range(f"{p}.contact_rate", self.contact_rate, 0.0, self.dump_rate,
+                        unit="1/s")
+            k = self.dump_rate / self.contact_rate
+            if abs(k - round(k)) > 1e-9 * k:
+                raise InputError(f"{p}.contact_rate", self.contact_rate,
+                                 f"dump_rate / k for an integer k >= 1 (dump_rate = "
+                                 f"{self.dump_rate:g} 1/s)")
 
 
 # ----------------------------------------------------------------------------- time step

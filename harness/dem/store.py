@@ -231,6 +231,34 @@ class ResultsWriter:
             f[name][k:] = np.asarray(col, dtype=f[name].dtype)
         f.flush()
 
+    def write_contacts(self, snaps: list, dt: float) -> int:
+        """All contact snapshots (``harness.dem.dump.read_contacts`` dicts, step order) as
+        /contacts: step, time, offsets (CSR like /particles), pos_i, pos_j (minimum image
+        of i), id (n, 2), force (on i from j). Written once, when the run ends."""
+        f = self.f
+        if "contacts" in f:
+            del f["contacts"]
+        g = f.create_group("contacts")
+        steps = np.array([s["step"] for s in snaps], dtype=np.int64)
+        ns = np.array([len(s["id"]) for s in snaps], dtype=np.int64)
+        g.create_dataset("step", data=steps)
+        g.create_dataset("time", data=steps * float(dt))
+        g.create_dataset("offsets", data=np.concatenate([[0], np.cumsum(ns)]).astype(np.int64))
+        for name, tail, dtp in (("pos_i", (3,), np.float64), ("pos_j", (3,), np.float64),
+                                ("id", (2,), np.int64), ("force", (3,), np.float64)):
+            data = (np.concatenate([s[name] for s in snaps]) if snaps
+                    else np.zeros((0, *tail), dtp))
+            g.create_dataset(name, data=data.astype(dtp), chunks=True if len(data) else None,
+                             compression="gzip" if len(data) > 4096 else None,
+                             compression_opts=1 if len(data) > 4096 else None)
+        if snaps:
+            g.attrs["box"] = json.dumps(np.asarray(snaps[0]["box"]).tolist())
+            g.attrs["periodic"] = json.dumps(np.asarray(snaps[0]["periodic"]).tolist())
+        g.attrs["columns"] = ("pair/gran/local pos id force: pos_j at the minimum image of "
+                              "pos_i; force on i from j; one row per pair, id_i < id_j")
+        f.flush()
+        return len(snaps)
+
     def finalize(self, attrs: dict, scene: dict, thermo: dict) -> Path:
         f = self.f
         for k, v in attrs.items():
@@ -288,6 +316,10 @@ class Results:
             self.drum_measured_bound = f["drum/measured_bound"][:] \
                 if "drum/measured_bound" in f else None
             self.thermo = {k: f["thermo"][k][:] for k in f["thermo"]} if "thermo" in f else {}
+            c = f["contacts"] if "contacts" in f else None
+            self.contact_step = c["step"][:] if c is not None else np.zeros(0, np.int64)
+            self.contact_time = c["time"][:] if c is not None else np.zeros(0)
+            self._contact_offsets = c["offsets"][:] if c is not None else np.zeros(1, np.int64)
 
     def __len__(self) -> int:
         return len(self.time)
@@ -305,6 +337,20 @@ class Results:
         with h5py.File(self.path, "r") as f:
             out = {n: f[f"particles/{n}"][a:b] for n, _, _ in _PARTICLE_SETS}
         out["time"], out["step"] = float(self.time[k]), int(self.step[k])
+        return out
+
+    def contacts(self, k: int) -> dict:
+        """Contact snapshot k: {"pos_i", "pos_j", "id", "force", "time", "step"} (see
+        ``ResultsWriter.write_contacts``); runs without contact output have none."""
+        import h5py
+        n = len(self.contact_step)
+        if not -n <= k < n:
+            raise IndexError(f"contact snapshot {k} of {n}")
+        k %= n
+        a, b = int(self._contact_offsets[k]), int(self._contact_offsets[k + 1])
+        with h5py.File(self.path, "r") as f:
+            out = {m: f[f"contacts/{m}"][a:b] for m in ("pos_i", "pos_j", "id", "force")}
+        out["time"], out["step"] = float(self.contact_time[k]), int(self.contact_step[k])
         return out
 
     def frames(self) -> Iterator[dict]:

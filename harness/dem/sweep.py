@@ -8,6 +8,9 @@ SWEEP.toml::
     [grid]                               # the cartesian product of these lists, in order
     "scene.omega" = [0.5, 1.0]
     "forcing.components[0].frequency" = [2.0, 4.0]
+    [[cases]]                            # optional: single runs with their own overrides
+    "scene.omega" = 2.0                  # (one-at-a-time variations), run before the grid
+    "grains.youngs_modulus" = 2e7
 
 Run k of the product is named ``<k:03d>-<leaf><value>-...`` (e.g. ``001-omega0.5-
 frequency4``): the name depends only on the sweep file, so running the same sweep again
@@ -107,9 +110,9 @@ def load_sweep(path: str | Path, spec_from_dict: Callable | None = None) -> Swee
     if spec_from_dict is None:
         from harness.dem.spec import Spec
         spec_from_dict = Spec.from_dict
-    unknown = sorted(set(doc) - {"name", "base", "grid"})
+    unknown = sorted(set(doc) - {"name", "base", "grid", "cases"})
     if unknown:
-        raise InputError(f"sweep.{unknown[0]}", doc[unknown[0]], "name | base | grid")
+        raise InputError(f"sweep.{unknown[0]}", doc[unknown[0]], "name | base | grid | cases")
     name = doc.get("name", path.stem)
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.+-]+", name):
         raise InputError("sweep.name", name, "a word of letters, digits, _ . + -")
@@ -127,10 +130,17 @@ def load_sweep(path: str | Path, spec_from_dict: Callable | None = None) -> Swee
     for k, v in grid.items():
         if not isinstance(v, list) or not v:
             raise InputError(f"grid.{k}", v, "a non-empty list of values")
+    cases = doc.get("cases", [])
+    if not isinstance(cases, list) or not all(isinstance(c, dict) and c for c in cases):
+        raise InputError("sweep.cases", cases, "an array of tables [[cases]] of field = value")
     keys = list(grid)
+    # cases first: they are the one-at-a-time variations (often the costliest runs), and
+    # starting the longest runs first shortens a sweep run J at a time
+    combos = [dict(c) for c in cases] + (
+        [dict(zip(keys, combo)) for combo in itertools.product(*(grid[key] for key in keys))]
+        if (keys or not cases) else [])
     runs = []
-    for k, combo in enumerate(itertools.product(*(grid[key] for key in keys))):
-        over = dict(zip(keys, combo))
+    for k, over in enumerate(combos):
         d = copy.deepcopy(base)
         for key, v in over.items():
             set_dotted(d, key, v)
