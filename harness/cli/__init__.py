@@ -21,6 +21,7 @@ COMMAND_MODULES = [
     "harness.cli.dem",      # drumrheo deck / run / sweep; drumrheo bench dem
     "harness.cli.tracks",   # drumrheo tracks / phase
     "harness.cli.analysis", # drumrheo compare / demo
+    "harness.cli.rheology", # drumrheo profiles / rheology
     "harness.cli.video",    # drumrheo track; drumrheo bench tracker
 ]
 
