@@ -22,7 +22,9 @@ from harness.dem import rayleigh as ts
 from harness.dem.spec import Spec
 
 REPO = Path(__file__).resolve().parents[2]
-EXAMPLES = sorted((REPO / "dem_inputs" / "examples").glob("*.toml"))
+# specs only: a sweep file (a base spec and a grid or cases) lives beside them
+EXAMPLES = sorted(p for p in (REPO / "dem_inputs" / "examples").glob("*.toml")
+                  if "base" not in tomllib.loads(p.read_text()))
 TINY = REPO / "dem_inputs" / "examples" / "tiny-drum.toml"
 
 

@@ -1,0 +1,70 @@
+"""mu(I) fit, phi(I), the material file layout and the independence verdicts
+(harness.analysis.rheology) against synthetic data of a known law."""
+from __future__ import annotations
+
+import math
+import tomllib
+
+import numpy as np
+import pytest
+
+from harness.analysis import rheology
+
+
+def test_fit_recovers_a_known_law_from_noisy_points():
+    rng = np.random.default_rng(4)
+    I = np.geomspace(0.01, 1.0, 120)
+    true = (0.40, 0.70, 0.25)
+    mu = rheology.mu_of_I(I, *true) + 0.003 * rng.standard_normal(len(I))
+    ms, m2, i0 = rheology.fit_mu_I(I, mu, np.full(len(I), 0.003))
+    assert ms == pytest.approx(true[0], abs=0.01)
+    assert m2 == pytest.approx(true[1], abs=0.03)
+    assert i0 == pytest.approx(true[2], rel=0.2)
+    # on a narrow range of I only mu there is pinned, not mu_2 and I0 separately
+    sel = (I > 0.1) & (I < 0.2)
+    ms2, m22, i02 = rheology.fit_mu_I(I[sel], mu[sel], np.full(sel.sum(), 0.003))
+    Im = 0.14
+    assert rheology.mu_of_I(Im, ms2, m22, i02) == pytest.approx(rheology.mu_of_I(Im, *true),
+                                                                abs=0.003)
+
+
+def test_fit_refuses_too_few_points():
+    from continuum.errors import InputError
+    with pytest.raises(InputError, match="points"):
+        rheology.fit_mu_I([0.1, 0.2], [0.5, 0.55])
+
+
+def test_phi_of_I_is_the_least_squares_line():
+    I = np.linspace(0.01, 0.5, 30)
+    pm, b = rheology.fit_phi_I(I, 0.61 - 0.3 * I)
+    assert pm == pytest.approx(0.61, abs=1e-12) and b == pytest.approx(0.3, abs=1e-12)
+
+
+def test_material_file_has_the_shared_layout(tmp_path):
+    law = {"mu_s": 0.41, "mu_2": 0.7, "I0": 0.3, "phi": 0.58, "mu_s_ci": [0.4, 0.42],
+           "mu_2_ci": [0.6, 0.9], "I0_ci": [0.1, 0.5], "phi_ci": [0.57, 0.59],
+           "phi_max": 0.6, "b": 0.2, "bootstrap": {"mu_s": [0.41, 0.40], "mu_2": [0.7, 0.8],
+                                                    "I0": [0.3, 0.35]}}
+    doc = rheology.material_document(law, 0.002, 2500.0, "glass-2mm",
+                                     {"command": "drumrheo rheology ...", "commit": "abc"})
+    p = rheology.write_material(tmp_path / "m.toml", doc)
+    t = tomllib.loads(p.read_text())
+    assert t["material"] == {"name": "glass-2mm", "d": 0.002, "rho_p": 2500.0}
+    assert {k: t["law"][k] for k in ("mu_s", "mu_2", "I0", "phi")} == {
+        "mu_s": 0.41, "mu_2": 0.7, "I0": 0.3, "phi": 0.58}
+    assert t["law"]["ci95"] == {"mu_s": [0.4, 0.42], "mu_2": [0.6, 0.9], "I0": [0.1, 0.5],
+                                "phi": [0.57, 0.59]}
+    assert len({len(v) for v in t["law"]["bootstrap"].values()}) == 1
+    assert t["phi_of_I"] == {"phi_max": 0.6, "b": 0.2}
+    assert t["provenance"]["commit"] == "abc"
+
+
+def test_independence_verdict_uses_both_errors():
+    ref = {"theta_deg": 26.0, "I_bulk": 0.10, "I_bulk_err": 0.002,
+           "stress_ratio_bulk": 0.488, "stress_ratio_bulk_err": 0.003,
+           "phi_bulk": 0.58, "phi_bulk_err": 0.001}
+    near = dict(ref, I_bulk=0.104)               # 0.004 < 1.96 * sqrt(2) * 0.002 = 0.0055
+    far = dict(ref, I_bulk=0.110)
+    rows = rheology.independence(ref, {"near": near, "far": far})
+    assert rows[0]["I_bulk_within_ci"] and not rows[1]["I_bulk_within_ci"]
+    assert rows[0]["I_bulk_diff_ci95"] == pytest.approx(1.96 * math.sqrt(2) * 0.002)
