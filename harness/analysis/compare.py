@@ -31,12 +31,16 @@ from continuum.io import atomic_write_text, save_png, write_json
 PHI_CONTINUUM = 0.6   # solid fraction of the Bagnold reference (continuum.params.LayerParams.phi)
 
 
-def continuum_prediction(u_top, theta, f, mu=None, d=None, h=None, phi=PHI_CONTINUUM) -> dict:
+def continuum_prediction(u_top, theta, f, mu=None, d=None, h=None, phi=PHI_CONTINUUM,
+                         material=None) -> dict:
     """Linear continuum response at the DEM's flow state (mu default tan theta).
 
     tau = 3 u_top f / (2 mu g cos theta) uses the DEM's measured u_top, so the delta_phi and
     amplitude-ratio curves do not involve the solid fraction phi; phi enters only the steady
-    Bagnold reference (its u_top and t_eta from (d, theta, h): C = I* sqrt(phi g cos theta)/d)."""
+    Bagnold reference (its u_top and t_eta from (d, theta, h): C = I* sqrt(phi g cos theta)/d).
+    ``material`` (``continuum.material.Material``, ``--material FILE``): the Bagnold reference
+    uses that law and phi (e.g. the DEM material's own, dem_inputs/materials/glass-2mm.toml)
+    instead of the default glass law."""
     from continuum import linear
     from continuum.params import tau_from_u_top
     mu = math.tan(theta) if mu is None else mu
@@ -46,11 +50,16 @@ def continuum_prediction(u_top, theta, f, mu=None, d=None, h=None, phi=PHI_CONTI
     if d is not None and h is not None and h > 0:
         try:
             from continuum.params import LayerParams
-            lp = LayerParams(d=d, theta_deg=math.degrees(theta), h=h, phi=phi)
+            lp = (material.layer(math.degrees(theta), h, d=d) if material is not None
+                  else LayerParams(d=d, theta_deg=math.degrees(theta), h=h, phi=phi))
+            phi = lp.phi
+            out["phi"] = phi
             out["bagnold"] = {"u_top": lp.u_top, "t_eta": lp.t_eta,
                               "tau": np.atleast_1d(lp.tau(np.asarray(f, float))).tolist(),
                               "params": {"d": d, "theta_deg": math.degrees(theta), "h": h, "phi": phi,
-                                         "mu_s": lp.mu_s, "mu_2": lp.mu_2, "i0": lp.i0}}
+                                         "mu_s": lp.mu_s, "mu_2": lp.mu_2, "i0": lp.i0},
+                              "law": (material.summary() if material is not None
+                                      else "continuum.params.LayerParams defaults")}
         except InputError as exc:
             out["bagnold"] = {"error": str(exc)}
     return out
@@ -81,7 +90,8 @@ def tau_of(u_top, f, mu, theta):
     return np.atleast_1d(tau_from_u_top(u_top, f, mu, theta))
 
 
-def compare_run(run_dir, out_dir: Path, camera=None, n_boot=300, progress=True) -> dict:
+def compare_run(run_dir, out_dir: Path, camera=None, n_boot=300, progress=True,
+                material=None) -> dict:
     """One run: tracks through ``camera`` (a harness.tracks.camera.Camera; default Camera(),
     image size fitted to the periodic box), phase lags, the continuum at its flow state."""
     from harness.analysis.phase import phase_table, plot_phase
@@ -103,7 +113,7 @@ def compare_run(run_dir, out_dir: Path, camera=None, n_boot=300, progress=True) 
     f = np.array([r["f"] for r in rows])
     dphi = np.array([r["phase_lag_rad"] for r in rows])
     u_top = rows[0]["u_top"]
-    pred = continuum_prediction(u_top, theta, f, d=d, h=h)
+    pred = continuum_prediction(u_top, theta, f, d=d, h=h, material=material)
     # the error of each delta_phi: the larger of the bootstrap over tracks and the noise floor
     # at unforced frequencies (the bootstrap misses noise the surface grains share)
     err = np.array([max((r["ci_high"] - r["ci_low"]) / (2 * 1.96) if np.isfinite(r["ci_high"] - r["ci_low"])
@@ -302,14 +312,15 @@ def _fmt_band(fs) -> str:
     return f"{len(fs)} probes {min(fs):.2f}-{max(fs):.2f} Hz"
 
 
-def run_compare(runs, out, camera=None, n_boot=300, progress=True) -> dict:
+def run_compare(runs, out, camera=None, n_boot=300, progress=True, material=None) -> dict:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results = []
     for i, rd in enumerate(runs):
         if progress:
             print(f"[compare] run {i + 1}/{len(runs)}: {rd}", file=sys.stderr, flush=True)
-        results.append(compare_run(rd, out, camera, n_boot=n_boot, progress=progress))
+        results.append(compare_run(rd, out, camera, n_boot=n_boot, progress=progress,
+                                   material=material))
     paths = figures(results, out)
     summary = {"report": str(out), "figures": paths, "runs": results}
     write_json(out / "summary.json", summary)

@@ -136,7 +136,7 @@ def fit_law(profs: list, n_boot: int = 400, seed: int = 1, spacing: float | None
             "n_runs": len(profs), "n_points": int(np.isfinite(pts["I"]).sum()),
             "I_range": [float(np.nanmin(pts["I"])), float(np.nanmax(pts["I"]))],
             "n_boot": len(boot["mu_s"]), "bootstrap": {k: list(map(float, boot[k]))
-                                                        for k in ("mu_s", "mu_2", "I0")},
+                                                        for k in ("mu_s", "mu_2", "I0", "phi")},
             "points": {k: pts[k].tolist() for k in ("I", "mu", "mu_err", "phi", "run")}}
 
 

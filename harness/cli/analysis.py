@@ -17,6 +17,9 @@ def register(subparsers, bench_subparsers) -> None:
     p.add_argument("--json", action="store_true",
                    help="one JSON object per run and frequency, then a summary object")
     p.add_argument("--n-boot", type=int, default=300)
+    p.add_argument("--material", type=Path, default=None, metavar="FILE",
+                   help="material TOML (e.g. dem_inputs/materials/glass-2mm.toml): the Bagnold "
+                        "reference uses its mu(I) and phi instead of the glass default")
     add_camera_options(p)
     p.set_defaults(func=cmd_compare)
 
@@ -33,8 +36,12 @@ def cmd_compare(args) -> int:
     from harness.analysis.compare import run_compare
     from harness.cli.tracks import camera_from_args
     out = args.out or str(Path("runs") / f"report-{Path(args.runs[0]).name}")
+    material = None
+    if args.material is not None:
+        from continuum.material import load_material      # validates (InputError) first
+        material = load_material(args.material)
     s = run_compare(args.runs, out, camera_from_args(args), n_boot=args.n_boot,
-                    progress=not args.json)
+                    progress=not args.json, material=material)
     if args.json:
         from harness.cli import emit_json
         for r in s["runs"]:
