@@ -296,7 +296,8 @@ def read_contacts(path: str | Path) -> dict:
 
     The engine writes j's position wrapped into the box (measured): ``pos_j`` is put at the
     minimum image of i, so pos_i - pos_j is the branch vector. Each pair appears once, with
-    id_i < id_j (the force flipped when swapped; a pair listed by two ranks is kept once).
+    id_i < id_j (the force flipped when swapped; a pair listed by two ranks is kept once),
+    sorted by (id_i, id_j).
     """
     import pandas as pd
     p = Path(path)
@@ -322,8 +323,9 @@ def read_contacts(path: str | Path) -> dict:
     f[swap] = -f[swap]
     if n:
         key = ids[:, 0] * (int(ids.max()) + 1) + ids[:, 1]
+        # canonical order (by id pair): a resumed engine lists the same contacts in another
+        # order (its neighbour lists are rebuilt after read_restart)
         _, keep = np.unique(key, return_index=True)
-        keep.sort()
         pi, pj, ids, f = pi[keep], pj[keep], ids[keep], f[keep]
     L = box[:, 1] - box[:, 0]
     for ax in range(3):
