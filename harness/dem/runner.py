@@ -315,6 +315,12 @@ def default_name(spec: Any, digest: str) -> str:
     return f"{n}-{digest[:8]}" if n and n != "unnamed" else digest[:16]
 
 
+def _children_cpu() -> float:
+    import resource
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return float(r.ru_utime + r.ru_stime)
+
+
 def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
                 engine: Engine, progress: bool, convert_during: bool = True) -> dict:
     t_call = time.monotonic()
@@ -397,6 +403,7 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
                 bar.update(s - bar.n)
 
         t0 = time.monotonic()
+        cpu0 = _children_cpu()
         proc = engine.launch(input_file, rd.path, screen, rd.segments / f"log.{k}.liggghts",
                              nprocs, on_line=on_line)
         seg = {"index": k, "start_step": start_step,
@@ -425,7 +432,10 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
         version = parse_version(text) or version
         plan.markers.update(parse_markers(text))
         errors = engine_errors(text)
-        seg.update(rc=rc, wall_time_s=dtw, finished_at=now_iso())
+        # CPU of the engine (all ranks: mpirun reaps them) = what this process's reaped
+        # children used during the segment; the wall time alone hides a loaded machine
+        seg.update(rc=rc, wall_time_s=dtw, cpu_time_s=_children_cpu() - cpu0,
+                   finished_at=now_iso())
         segments.append(seg)
         if rc == 0 and not errors:
             t_engine_end = t0 + dtw           # what follows is drumrheo's own time

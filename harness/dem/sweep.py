@@ -9,7 +9,7 @@ SWEEP.toml::
     "scene.omega" = [0.5, 1.0]
     "forcing.components[0].frequency" = [2.0, 4.0]
     [[cases]]                            # optional: single runs with their own overrides
-    "scene.omega" = 2.0                  # (one-at-a-time variations), run before the grid
+    "scene.omega" = 2.0                  # (one-at-a-time variations), run after the grid
     "grains.youngs_modulus" = 2e7
 
 Run k of the product is named ``<k:03d>-<leaf><value>-...`` (e.g. ``001-omega0.5-
@@ -135,11 +135,10 @@ def load_sweep(path: str | Path, spec_from_dict: Callable | None = None) -> Swee
     if not isinstance(cases, list) or not all(isinstance(c, dict) and c for c in cases):
         raise InputError("sweep.cases", cases, "an array of tables [[cases]] of field = value")
     keys = list(grid)
-    # cases first: they are the one-at-a-time variations (often the costliest runs), and
-    # starting the longest runs first shortens a sweep run J at a time
-    combos = [dict(c) for c in cases] + (
-        [dict(zip(keys, combo)) for combo in itertools.product(*(grid[key] for key in keys))]
-        if (keys or not cases) else [])
+    # the grid first, then the cases (one-at-a-time variations, e.g. numerics checks): on a
+    # machine with less CPU than planned the main results come first
+    combos = ([dict(zip(keys, combo)) for combo in itertools.product(*(grid[key] for key in keys))]
+              if (keys or not cases) else []) + [dict(c) for c in cases]
     runs = []
     for k, over in enumerate(combos):
         d = copy.deepcopy(base)

@@ -41,16 +41,16 @@ def test_contact_every_is_a_multiple_of_the_dump_interval(tmp_path):
     assert body.index("dump dmpc") > body.index("label record")
 
 
-def test_sweep_cases_run_before_the_grid_with_stable_names(tmp_path):
+def test_sweep_cases_run_after_the_grid_with_stable_names(tmp_path):
     p = tmp_path / "SWEEP.toml"
     base = (EX / "tiny-layer-steady.toml").resolve()
     p.write_text(f'name = "c"\nbase = "{base}"\n[grid]\n"scene.theta" = [0.42, 0.44]\n'
                  '[[cases]]\n"scene.theta" = 0.42\n"grains.youngs_modulus" = 2e7\n')
     s = load_sweep(p)
-    assert [r.name for r in s.runs] == ["000-theta0.42-youngs_modulus2e+07", "001-theta0.42",
-                                        "002-theta0.44"]
-    assert s.runs[0].spec.grains.youngs_modulus == 2e7
-    assert s.runs[0].spec.dt < s.runs[1].spec.dt      # E x 4 halves the Rayleigh time
+    assert [r.name for r in s.runs] == ["000-theta0.42", "001-theta0.44",
+                                        "002-theta0.42-youngs_modulus2e+07"]
+    assert s.runs[2].spec.grains.youngs_modulus == 2e7
+    assert s.runs[2].spec.dt < s.runs[0].spec.dt      # E x 4 halves the Rayleigh time
     p.write_text(f'name = "c"\nbase = "{base}"\ncases = [1]\n')
     with pytest.raises(InputError, match="cases"):
         load_sweep(p)
