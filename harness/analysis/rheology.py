@@ -295,3 +295,40 @@ def plot_law(law: dict, profs: list, path, title: str = "") -> Path:
     fig.suptitle(title or "the DEM material's mu(I)", fontsize=9)
     fig.tight_layout()
     return save_png(fig, path)
+
+
+def run_cost(run_dir) -> dict:
+    """What a run cost: engine wall and CPU time (status.json segments; CPU is what the
+    runner's reaped engine processes used), steps and grains (results.h5)."""
+    import json
+    from harness.dem.store import load_results
+    p = Path(run_dir)
+    st = json.loads((p / "status.json").read_text())
+    segs = st.get("segments", [])
+    cpu = [s.get("cpu_time_s") for s in segs]
+    r = load_results(p)
+    n = int((r.dump(0)["type"] != coarse.BASE_TYPE).sum()) if len(r) else 0   # mobile
+    last = int(r.thermo["step"][-1]) if "step" in r.thermo and len(r.thermo["step"]) else 0
+    dt = float(r.attrs.get("dt", 0.0))
+    return {"run_dir": str(p), "wall_s": float(st.get("wall_time_s") or 0.0),
+            "cpu_s": float(sum(c for c in cpu if c is not None)) if all(
+                c is not None for c in cpu) and cpu else None,
+            "steps": last, "simulated_s": last * dt, "grains": n,
+            "record_s": float(r.time[-1] - r.time[0]) if len(r) else 0.0,
+            "markers": {k: v for k, v in (st.get("markers") or {}).items()
+                        if k.startswith("spinup") or k == "record_start"}}
+
+
+def record_length(profs: list) -> list[dict]:
+    """Block errors of I_bulk and of the stress ratio from the first half of each record
+    against the whole record (how the CI shrinks with the record length)."""
+    rows = []
+    for p in profs:
+        full = coarse.summary(p)
+        half = coarse.summary(_sub_blocks(p, slice(0, p.n_blocks // 2)))
+        rows.append({"run_dir": p.info["run_dir"], "theta_deg": full["theta_deg"],
+                     "record_s": p.info["record"][1] - p.info["record"][0],
+                     "I_bulk_err": full["I_bulk_err"], "I_bulk_err_half": half["I_bulk_err"],
+                     "stress_ratio_err": full["stress_ratio_bulk_err"],
+                     "stress_ratio_err_half": half["stress_ratio_bulk_err"]})
+    return rows

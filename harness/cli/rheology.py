@@ -165,6 +165,8 @@ def cmd_rheology(args) -> int:
             "runs": [{k: v for k, v in s.items() if k not in ("frame", "bulk_rule")}
                      for s in sums],
             "bagnold": bag, "independence": var, "left_out_unsteady": left,
+            "record_length": rheology.record_length(profs),
+            "cost": [rheology.run_cost(r) for r in list(args.runs) + list(args.variants)],
             "command": cmd})
         out["summary"] = str(args.summary)
     if args.json:
