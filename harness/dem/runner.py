@@ -315,6 +315,24 @@ def default_name(spec: Any, digest: str) -> str:
     return f"{n}-{digest[:8]}" if n and n != "unnamed" else digest[:16]
 
 
+def _keep_checkpoint_contacts(rd: RunDir, plan: Plan, start_step: int) -> None:
+    """A resumed engine writes the contact snapshot of its first step (the checkpoint step)
+    again, from its setup: measured, 15 % of those contacts then carry other tangential
+    forces than the uninterrupted engine wrote (the trajectory is the same, bitwise). So the
+    snapshot written before the kill is put aside and restored after the segment."""
+    _restore_kept_contacts(rd)                 # from an earlier resume killed in turn
+    if not plan.contact_pattern:
+        return
+    for stp, p in dumpmod.dump_files(rd.path, plan.contact_pattern):
+        if stp == start_step:
+            os.replace(p, p.with_name(p.name + ".kept"))
+
+
+def _restore_kept_contacts(rd: RunDir) -> None:
+    for p in (rd.path / "dump").glob("*.kept"):
+        os.replace(p, p.with_name(p.name[:-len(".kept")]))
+
+
 def _children_cpu() -> float:
     import resource
     r = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -355,6 +373,8 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
         for pat in (plan.dump_pattern, plan.mesh_pattern, plan.contact_pattern):
             for _, p in (dumpmod.dump_files(rd.path, pat) if pat else []):
                 p.unlink()
+        for p in (rd.path / "dump").glob("*.kept"):
+            p.unlink()
         rd.partial.unlink(missing_ok=True)
         checkpoints, st = [], {}
     wall = float(st.get("wall_time_s", 0.0))
@@ -381,6 +401,7 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
                 for stp, p in (dumpmod.dump_files(rd.path, pat) if pat else []):
                     if stp > start_step:
                         p.unlink()
+            _keep_checkpoint_contacts(rd, plan, start_step)
         writer = ResultsWriter(rd)
         writer.truncate_after(start_step if restart_file else -1)
         conv = _Converter(rd, plan, writer)
@@ -437,6 +458,7 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
         seg.update(rc=rc, wall_time_s=dtw, cpu_time_s=_children_cpu() - cpu0,
                    finished_at=now_iso())
         segments.append(seg)
+        _restore_kept_contacts(rd)
         if rc == 0 and not errors:
             t_engine_end = t0 + dtw           # what follows is drumrheo's own time
             tc = time.monotonic()
