@@ -528,3 +528,53 @@ def plot_profiles(prof: LayerProfiles, path, title: str = "") -> Path:
                  fontsize=9)
     fig.tight_layout()
     return save_png(fig, path)
+
+
+def plot_overview(profs: list, path, title: str = "") -> Path:
+    """All runs' depth profiles in one figure: phi, u_y, and the two stress self-checks
+    (sigma_zz / weight above - 1, and sigma_y zeta / sigma_zz / tan theta - 1), bulk marked."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from continuum.io import save_png
+    fig, ax = plt.subplots(1, 4, figsize=(15, 4.8), sharey=True)
+    cmap = plt.get_cmap("viridis")
+    for i, p in enumerate(profs):
+        m, e = p.mean_fields(), p.errors()
+        zs = p.info["z_surface"]
+        zeta = (zs - p.z) / p.d
+        show = m["phi"] > 0.05
+        b = bulk_mask(p)
+        c = cmap(i / max(1, len(profs) - 1))
+        lab = f"{math.degrees(p.theta):.1f} deg"
+        ax[0].plot(m["phi"][show], zeta[show], color=c, label=lab)
+        ax[1].plot(m["u"][show, 1], zeta[show], color=c)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            w = m["sigma_zz"] / m["weight_zz"] - 1
+            r = m["mu"] / math.tan(p.theta) - 1
+            we = e["sigma_zz"] / m["weight_zz"]
+            re_ = e["mu"] / math.tan(p.theta)
+        ax[2].plot(w[b], zeta[b], color=c)
+        ax[2].fill_betweenx(zeta[b], (w - 2 * we)[b], (w + 2 * we)[b], color=c, alpha=0.15)
+        ax[3].plot(r[b], zeta[b], color=c)
+        ax[3].fill_betweenx(zeta[b], (r - 2 * re_)[b], (r + 2 * re_)[b], color=c, alpha=0.15)
+    for a in ax[2:]:
+        a.axvline(0, color="k", lw=0.8)
+        for x in (-0.02, 0.02):
+            a.axvline(x, color="r", ls=":", lw=0.8)
+    ax[0].set_xlabel("packing fraction phi")
+    ax[0].set_ylabel("depth zeta / d (0: free surface)")
+    ax[0].legend(fontsize=7)
+    ax[1].set_xlabel("u_y [m/s]")
+    ax[2].set_xlabel("sigma_zz / weight above - 1 (bulk, +-2 err)")
+    ax[3].set_xlabel("(sigma_y zeta / sigma_zz) / tan theta - 1 (bulk, +-2 err)")
+    ax[2].set_xlim(-0.08, 0.08)
+    ax[3].set_xlim(-0.15, 0.15)
+    ax[0].invert_yaxis()
+    k = profs[0].kernel if profs else {}
+    fig.suptitle((title or "depth profiles") + (f": {k.get('kernel', '')} kernel w = "
+                                                f"{k.get('width', 0) / profs[0].d:.2g} d, "
+                                                f"{profs[0].n_blocks} time blocks; red: +-2 %"
+                                                if profs else ""), fontsize=9)
+    fig.tight_layout()
+    return save_png(fig, path)

@@ -51,6 +51,8 @@ def register(subparsers, bench_subparsers) -> None:
                    help="numerics variants: compared with the fitted run at the same angle")
     p.add_argument("--summary", type=Path, default=None, metavar="JSON",
                    help="write the whole summary (per run, Bagnold check, variants) here")
+    p.add_argument("--profiles-plot", type=Path, default=None, metavar="PNG",
+                   help="all fitted runs' depth profiles and self-checks in one figure")
     _cg_options(p)
     p.set_defaults(func=cmd_rheology)
 
@@ -157,6 +159,9 @@ def cmd_rheology(args) -> int:
     if args.plot:
         out["plot"] = str(rheology.plot_law(law, profs, args.plot,
                                             title=f"{args.out.name}: {law['n_runs']} runs"))
+    if args.profiles_plot:
+        out["profiles_plot"] = str(coarse.plot_overview(profs, args.profiles_plot,
+                                                        title=f"{law['n_runs']} steady runs"))
     if args.summary:
         write_json(args.summary, {
             "law": {k: v for k, v in law.items() if k not in ("points", "bootstrap")},
