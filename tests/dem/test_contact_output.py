@@ -56,5 +56,5 @@ def test_sweep_cases_run_after_the_grid_with_stable_names(tmp_path):
         load_sweep(p)
     # the campaign sweep builds and validates
     camp = load_sweep(EX / "rheology-campaign.toml")
-    assert len(camp.runs) == 10
-    assert sum(1 for r in camp.runs if set(r.overrides) == {"scene.theta"}) == 7
+    assert len(camp.runs) == 9
+    assert sum(1 for r in camp.runs if set(r.overrides) == {"scene.theta"}) == 6
