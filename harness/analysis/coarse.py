@@ -189,10 +189,13 @@ def integrated_autocorrelation_time(x: np.ndarray, dt: float) -> float:
 def steady_test(t: np.ndarray, u: np.ndarray, n_blocks: int, g_along: float,
                 drift_tol: float = 0.05, accel_tol: float = 0.005) -> dict:
     """Steady or slowly accelerating? A straight line through the block means of the mean
-    downhill velocity U(t) gives the acceleration a (its error from the blocks' scatter about
-    the line). Steady iff the drift over the record |a| T / U <= ``drift_tol`` (I is then
-    known to drift_tol / 2) and |a| / (g sin theta) <= ``accel_tol`` (the unbalanced part of
-    the shear stress, i.e. the bias of mu = sigma_yz / sigma_zz)."""
+    downhill velocity U(t) gives the acceleration a, its error from the blocks' scatter about
+    the line (blocks at least 2 tau_int long, see :func:`auto_blocks`, so that they are
+    nearly independent). The flow is called steady unless it is shown to drift: the drift
+    over the record (|a| - 2 err) T / U must be <= ``drift_tol`` (I then moves by less than
+    ~drift_tol / 2) and (|a| - 2 err) / (g sin theta) <= ``accel_tol`` (the unbalanced share
+    of the shear stress, i.e. the bias of mu = sigma_yz / sigma_zz). Both the point values
+    and these 95 % lower bounds are logged."""
     t, u = np.asarray(t, float), np.asarray(u, float)
     nb = max(3, min(n_blocks, len(t) // 2))
     idx = np.array_split(np.arange(len(t)), nb)
@@ -206,16 +209,32 @@ def steady_test(t: np.ndarray, u: np.ndarray, n_blocks: int, g_along: float,
     a_err = float(math.sqrt(s2 / float(((tb - tb.mean()) ** 2).sum())))
     T = float(t[-1] - t[0]) if len(t) > 1 else 0.0
     U = float(u.mean())
+    a_lo = max(0.0, abs(a) - 2 * a_err)
     drift = abs(a) * T / abs(U) if U else float("inf")
+    drift_lo = a_lo * T / abs(U) if U else float("inf")
     acc = abs(a) / g_along if g_along else float("inf")
-    steady = bool(drift <= drift_tol and acc <= accel_tol)
+    acc_lo = a_lo / g_along if g_along else float("inf")
+    steady = bool(drift_lo <= drift_tol and acc_lo <= accel_tol)
     return {"steady": steady, "u_mean": U, "accel": a, "accel_err": a_err,
-            "drift_over_record": drift, "accel_over_g_sin_theta": acc, "record_s": T,
-            "n_blocks": nb, "drift_tol": drift_tol, "accel_tol": accel_tol,
+            "drift_over_record": drift, "drift_lower_95": drift_lo,
+            "accel_over_g_sin_theta": acc, "accel_over_g_sin_theta_lower_95": acc_lo,
+            "record_s": T, "n_blocks": nb, "drift_tol": drift_tol, "accel_tol": accel_tol,
             "decision": (f"{'steady' if steady else 'NOT steady'}: U = {U:.4g} m/s, "
-                         f"a = {a:.3g} +- {a_err:.2g} m/s^2 over {T:.3g} s: drift "
-                         f"{drift:.3g} (tol {drift_tol:g}), a/(g sin theta) {acc:.3g} "
-                         f"(tol {accel_tol:g})")}
+                         f"a = {a:.3g} +- {a_err:.2g} m/s^2 over {T:.3g} s ({nb} blocks): "
+                         f"drift {drift:.3g} (95 % lower bound {drift_lo:.3g}, tol "
+                         f"{drift_tol:g}), a/(g sin theta) {acc:.3g} (lower bound "
+                         f"{acc_lo:.3g}, tol {accel_tol:g})")}
+
+
+def auto_blocks(t, u, lo: int = 4, hi: int = 10) -> tuple[int, float]:
+    """Blocks of at least 2 tau_int of the layer's mean velocity (its slowest, collective
+    mode), between ``lo`` and ``hi`` of them: (n_blocks, tau_int)."""
+    t = np.asarray(t, float)
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else float("nan")
+    tau = integrated_autocorrelation_time(u, dt)
+    T = float(t[-1] - t[0]) if len(t) > 1 else 0.0
+    n = int(T // (2 * tau)) if math.isfinite(tau) and tau > 0 else hi
+    return max(lo, min(hi, n)), tau
 
 
 # ---------------------------------------------------------------------------------- layer
@@ -288,12 +307,19 @@ def _surface(z, phi, d):
     return float(z[k]), ref
 
 
+def _mean_u(s: dict) -> float:
+    """Mass-weighted mean downhill velocity of the mobile grains of one dump."""
+    mob = s["type"] != BASE_TYPE
+    return float(np.average(s["vel"][mob, 1], weights=s["radius"][mob] ** 3))
+
+
 def compute_layer_profiles(run_dir, kernel=None, dz: float | None = None,
-                           n_blocks: int = 10, skip: float = 0.0,
+                           n_blocks: int | None = None, skip: float = 0.0,
                            progress: bool = False) -> LayerProfiles:
     """Coarse-grain a finished layer run (results.h5 with /contacts) over its whole record
     (after ``skip`` s): grain fields from every dump, contact stress from every contact
-    snapshot, both split into ``n_blocks`` equal time blocks."""
+    snapshot, both split into ``n_blocks`` equal time blocks (None: :func:`auto_blocks`,
+    blocks of at least 2 tau_int of the layer's mean velocity, 4 to 10 of them)."""
     from tqdm import tqdm
     from harness.dem.store import load_results
     r = load_results(run_dir)
@@ -313,6 +339,10 @@ def compute_layer_profiles(run_dir, kernel=None, dz: float | None = None,
     t0 = float(r.time[0]) + skip
     kd = [k for k in range(len(r)) if r.time[k] >= t0 - 1e-12]
     kc = [k for k in range(len(r.contact_step)) if r.contact_time[k] >= t0 - 1e-12]
+    tau_auto = None
+    if n_blocks is None:
+        tu = [_mean_u(r.dump(k)) for k in kd]
+        n_blocks, tau_auto = auto_blocks(r.time[kd], np.array(tu))
     if len(kd) < 2 * n_blocks or len(kc) < n_blocks:
         raise InputError("--blocks", n_blocks, f"<= {min(len(kd) // 2, len(kc))} for this "
                          f"record ({len(kd)} dumps, {len(kc)} contact snapshots)")
@@ -341,7 +371,7 @@ def compute_layer_profiles(run_dir, kernel=None, dz: float | None = None,
             acc[key][b] += f[key]
         nd[b] += 1
         t_series.append(s["time"])
-        u_series.append(float(np.average(s["vel"][mob, 1], weights=s["radius"][mob] ** 3)))
+        u_series.append(_mean_u(s))
         if vol0 is None:
             vol0 = float((4 / 3 * np.pi * s["radius"][mob] ** 3).sum())
             types = dict(zip(s["id"].tolist(), s["type"].tolist()))
@@ -383,6 +413,8 @@ def compute_layer_profiles(run_dir, kernel=None, dz: float | None = None,
                      "surface z_s (phi = half its bulk value)",
         "n_dumps": len(kd), "n_contact_snapshots": len(kc), "record": [tmin, tmax],
         "block_s": (tmax - tmin) / n_blocks, "dump_interval": ddt, "contact_interval": cdt,
+        "blocks_rule": ("auto: blocks >= 2 tau_int of the mean velocity, 4-10"
+                        if tau_auto is not None else "given"),
         "t": t_series, "u_mean": u_series,
         "tau_int_u": integrated_autocorrelation_time(u_series, ddt),
         "tau_int_stress_ratio": integrated_autocorrelation_time(ratio_series, cdt),
@@ -443,6 +475,7 @@ def summary(prof: LayerProfiles, steady_kw: dict | None = None) -> dict:
                  "oscillation axis; continuum depth zeta = z_s - z (0 at the free surface, "
                  "h = z_s at the base); sigma_{y zeta} = -sigma_yz",
         "n_blocks": prof.n_blocks, "block_s": prof.info["block_s"],
+        "blocks_rule": prof.info.get("blocks_rule", ""),
         "n_dumps": prof.info["n_dumps"], "n_contact_snapshots": prof.info["n_contact_snapshots"],
         "tau_int_u": prof.info["tau_int_u"],
         "tau_int_stress_ratio": prof.info["tau_int_stress_ratio"],

@@ -21,8 +21,9 @@ def _cg_options(p) -> None:
     p.add_argument("--width", type=float, default=0.5,
                    help="kernel width in grain diameters (Gaussian: standard deviation, cut "
                         "at 3 widths; Lucy: support radius); default 0.5")
-    p.add_argument("--blocks", type=int, default=10,
-                   help="time blocks for the errors (default 10)")
+    p.add_argument("--blocks", type=int, default=None,
+                   help="time blocks for the errors (default: blocks of at least 2 tau_int "
+                        "of the layer's mean velocity, 4 to 10 of them)")
     p.add_argument("--skip", type=float, default=0.0,
                    help="seconds of the record left out at its start (default 0)")
 
@@ -64,7 +65,7 @@ def _profiles(run: Path, args):
         raise InputError("RUN_DIR", str(run), "a finished run folder (with results.h5)")
     if args.width <= 0:
         raise InputError("--width", args.width, "width > 0 [grain diameters]")
-    if args.blocks < 3:
+    if args.blocks is not None and args.blocks < 3:
         raise InputError("--blocks", args.blocks, "an integer >= 3")
     from harness.dem.store import load_results
     d = float(max(load_results(run).scene.get("grains", {}).get("diameters", [0.002])))
