@@ -167,3 +167,17 @@ def test_read_contacts_minimum_image_swap_and_duplicates(tmp_path):
     b = k[(4, 9)]                     # swapped to id_i < id_j: the force flips with it
     np.testing.assert_allclose(c["pos_i"][b], [0.010, 0.010, 0.012])
     np.testing.assert_allclose(c["force"][b], [0.0, -0.5, 1.0])
+
+
+def test_auto_blocks_are_two_correlation_times_long():
+    rng = np.random.default_rng(8)
+    a, n, dt = 0.95, 4000, 0.01            # tau_int = dt (1 + a) / (2 (1 - a)) = 0.195 s
+    e = rng.standard_normal(n)
+    x = np.zeros(n)
+    for i in range(1, n):
+        x[i] = a * x[i - 1] + e[i]
+    t = np.arange(n) * dt
+    nb, tau = coarse.auto_blocks(t, x, lo=4, hi=50)
+    assert tau == pytest.approx(0.195, rel=0.35)
+    assert nb == int(t[-1] // (2 * tau))
+    assert coarse.auto_blocks(t[:300], x[:300])[0] == 4       # short records: at least 4
