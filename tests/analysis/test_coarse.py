@@ -180,4 +180,4 @@ def test_auto_blocks_are_two_correlation_times_long():
     nb, tau = coarse.auto_blocks(t, x, lo=4, hi=500)
     assert tau == pytest.approx(0.195, rel=0.35)
     assert nb == int(t[-1] // (2 * tau))
-    assert coarse.auto_blocks(t[:80], x[:80])[0] == 4         # short records: at least 4
+    assert coarse.auto_blocks(t, np.sin(t / 10))[0] == 4     # slow drifts: at least 4 blocks
