@@ -143,8 +143,10 @@ def snapshot_fields(kernel, coord: HeightZ, pos, vel, radius, density: float) ->
     W = _weights(kernel, coord.grid, coord.project(pos)) / coord.area
     vel = np.asarray(vel, dtype=float)
     mv = m[:, None] * vel
-    return {"rho": W @ m, "phi": W @ vol, "p": W @ mv,
-            "K": np.einsum("gi,ia,ib->gab", W, mv, vel, optimize=True)}
+    n = len(m)
+    # one matrix product (BLAS) for the 9 components instead of an einsum over three indices
+    K = (W @ (mv[:, :, None] * vel[:, None, :]).reshape(n, 9)).reshape(-1, 3, 3)
+    return {"rho": W @ m, "phi": W @ vol, "p": W @ mv, "K": K}
 
 
 def line_weights(kernel, grid, qi, qj):
@@ -163,7 +165,8 @@ def contact_stress(kernel, coord: HeightZ, pos_i, pos_j, force) -> np.ndarray:
     """sigma^c_ab on the grid (n_grid, 3, 3), compressive positive: sum f_a r_b L / A."""
     r = np.asarray(pos_i, dtype=float) - np.asarray(pos_j, dtype=float)
     L = line_weights(kernel, coord.grid, coord.project(pos_i), coord.project(pos_j)) / coord.area
-    return np.einsum("gc,ca,cb->gab", L, np.asarray(force, dtype=float), r, optimize=True)
+    f = np.asarray(force, dtype=float)
+    return (L @ (f[:, :, None] * r[:, None, :]).reshape(len(f), 9)).reshape(-1, 3, 3)
 
 
 # ---------------------------------------------------------------------------------- time series
