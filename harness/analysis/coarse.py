@@ -64,15 +64,26 @@ class Gaussian:
     def _norm(self) -> float:
         return 2.0 * ndtr(self.cutoff) - 1.0 - 2.0 * self.support * self._g_cut
 
+    # evaluated inside the support only (most of a grid x grains matrix lies outside it)
     def w(self, q):
-        q = np.asarray(q, dtype=float)
-        out = np.exp(-0.5 * (q / self.width) ** 2) / (math.sqrt(2 * math.pi) * self.width)
-        return np.where(np.abs(q) < self.support, (out - self._g_cut) / self._norm, 0.0)
+        shape = np.shape(q)
+        q = np.atleast_1d(np.asarray(q, dtype=float))
+        out = np.zeros(q.shape)
+        m = np.abs(q) < self.support
+        qm = q[m]
+        out[m] = (np.exp(-0.5 * (qm / self.width) ** 2) / (math.sqrt(2 * math.pi) * self.width)
+                  - self._g_cut) / self._norm
+        return out.reshape(shape)
 
     def cdf(self, q):
-        q = np.clip(np.asarray(q, dtype=float), -self.support, self.support)
-        return (ndtr(q / self.width) - ndtr(-self.cutoff)
-                - self._g_cut * (q + self.support)) / self._norm
+        shape = np.shape(q)
+        q = np.atleast_1d(np.asarray(q, dtype=float))
+        out = (q >= self.support).astype(float)
+        m = np.abs(q) < self.support
+        qm = q[m]
+        out[m] = (ndtr(qm / self.width) - ndtr(-self.cutoff)
+                  - self._g_cut * (qm + self.support)) / self._norm
+        return out.reshape(shape)
 
     def describe(self) -> dict:
         return {"kernel": "gaussian (shifted to 0 at the cut)", "width": self.width,
@@ -339,17 +350,35 @@ def compute_layer_profiles(run_dir, kernel=None, dz: float | None = None,
     area = float(sc["lx"]) * float(sc["ly"])
     kernel = kernel or Gaussian(0.5 * d)
     dz = dz or d / 10
+    # everything in memory, the file opened once (a Results.dump per snapshot reopens it)
+    import h5py
+    with h5py.File(r.path, "r") as fh:
+        P = {n: fh[f"particles/{n}"][:] for n in ("id", "type", "radius", "pos", "vel")}
+        C = {n: fh[f"contacts/{n}"][:] for n in ("pos_i", "pos_j", "id", "force")}
+    off, coff = r.offsets, r._contact_offsets
+
+    def dump(k):
+        a, b = int(off[k]), int(off[k + 1])
+        out = {n: v[a:b] for n, v in P.items()}
+        out["time"] = float(r.time[k])
+        return out
+
+    def contacts(k):
+        a, b = int(coff[k]), int(coff[k + 1])
+        out = {n: v[a:b] for n, v in C.items()}
+        out["time"] = float(r.contact_time[k])
+        return out
     t0 = float(r.time[0]) + skip
     kd = [k for k in range(len(r)) if r.time[k] >= t0 - 1e-12]
     kc = [k for k in range(len(r.contact_step)) if r.contact_time[k] >= t0 - 1e-12]
     tau_auto = None
     if n_blocks is None:
-        tu = [_mean_u(r.dump(k)) for k in kd]
+        tu = [_mean_u(dump(k)) for k in kd]
         n_blocks, tau_auto = auto_blocks(r.time[kd], np.array(tu))
     if len(kd) < 2 * n_blocks or len(kc) < n_blocks:
         raise InputError("--blocks", n_blocks, f"<= {min(len(kd) // 2, len(kc))} for this "
                          f"record ({len(kd)} dumps, {len(kc)} contact snapshots)")
-    first = r.dump(kd[0])
+    first = dump(kd[0])
     mob0 = first["type"] != BASE_TYPE
     zmax = float(first["pos"][mob0, 2].max())
     zb = float(first["pos"][~mob0, 2].min()) if (~mob0).any() else 0.0
@@ -365,7 +394,7 @@ def compute_layer_profiles(run_dir, kernel=None, dz: float | None = None,
     t_series, u_series, vol0 = [], [], None
     types = None
     for k in tqdm(kd, desc="grains", disable=not progress, unit="dump"):
-        s = r.dump(k)
+        s = dump(k)
         mob = s["type"] != BASE_TYPE
         b = min(int(np.searchsorted(edges, s["time"], side="right")) - 1, n_blocks - 1)
         f = snapshot_fields(kernel, coord, s["pos"][mob], s["vel"][mob], s["radius"][mob],
@@ -381,7 +410,7 @@ def compute_layer_profiles(run_dir, kernel=None, dz: float | None = None,
     base_ids = np.array(sorted(i for i, t in types.items() if t == BASE_TYPE), dtype=np.int64)
     mu_series, tc_series = [], []
     for k in tqdm(kc, desc="contacts", disable=not progress, unit="snapshot"):
-        c = r.contacts(k)
+        c = contacts(k)
         # base-base pairs of the frozen base are not part of the material
         keep = ~(np.isin(c["id"][:, 0], base_ids) & np.isin(c["id"][:, 1], base_ids))
         b = min(int(np.searchsorted(edges, c["time"], side="right")) - 1, n_blocks - 1)
