@@ -637,9 +637,10 @@ def plot_overview(profs: list, path, title: str = "") -> Path:
     ax[3].set_xlim(-0.15, 0.15)
     ax[0].invert_yaxis()
     k = profs[0].kernel if profs else {}
+    nbs = sorted({p.n_blocks for p in profs})
     fig.suptitle((title or "depth profiles") + (f": {k.get('kernel', '')} kernel w = "
                                                 f"{k.get('width', 0) / profs[0].d:.2g} d, "
-                                                f"{profs[0].n_blocks} time blocks; red: +-2 %"
-                                                if profs else ""), fontsize=9)
+                                                f"{nbs[0]}-{nbs[-1]} time blocks per run; "
+                                                f"red: +-2 %" if profs else ""), fontsize=9)
     fig.tight_layout()
     return save_png(fig, path)
