@@ -5,7 +5,8 @@
 The self-checks are identities of the coarse-graining (mass; sigma_zz = the weight above;
 sigma_yz / sigma_zz = tan theta in steady flow); on this tiny, collisional layer (I ~ 0.7, a
 4 s record) they hold to their statistical errors, which the tolerances use (the campaign's
-1,146-grain runs meet the issue's 1 % / 2 % / 2 %, see dem_inputs/campaigns/rheology/)."""
+1,146-grain runs: mass 1e-7, weight 0.75-2.6 %, ratio +0.5-1.6 %, see
+dem_inputs/campaigns/rheology/README.md)."""
 from __future__ import annotations
 
 import json
@@ -104,6 +105,7 @@ def test_bad_input_one_line_before_any_work(tmp_path):
     assert "Traceback" not in out.stderr
 
 
+@pytest.mark.slow
 def test_kill9_in_the_record_resumes_the_contact_snapshots_bitwise(steady_run, tmp_path):
     """kill -9 of `drumrheo run` after a record checkpoint, then the same command: the contact
     snapshots are those of the uninterrupted run (1 rank: bitwise), none lost or doubled."""
