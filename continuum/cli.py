@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import sys
 
-from .cli_args import add_layer_args, emit as _emit, layer_from_args
+from .cli_args import add_layer_args, emit as _emit, layer_from_args, material_from_args
 from .io import save_png
 
 
@@ -72,6 +72,9 @@ def _cmd_steady(args) -> int:
     out = layer.summary()
     lo, hi = layer.admissible_theta_deg
     out.update({"theta_min_deg": lo, "theta_max_deg": hi})
+    mat = material_from_args(args)
+    if mat is not None:
+        out.update(steady_bands(layer, mat, n_samples=args.band_samples))
     if args.json:
         _emit(out)
     else:
@@ -79,6 +82,28 @@ def _cmd_steady(args) -> int:
         for k, v in out.items():
             print(f"  {k:>14} = {v:.6g}")
     return 0
+
+
+def steady_bands(layer, mat, n_samples: int = 200) -> dict:
+    """95 % bands of the steady state's I*, u_top, t_eta, C over laws sampled from the material's
+    uncertainty (samples without steady flow at this theta are dropped and counted)."""
+    from .errors import InputError
+    from .material import band
+    vals = {"i_star": [], "u_top": [], "t_eta": [], "C": []}
+    dropped = 0
+    samples = mat.samples(n_samples)
+    for s_ in samples:
+        try:
+            lay = mat.layer(layer.theta_deg, layer.h, d=layer.d, g=layer.g, law=s_)
+        except InputError:
+            dropped += 1
+            continue
+        for k in vals:
+            vals[k].append(getattr(lay, k))
+    out = {f"{k}_band": band(v) for k, v in vals.items()}
+    out.update({"material": mat.name, "material_file": mat.path, "band_source": mat.band_source,
+                "band_samples": len(samples), "band_dropped_no_flow": dropped, "band_level": 0.95})
+    return out
 
 
 def register(subparsers, bench_subparsers) -> None:
@@ -94,6 +119,8 @@ def register(subparsers, bench_subparsers) -> None:
 
     ps = csub.add_parser("steady", help="steady Bagnold state: I*, C, u_top, t_eta, admissible theta")
     add_layer_args(ps)
+    ps.add_argument("--band-samples", type=int, default=200,
+                    help="with --material: laws sampled for the 95%% bands of I*, u_top, t_eta (200)")
     ps.add_argument("--json", action="store_true")
     ps.set_defaults(func=_cmd_steady)
 

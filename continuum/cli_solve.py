@@ -19,7 +19,7 @@ def _cells(text: str):
     try:
         return int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"--cells must be 'auto' or an integer, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"must be 'auto' or an integer, got {text!r}") from None
 
 
 def register(continuum_subparsers, bench_subparsers=None) -> None:
@@ -30,7 +30,10 @@ def register(continuum_subparsers, bench_subparsers=None) -> None:
                     "on a graded finite-volume grid), run to its periodic steady state. One result "
                     "per frequency; compared with the closed-form linear response.")
     add_layer_args(p)
-    p.add_argument("--freq", type=float, nargs="+", required=True, help="forcing frequencies f [Hz]")
+    p.add_argument("--freq", type=float, nargs="+", default=None,
+                   help="forcing frequencies f [Hz], one solve each (or --spec / --run)")
+    from .cli_law import add_law_args
+    add_law_args(p)
     amp = p.add_mutually_exclusive_group()
     amp.add_argument("--amplitude-ratio", type=float,
                      help="base velocity amplitude as a fraction of u_top (default 1e-3)")
@@ -40,8 +43,11 @@ def register(continuum_subparsers, bench_subparsers=None) -> None:
                    help="phase phi_D of the base law x = A cos(2 pi f t + phi_D) [rad] (0)")
     s = p.add_argument_group("solver")
     s.add_argument("--cells", type=_cells, default="auto",
-                   help="grid cells, or 'auto' (120 up to tau = 3, ~tau^0.75 beyond)")
-    s.add_argument("--steps-per-period", type=int, default=50, help="time steps per period (50)")
+                   help="grid cells, or 'auto' (default: from tau and the amplitude; 120 up to tau ~ 2 "
+                        "at small amplitude)")
+    s.add_argument("--steps-per-period", type=_cells, default="auto",
+                   help="time steps per period of the fastest sinusoid, or 'auto' (default: from tau "
+                        "and the amplitude, 50-110 for tau <= 3, a <= 1)")
     s.add_argument("--method", choices=["bdf4", "bdf3", "bdf2"], default="bdf4",
                    help="BDF order (bdf4)")
     s.add_argument("--backend", choices=["numba", "numpy"], default="numba",
@@ -64,8 +70,17 @@ def _cmd_response(args) -> int:
 
     from .cli_args import layer_from_args
     from .errors import InputError, check_range
-    from .params import Forcing
+    from .params import BaseOscillation
 
+    from .cli_law import run_law_command, uses_law
+    if uses_law(args):
+        if any(getattr(args, k) is not None for k in ("amplitude_ratio", "amplitude_velocity",
+                                                        "amplitude_displacement")):
+            raise InputError("amplitude", "--amplitude-*", "not with --spec/--run (the spec's "
+                             "[[forcing.components]] give the amplitudes)")
+        return run_law_command(args, "response")
+    if not args.freq:
+        raise InputError("freq", None, "--freq F [F ...], or --spec SPEC.toml, or --run RUN_DIR")
     layer = layer_from_args(args)                       # validates theta etc. first
     kw = {}
     if args.amplitude_velocity is not None:
@@ -75,7 +90,7 @@ def _cmd_response(args) -> int:
     else:
         kw["ratio"] = 1e-3 if args.amplitude_ratio is None else args.amplitude_ratio
     check_range("phase", args.phase, None, None, unit="rad")
-    forcings = [Forcing(f, phase=args.phase, **kw) for f in args.freq]
+    forcings = [BaseOscillation(f, phase=args.phase, **kw) for f in args.freq]
     for fo in forcings:
         if not fo.velocity_amplitude(layer) > 0:
             raise InputError("amplitude", kw, "> 0", "zero amplitude: the phase lag is undefined")
@@ -91,6 +106,15 @@ def _cmd_response(args) -> int:
 
     from tqdm import tqdm
     from .bdf import SolverError
+    from .cli_args import material_from_args
+    mat = material_from_args(args)
+    band_layers = None
+    nb = args.band_samples
+    if nb is not None and (mat is None or not 2 <= nb <= 10000):
+        raise InputError("band_samples", nb, "2 <= band_samples <= 10000, with --material FILE")
+    if mat is not None:
+        from .material import sample_layers
+        band_layers, dropped = sample_layers(mat, layer, args.band_samples)
     results, failed = [], []
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RuntimeWarning)
@@ -108,8 +132,11 @@ def _cmd_response(args) -> int:
             results.append(r)
             if not r.converged:
                 failed.append(fo.f)
+            d = r.to_dict(profiles=args.profiles)
+            if band_layers is not None:       # the same solve for laws from the material's uncertainty
+                d.update(_band(band_layers, fo, args, mat, dropped))
+                r.phase_lag_band = d["phase_lag_band"]
             if args.json:
-                d = r.to_dict(profiles=args.profiles)
                 print(to_json(d), flush=True)
     for w in caught:
         print(f"drumrheo: warning: {w.message}", file=sys.stderr)
@@ -123,6 +150,27 @@ def _cmd_response(args) -> int:
               f"(see converged=false; raise --max-periods or refine)", file=sys.stderr)
         return 3
     return 0
+
+
+def _band(layers, fo, args, mat, dropped) -> dict:
+    from .bdf import SolverError
+    from .errors import InputError
+    from .material import band
+    from .response import solve_response
+    lags, amps, failed = [], [], 0
+    for lay in layers:
+        try:
+            r = solve_response(lay, fo, cells=args.cells, steps_per_period=args.steps_per_period,
+                               method=args.method, backend=args.backend, eps_phys=args.epsilon,
+                               max_periods=args.max_periods, on_fail="raise", accelerate=args.accelerate)
+        except (SolverError, InputError):
+            failed += 1
+            continue
+        lags.append(r.phase_lag_rad)
+        amps.append(r.amplitude_ratio)
+    return {"phase_lag_band": band(lags), "amplitude_ratio_band": band(amps), "band_used": len(lags),
+            "band_dropped_no_flow": dropped, "band_failed": failed, "band_source": mat.band_source,
+            "material": mat.name}
 
 
 def _print_table(layer, results) -> None:
