@@ -53,6 +53,7 @@ class RenderedDeck:
     extra: dict = field(default_factory=dict)
     dump_pattern: str = "dump/dump.*.bin"         # relative to run_dir (binary dump custom)
     mesh_dump_pattern: str | None = "dump/mesh.*.stl"   # drum only (engine's mesh)
+    contact_dump_pattern: str | None = None   # "dump/contacts.*.txt" with output.contact_rate
     scene_attrs: dict = field(default_factory=dict)
 
     @property
@@ -214,7 +215,10 @@ def _schedule_variables(spec: Spec) -> dict:
             "spin_tol": sch.spinup_tol, "spin_consecutive": sch.spinup_consecutive,
             "record_steps": _steps(sch.record, dt, de), "dump_every": de,
             "restart_every": _steps(out.checkpoint_interval, dt, de),
-            "mesh_dump": 1 if (out.mesh_dump and spec.scene.kind == "drum") else 0}
+            "mesh_dump": 1 if (out.mesh_dump and spec.scene.kind == "drum") else 0,
+            # contact snapshots (dump local) every k-th dump; 0 = none
+            "contact_every": (de * int(round(out.dump_rate / out.contact_rate))
+                              if out.contact_rate else 0)}
 
 
 def header_text(spec: Spec, variables: dict) -> str:
@@ -342,6 +346,8 @@ def _write(spec: Spec, out_dir, run_dir, resume: dict | None, name: str) -> Rend
                         scene=spec.scene.kind, max_steps=max_steps, nominal_steps=nominal,
                         extra={"timestep": ts.report(spec), "n_grains": v["ngrains"]},
                         mesh_dump_pattern=("dump/mesh.*.stl" if v["mesh_dump"] else None),
+                        contact_dump_pattern=("dump/contacts.*.txt" if v["contact_every"]
+                                              else None),
                         scene_attrs=scene_attrs(spec))
 
 
