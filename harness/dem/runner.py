@@ -225,6 +225,20 @@ def _progress_bar(total: int | None, initial: int, enabled: bool, desc: str):
                 disable=not enabled, dynamic_ncols=True, mininterval=0.5)
 
 
+def _children_cpu_s() -> float:
+    """User + system CPU seconds of this process's reaped children (the engine segments)."""
+    import resource
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return float(ru.ru_utime + ru.ru_stime)
+
+
+def engine_cpu_s(status: dict) -> tuple[float, int]:
+    """(CPU seconds of a run's engine segments, number of segments that did not record it:
+    killed before they were reaped, or older than the field; the sum is then a lower bound)."""
+    vals = [s.get("engine_cpu_s") for s in status.get("segments", [])]
+    return float(sum(v for v in vals if v is not None)), sum(v is None for v in vals)
+
+
 def _segment_screens(rd: RunDir) -> list[Path]:
     return sorted(rd.segments.glob("screen.*.txt"), key=lambda p: int(p.name.split(".")[1]))
 
@@ -395,6 +409,7 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
                 bar.update(s - bar.n)
 
         t0 = time.monotonic()
+        cpu0 = _children_cpu_s()
         proc = engine.launch(input_file, rd.path, screen, rd.segments / f"log.{k}.liggghts",
                              nprocs, on_line=on_line)
         seg = {"index": k, "start_step": start_step,
@@ -417,13 +432,16 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
 
         rc = _wait_converting(proc, poll)
         dtw = time.monotonic() - t0
+        cpu_seg = _children_cpu_s() - cpu0
         bar.close()
         wall += dtw
         text = screen.read_text(errors="replace") if screen.exists() else ""
         version = parse_version(text) or version
         plan.markers.update(parse_markers(text))
         errors = engine_errors(text)
-        seg.update(rc=rc, wall_time_s=dtw, finished_at=now_iso())
+        # the engine's own CPU time (all ranks: mpirun reaps them): on a shared machine the
+        # wall time says little about the cost of a run
+        seg.update(rc=rc, wall_time_s=dtw, engine_cpu_s=cpu_seg, finished_at=now_iso())
         segments.append(seg)
         if rc == 0 and not errors:
             t_engine_end = t0 + dtw           # what follows is drumrheo's own time

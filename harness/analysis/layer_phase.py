@@ -1,0 +1,342 @@
+"""Phase lag of the oscillated inclined layer from ALL grains of its top layer (results.h5).
+
+The camera route (``harness.tracks.from_dem`` + ``harness.analysis.phase``) sees the grains a
+camera would see; this one reads every mobile grain of every dump, so it is the reference the
+camera route is compared with, and it gives depth profiles too.
+
+Series (:func:`layer_series`)
+    per dump: the free surface z_s (``harness.tracks.flowstate.layer_surface``: mean over
+    downhill bins of the top of the highest grain), the **top layer** = mobile grains whose top
+    is within ``top_depth`` grain diameters of z_s, and the mean of their u_x (the oscillation
+    axis) and u_y (downhill) straight from the dumped velocities (no finite differences).
+    Time is on the oscillation law's clock (t = 0 at the record start n0).
+Fit (:func:`fit_response`)
+    u(t) = sum_k V_k cos(2 pi f_k t + psi_k) + nuisance + c by linear least squares at the
+    forced frequencies; the nuisance terms are the second-order combinations 2 f_i and
+    f_i +- f_j (a finite-amplitude response puts power there; unfitted it would be counted as
+    noise). The base's velocity is u_D = sum_k V_Dk cos(2 pi f_k t + phi_k + pi/2) (the
+    displacement x_D = sum A_k cos(2 pi f_k t + phi_k), V_D = 2 pi f A), so the grains' phase
+    is phi_P = psi - pi/2 and delta_phi = phi_D - phi_P (grains lagging positive), wrapped by
+    ``phase.wrap_lag``; the amplitude ratio is V/V_D.
+Intervals (both see collective and time-correlated noise: they work on the time series of the
+whole top layer's mean, not on a resample of grains)
+    * noise floor: the fit repeated with unforced probe frequencies k/T added
+      (``phase.probe_frequencies``: away from the forced ones and their second-order
+      combinations); the rms fitted amplitude sigma_V of the ``n_local`` probes nearest a
+      component is its noise (coloured noise: local); se(delta_phi) = sigma_V/(sqrt 2 V),
+      se(ratio) = sigma_V/(sqrt 2 V_D);
+    * moving-block bootstrap over time: the fit's residual is resampled in circular blocks of
+      ``block`` samples (default: 10 integrated autocorrelation times of the residual, at
+      least n^(1/3), at most n/6), added to the fitted signal and refitted; percentile
+      interval of delta_phi.
+    ``ci_low``/``ci_high`` are the wider of the two (each is reported on its own as well).
+    A bootstrap over grains (the drum demo's) misses the part of the noise the grains share;
+    tests/analysis/test_layer_phase.py measures the coverage of all three on synthetic layers.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+import numpy as np
+
+from continuum.errors import InputError
+from harness.analysis.phase import probe_frequencies, wrap_lag, wrap_pi
+
+TWO_PI = 2.0 * math.pi
+BASE_TYPE = 3            # the decks' frozen base grains
+
+
+# --- the law --------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class BaseLaw:
+    """The base's displacement x_D(t) = sum_k A_k cos(2 pi f_k t + phi_k) (our convention)."""
+    A: tuple
+    f: tuple
+    phi: tuple
+
+    @classmethod
+    def from_table(cls, table) -> "BaseLaw":
+        """From results' scene ``forcing``: rows (A, f, phase)."""
+        rows = [tuple(float(x) for x in r) for r in table]
+        if not rows:
+            raise InputError("scene.forcing", "[]", "at least one oscillation component")
+        return cls(tuple(r[0] for r in rows), tuple(r[1] for r in rows), tuple(r[2] for r in rows))
+
+    @property
+    def V(self) -> np.ndarray:
+        """Velocity amplitudes 2 pi f A [m/s]."""
+        return TWO_PI * np.asarray(self.f) * np.asarray(self.A)
+
+    def velocity(self, t) -> np.ndarray:
+        t = np.asarray(t, float)
+        return -sum(TWO_PI * f * A * np.sin(TWO_PI * f * t + p)
+                    for A, f, p in zip(self.A, self.f, self.phi))
+
+    def displacement(self, t) -> np.ndarray:
+        t = np.asarray(t, float)
+        return sum(A * np.cos(TWO_PI * f * t + p) for A, f, p in zip(self.A, self.f, self.phi))
+
+    def common_period(self, max_den: int = 1000) -> float:
+        """Smallest T with f_k T an integer for every k (frequencies read as fractions)."""
+        fr = [Fraction(f).limit_denominator(max_den) for f in self.f]
+        num = math.gcd(*[x.numerator for x in fr]) if len(fr) > 1 else fr[0].numerator
+        den = math.lcm(*[x.denominator for x in fr]) if len(fr) > 1 else fr[0].denominator
+        return float(Fraction(den, num))
+
+
+def second_order(freqs, f_max: float, tol: float) -> list[float]:
+    """2 f_i, f_i + f_j, |f_i - f_j| inside (tol, f_max), none within ``tol`` of a forced
+    frequency or of each other."""
+    fs = [float(f) for f in freqs]
+    cand = [2 * f for f in fs] + [a + b for i, a in enumerate(fs) for b in fs[i + 1:]] \
+        + [abs(a - b) for i, a in enumerate(fs) for b in fs[i + 1:]]
+    out: list[float] = []
+    for c in sorted(cand):
+        if not tol < c < f_max:
+            continue
+        if any(abs(c - f) < tol for f in fs + out):
+            continue
+        out.append(c)
+    return out
+
+
+# --- the fit ----------------------------------------------------------------------------------
+def _design(t, freqs):
+    cols = []
+    for f in freqs:
+        w = TWO_PI * f * t
+        cols += [np.cos(w), np.sin(w)]
+    cols.append(np.ones_like(t))
+    return np.column_stack(cols)
+
+
+def _lag_ratio(beta, law: BaseLaw):
+    """delta_phi, amplitude ratio, V and phi_P per forced component from the cos/sin
+    coefficients ``beta`` (p,) or (p, B) (then each output is (nf, B))."""
+    nf = len(law.f)
+    beta = np.asarray(beta, float)
+    a, b = beta[0:2 * nf:2], beta[1:2 * nf:2]
+    shape = (nf,) + (1,) * (beta.ndim - 1)
+    V = np.hypot(a, b)
+    psi = np.arctan2(-b, a)                      # u = V cos(wt + psi)
+    phi_p = wrap_pi(psi - 0.5 * math.pi)
+    lag = wrap_lag(np.asarray(law.phi).reshape(shape) - phi_p)
+    return (np.atleast_1d(lag), np.atleast_1d(V / law.V.reshape(shape)), np.atleast_1d(V),
+            np.atleast_1d(phi_p))
+
+
+def integrated_autocorrelation_time(x: np.ndarray, dt: float) -> float:
+    """tau_int = dt (1/2 + sum_k rho_k), summed to the first rho_k <= 0."""
+    x = np.asarray(x, float) - np.mean(x)
+    n = x.size
+    if n < 4 or not np.any(x):
+        return float("nan")
+    F = np.fft.rfft(x, 2 * n)
+    ac = np.fft.irfft(F * np.conj(F))[:n]
+    ac = ac / ac[0]
+    neg = np.nonzero(ac[1:n // 2] <= 0)[0]
+    m = int(neg[0]) + 1 if neg.size else n // 2
+    return float(dt * (0.5 + ac[1:m].sum()))
+
+
+def block_length(resid, dt: float) -> int:
+    """Default block: 10 integrated autocorrelation times, at least n^(1/3), at most n/6."""
+    n = resid.size
+    ti = integrated_autocorrelation_time(resid, dt)
+    b = 10.0 * ti / dt if math.isfinite(ti) else 1.0
+    return int(min(max(math.ceil(b), math.ceil(n ** (1 / 3))), max(n // 6, 1)))
+
+
+def block_bootstrap(resid: np.ndarray, block: int, n_boot: int, rng) -> np.ndarray:
+    """(n, n_boot) circular moving-block resamples of ``resid``."""
+    n = resid.size
+    nb = math.ceil(n / block)
+    starts = rng.integers(0, n, size=(n_boot, nb))
+    idx = (starts[:, :, None] + np.arange(block)[None, None, :]).reshape(n_boot, -1)[:, :n] % n
+    return resid[idx].T
+
+
+def fit_response(t, u, law: BaseLaw, *, n_boot: int = 400, block: int | None = None,
+                 ci: float = 0.95, n_probe: int = 24, n_local: int = 4, seed: int = 0,
+                 f_max: float | None = None, iid_bootstrap: bool = False) -> list[dict]:
+    """delta_phi, amplitude ratio and their intervals per forced component of ``law`` for the
+    velocity series u(t) [m/s] sampled at t [s] on the law's clock (uniform sampling).
+
+    Returns one dict per component: f, phase_lag_rad, amplitude_ratio, V_grains, phi_grains,
+    ci_low/ci_high (the wider of the two intervals), ci_noise_low/high, se_phi_noise,
+    se_ratio_noise, noise_floor_m_s, snr, ci_block_low/high, block_s, record_s, n_samples.
+    ``iid_bootstrap`` adds ci_iid_low/high (residuals resampled one by one: blind to time
+    correlation; for the tests' comparison only)."""
+    t = np.asarray(t, float)
+    u = np.asarray(u, float)
+    ok = np.isfinite(u)
+    t, u = t[ok], u[ok]
+    n = t.size
+    if n < 16:
+        raise InputError("velocity series", f"{n} samples", ">= 16 samples")
+    dt = float(np.median(np.diff(t)))
+    T = float(t[-1] - t[0]) + dt
+    fnyq = 0.5 / dt
+    fmax = min(f_max if f_max is not None else 0.45 / dt, 0.45 / dt)
+    if max(law.f) >= fnyq:
+        raise InputError("forcing.frequency", max(law.f), f"< Nyquist {fnyq:g} Hz of the dumps")
+    forced = list(law.f)
+    nuis = second_order(forced, fmax, 0.75 / T)
+    X = _design(t, forced + nuis)
+    pinv = np.linalg.pinv(X)
+    beta = pinv @ u
+    model = X @ beta
+    resid = u - model
+    lag, ratio, V, phi_p = _lag_ratio(beta, law)
+    # noise floor at unforced probes
+    probes = probe_frequencies(forced, T, fmax, n_probe)
+    probes = [p for p in probes if all(abs(p - q) > 0.75 / T for q in nuis)]
+    local = [float("nan")] * len(forced)
+    if probes:
+        Xp = _design(t, forced + nuis + probes)
+        bp = np.linalg.lstsq(Xp, u, rcond=None)[0]
+        k0 = 2 * (len(forced) + len(nuis))
+        cp = bp[k0:k0 + 2 * len(probes)]
+        amp = np.hypot(cp[0::2], cp[1::2])
+        pf = np.asarray(probes)
+        local = [float(np.sqrt(np.mean(amp[np.argsort(np.abs(pf - f))[:n_local]] ** 2)))
+                 for f in forced]
+    # sigma_V is estimated from 2 n_local quadratures: Student's t with that many degrees of
+    # freedom (the normal quantile covered 0.92 instead of 0.95 with 4 probes, measured)
+    z = _t_quantile(ci, 2 * min(n_local, max(len(probes), 1)))
+    a = 0.5 * (1.0 - ci)
+    # moving-block bootstrap over time
+    b = block if block is not None else block_length(resid, dt)
+    rng = np.random.default_rng(seed)
+    R = block_bootstrap(resid, b, n_boot, rng)
+    B = pinv @ (model[:, None] + R)                          # (p, n_boot)
+    lag_b = _lag_ratio(B, law)[0].T                           # (n_boot, nf)
+    lag_b = lag[None, :] + wrap_pi(lag_b - lag[None, :])     # unwrapped around the estimate
+    if iid_bootstrap:
+        Ri = resid[rng.integers(0, n, size=(n, n_boot))]
+        Bi = pinv @ (model[:, None] + Ri)
+        lag_i = _lag_ratio(Bi, law)[0].T
+        lag_i = lag[None, :] + wrap_pi(lag_i - lag[None, :])
+    out = []
+    for j, f in enumerate(forced):
+        sig = local[j]
+        se_n = sig / (math.sqrt(2.0) * V[j]) if V[j] > 0 else float("inf")
+        lo_n, hi_n = float(lag[j] - z * se_n), float(lag[j] + z * se_n)
+        lo_b, hi_b = (float(x) for x in np.quantile(lag_b[:, j], [a, 1 - a]))
+        lo, hi = min(lo_n, lo_b), max(hi_n, hi_b)
+        row = {"f": float(f), "phase_lag_rad": float(lag[j]), "ci_low": lo, "ci_high": hi,
+               "amplitude_ratio": float(ratio[j]), "V_base": float(law.V[j]),
+               "V_grains": float(V[j]), "phi_grains": float(phi_p[j]), "phi_base": float(law.phi[j]),
+               "ci_noise_low": lo_n, "ci_noise_high": hi_n, "se_phi_noise": se_n,
+               "se_ratio_noise": sig / (math.sqrt(2.0) * float(law.V[j])),
+               "noise_floor_m_s": sig, "snr": float(V[j] / sig) if sig > 0 else float("inf"),
+               "ci_block_low": lo_b, "ci_block_high": hi_b, "block_s": b * dt,
+               "se_phi_block": float(np.std(lag_b[:, j])),
+               "record_s": T, "n_samples": int(n), "n_boot": int(n_boot), "ci_level": ci,
+               "n_probe": len(probes), "n_nuisance": len(nuis)}
+        if iid_bootstrap:
+            lo_i, hi_i = np.quantile(lag_i[:, j], [a, 1 - a])
+            row.update(ci_iid_low=float(lo_i), ci_iid_high=float(hi_i))
+        out.append(row)
+    return out
+
+
+def _t_quantile(ci: float, dof: int) -> float:
+    from scipy.stats import t as student_t
+    return float(student_t.ppf(0.5 + 0.5 * ci, dof))
+
+
+# --- the series of a run ----------------------------------------------------------------------
+@dataclass
+class LayerSeries:
+    """Per-dump means of a layer run on the law's clock."""
+    t: np.ndarray                # (K,) s, law clock
+    ux_top: np.ndarray           # (K,) mean u_x of the top layer [m/s]
+    uy_top: np.ndarray           # (K,) mean u_y (downhill) of the top layer [m/s]
+    n_top: np.ndarray            # (K,) grains in the top layer
+    z_surface: np.ndarray        # (K,) m, free surface above the base's highest centre
+    law: BaseLaw
+    theta: float
+    h: float                     # spec depth [m]
+    d: float                     # mean grain diameter [m]
+    base_check: float            # max |stored base displacement - law - const| [m]
+    meta: dict = field(default_factory=dict)
+
+    def window(self, skip: float = 1.0, length: float | None = None) -> np.ndarray:
+        """Indices of the analysed window: after ``skip`` s, the longest whole number of the
+        law's common period (or exactly ``length`` s) that the record holds."""
+        dt = float(np.median(np.diff(self.t)))
+        T_c = self.law.common_period()
+        avail = self.t[-1] + dt - (self.t[0] + skip)
+        L = length if length is not None else math.floor(avail / T_c + 1e-9) * T_c
+        if not (L > 0 and L <= avail + 1e-9):
+            raise InputError("window", f"{length if length is not None else avail:g} s",
+                             f"0 < length <= {avail:g} s after skipping {skip:g} s "
+                             f"(common period {T_c:g} s)")
+        nL = int(round(L / dt))
+        i0 = int(np.searchsorted(self.t, self.t[0] + skip - 1e-9 * dt))
+        i1 = i0 + nL
+        if i1 > self.t.size:          # keep the end of the record, drop from the start
+            i0, i1 = self.t.size - nL, self.t.size
+        return np.arange(i0, i1)
+
+
+def layer_series(run_dir, top_depth: float = 1.0, progress: bool = True) -> LayerSeries:
+    """Top-layer means of every dump of a finished layer run (see module docstring)."""
+    from harness.dem.store import load_results
+    from harness.tracks.flowstate import layer_surface
+    from harness.tracks.from_dem import phase_reference_time
+    try:
+        res = load_results(run_dir)
+    except FileNotFoundError as exc:
+        raise InputError("RUN_DIR", str(run_dir), "a finished run folder with results.h5",
+                         str(exc)) from None
+    scene = dict(res.scene or {})
+    if str(res.attrs.get("scene", scene.get("kind", ""))) != "layer":
+        raise InputError("RUN_DIR", str(run_dir), "an inclined-layer run (scene kind 'layer')")
+    law = BaseLaw.from_table(scene.get("forcing", []))
+    theta = float(scene["theta"])
+    t_ref = phase_reference_time(res.attrs)
+    t = np.asarray(res.time, float) - t_ref
+    K = t.size
+    ux, uy, nt, zs = (np.full(K, np.nan) for _ in range(4))
+    it = range(K)
+    if progress:
+        from tqdm import tqdm
+        it = tqdm(it, desc="top layer", unit="dump", file=sys.stderr)
+    d_mean = float("nan")
+    for k in it:
+        dmp = res.dump(k)
+        m = np.asarray(dmp["type"]) != BASE_TYPE
+        pos, vel, r = dmp["pos"][m], dmp["vel"][m], dmp["radius"][m]
+        if k == 0:
+            d_mean = 2.0 * float(np.mean(r))
+        surf = layer_surface(pos, r, theta)
+        top = pos[:, 2] + r >= surf.a - top_depth * d_mean
+        ux[k], uy[k], nt[k], zs[k] = vel[top, 0].mean(), vel[top, 1].mean(), top.sum(), surf.a
+    disp = np.asarray(res.drum_displacement, float)
+    dev = disp - law.displacement(t)
+    base_check = float(np.max(np.abs(dev - np.median(dev)))) if K else float("nan")
+    return LayerSeries(t, ux, uy, nt, zs, law, theta, float(scene.get("depth", scene.get("h", 0.0))),
+                       d_mean, base_check, {"run_dir": str(run_dir), "top_depth_d": top_depth,
+                                            "t_ref": t_ref, "n_dumps": int(K)})
+
+
+def top_layer_rows(series: LayerSeries, skip: float = 1.0, length: float | None = None,
+                   n_boot: int = 400, seed: int = 0) -> list[dict]:
+    """``fit_response`` of the top layer's u_x over the analysed window, with u_top (mean u_y
+    of the top layer over the window), a = V_D/u_top, t_eta and tau (mu = tan theta)."""
+    from continuum.params import t_eta_from_u_top
+    idx = series.window(skip, length)
+    rows = fit_response(series.t[idx], series.ux_top[idx], series.law, n_boot=n_boot, seed=seed)
+    u_top = float(np.mean(series.uy_top[idx]))
+    mu = math.tan(series.theta)
+    t_eta = float(t_eta_from_u_top(u_top, mu, series.theta))
+    for r in rows:
+        r.update(source="top_layer", u_top=u_top, a=r["V_base"] / u_top, t_eta=t_eta,
+                 tau=t_eta * r["f"], theta_deg=math.degrees(series.theta),
+                 n_top_mean=float(np.mean(series.n_top[idx])), window_start_s=float(series.t[idx[0]]))
+    return rows

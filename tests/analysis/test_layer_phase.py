@@ -1,0 +1,116 @@
+"""harness.analysis.layer_phase on synthetic layers with known truth.
+
+References: a pure time delay of the base's own velocity (delta_phi = 2 pi f dt exactly), and
+coverage of the 95 % intervals measured over repeated noisy records (binomial bounds) with
+noise that is time-correlated and shared by all grains (the collective motion the drum demo
+showed): the time-based intervals must cover, a bootstrap over grains and an i.i.d. bootstrap
+over time must not.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from harness.analysis.layer_phase import (BaseLaw, block_bootstrap, fit_response,
+                                          integrated_autocorrelation_time, second_order)
+from harness.analysis.phase import wrap_lag
+
+LAW = BaseLaw((0.0477, 0.0159, 0.00424, 0.00255), (1 / 3, 1.0, 3.0, 5.0), (0.0, 0.3, -1.0, 2.0))
+LAG = np.array([0.4, 1.0, 2.2, 3.0])
+RATIO = np.array([0.9, 0.7, 0.3, 0.15])
+DT = 1 / 200
+T6 = np.arange(1200) * DT                       # 6 s: whole periods of every component
+
+
+def response(t, lag=LAG, ratio=RATIO):
+    V = LAW.V * ratio
+    return sum(V[k] * np.cos(2 * np.pi * LAW.f[k] * t + LAW.phi[k] + np.pi / 2 - lag[k])
+               for k in range(len(LAW.f)))
+
+
+def ou(n, tc, sd, rng, m=1):
+    """(n, m) Ornstein-Uhlenbeck noise sampled every DT, correlation time tc, sd."""
+    a = math.exp(-DT / tc)
+    e = rng.normal(size=(n, m)) * sd * math.sqrt(1 - a * a)
+    x = np.empty((n, m))
+    x[0] = rng.normal(size=m) * sd
+    for i in range(1, n):
+        x[i] = a * x[i - 1] + e[i]
+    return x
+
+
+def test_delay_of_the_base_velocity_is_the_exact_lag():
+    dt_delay = 0.013
+    u = 0.4 + LAW.velocity(T6 - dt_delay)
+    rows = fit_response(T6, u, LAW, n_boot=50)
+    for r, f in zip(rows, LAW.f):
+        assert r["phase_lag_rad"] == pytest.approx(wrap_lag(2 * np.pi * f * dt_delay), abs=1e-9)
+        assert r["amplitude_ratio"] == pytest.approx(1.0, abs=1e-9)
+
+
+def test_second_order_harmonics_do_not_move_the_fit():
+    # a finite-amplitude response: power at 2 f_i and f_i +- f_j (the nuisance terms)
+    u = response(T6) + sum(0.01 * np.cos(2 * np.pi * f * T6 + 0.7)
+                           for f in second_order(LAW.f, 50.0, 0.1))
+    rows = fit_response(T6, u, LAW, n_boot=50)
+    assert [r["phase_lag_rad"] for r in rows] == pytest.approx(LAG.tolist(), abs=1e-9)
+    assert [r["amplitude_ratio"] for r in rows] == pytest.approx(RATIO.tolist(), abs=1e-9)
+
+
+def test_second_order_set():
+    s = second_order([1.0, 3.0], 10.0, 0.1)
+    assert s == pytest.approx([2.0, 4.0, 6.0])          # 3-1 = 2 = 2*1 once; 3+1; 2*3
+
+
+def test_block_bootstrap_keeps_blocks_and_length():
+    x = np.arange(100.0)
+    R = block_bootstrap(x, 10, 5, np.random.default_rng(0))
+    assert R.shape == (100, 5)
+    d = np.diff(R, axis=0) % 100
+    assert np.mean(d == 1) >= 0.89                      # inside blocks: consecutive samples
+
+
+def test_autocorrelation_time_of_ou():
+    rng = np.random.default_rng(3)
+    x = ou(200_000, 0.05, 1.0, rng)[:, 0]
+    # OU: tau_int = sum rho_k dt - dt/2 + dt ~ tc for tc >> dt
+    assert integrated_autocorrelation_time(x, DT) == pytest.approx(0.05, rel=0.15)
+
+
+@pytest.mark.slow
+def test_coverage_with_collective_time_correlated_noise():
+    """60 records x 4 components of a 50-grain top layer whose noise is a shared
+    (collective) slow part, a shared fast part and each grain's own part."""
+    rng = np.random.default_rng(11)
+    n_rec, n_grain, n_boot = 60, 50, 200
+    hit = {"ci": 0, "noise": 0, "block": 0, "iid": 0, "grains": 0}
+    widths = []
+    for rec in range(n_rec):
+        shared = ou(T6.size, 0.4, 0.006, rng)[:, 0] + ou(T6.size, 0.03, 0.008, rng)[:, 0]
+        own = ou(T6.size, 0.02, 0.05, rng, n_grain)                     # (n, grains)
+        ug = 0.3 + response(T6)[:, None] + shared[:, None] + own
+        u = ug.mean(axis=1)
+        rows = fit_response(T6, u, LAW, n_boot=n_boot, seed=rec, iid_bootstrap=True)
+        # the drum demo's interval: grains resampled with replacement, the mean refitted
+        idx = rng.integers(0, n_grain, size=(n_boot, n_grain))
+        W = np.stack([np.bincount(i, minlength=n_grain) for i in idx], axis=1) / n_grain
+        from harness.analysis.layer_phase import _design, _lag_ratio
+        X = _design(T6, list(LAW.f) + second_order(LAW.f, 90.0, 0.75 / 6.0))
+        lag_g = _lag_ratio(np.linalg.pinv(X) @ (ug @ W), LAW)[0]            # (nf, n_boot)
+        for k, r in enumerate(rows):
+            g = r["phase_lag_rad"] + (lag_g[k] - r["phase_lag_rad"] + np.pi) % (2 * np.pi) - np.pi
+            lo_g, hi_g = np.quantile(g, [0.025, 0.975])
+            hit["grains"] += lo_g <= LAG[k] <= hi_g
+            hit["ci"] += r["ci_low"] <= LAG[k] <= r["ci_high"]
+            hit["noise"] += r["ci_noise_low"] <= LAG[k] <= r["ci_noise_high"]
+            hit["block"] += r["ci_block_low"] <= LAG[k] <= r["ci_block_high"]
+            hit["iid"] += r["ci_iid_low"] <= LAG[k] <= r["ci_iid_high"]
+        widths.append([r["ci_high"] - r["ci_low"] for r in rows])
+    n = 4 * n_rec
+    cov = {k: v / n for k, v in hit.items()}
+    print("coverage", cov, "mean 95 % widths", np.mean(widths, axis=0))
+    # 240 intervals: binomial sd 0.014 at 0.95
+    assert cov["ci"] >= 0.91
+    assert cov["noise"] >= 0.90
+    assert cov["grains"] <= 0.75          # blind to the shared noise
+    assert cov["iid"] <= 0.75             # blind to the time correlation
