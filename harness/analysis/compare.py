@@ -302,7 +302,19 @@ def _fmt_band(fs) -> str:
     return f"{len(fs)} probes {min(fs):.2f}-{max(fs):.2f} Hz"
 
 
-def run_compare(runs, out, camera=None, n_boot=300, progress=True) -> dict:
+def run_compare(runs, out, camera=None, n_boot=300, progress=True, **layer_kw) -> dict:
+    """Drum runs: the report above. Inclined-layer runs (all of ``runs``): the layer report of
+    ``harness.analysis.layer_compare.compare_layer_runs`` (``layer_kw``: baseline, skip,
+    material, with_camera=True|False)."""
+    from harness.analysis.layer_compare import compare_layer_runs, is_layer_run
+    kinds = [is_layer_run(r) for r in runs]
+    if any(kinds):
+        if not all(kinds):
+            raise InputError("RUN_DIR", ", ".join(str(r) for r, k in zip(runs, kinds) if not k),
+                             "runs of one kind: all inclined layers or all drums")
+        return compare_layer_runs(runs, out, n_boot=n_boot, progress=progress, **layer_kw)
+    if layer_kw.get("baseline"):
+        raise InputError("--baseline", layer_kw["baseline"], "only for inclined-layer runs")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results = []

@@ -17,6 +17,12 @@ def register(subparsers, bench_subparsers) -> None:
     p.add_argument("--json", action="store_true",
                    help="one JSON object per run and frequency, then a summary object")
     p.add_argument("--n-boot", type=int, default=300)
+    p.add_argument("--baseline", default=None, metavar="RUN",
+                   help="layer runs: the run the others are numerics-independence changes of")
+    p.add_argument("--skip", type=float, default=1.0,
+                   help="layer runs: seconds of the record not analysed (switch-on), default 1")
+    p.add_argument("--no-camera", action="store_true",
+                   help="layer runs: all top-layer grains only (no camera route)")
     add_camera_options(p)
     p.set_defaults(func=cmd_compare)
 
@@ -33,8 +39,26 @@ def cmd_compare(args) -> int:
     from harness.analysis.compare import run_compare
     from harness.cli.tracks import camera_from_args
     out = args.out or str(Path("runs") / f"report-{Path(args.runs[0]).name}")
+    from harness.analysis.layer_compare import is_layer_run
+    if all(is_layer_run(r) for r in args.runs):
+        from continuum.errors import check_range
+        check_range("--skip", args.skip, 0, 1e4, lo_open=False, unit="s")
+        s = run_compare(args.runs, out, n_boot=args.n_boot, progress=not args.json,
+                        baseline=args.baseline, skip=args.skip, with_camera=not args.no_camera)
+        if args.json:
+            from harness.cli import emit_json
+            for x in s["rows"]:
+                emit_json(x)
+            emit_json({"report": s["report"], "figures": s["figures"],
+                       "independence": s["independence"]})
+        else:
+            print(f"layer report: {s['report']}/summary.md")
+            for x in s["rows"]:
+                print(f"{x['run']:>24} {x['source']:>9} f={x['f']:.4g} Hz tau={x['tau']:.3f} "
+                      f"dphi={x['phase_lag_rad']:.3f} [{x['ci_low']:.3f}, {x['ci_high']:.3f}]")
+        return 0
     s = run_compare(args.runs, out, camera_from_args(args), n_boot=args.n_boot,
-                    progress=not args.json)
+                    progress=not args.json, baseline=args.baseline)
     if args.json:
         from harness.cli import emit_json
         for r in s["runs"]:

@@ -1,0 +1,400 @@
+"""Layer runs against the mu(I) continuum: what ``drumrheo compare`` does for inclined layers.
+
+Per run (:func:`layer_run`), over one analysed window (after ``skip`` s of switch-on transient,
+the longest whole number of the law's common period):
+
+* ``top_layer``: every grain of the top layer (``harness.analysis.layer_phase``): delta_phi and
+  amplitude ratio per forced component with the noise-floor and moving-block intervals;
+* ``camera``: the camera-visible grains through the tracks format and the same analysis as
+  video (``harness.tracks.from_dem`` + ``harness.analysis.phase.analyse``) on the same window;
+  ``ci_low/ci_high`` the wider of its bootstrap over tracks and its noise-floor interval;
+* the continuum at the run's state: tau = t_eta f with t_eta = 3 u_top/(2 tan(theta) g cos(theta))
+  from the top layer's measured u_top; the linear closed form (``continuum.linear``) always,
+  ``phase_lag_continuum_rad`` = the finite-amplitude layer at exactly the run's superposed
+  forcing with the DEM material's law when a material is given (:func:`continuum_at_forcing`);
+* the record-length study: the same fits on the two halves of the window (CI width against
+  record length; the cost of each length from the run's engine CPU seconds).
+
+Several runs (:func:`compare_layer_runs`): the rows of every (run, component, source), the
+numerics-independence entries against a ``baseline`` run (the change read from the specs),
+figures and ``summary.json`` / ``summary.md``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from continuum.errors import InputError
+from continuum.io import atomic_write_text, save_png, write_json
+
+ROW_KEYS = ("run", "f", "tau", "a", "source", "phase_lag_rad", "ci_low", "ci_high",
+            "phase_lag_continuum_rad", "cpu_min")
+INDEPENDENCE_KEYS = ("change", "phase_lag_rad", "ci_low", "ci_high", "baseline_phase_lag_rad")
+
+
+def is_layer_run(run_dir) -> bool:
+    p = Path(run_dir) / "spec.toml"
+    try:
+        return tomllib.loads(p.read_text()).get("scene", {}).get("kind") == "layer"
+    except (OSError, tomllib.TOMLDecodeError):
+        return False
+
+
+# --- cost ---------------------------------------------------------------------------------------
+def run_cost(run_dir) -> dict:
+    """Engine CPU seconds of a run (status.json segments), split into the preparation (fill,
+    settle, spin-up) and the record by steps. A segment without its CPU time (killed before
+    it was reaped, or older than the field) is estimated at the CPU per step of the others."""
+    st = json.loads((Path(run_dir) / "status.json").read_text())
+    m = st.get("markers", {})
+    n0 = m.get("record_start.step") or m.get("oscillation_start_step")
+    n_end = m.get("record_start.end_step") or m.get("end_step")
+    segs = st.get("segments", [])
+    bounds = [s.get("start_step", 0) or 0 for s in segs[1:]] + [n_end]
+    known_cpu = known_steps = 0.0
+    missing_steps = 0.0
+    for s, b in zip(segs, bounds):
+        steps = float((b or 0) - (s.get("start_step", 0) or 0))
+        if s.get("engine_cpu_s") is not None:
+            known_cpu += s["engine_cpu_s"]
+            known_steps += steps
+        else:
+            missing_steps += max(steps, 0.0)
+    per_step = known_cpu / known_steps if known_steps > 0 else float("nan")
+    total = known_cpu + missing_steps * per_step
+    rec_steps = float(n_end - n0) if (n0 is not None and n_end is not None) else float("nan")
+    return {"cpu_s": total, "cpu_s_measured": known_cpu, "steps_estimated": missing_steps,
+            "cpu_s_per_step": per_step, "record_steps": rec_steps,
+            "prep_cpu_s": total - rec_steps * per_step, "record_cpu_s": rec_steps * per_step,
+            "dt": m.get("record_start.dt"), "wall_s": st.get("wall_time_s")}
+
+
+# --- the continuum at the run's forcing -----------------------------------------------------------
+def continuum_at_forcing(run_dir, law, u_top: float, theta: float, h: float, d: float,
+                         material=None, profiles: bool = False) -> dict:
+    """The continuum for the run: the linear closed form at tau = t_eta f always; the
+    finite-amplitude superposed solve with the DEM material's law when ``material`` is given."""
+    from continuum import linear
+    from continuum.params import t_eta_from_u_top
+    t_eta = t_eta_from_u_top(u_top, math.tan(theta), theta)
+    tau = t_eta * np.asarray(law.f)
+    out = {"t_eta": t_eta, "tau": tau.tolist(), "u_top": u_top,
+           "linear_phase_lag_rad": linear.phase_lag(tau).tolist(),
+           "linear_amplitude_ratio": linear.amplitude_ratio(tau).tolist(),
+           "phase_lag_rad": [None] * len(law.f), "amplitude_ratio": [None] * len(law.f),
+           "finite_amplitude": None}
+    if material is None:
+        out["finite_amplitude"] = ("not computed: no material file given (the finite-amplitude "
+                                   "solve needs the DEM material's mu(I))")
+    return out
+
+
+# --- one run ------------------------------------------------------------------------------------
+def _wider(r):
+    lo = np.nanmin([r.get("ci_low", np.nan), r.get("ci_noise_low", np.nan)])
+    hi = np.nanmax([r.get("ci_high", np.nan), r.get("ci_noise_high", np.nan)])
+    return float(lo), float(hi)
+
+
+def camera_rows(run_dir, series, idx, out_tracks: Path, n_boot: int, progress: bool) -> list[dict]:
+    """The camera-visible grains over the same window, through the video analysis."""
+    from harness.analysis.phase import analyse
+    from harness.dem.store import load_results
+    from harness.tracks import format as T
+    from harness.tracks.camera import Camera
+    from harness.tracks.from_dem import dem_to_tracks, periods
+    res = load_results(run_dir)
+    dtd = float(np.median(np.diff(res.time)))
+    cam = Camera(fps=1.0 / dtd, duration=len(idx) * dtd, start=float(res.time[idx[0]]),
+                 image_width=None, image_height=None).resolve(*periods(res))
+    tr = dem_to_tracks(res, cam, run_path=str(run_dir), progress=progress)
+    T.write_tracks(out_tracks, tr)
+    rows = []
+    for p in analyse(tr, n_boot=n_boot, f_hint=list(series.law.f)):
+        d = p.to_json()
+        lo, hi = _wider(d)
+        d.update(source="camera", ci_boot_low=d["ci_low"], ci_boot_high=d["ci_high"],
+                 ci_low=lo, ci_high=hi, u_top_camera=d.pop("u_top"))
+        rows.append(d)
+    return rows
+
+
+def record_length_study(series, idx, n_boot: int, cost: dict) -> list[dict]:
+    """CI widths of the top-layer fit on the whole window and on its two halves (whole common
+    periods when the window holds an even number of them), with the CPU each length costs."""
+    from harness.analysis.layer_phase import fit_response
+    out = []
+    n = len(idx)
+    dt = float(np.median(np.diff(series.t)))
+    T_c = series.law.common_period()
+    halves = [idx[: n // 2], idx[n // 2:]] if round(n * dt / T_c) % 2 == 0 else []
+    per_s = cost["cpu_s_per_step"] / cost["dt"] if cost.get("dt") else float("nan")
+    for name, parts in (("full", [idx]), ("half", halves)):
+        if not parts:
+            continue
+        fits = [fit_response(series.t[p], series.ux_top[p], series.law, n_boot=n_boot, seed=i)
+                for i, p in enumerate(parts)]
+        L = len(parts[0]) * dt
+        for k, f in enumerate(series.law.f):
+            w = [x[k]["ci_high"] - x[k]["ci_low"] for x in fits]
+            out.append({"window": name, "record_s": L, "f": float(f), "ci_width_rad": float(np.mean(w)),
+                        "ci_width_each": w, "n_windows": len(parts),
+                        "cpu_min": (cost["prep_cpu_s"] + L * per_s) / 60.0,
+                        "record_cpu_min": L * per_s / 60.0})
+    return out
+
+
+def layer_run(run_dir, out_dir: Path, *, skip: float = 1.0, n_boot: int = 400, material=None,
+              with_camera: bool = True, progress: bool = True) -> dict:
+    from harness.analysis.layer_phase import layer_series, top_layer_rows
+    run_dir = Path(run_dir)
+    name = run_dir.name
+    series = layer_series(run_dir, progress=progress)
+    idx = series.window(skip)
+    top = top_layer_rows(series, skip=skip, n_boot=n_boot)
+    u_top = top[0]["u_top"]
+    cost = run_cost(run_dir)
+    cont = continuum_at_forcing(run_dir, series.law, u_top, series.theta, series.h, series.d,
+                                material=material)
+    cam = []
+    if with_camera:
+        (out_dir / "tracks").mkdir(parents=True, exist_ok=True)
+        cam = camera_rows(run_dir, series, idx, out_dir / "tracks" / f"{name}.h5", n_boot, progress)
+    rows = []
+    for src in (top, cam):
+        for k, r in enumerate(src):
+            x = {"run": name, "f": float(series.law.f[k]), "tau": cont["tau"][k],
+                 "a": float(series.law.V[k] / u_top), "source": r["source"],
+                 "phase_lag_rad": r["phase_lag_rad"], "ci_low": r["ci_low"], "ci_high": r["ci_high"],
+                 "phase_lag_continuum_rad": cont["phase_lag_rad"][k],
+                 "cpu_min": cost["cpu_s"] / 60.0,
+                 "amplitude_ratio": r["amplitude_ratio"],
+                 "amplitude_ratio_continuum": cont["amplitude_ratio"][k],
+                 "phase_lag_linear_rad": cont["linear_phase_lag_rad"][k],
+                 "amplitude_ratio_linear": cont["linear_amplitude_ratio"][k]}
+            x.update({kk: v for kk, v in r.items() if kk not in x and not isinstance(v, list)})
+            rows.append(x)
+    study = record_length_study(series, idx, n_boot, cost)
+    fig = plot_series(series, idx, top, out_dir / f"series_{name}.png")
+    return {"run": name, "run_dir": str(run_dir), "theta_deg": math.degrees(series.theta),
+            "h": series.h, "d": series.d, "u_top": u_top, "t_eta": cont["t_eta"],
+            "window_s": [float(series.t[idx[0]]), float(series.t[idx[-1]])], "skip_s": skip,
+            "n_top_mean": top[0]["n_top_mean"], "base_check_m": series.base_check,
+            "cost": cost, "continuum": cont, "rows": rows, "record_length": study,
+            "spec": _spec(run_dir), "figure": str(fig)}
+
+
+def _spec(run_dir) -> dict:
+    try:
+        return tomllib.loads((Path(run_dir) / "spec.toml").read_text())
+    except (OSError, tomllib.TOMLDecodeError):
+        return {}
+
+
+def _flat(d: dict, prefix="") -> dict:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flat(v, key + "."))
+        elif isinstance(v, list) and v and isinstance(v[0], dict):
+            for i, x in enumerate(v):
+                out.update(_flat(x, f"{key}[{i}]."))
+        else:
+            out[key] = v
+    return out
+
+
+def spec_change(base: dict, other: dict) -> str:
+    """The fields in which two specs differ (name excluded), as 'field: a -> b; ...'."""
+    a, b = _flat(base), _flat(other)
+    diffs = [f"{k}: {a.get(k)} -> {b.get(k)}" for k in sorted(set(a) | set(b))
+             if k != "name" and a.get(k) != b.get(k)]
+    return "; ".join(diffs) if diffs else "none"
+
+
+def independence(results: list[dict], baseline: str) -> list[dict]:
+    """One entry per (changed run, component) of the top layer against the baseline run."""
+    base = next((r for r in results if r["run"] == baseline or r["run_dir"] == baseline), None)
+    if base is None:
+        raise InputError("--baseline", baseline, f"one of the compared runs {[r['run'] for r in results]}")
+    bt = {x["f"]: x for x in base["rows"] if x["source"] == "top_layer"}
+    out = []
+    for r in results:
+        if r is base or r["theta_deg"] != base["theta_deg"]:
+            continue
+        change = spec_change(base["spec"], r["spec"])
+        for x in r["rows"]:
+            if x["source"] != "top_layer" or x["f"] not in bt:
+                continue
+            b = bt[x["f"]]
+            half = 0.5 * math.hypot(x["ci_high"] - x["ci_low"], b["ci_high"] - b["ci_low"])
+            out.append({"change": change, "run": r["run"], "f": x["f"], "tau": x["tau"],
+                        "phase_lag_rad": x["phase_lag_rad"], "ci_low": x["ci_low"],
+                        "ci_high": x["ci_high"], "baseline_phase_lag_rad": b["phase_lag_rad"],
+                        "baseline_ci_low": b["ci_low"], "baseline_ci_high": b["ci_high"],
+                        "shift_rad": x["phase_lag_rad"] - b["phase_lag_rad"],
+                        "within_ci": abs(x["phase_lag_rad"] - b["phase_lag_rad"]) <= half,
+                        "ci_of_difference_half_rad": half})
+    return out
+
+
+# --- figures ----------------------------------------------------------------------------------
+def plot_series(series, idx, rows, png):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    t = series.t[idx]
+    fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    ax[0].plot(t, series.law.velocity(t), "-", color="C0", lw=1, label="base u_D (the law)")
+    ax[0].plot(t, series.ux_top[idx], ".", ms=2, color="C3", label="top layer: mean u_x")
+    fit = sum(r["V_grains"] * np.cos(2 * np.pi * r["f"] * t + r["phi_grains"] + np.pi / 2) for r in rows)
+    ax[0].plot(t, fit + np.mean(series.ux_top[idx]) - np.mean(fit), "-", color="k", lw=0.8, label="fit")
+    ax[0].set_ylabel("u_x [m/s]")
+    ax[0].legend(fontsize=7, loc="upper right")
+    ax[1].plot(t, series.uy_top[idx], "-", color="C2", lw=0.8, label="top layer: mean u_y (downhill)")
+    ax[1].set_ylabel("u_y [m/s]")
+    ax[1].set_xlabel("t on the law's clock [s]")
+    ax[1].legend(fontsize=7)
+    lag = ", ".join(f"{r['f']:.3g} Hz: {r['phase_lag_rad']:.3f} [{r['ci_low']:.3f}, {r['ci_high']:.3f}]"
+                    for r in rows)
+    ax[0].set_title(f"θ = {math.degrees(series.theta):.1f}°, δφ (95 %) {lag}", fontsize=8)
+    fig.tight_layout()
+    return save_png(fig, png)
+
+
+def figures(results: list[dict], out: Path, indep: list[dict]) -> dict:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from continuum import linear
+    paths = {}
+    rows = [x for r in results for x in r["rows"]]
+    taus = [x["tau"] for x in rows]
+    tg = np.linspace(0, 1.15 * max(taus + [0.3]), 300)
+    fig, ax = plt.subplots(1, 2, figsize=(12, 5))
+    ax[0].plot(tg, linear.phase_lag(tg), "k-", lw=1, label="continuum, linear (closed form)")
+    ax[1].plot(tg, linear.amplitude_ratio(tg), "k-", lw=1, label="continuum, linear")
+    for i, r in enumerate(results):
+        for src, mk, dx in (("top_layer", "o", 0.0), ("camera", "s", 0.01)):
+            xs = [x for x in r["rows"] if x["source"] == src]
+            if not xs:
+                continue
+            tau = np.array([x["tau"] for x in xs]) * (1 + dx)
+            y = np.array([x["phase_lag_rad"] for x in xs])
+            e = np.array([[x["phase_lag_rad"] - x["ci_low"], x["ci_high"] - x["phase_lag_rad"]] for x in xs]).T
+            ax[0].errorbar(tau, y, yerr=np.maximum(e, 0), fmt=mk, color=f"C{i}", mfc="none" if src == "camera" else None,
+                           capsize=2, label=f"{r['run']} ({r['theta_deg']:.0f}°) {src}")
+            ax[1].plot(tau, [x["amplitude_ratio"] for x in xs], mk, color=f"C{i}",
+                       mfc="none" if src == "camera" else None, label=f"{r['run']} {src}")
+            fa = [x["phase_lag_continuum_rad"] for x in xs]
+            if all(v is not None for v in fa):
+                ax[0].plot(tau, fa, "x", color=f"C{i}", ms=8, label=f"{r['run']}: continuum at its forcing")
+    ax[0].set_xlabel("τ = t_η f (t_η from the top layer's u_top, μ = tanθ)")
+    ax[0].set_ylabel("δφ [rad] (95 % CI)")
+    ax[1].set_xlabel("τ")
+    ax[1].set_ylabel("amplitude ratio (top layer / base)")
+    ax[0].legend(fontsize=6)
+    ax[1].legend(fontsize=6)
+    fig.tight_layout()
+    paths["dphi_vs_tau"] = str(save_png(fig, out / "dphi_vs_tau.png"))
+    # record length
+    study = [(r["run"], s) for r in results for s in r["record_length"]]
+    if study:
+        fig, ax = plt.subplots(figsize=(6.5, 4.5))
+        for j, f in enumerate(sorted({s["f"] for _, s in study})):
+            pts = sorted((s["cpu_min"], s["ci_width_rad"]) for _, s in study if s["f"] == f)
+            ax.loglog(*zip(*pts), "o-", color=f"C{j}", label=f"{f:.3g} Hz")
+        ax.axhline(0.06, color="k", ls="--", lw=0.8, label="±0.03 rad")
+        ax.set_xlabel("CPU minutes per curve (preparation + record)")
+        ax.set_ylabel("95 % CI width of δφ [rad]")
+        ax.set_title("speed against error (top layer; record length)", fontsize=9)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        paths["speed_vs_error"] = str(save_png(fig, out / "speed_vs_error.png"))
+    if indep:
+        fig, ax = plt.subplots(figsize=(6.5, 4.5))
+        changes = sorted({x["change"] for x in indep})
+        for j, c in enumerate(changes):
+            xs = [x for x in indep if x["change"] == c]
+            ax.errorbar([x["tau"] for x in xs], [x["shift_rad"] for x in xs],
+                        yerr=[x["ci_of_difference_half_rad"] for x in xs], fmt="o", capsize=3,
+                        color=f"C{j}", label=c[:60])
+        ax.axhline(0, color="k", lw=0.8)
+        ax.set_xlabel("τ")
+        ax.set_ylabel("δφ(changed) − δφ(baseline) [rad], 95 %")
+        ax.legend(fontsize=6)
+        fig.tight_layout()
+        paths["independence"] = str(save_png(fig, out / "independence.png"))
+    return paths
+
+
+def markdown(summary: dict) -> str:
+    L = ["# Oscillated inclined layer: DEM δφ against the μ(I) continuum", "",
+         "δφ = φ_D − φ_P (grains lagging the base positive), wrapped to [−π/2, 3π/2); 95 % "
+         "intervals: top layer = the wider of the noise floor at unforced k/T (Student t) and a "
+         "moving-block bootstrap over time; camera = the wider of the bootstrap over tracks and "
+         "its noise floor. τ = t_η f, t_η = 3 u_top/(2 tanθ g cosθ) with the top layer's u_top "
+         "(φ does not enter).", ""]
+    for r in summary["runs"]:
+        c = r["cost"]
+        L += [f"## {r['run']}", "",
+              f"- θ = {r['theta_deg']:.2f}°, h = {r['h'] * 1e3:.1f} mm, d = {r['d'] * 1e3:.2f} mm; "
+              f"u_top = {r['u_top']:.4f} m/s (top layer, {r['n_top_mean']:.0f} grains), "
+              f"t_η = {r['t_eta']:.4f} s",
+              f"- window {r['window_s'][0]:.3f}–{r['window_s'][1]:.3f} s on the law's clock "
+              f"(first {r['skip_s']:g} s skipped); base against the law: {r['base_check_m']:.2g} m",
+              f"- engine CPU {c['cpu_s'] / 60:.2f} min ({c['cpu_s_measured'] / 60:.2f} measured, "
+              f"{c['steps_estimated']:.0f} steps estimated); record {c['record_cpu_s'] / 60:.2f} min",
+              f"- continuum: {r['continuum'].get('finite_amplitude') or 'finite amplitude at the run forcing'}",
+              "", "| source | f [Hz] | τ | a | δφ [rad] | 95 % CI | δφ continuum | δφ linear | ratio | ratio linear | SNR |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for x in r["rows"]:
+            fa = x["phase_lag_continuum_rad"]
+            L.append(f"| {x['source']} | {x['f']:.4g} | {x['tau']:.3f} | {x['a']:.3f} | "
+                     f"{x['phase_lag_rad']:.3f} | [{x['ci_low']:.3f}, {x['ci_high']:.3f}] | "
+                     f"{'—' if fa is None else f'{fa:.3f}'} | {x['phase_lag_linear_rad']:.3f} | "
+                     f"{x['amplitude_ratio']:.3f} | {x['amplitude_ratio_linear']:.3f} | "
+                     f"{x.get('snr', float('nan')):.1f} |")
+        L += ["", "Record length (top layer): " + "; ".join(
+            f"{s['record_s']:.1f} s: {s['f']:.3g} Hz ±{s['ci_width_rad'] / 2:.3f} rad "
+            f"({s['cpu_min']:.1f} CPU-min)" for s in r["record_length"]), ""]
+    if summary.get("independence"):
+        L += ["## Numerics independence (top layer)", "",
+              "| change | f [Hz] | δφ [rad] | 95 % CI | baseline δφ | shift | within CI |", "|---|---|---|---|---|---|---|"]
+        for x in summary["independence"]:
+            L.append(f"| {x['change']} | {x['f']:.4g} | {x['phase_lag_rad']:.3f} | [{x['ci_low']:.3f}, "
+                     f"{x['ci_high']:.3f}] | {x['baseline_phase_lag_rad']:.3f} | {x['shift_rad']:+.3f} | "
+                     f"{'yes' if x['within_ci'] else 'NO'} |")
+        L.append("")
+    L += ["## Figures", ""] + [f"![{k}]({Path(p).name})" for k, p in summary["figures"].items()] + [""]
+    return "\n".join(L)
+
+
+def compare_layer_runs(runs, out, *, baseline: str | None = None, skip: float = 1.0,
+                       n_boot: int = 400, material=None, with_camera: bool = True,
+                       progress: bool = True) -> dict:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    results = []
+    for i, rd in enumerate(runs):
+        if progress:
+            print(f"[compare] layer run {i + 1}/{len(runs)}: {rd}", file=sys.stderr, flush=True)
+        results.append(layer_run(rd, out, skip=skip, n_boot=n_boot, material=material,
+                                 with_camera=with_camera, progress=progress))
+    indep = independence(results, baseline) if baseline else []
+    paths = figures(results, out, indep)
+    for r in results:
+        paths[f"series_{r['run']}"] = r.pop("figure")
+    rows = [{k: x[k] for k in ROW_KEYS} | {kk: v for kk, v in x.items() if kk not in ROW_KEYS}
+            for r in results for x in r["rows"]]
+    summary = {"report": str(out), "figures": paths, "rows": rows, "independence": indep,
+               "runs": results}
+    write_json(out / "summary.json", summary)
+    atomic_write_text(out / "summary.md", markdown(summary))
+    return summary

@@ -1,0 +1,117 @@
+"""drumrheo compare on inclined-layer runs: a real tiny layer (LIGGGHTS, 248 grains) through
+both routes (all top-layer grains; camera tracks + the video analysis), the report's contract
+keys, the run's engine CPU time, and the independence bookkeeping.
+
+References: the stored base displacement against the spec's law (exact up to a constant);
+the two routes against each other (the camera sees a subset of the same top layer: their
+lags must agree within the combined interval); the engine's CPU time against its wall time.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harness.analysis.layer_compare import ROW_KEYS, independence, spec_change
+
+REPO = Path(__file__).resolve().parents[2]
+EX = REPO / "dem_inputs" / "examples"
+
+
+@pytest.fixture(scope="module")
+def layer_run(tmp_path_factory):
+    from harness.dem.runner import run_spec
+    from harness.dem.spec import Spec
+    # tiny-layer with two components on T = 0.2 s (5 and 15 Hz; 10, 20 Hz are second order)
+    # and 0.6 s of record (three common periods after a 0.0 s skip window of 0.6 s)
+    s = Spec.from_toml(EX / "tiny-layer.toml").replace(**{
+        "forcing.components": [{"frequency": 5.0, "amplitude": 0.6e-3, "phase": 0.0},
+                               {"frequency": 15.0, "amplitude": 0.1e-3, "phase": 0.5}],
+        "schedule.record": 0.6, "output.dump_rate": 250.0})
+    root = tmp_path_factory.mktemp("layer-compare")
+    os.environ.setdefault("OMPI_ALLOW_RUN_AS_ROOT", "1")
+    os.environ.setdefault("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+    st = run_spec(s, root / "runs", name="tiny-osc", progress=False)
+    assert st["state"] == "done", st.get("error")
+    return root / "runs" / "tiny-osc"
+
+
+@pytest.mark.engine
+def test_compare_layer_run_both_routes(layer_run, tmp_path):
+    from harness.analysis.compare import run_compare
+    s = run_compare([layer_run], tmp_path / "rep", n_boot=100, progress=False, skip=0.0)
+    doc = json.loads((tmp_path / "rep" / "summary.json").read_text())    # strict JSON
+    assert (tmp_path / "rep" / "summary.md").is_file()
+    for k in ("dphi_vs_tau", "speed_vs_error", "series_tiny-osc"):
+        assert Path(s["figures"][k]).is_file()
+    rows = doc["rows"]
+    assert {r["source"] for r in rows} == {"top_layer", "camera"}
+    assert len(rows) == 4                        # 2 components x 2 sources
+    for r in rows:
+        assert list(r)[:len(ROW_KEYS)] == list(ROW_KEYS)
+        assert r["ci_low"] <= r["phase_lag_rad"] <= r["ci_high"]
+    run = doc["runs"][0]
+    # the stored base displacement is the law (up to the deck's constant offset)
+    assert run["base_check_m"] < 1e-12
+    # the engine's CPU seconds are recorded and cannot exceed its wall time (1 rank)
+    c = run["cost"]
+    assert c["steps_estimated"] == 0
+    assert 0 < c["cpu_s"] <= 1.05 * c["wall_s"]
+    assert rows[0]["cpu_min"] == pytest.approx(c["cpu_s"] / 60)
+    # the two routes see the same top layer: their lags agree within the combined interval
+    top = {r["f"]: r for r in rows if r["source"] == "top_layer"}
+    for r in (x for x in rows if x["source"] == "camera"):
+        t = top[r["f"]]
+        half = math.hypot(r["ci_high"] - r["ci_low"], t["ci_high"] - t["ci_low"]) / 2
+        d = (r["phase_lag_rad"] - t["phase_lag_rad"] + math.pi) % (2 * math.pi) - math.pi
+        assert abs(d) <= half, (r["f"], r["phase_lag_rad"], t["phase_lag_rad"], half)
+    # tau from the top layer's u_top: t_eta = 3 u_top / (2 tan(theta) g cos(theta))
+    th = math.radians(run["theta_deg"])
+    assert run["t_eta"] == pytest.approx(3 * run["u_top"] / (2 * math.tan(th) * 9.81 * math.cos(th)),
+                                         rel=1e-3)
+
+
+@pytest.mark.engine
+def test_compare_cli_layer_json_and_bad_skip(layer_run, tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    base = [sys.executable, "-m", "harness.cli", "compare", str(layer_run), "--out", str(tmp_path / "c")]
+    p = subprocess.run(base + ["--skip", "-1"], capture_output=True, text=True, env=env, timeout=120)
+    assert p.returncode == 2
+    assert "--skip" in p.stderr and "-1" in p.stderr and "Traceback" not in p.stderr
+    p = subprocess.run(base + ["--json", "--no-camera", "--skip", "0", "--n-boot", "50"],
+                       capture_output=True, text=True, env=env, timeout=300)
+    assert p.returncode == 0, p.stderr
+    lines = [json.loads(x) for x in p.stdout.splitlines()]
+    assert [x["source"] for x in lines[:-1]] == ["top_layer", "top_layer"]
+    assert "independence" in lines[-1]
+
+
+def test_spec_change_names_the_changed_fields():
+    a = {"name": "x", "grains": {"youngs_modulus": 5e6}, "scene": {"lx": 0.02},
+         "forcing": {"components": [{"frequency": 1.0}]}}
+    b = {"name": "y", "grains": {"youngs_modulus": 2e7}, "scene": {"lx": 0.02},
+         "forcing": {"components": [{"frequency": 1.0}]}}
+    assert spec_change(a, b) == "grains.youngs_modulus: 5000000.0 -> 20000000.0"
+    assert spec_change(a, a) == "none"
+
+
+def test_independence_entries():
+    def run(name, lag, lo, hi, E):
+        return {"run": name, "run_dir": name, "theta_deg": 26.0,
+                "spec": {"grains": {"youngs_modulus": E}},
+                "rows": [{"source": "top_layer", "f": 1.0, "tau": 0.3, "phase_lag_rad": lag,
+                          "ci_low": lo, "ci_high": hi}]}
+    res = [run("base", 1.00, 0.95, 1.05, 5e6), run("E4", 1.02, 0.97, 1.07, 2e7)]
+    ind = independence(res, "base")
+    assert len(ind) == 1
+    x = ind[0]
+    assert x["change"] == "grains.youngs_modulus: 5000000.0 -> 20000000.0"
+    assert x["baseline_phase_lag_rad"] == 1.00 and x["phase_lag_rad"] == 1.02
+    assert x["ci_of_difference_half_rad"] == pytest.approx(math.hypot(0.1, 0.1) / 2)
+    assert x["within_ci"]
