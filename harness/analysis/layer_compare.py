@@ -149,8 +149,40 @@ def record_length_study(series, idx, n_boot: int, cost: dict) -> list[dict]:
     return out
 
 
+def speed_vs_error(results: list[dict], target: float = 0.03) -> list[dict]:
+    """CPU minutes per curve against the CI half-width per component: the measured record
+    lengths (full window and its halves) and, from the full window, the record length and
+    CPU that ``target`` rad (95 % half-width) needs if the half-width falls as L^(-1/2)
+    (checked by the halves: ``halves_ratio`` = half-window width / full width, sqrt 2 for
+    that law) and, a model only, as 1/V at twice the velocity amplitude."""
+    out = []
+    for r in results:
+        c = r["cost"]
+        rate = c["cpu_s_per_step"] / c["dt"] if c.get("dt") else float("nan")   # CPU s per sim s
+        by_f = {}
+        for s in r["record_length"]:
+            by_f.setdefault(s["f"], {})[s["window"]] = s
+        for f, w in by_f.items():
+            full = w["full"]
+            half = w.get("half")
+            hw = full["ci_width_rad"] / 2
+            L_need = full["record_s"] * (hw / target) ** 2
+            row = {"run": r["run"], "f": f, "tau": next(x["tau"] for x in r["rows"] if x["f"] == f),
+                   "record_s": full["record_s"], "ci_half_rad": hw, "cpu_min": full["cpu_min"],
+                   "half_record_ci_half_rad": half["ci_width_rad"] / 2 if half else None,
+                   "half_record_cpu_min": half["cpu_min"] if half else None,
+                   "halves_ratio": half["ci_width_rad"] / full["ci_width_rad"] if half else None,
+                   "record_s_for_target": L_need,
+                   "cpu_min_for_target": (c["prep_cpu_s"] + L_need * rate) / 60.0,
+                   "record_s_for_target_at_2x_amplitude_model": L_need / 4.0,
+                   "cpu_min_for_target_at_2x_amplitude_model": (c["prep_cpu_s"] + L_need / 4.0 * rate) / 60.0,
+                   "cpu_s_per_sim_s": rate, "prep_cpu_min": c["prep_cpu_s"] / 60.0, "target_rad": target}
+            out.append(row)
+    return out
+
+
 def layer_run(run_dir, out_dir: Path, *, skip: float = 1.0, n_boot: int = 400, material=None,
-              with_camera: bool = True, progress: bool = True) -> dict:
+              with_camera: bool = True, progress: bool = True, tracks_dir=None) -> dict:
     from harness.analysis.layer_phase import layer_series, top_layer_rows
     run_dir = Path(run_dir)
     name = run_dir.name
@@ -163,8 +195,9 @@ def layer_run(run_dir, out_dir: Path, *, skip: float = 1.0, n_boot: int = 400, m
                                 material=material)
     cam = []
     if with_camera:
-        (out_dir / "tracks").mkdir(parents=True, exist_ok=True)
-        cam = camera_rows(run_dir, series, idx, out_dir / "tracks" / f"{name}.h5", n_boot, progress)
+        td = Path(tracks_dir) if tracks_dir is not None else out_dir / "tracks"
+        td.mkdir(parents=True, exist_ok=True)
+        cam = camera_rows(run_dir, series, idx, td / f"{name}.h5", n_boot, progress)
     rows = []
     for src in (top, cam):
         for k, r in enumerate(src):
@@ -184,6 +217,7 @@ def layer_run(run_dir, out_dir: Path, *, skip: float = 1.0, n_boot: int = 400, m
     return {"run": name, "run_dir": str(run_dir), "theta_deg": math.degrees(series.theta),
             "h": series.h, "d": series.d, "u_top": u_top, "t_eta": cont["t_eta"],
             "window_s": [float(series.t[idx[0]]), float(series.t[idx[-1]])], "skip_s": skip,
+            "window_len_s": len(idx) * float(np.median(np.diff(series.t))),
             "n_top_mean": top[0]["n_top_mean"], "base_check_m": series.base_check,
             "cost": cost, "continuum": cont, "rows": rows, "record_length": study,
             "spec": _spec(run_dir), "figure": str(fig)}
@@ -218,16 +252,23 @@ def spec_change(base: dict, other: dict) -> str:
     return "; ".join(diffs) if diffs else "none"
 
 
-def independence(results: list[dict], baseline: str) -> list[dict]:
-    """One entry per (changed run, component) of the top layer against the baseline run."""
-    base = next((r for r in results if r["run"] == baseline or r["run_dir"] == baseline), None)
+def independence(results: list[dict], baseline: str, baseline_rows_for=None) -> list[dict]:
+    """One entry per (changed run, component) of the top layer against the baseline run.
+    ``baseline_rows_for(length_s)``: the baseline's top-layer rows over a window of that
+    length (same skip), used when a changed run's window is shorter than the baseline's."""
+    base = next((r for r in results if r["run"] == baseline or r["run_dir"] == baseline
+                 or Path(r["run_dir"]) == Path(baseline)), None)
     if base is None:
         raise InputError("--baseline", baseline, f"one of the compared runs {[r['run'] for r in results]}")
-    bt = {x["f"]: x for x in base["rows"] if x["source"] == "top_layer"}
     out = []
     for r in results:
         if r is base or r["theta_deg"] != base["theta_deg"]:
             continue
+        L, Lb = r.get("window_len_s"), base.get("window_len_s")
+        rows_b = base["rows"]
+        if baseline_rows_for is not None and L is not None and Lb is not None and abs(L - Lb) > 1e-6:
+            rows_b = baseline_rows_for(L)
+        bt = {x["f"]: x for x in rows_b if x["source"] == "top_layer"}
         change = spec_change(base["spec"], r["spec"])
         for x in r["rows"]:
             if x["source"] != "top_layer" or x["f"] not in bt:
@@ -238,6 +279,7 @@ def independence(results: list[dict], baseline: str) -> list[dict]:
                         "phase_lag_rad": x["phase_lag_rad"], "ci_low": x["ci_low"],
                         "ci_high": x["ci_high"], "baseline_phase_lag_rad": b["phase_lag_rad"],
                         "baseline_ci_low": b["ci_low"], "baseline_ci_high": b["ci_high"],
+                        "baseline_window_s": L if rows_b is not base["rows"] else base.get("window_len_s"),
                         "shift_rad": x["phase_lag_rad"] - b["phase_lag_rad"],
                         "within_ci": abs(x["phase_lag_rad"] - b["phase_lag_rad"]) <= half,
                         "ci_of_difference_half_rad": half})
@@ -364,6 +406,19 @@ def markdown(summary: dict) -> str:
         L += ["", "Record length (top layer): " + "; ".join(
             f"{s['record_s']:.1f} s: {s['f']:.3g} Hz ±{s['ci_width_rad'] / 2:.3f} rad "
             f"({s['cpu_min']:.1f} CPU-min)" for s in r["record_length"]), ""]
+    if summary.get("speed_vs_error"):
+        L += ["## Speed against error (top layer)", "",
+              "| run | f [Hz] | τ | record [s] | ±CI [rad] | CPU-min | half record ±CI | halves / full | record for ±0.03 [s] | CPU-min for ±0.03 | same at 2× amplitude (model) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for x in summary["speed_vs_error"]:
+            hh = x["half_record_ci_half_rad"]
+            hr = "—" if x["halves_ratio"] is None else f"{x['halves_ratio']:.2f}"
+            L.append(f"| {x['run']} | {x['f']:.4g} | {x['tau']:.3f} | {x['record_s']:.1f} | {x['ci_half_rad']:.3f} | "
+                     f"{x['cpu_min']:.2f} | {'—' if hh is None else f'{hh:.3f}'} | "
+                     f"{hr} | "
+                     f"{x['record_s_for_target']:.0f} | {x['cpu_min_for_target']:.1f} | "
+                     f"{x['cpu_min_for_target_at_2x_amplitude_model']:.1f} |")
+        L.append("")
     if summary.get("independence"):
         L += ["## Numerics independence (top layer)", "",
               "| change | f [Hz] | δφ [rad] | 95 % CI | baseline δφ | shift | within CI |", "|---|---|---|---|---|---|---|"]
@@ -378,7 +433,9 @@ def markdown(summary: dict) -> str:
 
 def compare_layer_runs(runs, out, *, baseline: str | None = None, skip: float = 1.0,
                        n_boot: int = 400, material=None, with_camera: bool = True,
-                       progress: bool = True) -> dict:
+                       progress: bool = True, tracks_dir=None) -> dict:
+    """Layer report of ``runs`` in ``out`` (camera tracks in ``tracks_dir``, default
+    OUT/tracks; ``baseline``: the run the others are numerics changes of)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results = []
@@ -386,15 +443,24 @@ def compare_layer_runs(runs, out, *, baseline: str | None = None, skip: float = 
         if progress:
             print(f"[compare] layer run {i + 1}/{len(runs)}: {rd}", file=sys.stderr, flush=True)
         results.append(layer_run(rd, out, skip=skip, n_boot=n_boot, material=material,
-                                 with_camera=with_camera, progress=progress))
-    indep = independence(results, baseline) if baseline else []
+                                 with_camera=with_camera, progress=progress,
+                                 tracks_dir=tracks_dir))
+    indep = []
+    if baseline:
+        def base_rows(L):
+            from harness.analysis.layer_phase import layer_series, top_layer_rows
+            b = next(r for r in results if r["run"] == Path(baseline).name or r["run_dir"] == str(baseline))
+            rows = top_layer_rows(layer_series(b["run_dir"], progress=False), skip=skip,
+                                  length=L, n_boot=n_boot)
+            return [dict(x, tau=x["tau"]) for x in rows]
+        indep = independence(results, baseline, base_rows)
     paths = figures(results, out, indep)
     for r in results:
         paths[f"series_{r['run']}"] = r.pop("figure")
     rows = [{k: x[k] for k in ROW_KEYS} | {kk: v for kk, v in x.items() if kk not in ROW_KEYS}
             for r in results for x in r["rows"]]
     summary = {"report": str(out), "figures": paths, "rows": rows, "independence": indep,
-               "runs": results}
+               "speed_vs_error": speed_vs_error(results), "runs": results}
     write_json(out / "summary.json", summary)
     atomic_write_text(out / "summary.md", markdown(summary))
     return summary

@@ -340,3 +340,80 @@ def top_layer_rows(series: LayerSeries, skip: float = 1.0, length: float | None 
                  tau=t_eta * r["f"], theta_deg=math.degrees(series.theta),
                  n_top_mean=float(np.mean(series.n_top[idx])), window_start_s=float(series.t[idx[0]]))
     return rows
+
+
+# --- depth profiles ------------------------------------------------------------------------
+@dataclass
+class ProfileSeries:
+    """Coarse-grained u_x(z, t) of a layer run on a fixed height grid (DEM frame: z above the
+    base's highest centre), one row per dump, and the mean free surface."""
+    t: np.ndarray                # (K,) law clock
+    z: np.ndarray                # (G,) m
+    ux: np.ndarray               # (K, G) m/s, momentum / mass density (NaN where no mass)
+    phi: np.ndarray              # (K, G) solid fraction
+    z_surface: float             # mean z_s over the dumps
+    kernel: dict
+
+
+def profile_series(run_dir, width: float | None = None, dz: float | None = None,
+                   progress: bool = True) -> ProfileSeries:
+    """u_x(z) of every dump by the coarse-graining of ``harness.analysis.coarse`` (Gaussian
+    kernel of ``width``, default d/2, on a grid of ``dz``, default d/4)."""
+    from harness.analysis import coarse
+    from harness.dem.store import load_results
+    from harness.tracks.flowstate import layer_surface
+    from harness.tracks.from_dem import phase_reference_time
+    res = load_results(run_dir)
+    scene = dict(res.scene or {})
+    theta = float(scene["theta"])
+    area = float(scene["lx"]) * float(scene["ly"])
+    rho_p = float(scene.get("grains", {}).get("density", 2500.0)) \
+        if isinstance(scene.get("grains"), dict) else 2500.0
+    first = res.dump(0)
+    m = np.asarray(first["type"]) != BASE_TYPE
+    d = 2.0 * float(np.mean(first["radius"][m]))
+    w = width if width is not None else 0.5 * d
+    step = dz if dz is not None else 0.25 * d
+    ztop = float(np.max(first["pos"][m, 2])) + 2 * d
+    grid = np.arange(0.0, ztop + step, step)
+    kern = coarse.Gaussian(w)
+    coord = coarse.HeightZ(grid, area)
+    t = np.asarray(res.time, float) - phase_reference_time(res.attrs)
+    K = t.size
+    ux = np.full((K, grid.size), np.nan)
+    ph = np.full((K, grid.size), np.nan)
+    zs = np.empty(K)
+    it = range(K)
+    if progress:
+        from tqdm import tqdm
+        it = tqdm(it, desc="profiles", unit="dump", file=sys.stderr)
+    for k in it:
+        dmp = res.dump(k)
+        m = np.asarray(dmp["type"]) != BASE_TYPE
+        f = coarse.snapshot_fields(kern, coord, dmp["pos"][m], dmp["vel"][m], dmp["radius"][m], rho_p)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ux[k] = np.where(f["rho"] > 0, f["p"][:, 0] / f["rho"], np.nan)
+        ph[k] = f["phi"]
+        zs[k] = layer_surface(dmp["pos"][m], dmp["radius"][m], theta).a
+    return ProfileSeries(t, grid, ux, ph, float(np.mean(zs)), kern.describe())
+
+
+def profile_rows(ps: ProfileSeries, law: BaseLaw, idx, every: int = 2, min_phi: float = 0.2,
+                 n_boot: int = 200) -> list[dict]:
+    """Per grid height (every ``every``-th point, solid fraction >= ``min_phi`` on average):
+    amplitude ratio and delta_phi of u_x per component with the top-layer intervals."""
+    out = []
+    phim = np.nanmean(ps.phi[idx], axis=0)
+    for g in range(0, ps.z.size, every):
+        if not phim[g] >= min_phi:
+            continue
+        u = ps.ux[idx, g]
+        if np.mean(np.isfinite(u)) < 0.99:
+            continue
+        for r in fit_response(ps.t[idx], u, law, n_boot=n_boot, seed=g):
+            out.append({"z": float(ps.z[g]), "depth": float(ps.z_surface - ps.z[g]),
+                        "s": float((ps.z_surface - ps.z[g]) / ps.z_surface), "phi": float(phim[g]),
+                        "f": r["f"], "phase_lag_rad": r["phase_lag_rad"], "ci_low": r["ci_low"],
+                        "ci_high": r["ci_high"], "amplitude_ratio": r["amplitude_ratio"],
+                        "se_ratio_noise": r["se_ratio_noise"]})
+    return out

@@ -21,6 +21,8 @@ def register(subparsers, bench_subparsers) -> None:
                    help="layer runs: the run the others are numerics-independence changes of")
     p.add_argument("--skip", type=float, default=1.0,
                    help="layer runs: seconds of the record not analysed (switch-on), default 1")
+    p.add_argument("--tracks-dir", default=None,
+                   help="layer runs: where the camera tracks go (default OUT/tracks)")
     p.add_argument("--no-camera", action="store_true",
                    help="layer runs: all top-layer grains only (no camera route)")
     add_camera_options(p)
@@ -44,7 +46,8 @@ def cmd_compare(args) -> int:
         from continuum.errors import check_range
         check_range("--skip", args.skip, 0, 1e4, lo_open=False, unit="s")
         s = run_compare(args.runs, out, n_boot=args.n_boot, progress=not args.json,
-                        baseline=args.baseline, skip=args.skip, with_camera=not args.no_camera)
+                        baseline=args.baseline, skip=args.skip, with_camera=not args.no_camera,
+                        tracks_dir=args.tracks_dir)
         if args.json:
             from harness.cli import emit_json
             for x in s["rows"]:
