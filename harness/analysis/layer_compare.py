@@ -76,9 +76,12 @@ def run_cost(run_dir) -> dict:
 
 # --- the continuum at the run's forcing -----------------------------------------------------------
 def continuum_at_forcing(run_dir, law, u_top: float, theta: float, h: float, d: float,
-                         material=None, profiles: bool = False) -> dict:
-    """The continuum for the run: the linear closed form at tau = t_eta f always; the
-    finite-amplitude superposed solve with the DEM material's law when ``material`` is given."""
+                         material=None, profiles: bool = False, solver: str = "periodic") -> dict:
+    """The continuum for the run: the linear closed form at tau = t_eta f always; with
+    ``material`` (a material file path or a loaded ``continuum.material.Material``) the
+    finite-amplitude layer under exactly the run's superposed law (``continuum.superposed.
+    solve_law``: harmonic balance by default), the material's mu(I) shape (mu_s, mu_2) and
+    the run's measured u_top as the scale (tau_k = t_eta f_k, a_k = V_k / u_top)."""
     from continuum import linear
     from continuum.params import t_eta_from_u_top
     t_eta = t_eta_from_u_top(u_top, math.tan(theta), theta)
@@ -91,6 +94,24 @@ def continuum_at_forcing(run_dir, law, u_top: float, theta: float, h: float, d: 
     if material is None:
         out["finite_amplitude"] = ("not computed: no material file given (the finite-amplitude "
                                    "solve needs the DEM material's mu(I))")
+        return out
+    from continuum.material import Material, load_material
+    from continuum.params import BaseLaw as ContinuumLaw, BaseOscillation
+    from continuum.superposed import solve_law
+    mat = material if isinstance(material, Material) else load_material(material)
+    layer = mat.layer(math.degrees(theta), h, d=d)
+    claw = ContinuumLaw(tuple(BaseOscillation(f=float(f), displacement=float(A), phase=float(p))
+                              for A, f, p in zip(law.A, law.f, law.phi)))
+    r = solve_law(layer, claw, solver=solver, u_top=u_top, profiles=profiles)
+    out["phase_lag_rad"] = [c["phase_lag_rad"] for c in r["components"]]
+    out["amplitude_ratio"] = [c["amplitude_ratio"] for c in r["components"]]
+    out["finite_amplitude"] = {"solver": solver, "material": getattr(mat, "name", ""),
+                               "material_file": str(getattr(mat, "path", "")),
+                               "mu_s": layer.mu_s, "mu_2": layer.mu_2, "i0": layer.i0,
+                               "law": {k: v for k, v in r["law"].items() if not isinstance(v, list)},
+                               "components": r["components"]}
+    if profiles:
+        out["s_nodes"] = r.get("s_nodes")
     return out
 
 
@@ -143,6 +164,7 @@ def record_length_study(series, idx, n_boot: int, cost: dict) -> list[dict]:
         for k, f in enumerate(series.law.f):
             w = [x[k]["ci_high"] - x[k]["ci_low"] for x in fits]
             out.append({"window": name, "record_s": L, "f": float(f), "ci_width_rad": float(np.mean(w)),
+                        "probes_bracket": all(x[k]["probes_bracket"] for x in fits),
                         "ci_width_each": w, "n_windows": len(parts),
                         "cpu_min": (cost["prep_cpu_s"] + L * per_s) / 60.0,
                         "record_cpu_min": L * per_s / 60.0})
@@ -170,6 +192,7 @@ def speed_vs_error(results: list[dict], target: float = 0.03) -> list[dict]:
             row = {"run": r["run"], "f": f, "tau": next(x["tau"] for x in r["rows"] if x["f"] == f),
                    "record_s": full["record_s"], "ci_half_rad": hw, "cpu_min": full["cpu_min"],
                    "half_record_ci_half_rad": half["ci_width_rad"] / 2 if half else None,
+                   "half_record_probes_bracket": half["probes_bracket"] if half else None,
                    "half_record_cpu_min": half["cpu_min"] if half else None,
                    "halves_ratio": half["ci_width_rad"] / full["ci_width_rad"] if half else None,
                    "record_s_for_target": L_need,
@@ -413,6 +436,8 @@ def markdown(summary: dict) -> str:
         for x in summary["speed_vs_error"]:
             hh = x["half_record_ci_half_rad"]
             hr = "—" if x["halves_ratio"] is None else f"{x['halves_ratio']:.2f}"
+            if x["half_record_probes_bracket"] is False:
+                hr += " (no probe below f: floor not local)"
             L.append(f"| {x['run']} | {x['f']:.4g} | {x['tau']:.3f} | {x['record_s']:.1f} | {x['ci_half_rad']:.3f} | "
                      f"{x['cpu_min']:.2f} | {'—' if hh is None else f'{hh:.3f}'} | "
                      f"{hr} | "

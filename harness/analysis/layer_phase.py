@@ -236,7 +236,9 @@ def fit_response(t, u, law: BaseLaw, *, n_boot: int = 400, block: int | None = N
                "ci_block_low": lo_b, "ci_block_high": hi_b, "block_s": b * dt,
                "se_phi_block": float(np.std(lag_b[:, j])),
                "record_s": T, "n_samples": int(n), "n_boot": int(n_boot), "ci_level": ci,
-               "n_probe": len(probes), "n_nuisance": len(nuis)}
+               "n_probe": len(probes), "n_nuisance": len(nuis),
+               # with a red spectrum the floor is only local if probes lie on both sides
+               "probes_bracket": bool(probes) and min(probes) < f < max(probes)}
         if iid_bootstrap:
             lo_i, hi_i = np.quantile(lag_i[:, j], [a, 1 - a])
             row.update(ci_iid_low=float(lo_i), ci_iid_high=float(hi_i))

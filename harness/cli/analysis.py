@@ -21,6 +21,9 @@ def register(subparsers, bench_subparsers) -> None:
                    help="layer runs: the run the others are numerics-independence changes of")
     p.add_argument("--skip", type=float, default=1.0,
                    help="layer runs: seconds of the record not analysed (switch-on), default 1")
+    p.add_argument("--material", default=None, metavar="FILE",
+                   help="layer runs: the DEM material's mu(I) file for the finite-amplitude "
+                        "continuum at each run's forcing")
     p.add_argument("--tracks-dir", default=None,
                    help="layer runs: where the camera tracks go (default OUT/tracks)")
     p.add_argument("--no-camera", action="store_true",
@@ -45,9 +48,12 @@ def cmd_compare(args) -> int:
     if all(is_layer_run(r) for r in args.runs):
         from continuum.errors import check_range
         check_range("--skip", args.skip, 0, 1e4, lo_open=False, unit="s")
+        if args.material is not None and not Path(args.material).is_file():
+            from continuum.errors import InputError
+            raise InputError("--material", args.material, "an existing material TOML file")
         s = run_compare(args.runs, out, n_boot=args.n_boot, progress=not args.json,
                         baseline=args.baseline, skip=args.skip, with_camera=not args.no_camera,
-                        tracks_dir=args.tracks_dir)
+                        tracks_dir=args.tracks_dir, material=args.material)
         if args.json:
             from harness.cli import emit_json
             for x in s["rows"]:
