@@ -204,8 +204,60 @@ def speed_vs_error(results: list[dict], target: float = 0.03) -> list[dict]:
     return out
 
 
+def depth_profiles(run_dir, series, idx, cont: dict, progress: bool) -> tuple[list, str]:
+    """Coarse-grained u_x(z) per dump (harness.analysis.coarse), fitted per height like the
+    top layer, with the linear continuum's profile at the same tau beside each point:
+    s = (z_s - z)/z_s (0 at the mean free surface, 1 at the base's highest centres)."""
+    from continuum import linear
+    from harness.analysis.layer_phase import profile_rows, profile_series
+    import importlib.util
+    if importlib.util.find_spec("harness.analysis.coarse") is None:
+        return [], "not computed: needs the coarse-graining module harness.analysis.coarse"
+    ps = profile_series(run_dir, progress=progress)
+    rows = profile_rows(ps, series.law, idx)
+    for r in rows:
+        k = list(series.law.f).index(r["f"])
+        tau = cont["tau"][k]
+        sv = min(max(r["s"], 0.0), 1.0)
+        r["tau"] = tau
+        r["phase_lag_linear_rad"] = float(linear.phase_lag_profile(sv, tau))
+        r["amplitude_ratio_linear"] = float(abs(complex(linear.profile(sv, tau))))
+    return rows, ""
+
+
+def plot_profiles(rows, series, cont, png):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(1, 2, figsize=(11, 5), sharey=True)
+    for j, f in enumerate(series.law.f):
+        xs = [r for r in rows if r["f"] == f]
+        if not xs:
+            continue
+        sv = np.array([r["s"] for r in xs])
+        c = f"C{j}"
+        ax[0].plot([r["amplitude_ratio"] for r in xs], sv, "o", ms=3, color=c,
+                   label=f"DEM {f:.3g} Hz (τ = {cont['tau'][j]:.2f})")
+        ax[0].plot([r["amplitude_ratio_linear"] for r in xs], sv, "-", color=c, lw=1)
+        lag = np.array([r["phase_lag_rad"] for r in xs])
+        e = np.array([[r["phase_lag_rad"] - r["ci_low"], r["ci_high"] - r["phase_lag_rad"]] for r in xs]).T
+        ax[1].errorbar(lag, sv, xerr=np.maximum(e, 0), fmt="o", ms=3, color=c, capsize=1)
+        ax[1].plot([r["phase_lag_linear_rad"] for r in xs], sv, "-", color=c, lw=1)
+    ax[0].plot([], [], "k-", lw=1, label="continuum, linear, same τ")
+    ax[0].set_ylim(1.02, -0.02)
+    ax[0].set_ylabel("s = (z_s − z)/z_s  (0 free surface, 1 base)")
+    ax[0].set_xlabel("u_x amplitude / base amplitude")
+    ax[1].set_xlabel("δφ(z) behind the base [rad] (95 %)")
+    ax[0].legend(fontsize=7)
+    fig.suptitle(f"θ = {math.degrees(series.theta):.1f}°: coarse-grained depth profiles (Gaussian "
+                 f"kernel d/2) against the μ(I) continuum", fontsize=9)
+    fig.tight_layout()
+    return save_png(fig, png)
+
+
 def layer_run(run_dir, out_dir: Path, *, skip: float = 1.0, n_boot: int = 400, material=None,
-              with_camera: bool = True, progress: bool = True, tracks_dir=None) -> dict:
+              with_camera: bool = True, progress: bool = True, tracks_dir=None,
+              profiles: bool = True) -> dict:
     from harness.analysis.layer_phase import layer_series, top_layer_rows
     run_dir = Path(run_dir)
     name = run_dir.name
@@ -236,6 +288,13 @@ def layer_run(run_dir, out_dir: Path, *, skip: float = 1.0, n_boot: int = 400, m
             x.update({kk: v for kk, v in r.items() if kk not in x and not isinstance(v, list)})
             rows.append(x)
     study = record_length_study(series, idx, n_boot, cost)
+    prof, prof_png = [], None
+    if profiles:
+        prof, prof_note = depth_profiles(run_dir, series, idx, cont, progress)
+        if prof_note:
+            print(f"[compare] depth profiles {prof_note}", file=sys.stderr)
+        if prof:
+            prof_png = str(plot_profiles(prof, series, cont, out_dir / f"profiles_{name}.png"))
     fig = plot_series(series, idx, top, out_dir / f"series_{name}.png")
     return {"run": name, "run_dir": str(run_dir), "theta_deg": math.degrees(series.theta),
             "h": series.h, "d": series.d, "u_top": u_top, "t_eta": cont["t_eta"],
@@ -243,7 +302,8 @@ def layer_run(run_dir, out_dir: Path, *, skip: float = 1.0, n_boot: int = 400, m
             "window_len_s": len(idx) * float(np.median(np.diff(series.t))),
             "n_top_mean": top[0]["n_top_mean"], "base_check_m": series.base_check,
             "cost": cost, "continuum": cont, "rows": rows, "record_length": study,
-            "spec": _spec(run_dir), "figure": str(fig)}
+            "spec": _spec(run_dir), "figure": str(fig), "profiles": prof,
+            "profiles_figure": prof_png}
 
 
 def _spec(run_dir) -> dict:
@@ -458,7 +518,7 @@ def markdown(summary: dict) -> str:
 
 def compare_layer_runs(runs, out, *, baseline: str | None = None, skip: float = 1.0,
                        n_boot: int = 400, material=None, with_camera: bool = True,
-                       progress: bool = True, tracks_dir=None) -> dict:
+                       progress: bool = True, tracks_dir=None, profiles: bool = True) -> dict:
     """Layer report of ``runs`` in ``out`` (camera tracks in ``tracks_dir``, default
     OUT/tracks; ``baseline``: the run the others are numerics changes of)."""
     out = Path(out)
@@ -469,7 +529,7 @@ def compare_layer_runs(runs, out, *, baseline: str | None = None, skip: float = 
             print(f"[compare] layer run {i + 1}/{len(runs)}: {rd}", file=sys.stderr, flush=True)
         results.append(layer_run(rd, out, skip=skip, n_boot=n_boot, material=material,
                                  with_camera=with_camera, progress=progress,
-                                 tracks_dir=tracks_dir))
+                                 tracks_dir=tracks_dir, profiles=profiles))
     indep = []
     if baseline:
         def base_rows(L):
@@ -482,6 +542,9 @@ def compare_layer_runs(runs, out, *, baseline: str | None = None, skip: float = 
     paths = figures(results, out, indep)
     for r in results:
         paths[f"series_{r['run']}"] = r.pop("figure")
+        pf = r.pop("profiles_figure")
+        if pf:
+            paths[f"profiles_{r['run']}"] = pf
     rows = [{k: x[k] for k in ROW_KEYS} | {kk: v for kk, v in x.items() if kk not in ROW_KEYS}
             for r in results for x in r["rows"]]
     summary = {"report": str(out), "figures": paths, "rows": rows, "independence": indep,

@@ -26,6 +26,8 @@ def register(subparsers, bench_subparsers) -> None:
                         "continuum at each run's forcing")
     p.add_argument("--tracks-dir", default=None,
                    help="layer runs: where the camera tracks go (default OUT/tracks)")
+    p.add_argument("--no-profiles", action="store_true",
+                   help="layer runs: no coarse-grained depth profiles")
     p.add_argument("--no-camera", action="store_true",
                    help="layer runs: all top-layer grains only (no camera route)")
     add_camera_options(p)
@@ -53,7 +55,8 @@ def cmd_compare(args) -> int:
             raise InputError("--material", args.material, "an existing material TOML file")
         s = run_compare(args.runs, out, n_boot=args.n_boot, progress=not args.json,
                         baseline=args.baseline, skip=args.skip, with_camera=not args.no_camera,
-                        tracks_dir=args.tracks_dir, material=args.material)
+                        tracks_dir=args.tracks_dir, material=args.material,
+                        profiles=not args.no_profiles)
         if args.json:
             from harness.cli import emit_json
             for x in s["rows"]:
