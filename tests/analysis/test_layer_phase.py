@@ -114,3 +114,28 @@ def test_coverage_with_collective_time_correlated_noise():
     assert cov["noise"] >= 0.90
     assert cov["grains"] <= 0.75          # blind to the shared noise
     assert cov["iid"] <= 0.75             # blind to the time correlation
+
+
+def test_profile_rows_recover_a_known_depth_profile():
+    """u_x(z, t) = |P(s)| V_D cos(w t + phi + pi/2 - arg lag(s)) with the linear continuum's
+    own complex profile P(s) at tau: each height's fit returns |P| and the lag exactly."""
+    from continuum import linear
+    from harness.analysis.layer_phase import ProfileSeries, profile_rows
+    z = np.linspace(0.0, 0.024, 13)
+    zs = 0.025
+    s = (zs - z) / zs
+    tau = [0.1, 0.4, 1.1, 1.8]
+    ux = np.zeros((T6.size, z.size))
+    for k in range(4):
+        P = linear.profile(s, tau[k])
+        ux += (np.abs(P)[None, :] * LAW.V[k]
+               * np.cos(2 * np.pi * LAW.f[k] * T6[:, None] + LAW.phi[k] + np.pi / 2 + np.angle(P)[None, :]))
+    ps = ProfileSeries(T6, z, ux, np.full_like(ux, 0.55), zs, {})
+    rows = profile_rows(ps, LAW, np.arange(T6.size), every=1, n_boot=20)
+    assert len(rows) == 4 * z.size
+    for r in rows:
+        k = list(LAW.f).index(r["f"])
+        sv = (zs - r["z"]) / zs
+        assert r["amplitude_ratio"] == pytest.approx(abs(complex(linear.profile(sv, tau[k]))), abs=1e-9)
+        assert r["phase_lag_rad"] == pytest.approx(
+            wrap_lag(float(linear.phase_lag_profile(sv, tau[k]))), abs=1e-9)
