@@ -145,9 +145,10 @@ def camera_rows(run_dir, series, idx, out_tracks: Path, n_boot: int, progress: b
     return rows
 
 
-def record_length_study(series, idx, n_boot: int, cost: dict) -> list[dict]:
+def record_length_study(series, idx, n_boot: int, cost: dict, skip: float = 0.0) -> list[dict]:
     """CI widths of the top-layer fit on the whole window and on its two halves (whole common
-    periods when the window holds an even number of them), with the CPU each length costs."""
+    periods when the window holds an even number of them), with the CPU a run of that analysed
+    length costs (preparation + the skipped transient + the window)."""
     from harness.analysis.layer_phase import fit_response
     out = []
     n = len(idx)
@@ -166,7 +167,7 @@ def record_length_study(series, idx, n_boot: int, cost: dict) -> list[dict]:
             out.append({"window": name, "record_s": L, "f": float(f), "ci_width_rad": float(np.mean(w)),
                         "probes_bracket": all(x[k]["probes_bracket"] for x in fits),
                         "ci_width_each": w, "n_windows": len(parts),
-                        "cpu_min": (cost["prep_cpu_s"] + L * per_s) / 60.0,
+                        "cpu_min": (cost["prep_cpu_s"] + (L + skip) * per_s) / 60.0,
                         "record_cpu_min": L * per_s / 60.0})
     return out
 
@@ -196,9 +197,10 @@ def speed_vs_error(results: list[dict], target: float = 0.03) -> list[dict]:
                    "half_record_cpu_min": half["cpu_min"] if half else None,
                    "halves_ratio": half["ci_width_rad"] / full["ci_width_rad"] if half else None,
                    "record_s_for_target": L_need,
-                   "cpu_min_for_target": (c["prep_cpu_s"] + L_need * rate) / 60.0,
+                   "cpu_min_for_target": (c["prep_cpu_s"] + (L_need + r["skip_s"]) * rate) / 60.0,
                    "record_s_for_target_at_2x_amplitude_model": L_need / 4.0,
-                   "cpu_min_for_target_at_2x_amplitude_model": (c["prep_cpu_s"] + L_need / 4.0 * rate) / 60.0,
+                   "cpu_min_for_target_at_2x_amplitude_model":
+                       (c["prep_cpu_s"] + (L_need / 4.0 + r["skip_s"]) * rate) / 60.0,
                    "cpu_s_per_sim_s": rate, "prep_cpu_min": c["prep_cpu_s"] / 60.0, "target_rad": target}
             out.append(row)
     return out
@@ -287,7 +289,7 @@ def layer_run(run_dir, out_dir: Path, *, skip: float = 1.0, n_boot: int = 400, m
                  "amplitude_ratio_linear": cont["linear_amplitude_ratio"][k]}
             x.update({kk: v for kk, v in r.items() if kk not in x and not isinstance(v, list)})
             rows.append(x)
-    study = record_length_study(series, idx, n_boot, cost)
+    study = record_length_study(series, idx, n_boot, cost, skip)
     prof, prof_png = [], None
     if profiles:
         prof, prof_note = depth_profiles(run_dir, series, idx, cont, progress)
@@ -428,6 +430,28 @@ def figures(results: list[dict], out: Path, indep: list[dict]) -> dict:
     ax[1].legend(fontsize=6)
     fig.tight_layout()
     paths["dphi_vs_tau"] = str(save_png(fig, out / "dphi_vs_tau.png"))
+    # the verdict: DEM minus continuum against tau
+    fig, ax = plt.subplots(figsize=(7.5, 5))
+    for i, r in enumerate(results):
+        for src, mk, dx in (("top_layer", "o", 0.0), ("camera", "s", 0.015)):
+            xs = [x for x in r["rows"] if x["source"] == src]
+            if not xs:
+                continue
+            fa = all(x["phase_lag_continuum_rad"] is not None for x in xs)
+            ref = np.array([x["phase_lag_continuum_rad"] if fa else x["phase_lag_linear_rad"] for x in xs])
+            y = np.array([x["phase_lag_rad"] for x in xs]) - ref
+            e = np.array([[x["phase_lag_rad"] - x["ci_low"], x["ci_high"] - x["phase_lag_rad"]] for x in xs]).T
+            ax.errorbar(np.array([x["tau"] for x in xs]) * (1 + dx), y, yerr=np.maximum(e, 0), fmt=mk,
+                        color=f"C{i}", mfc="none" if src == "camera" else None, capsize=3,
+                        label=f"{r['run']} ({r['theta_deg']:.0f}°) {src} − "
+                              f"{'continuum at its forcing' if fa else 'linear continuum'}")
+    ax.axhline(0, color="k", lw=0.8)
+    ax.set_xscale("log")
+    ax.set_xlabel("τ = t_η f")
+    ax.set_ylabel("δφ_DEM − δφ_continuum [rad] (95 % CI of the DEM)")
+    ax.legend(fontsize=6)
+    fig.tight_layout()
+    paths["verdict"] = str(save_png(fig, out / "verdict.png"))
     # record length
     study = [(r["run"], s) for r in results for s in r["record_length"]]
     if study:
