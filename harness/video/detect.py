@@ -24,10 +24,12 @@ Differences from trackpy, on purpose: the bandpassed image stays float32 (trackp
 it to the raw dtype, 8 bit for float input, and truncates before centroiding;
 ``quantize=True`` reproduces that exactly); the integer boxcar's truncation *is*
 reproduced (it shifts the background by ~1 grey level and decides which faint features
-pass the threshold); the percentile gate is taken from a 4096-bin histogram of every other
-row and column; the filters are OpenCV's separable filters; the hot parts (percentile,
+pass the threshold; for uint8 frames it is computed exactly in integers, see ``bandpass``);
+the percentile gate is taken from a 4096-bin histogram of every other row and column; the
+filters are OpenCV's separable filters, the dilation placed as scipy's (``grey_dilation``);
+size, ecc, signal and raw_mass are only computed above ``minmass``; the hot parts (percentile,
 refinement and characterisation, duplicate removal, noise) are numba kernels
-(``engine="numba"``) with a plain-numpy twin (``engine="numpy"``) that the tests use as
+(``backend="numba"``) with a plain-numpy twin (``backend="numpy"``) that the tests use as
 the reference. ``refine="gauss"`` adds a Gaussian-weighted centroid after the COM
 (an option; it did not beat COM under shot noise on the rendered frames, so COM is default). Output columns and definitions are trackpy's: y, x, mass, size, ecc,
 signal, raw_mass, ep (+ frame from ``batch``).
@@ -75,13 +77,34 @@ def bandpass(image: np.ndarray, noise_size: float, smoothing_size: int,
     float32 and their correctly rounded quotient cannot cross an integer)."""
     import cv2
     raw = np.asarray(image)
+    m = smoothing_size
+    if raw.dtype == np.uint8 and m * 255 < 65536:
+        raw = np.ascontiguousarray(raw)
+        # fast exact path (3x the float path): integer box sums in uint16, and
+        # floor(S/m) = round(S/m - (m-1)/(2m)) for integer S (the offset keeps S/m away from
+        # a rounding tie by >= 1/(2m), far above float32's error), which convertScaleAbs does
+        if noise_size > 0:
+            k = gaussian_kernel(noise_size).astype(np.float32)
+            low = cv2.sepFilter2D(raw, cv2.CV_32F, k, k, borderType=cv2.BORDER_CONSTANT)
+        else:
+            low = raw.astype(np.float32)
+        beta = -(m - 1) / (2.0 * m)
+        s = cv2.boxFilter(raw, cv2.CV_16U, (1, m), normalize=False,
+                          borderType=cv2.BORDER_REPLICATE)
+        q = cv2.convertScaleAbs(s, alpha=1.0 / m, beta=beta)
+        s = cv2.boxFilter(q, cv2.CV_16U, (m, 1), normalize=False,
+                          borderType=cv2.BORDER_REPLICATE)
+        q = cv2.convertScaleAbs(s, alpha=1.0 / m, beta=beta)
+        low -= q
+        t = float(np.nextafter(np.float32(threshold), np.float32(-np.inf)))
+        cv2.threshold(low, t, 0.0, cv2.THRESH_TOZERO, dst=low)
+        return low
     img = raw.astype(np.float32)
     if noise_size > 0:
         k = gaussian_kernel(noise_size).astype(np.float32)
         low = cv2.sepFilter2D(img, cv2.CV_32F, k, k, borderType=cv2.BORDER_CONSTANT)
     else:
         low = img.copy()
-    m = smoothing_size
     if np.issubdtype(raw.dtype, np.integer):
         b = cv2.boxFilter(img, cv2.CV_32F, (1, m), normalize=False,
                           borderType=cv2.BORDER_REPLICATE)
@@ -113,6 +136,17 @@ def bandpass_numpy(image, noise_size, smoothing_size, threshold):
         uniform_filter1d(back, smoothing_size, ax, output=back, mode="nearest")
     low -= back
     return np.where(low >= threshold, low, 0.0)
+
+
+def grey_dilation(bp, k):
+    """Grey dilation with a k x k square, placed as scipy.ndimage.grey_dilation (trackpy's
+    local-maximum test): for even k the window is [p - k/2 + 1, p + k/2] on each axis.
+    OpenCV's default anchor (k/2) puts it at [p - k/2, p + k/2 - 1], one pixel up and left,
+    and the default separations give even k (d = 9: 14, d = 11: 16)."""
+    import cv2
+    a = (k - 1) // 2
+    return cv2.dilate(bp, np.ones((k, k), np.uint8), anchor=(a, a),
+                      borderType=cv2.BORDER_CONSTANT, borderValue=0)
 
 
 # ---------------------------------------------------------------- numpy twin (reference)
@@ -205,7 +239,8 @@ def _kernels():
     import numba as nb
 
     @nb.njit(cache=True, nogil=True)
-    def refine(raw, bp, radius, coords, max_iterations, shift_thresh, dy, dx, r2, cm, sm):
+    def refine(raw, bp, radius, coords, max_iterations, shift_thresh, dy, dx, r2, cm, sm,
+               min_char):
         h, w = bp.shape
         nm = dy.shape[0]
         out = np.empty((coords.shape[0], 7))
@@ -246,6 +281,14 @@ def _kernels():
                     cx -= 1
                 cy = min(max(cy, radius), h - radius - 1)
                 cx = min(max(cx, radius), w - radius - 1)
+            out[f, 0] = y
+            out[f, 1] = x
+            out[f, 2] = m
+            if not m > min_char:
+                # below minmass: only position and mass matter (for the duplicate rule); the
+                # other columns of a feature that is filtered out anyway are not computed
+                out[f, 3:] = np.nan
+                continue
             by = sy - radius
             bx = sx - radius
             rg = 0.0
@@ -325,27 +368,24 @@ def _kernels():
         return np.nonzero(keep)[0]
 
     @nb.njit(cache=True, nogil=True)
-    def pct(bp, q, stride):
+    def pct(bp, q, stride, vmax):
+        # one pass: the bins span [0, vmax] with vmax the whole image's maximum (OpenCV's
+        # minMaxLoc, SIMD), so the sample's own maximum need not be found first
         h, w = bp.shape
-        vmax = 0.0
+        if not vmax > 0:
+            return np.nan
+        nb_ = 4096
+        hist = np.zeros(nb_ + 1, np.int64)
+        sc = nb_ / vmax
         n = 0
         for y in range(0, h, stride):
             for x in range(0, w, stride):
                 v = bp[y, x]
                 if v > 0:
+                    hist[int(v * sc)] += 1
                     n += 1
-                    if v > vmax:
-                        vmax = v
         if n == 0:
             return np.nan
-        nb_ = 4096
-        hist = np.zeros(nb_ + 1, np.int64)
-        sc = nb_ / vmax
-        for y in range(0, h, stride):
-            for x in range(0, w, stride):
-                v = bp[y, x]
-                if v > 0:
-                    hist[int(v * sc)] += 1
         r = q / 100.0 * (n - 1)          # rank (0-based), np.percentile's linear rule
         c = 0
         for i in range(nb_ + 1):
@@ -384,7 +424,7 @@ class Locator:
 
     def __init__(self, diameter, minmass=None, maxsize=None, separation=None, noise_size=1.0,
                  smoothing_size=None, threshold=None, invert=False, percentile=64.0,
-                 topn=None, max_iterations=10, engine="numba", refine="com",
+                 topn=None, max_iterations=10, backend="numba", refine="com",
                  gauss_sigma=None, gauss_iterations=4, quantize=False):
         d = int(diameter)
         if d != diameter or d < 3 or d % 2 == 0:
@@ -405,9 +445,9 @@ class Locator:
         if not 0 <= self.percentile <= 100:
             raise InputError("percentile", percentile, "0 <= percentile <= 100")
         self.topn, self.max_iterations = topn, max(int(max_iterations), 1)
-        if engine not in ("numba", "numpy"):
-            raise InputError("engine", engine, "'numba' or 'numpy'")
-        self.engine = engine
+        if backend not in ("numba", "numpy"):
+            raise InputError("backend", backend, "'numba' or 'numpy'")
+        self.backend = backend
         if refine not in ("gauss", "com"):
             raise InputError("refine", refine, "'gauss' or 'com'")
         self.refine = refine
@@ -427,8 +467,25 @@ class Locator:
         self._disk = (np.hypot(*np.mgrid[-self.radius:self.radius + 1,
                                          -self.radius:self.radius + 1]) / self.radius <= 1
                       ).astype(np.uint8)
-        if engine == "numba":
+        # the disk as a union of centred rectangles (one per distinct half-width): a binary
+        # dilation by each is separable (OpenCV's fast rectangular path), their OR is the
+        # dilation by the disk
+        half = {}
+        r = self.radius
+        for ddy in range(r + 1):
+            wdt = int(self._disk[r + ddy].sum()) // 2
+            half[wdt] = ddy
+        self._rects = [np.ones((2 * ddy + 1, 2 * wdt + 1), np.uint8) for wdt, ddy in half.items()]
+        if backend == "numba":
             _kernels()
+
+    def _dilate_disk(self, mask):
+        cv2 = self._cv2
+        out = None
+        for k in self._rects:
+            d = cv2.dilate(mask, k)
+            out = d if out is None else cv2.bitwise_or(out, d, dst=out)
+        return out
 
     def _prepare(self, image):
         raw = np.asarray(image)
@@ -443,7 +500,7 @@ class Locator:
     def locate(self, image) -> np.ndarray:
         cv2 = self._cv2
         raw, thr = self._prepare(image)
-        numba = self.engine == "numba"
+        numba = self.backend == "numba"
         if numba:
             bp = bandpass(raw, self.noise_size, self.smoothing_size, thr)
         else:
@@ -458,14 +515,14 @@ class Locator:
                              else np.uint8).max
                 scale = q / imax
                 bp = np.floor(bp * np.float32(scale))
-        pthr = percentile_threshold(bp, self.percentile, self.engine)
+        pthr = percentile_threshold(bp, self.percentile, self.backend)
         if not np.isfinite(pthr):
             return np.empty((0, 8))
         k = max(self.dil_size, 1)
         m = self.margin
         if numba:
             kb = _NB
-            dil = cv2.dilate(bp, np.ones((k, k), np.uint8))
+            dil = grey_dilation(bp, k)
             ok = cv2.compare(bp, dil, cv2.CMP_EQ) & cv2.compare(bp, float(pthr), cv2.CMP_GT)
             ok[:m] = 0
             ok[-m:] = 0
@@ -476,7 +533,7 @@ class Locator:
                       else np.ascontiguousarray(nz.reshape(-1, 2)[:, ::-1], dtype=np.int64))
             dy, dx, r2, cm, sm = self.masks
             ref = kb["refine"](raw, bp, self.radius, coords, self.max_iterations, 0.6,
-                               dy, dx, r2, cm, sm)
+                               dy, dx, r2, cm, sm, self.minmass * scale)
         else:
             from scipy import ndimage
             dil = ndimage.grey_dilation(bp, (k, k), mode="constant")
@@ -504,7 +561,7 @@ class Locator:
                                              self.gauss_iterations, dy, dx) if numba else
                           gauss_refine_numpy(bp, yx, self.radius, self.gauss_sigma,
                                              self.gauss_iterations))
-        support = cv2.dilate(cv2.compare(bp, 0.0, cv2.CMP_GT), self._disk)
+        support = self._dilate_disk(cv2.compare(bp, 0.0, cv2.CMP_GT))
         if numba:
             black, noise = _NB["noise"](raw, support)
         else:
@@ -513,12 +570,15 @@ class Locator:
         return np.column_stack([ref, ep])
 
 
-def percentile_threshold(bp, percentile, engine="numba"):
+def percentile_threshold(bp, percentile, backend="numba"):
     """The percentile of the non-zero bandpassed pixels (trackpy's peak gate), on every other
     row and column (a 1/4 sample: the gate only removes faint noise peaks). numba: from a
-    4096-bin histogram, linear inside the bin (resolution max/4096); numpy: np.percentile."""
-    if engine == "numba":
-        return float(_NB["pct"](bp, float(percentile), 2))
+    4096-bin histogram over [0, image max], linear inside the bin (resolution max/4096);
+    numpy: np.percentile."""
+    if backend == "numba":
+        import cv2
+        vmax = float(cv2.minMaxLoc(bp)[1]) if bp.size else 0.0
+        return float(_NB["pct"](bp, float(percentile), 2, vmax))
     sub = bp[::2, ::2]
     nz = sub[sub > 0]
     if nz.size == 0:
