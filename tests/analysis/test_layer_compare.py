@@ -115,3 +115,25 @@ def test_independence_entries():
     assert x["baseline_phase_lag_rad"] == 1.00 and x["phase_lag_rad"] == 1.02
     assert x["ci_of_difference_half_rad"] == pytest.approx(math.hypot(0.1, 0.1) / 2)
     assert x["within_ci"]
+
+
+def test_continuum_at_forcing_small_amplitude_is_the_closed_form(tmp_path):
+    """The finite-amplitude layer under a run's law (displacements, phases, u_top scaling) at
+    a = 0.005 must reproduce the linear closed form at the same tau."""
+    from continuum import linear
+    from harness.analysis.layer_compare import continuum_at_forcing
+    from harness.analysis.layer_phase import BaseLaw
+    mat = tmp_path / "ref.toml"
+    mat.write_text('[material]\nname = "ref"\nd = 0.002\nrho_p = 2500.0\n'
+                   '[law]\nmu_s = 0.38\nmu_2 = 0.60\nI0 = 0.279\nphi = 0.6\n'
+                   '[law.ci95]\nmu_s = [nan, nan]\nmu_2 = [nan, nan]\nI0 = [nan, nan]\nphi = [nan, nan]\n')
+    theta, u_top = math.radians(26.0), 1.0
+    t_eta = 3 * u_top / (2 * math.tan(theta) * 9.81 * math.cos(theta))
+    f = 0.5 / t_eta                                             # tau = 0.5
+    V = 0.005 * u_top
+    law = BaseLaw((V / (2 * math.pi * f),), (f,), (0.7,))
+    c = continuum_at_forcing(None, law, u_top, theta, 0.02, 0.002, material=mat)
+    assert c["tau"][0] == pytest.approx(0.5, rel=1e-3)
+    assert c["phase_lag_rad"][0] == pytest.approx(float(linear.phase_lag(0.5)), abs=2e-3)
+    assert c["amplitude_ratio"][0] == pytest.approx(float(linear.amplitude_ratio(0.5)), abs=2e-3)
+    assert c["finite_amplitude"]["mu_s"] == 0.38
