@@ -22,7 +22,9 @@ from harness.dem import rayleigh as ts
 from harness.dem.spec import Spec
 
 REPO = Path(__file__).resolve().parents[2]
-EXAMPLES = sorted((REPO / "dem_inputs" / "examples").glob("*.toml"))
+# specs only: sweep files (a base spec and grids/cases) live beside them
+EXAMPLES = sorted(p for p in (REPO / "dem_inputs" / "examples").glob("*.toml")
+                  if not {"base", "grid", "cases"} & set(tomllib.loads(p.read_text())))
 TINY = REPO / "dem_inputs" / "examples" / "tiny-drum.toml"
 
 
