@@ -22,6 +22,8 @@ def register(subparsers, bench_subparsers) -> None:
     p.add_argument("spec", type=Path, help="SPEC.toml")
     p.add_argument("--out", type=Path, required=True, help="folder for the deck")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.add_argument("--engine", choices=("liggghts", "lammps"), default="liggghts",
+                   help="deck for this engine (default liggghts)")
     p.set_defaults(func=cmd_deck)
 
     p = subparsers.add_parser("run", help="run a spec with LIGGGHTS into runs/<name>/")
@@ -31,6 +33,9 @@ def register(subparsers, bench_subparsers) -> None:
     p.add_argument("--name", default=None, help="run folder name (default: spec name-digest)")
     p.add_argument("--json", action="store_true", help="print the final status as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--engine", choices=("liggghts", "lammps"), default="liggghts",
+                   help="DEM engine (default liggghts); lammps runs the same spec with the "
+                        "LAMMPS decks into runs/<name>-lammps-<digest>/")
     p.set_defaults(func=cmd_run)
 
     p = subparsers.add_parser("sweep", help="run a grid of specs (SWEEP.toml), resumable")
@@ -62,7 +67,21 @@ def register(subparsers, bench_subparsers) -> None:
     p.add_argument("--bench-json", type=Path, default=None,
                    help="--plan: the bench dem report to take the throughput from "
                         "(default runs/bench/dem/bench_dem.json)")
+    p.add_argument("--engine", choices=("liggghts", "lammps"), default="liggghts",
+                   help="DEM engine (default liggghts; lammps runs into <sweep>-lammps/)")
     p.set_defaults(func=cmd_sweep)
+
+    p = subparsers.add_parser("crosscheck", help="the same spec on LIGGGHTS and LAMMPS: "
+                                                 "profiles, I, delta_phi with 95 %% CIs")
+    p.add_argument("--liggghts", nargs="+", type=Path, required=True, metavar="RUN_DIR",
+                   help="finished LIGGGHTS run folders (seeds of one spec)")
+    p.add_argument("--lammps", nargs="+", type=Path, required=True, metavar="RUN_DIR",
+                   help="finished LAMMPS run folders of the same spec")
+    p.add_argument("--out", type=Path, required=True, help="folder for NAME.json + NAME.png")
+    p.add_argument("--name", default="crosscheck", help="report name (default crosscheck)")
+    p.add_argument("--blocks", type=int, default=4, help="time blocks per run (default 4)")
+    p.add_argument("--json", action="store_true", help="one JSON summary line")
+    p.set_defaults(func=cmd_crosscheck)
 
     b = bench_subparsers.add_parser("dem", help="DEM particle-steps/s at 1 and 2 ranks; "
                                                  "drumrheo overhead over a bare engine run")
@@ -70,6 +89,13 @@ def register(subparsers, bench_subparsers) -> None:
     b.add_argument("--repeats", type=int, default=5, help="repeats per case (median)")
     b.add_argument("--steps", type=int, default=3000, help="engine steps per case")
     b.add_argument("--out", type=Path, default=Path("runs/bench/dem"))
+    b.add_argument("--engine", choices=("liggghts", "both"), default="liggghts",
+                   help="liggghts: speed and drumrheo's overhead (default); both: LIGGGHTS "
+                        "and LAMMPS side by side on the same scene (runs/bench/dem/engines/)")
+    b.add_argument("--slab-mm", type=float, default=None,
+                   help="with --engine both: slab length [mm] (default 12, ~6,750 grains)")
+    b.add_argument("--ranks", default="1,2",
+                   help="with --engine both: rank counts, comma separated (default 1,2)")
     b.set_defaults(func=cmd_bench)
 
 
@@ -82,6 +108,9 @@ def cmd_deck(args) -> int:
     from harness.dem import deck as deckmod
     from harness.cli import emit_json
     spec = _load(args.spec)
+    if getattr(args, "engine", "liggghts") == "lammps":
+        from harness.dem import lammps as deckmod            # noqa: F811 (same interface)
+        deckmod.check_supported(spec)
     args.out.mkdir(parents=True, exist_ok=True)
     rdk = deckmod.render_deck(spec, args.out)
     info = {"spec": str(args.spec), "digest": spec.digest(), "out": str(args.out),
@@ -104,8 +133,15 @@ def cmd_run(args) -> int:
     from harness.dem.runner import run_spec
     if args.np < 1:
         raise InputError("--np", args.np, "an integer >= 1")
+    from harness.dem import lammps
     spec = _load(args.spec)                     # raises InputError before any engine
-    st = run_spec(spec, args.runs_dir, name=args.name, nprocs=args.np,
+    eng = getattr(args, "engine", "liggghts")
+    if eng == "lammps":
+        lammps.check_supported(spec)
+    renderer = lammps.renderer_for(eng)
+    engine = lammps.find_engine(eng)
+    st = run_spec(spec, args.runs_dir, name=args.name or lammps.default_run_name(spec, eng),
+                  nprocs=args.np, renderer=renderer, engine=engine,
                   progress=not args.no_progress and not args.json)
     summary = _summary(args.runs_dir, st)
     if args.json:
@@ -125,6 +161,7 @@ def _summary(runs_dir: Path, st: dict) -> dict:
             "spec_digest": st.get("spec_digest"), "engine_version": st.get("engine_version"),
             "np": st.get("np"), "wall_time_s": float(st.get("wall_time_s") or 0.0),
             "n_dumps": int(st.get("n_dumps") or 0), "segments": len(st.get("segments", [])),
+            "engine": st.get("engine", "liggghts"),
             "redone": st.get("redone", True), "error": st.get("error")}
 
 
@@ -145,9 +182,11 @@ def cmd_sweep(args) -> int:
         requeue=args.requeue, mpi_launcher=args.mpi_launcher)
     if args.plan:
         return _print_plan(swp, opts, args)
-    ex = exmod.make_executor(opts, Path(args.runs_dir) / swp.name)
+    eng = getattr(args, "engine", "liggghts")
+    root = swp.name if eng == "liggghts" else f"{swp.name}-{eng}"
+    ex = exmod.make_executor(opts, Path(args.runs_dir) / root)
     res = sw.run_sweep(swp, args.runs_dir, jobs=opts.jobs, nprocs=opts.ranks, executor=ex,
-                       progress=not args.json)
+                       progress=not args.json, engine=eng)
     if args.json:
         for r in res["runs"]:
             emit_json(r)
@@ -181,12 +220,55 @@ def _print_plan(swp, opts, args) -> int:
               f"{r['wall_hours']:8.4f}")
     print(f"  total: {plan['cpu_hours']:.4f} CPU-hours ({plan['cpu_hours_max']:.4f} if every "
           f"spin-up runs to its maximum), {plan['todo_cpu_hours']:.4f} still to run")
+
+
+def cmd_crosscheck(args) -> int:
+    from continuum.errors import InputError
+    from harness.analysis import crosscheck as xc
+    from harness.dem.store import RunDir
+    if args.blocks < 2:
+        raise InputError("--blocks", args.blocks, "an integer >= 2")
+    for p in [*args.liggghts, *args.lammps]:
+        if not RunDir(p).is_done():
+            raise InputError("RUN_DIR", str(p), "a finished run folder (status done, results.h5)")
+    res = xc.crosscheck(args.liggghts, args.lammps, blocks=args.blocks)
+    data = xc.write_report(res, args.out, args.name)
+    if args.json:
+        from harness.cli import emit_json
+        emit_json({"report": str(args.out / f"{args.name}.json"), "scene": data["scene"],
+                   "all_agree": data["all_agree"],
+                   "agree": {k: v.get("agree") if k != "profile" else
+                             f"{v['n_agree']}/{v['n_bins']}"
+                             for k, v in data["quantities"].items()}})
+        return 0
+    print(f"{data['scene']}: LIGGGHTS vs LAMMPS, 95 % intervals ({args.blocks} blocks a run)")
+    for k, v in data["quantities"].items():
+        if k == "profile":
+            print(f"  u(depth): {v['n_agree']}/{v['n_bins']} bins agree, max |diff| "
+                  f"{v['max_abs_difference']:.4f} m/s")
+            continue
+        print(f"  {k:22s} {v['a']['mean']:10.4g} +- {v['a']['half_width']:<9.3g} "
+              f"{v['b']['mean']:10.4g} +- {v['b']['half_width']:<9.3g} "
+              f"{'agree' if v['agree'] else 'DIFFER' if v['agree'] is False else '?'}")
+    print(f"report: {args.out / (args.name + '.json')}, figure {args.out / data['figure']}")
     return 0
 
 
 def cmd_bench(args) -> int:
-    from harness.bench.dem import run_bench
     say = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
+    if getattr(args, "engine", "liggghts") == "both":
+        from harness.bench.dem_engines import run_bench_engines
+        ranks = [int(x) for x in str(args.ranks).split(",") if x.strip()]
+        s = run_bench_engines(args.out, steps=args.steps, repeats=args.repeats, ranks=ranks,
+                              say=say, progress=not args.json,
+                              slab=None if args.slab_mm is None else args.slab_mm * 1e-3)
+        if args.json:
+            from harness.cli import emit_json
+            emit_json(s)
+        else:
+            print((Path(args.out) / "engines" / "BENCH_DEM_ENGINES.md").read_text())
+        return 0
+    from harness.bench.dem import run_bench
     s = run_bench(args.out, steps=args.steps, repeats=args.repeats, say=say)
     if args.json:
         from harness.cli import emit_json
