@@ -232,13 +232,6 @@ def _children_cpu_s() -> float:
     return float(ru.ru_utime + ru.ru_stime)
 
 
-def engine_cpu_s(status: dict) -> tuple[float, int]:
-    """(CPU seconds of a run's engine segments, number of segments that did not record it:
-    killed before they were reaped, or older than the field; the sum is then a lower bound)."""
-    vals = [s.get("engine_cpu_s") for s in status.get("segments", [])]
-    return float(sum(v for v in vals if v is not None)), sum(v is None for v in vals)
-
-
 def _segment_screens(rd: RunDir) -> list[Path]:
     return sorted(rd.segments.glob("screen.*.txt"), key=lambda p: int(p.name.split(".")[1]))
 
