@@ -324,6 +324,6 @@ def write_report(out, extra, res, out_dir, others=None):
                   title=f"x{e['speed_ratio']:.1f} wall, x{e['speed_ratio_cpu']:.1f} CPU")
         for a_ in ax:
             a_.legend(fontsize=8)
-    fig.suptitle(f"drumrheo vs trackpy.locate on rendered movies (shared machine)")
+    fig.suptitle("drumrheo vs trackpy.locate on rendered movies (shared machine)")
     fig.tight_layout()
     save_png(fig, d / "tracker.png")

@@ -80,7 +80,7 @@ def cmd_track(args):
 
 def cmd_bench(args):
     from continuum.errors import InputError
-    from harness.bench.tracker import run, tables, JSON_KEYS, OPTICS_KEYS, OPTICS
+    from harness.bench.tracker import run, tables, OPTICS_KEYS, OPTICS
     if args.frames < 20:
         raise InputError("frames", args.frames, ">= 20")
     if args.bright_frames < 20:

@@ -228,6 +228,13 @@ def _progress_bar(total: int | None, initial: int, enabled: bool, desc: str):
                 disable=not enabled, dynamic_ncols=True, mininterval=0.5)
 
 
+def _children_cpu_s() -> float:
+    """User + system CPU seconds of this process's reaped children (the engine segments)."""
+    import resource
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return float(ru.ru_utime + ru.ru_stime)
+
+
 def _segment_screens(rd: RunDir) -> list[Path]:
     return sorted(rd.segments.glob("screen.*.txt"), key=lambda p: int(p.name.split(".")[1]))
 
@@ -474,12 +481,6 @@ def _restore_kept_contacts(rd: RunDir) -> None:
         os.replace(p, p.with_name(p.name[:-len(".kept")]))
 
 
-def _children_cpu() -> float:
-    import resource
-    r = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return float(r.ru_utime + r.ru_stime)
-
-
 def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
                 engine: Engine, progress: bool, convert_during: bool = True) -> dict:
     t_call = time.monotonic()
@@ -572,7 +573,7 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
                 bar.update(s - bar.n)
 
         t0 = time.monotonic()
-        cpu0 = _children_cpu()
+        cpu0 = _children_cpu_s()
         proc = engine.launch(input_file, rd.path, screen, rd.segments / f"log.{k}.liggghts",
                              nprocs, on_line=on_line)
         running.append(proc)
@@ -601,6 +602,7 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
         if proc.write_error is not None:
             raise proc.write_error
         dtw = time.monotonic() - t0
+        cpu_seg = _children_cpu_s() - cpu0
         bar.close()
         wall += dtw
         text = screen.read_text(errors="replace") if screen.exists() else ""
@@ -608,10 +610,9 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
         version = getattr(engine, "parse_version", parse_version)(text) or version
         plan.markers.update(parse_markers(text))
         errors = engine_errors(text)
-        # CPU of the engine (all ranks: mpirun reaps them) = what this process's reaped
-        # children used during the segment; the wall time alone hides a loaded machine
-        seg.update(rc=rc, wall_time_s=dtw, cpu_time_s=_children_cpu() - cpu0,
-                   finished_at=now_iso())
+        # the engine's own CPU time (all ranks: mpirun reaps them): on a shared machine the
+        # wall time says little about the cost of a run
+        seg.update(rc=rc, wall_time_s=dtw, cpu_time_s=cpu_seg, finished_at=now_iso())
         segments.append(seg)
         _restore_kept_contacts(rd)
         if unhealthy:

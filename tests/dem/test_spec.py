@@ -22,9 +22,9 @@ from harness.dem import rayleigh as ts
 from harness.dem.spec import Spec
 
 REPO = Path(__file__).resolve().parents[2]
-# specs only: a sweep file (a base spec and a grid or cases) lives beside them
+# specs only: sweep files (a base spec and grids/cases) live beside them
 EXAMPLES = sorted(p for p in (REPO / "dem_inputs" / "examples").glob("*.toml")
-                  if not p.name.endswith("-sweep.toml") and "base" not in tomllib.loads(p.read_text()))
+                  if not {"base", "grid", "cases"} & set(tomllib.loads(p.read_text())))
 TINY = REPO / "dem_inputs" / "examples" / "tiny-drum.toml"
 
 
