@@ -461,7 +461,9 @@ class Spec:
                              "an empty spec, or one without its scene kind, is refused")
         comps = data.get("forcing", {}).get("components") \
             if isinstance(data.get("forcing"), dict) else None
-        if not comps:
+        # a drum must oscillate (the phase lag is its measurement); an inclined layer without
+        # forcing is the steady flow the material's mu(I) is measured on
+        if not comps and data["scene"].get("kind") != "layer":
             raise InputError("forcing.components", comps, "at least one [[forcing.components]] "
                              "(frequency and amplitude or peak_acceleration)",
                              "the drum must oscillate: the phase lag is the measurement")
