@@ -128,7 +128,6 @@ def cmd_deck(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from continuum.errors import InputError
     from harness.cli import emit_json
     from harness.dem.runner import check_nprocs, run_spec
     check_nprocs("--np", args.np)

@@ -55,6 +55,7 @@ class Plan:
     scene_attrs: dict = field(default_factory=dict)
     dump_pattern: str = "post/dump.*.txt"
     mesh_pattern: str | None = "post/mesh.*.stl"
+    contact_pattern: str | None = None    # contact dumps (dump local), converted at the end
     mesh_file: Path | None = None         # the mesh at rest (the deck's STL)
     x_offset: float = 0.0                 # law constant: x_mesh - x_rest = offset + sum(...)
     resume: Callable[[Path, int], Path] | None = None
@@ -225,6 +226,13 @@ def _progress_bar(total: int | None, initial: int, enabled: bool, desc: str):
     from tqdm import tqdm
     return tqdm(total=total, initial=initial, unit="step", file=sys.stderr, desc=desc,
                 disable=not enabled, dynamic_ncols=True, mininterval=0.5)
+
+
+def _children_cpu_s() -> float:
+    """User + system CPU seconds of this process's reaped children (the engine segments)."""
+    import resource
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return float(ru.ru_utime + ru.ru_stime)
 
 
 def _segment_screens(rd: RunDir) -> list[Path]:
@@ -455,6 +463,24 @@ def default_name(spec: Any, digest: str) -> str:
     return f"{n}-{digest[:8]}" if n and n != "unnamed" else digest[:16]
 
 
+def _keep_checkpoint_contacts(rd: RunDir, plan: Plan, start_step: int) -> None:
+    """A resumed engine writes the contact snapshot of its first step (the checkpoint step)
+    again, from its setup: measured, 15 % of those contacts then carry other tangential
+    forces than the uninterrupted engine wrote (the trajectory is the same, bitwise). So the
+    snapshot written before the kill is put aside and restored after the segment."""
+    _restore_kept_contacts(rd)                 # from an earlier resume killed in turn
+    if not plan.contact_pattern:
+        return
+    for stp, p in dumpmod.dump_files(rd.path, plan.contact_pattern):
+        if stp == start_step:
+            os.replace(p, p.with_name(p.name + ".kept"))
+
+
+def _restore_kept_contacts(rd: RunDir) -> None:
+    for p in (rd.path / "dump").glob("*.kept"):
+        os.replace(p, p.with_name(p.name[:-len(".kept")]))
+
+
 def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
                 engine: Engine, progress: bool, convert_during: bool = True) -> dict:
     t_call = time.monotonic()
@@ -486,9 +512,11 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
         for d in (rd.restart, rd.segments):
             for p in d.glob("*"):
                 p.unlink()
-        for pat in (plan.dump_pattern, plan.mesh_pattern):
+        for pat in (plan.dump_pattern, plan.mesh_pattern, plan.contact_pattern):
             for _, p in (dumpmod.dump_files(rd.path, pat) if pat else []):
                 p.unlink()
+        for p in (rd.path / "dump").glob("*.kept"):
+            p.unlink()
         rd.partial.unlink(missing_ok=True)
         checkpoints, st = [], {}
     wall = float(st.get("wall_time_s", 0.0))
@@ -510,10 +538,12 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
         k = len(_segment_screens(rd))
         screen = rd.segments / f"screen.{k}.txt"
         if restart_file is not None:      # stale dumps of the killed segment go: the
-            for pat in (plan.dump_pattern, plan.mesh_pattern):   # engine rewrites them
+            for pat in (plan.dump_pattern, plan.mesh_pattern,   # the engine rewrites them
+                        plan.contact_pattern):
                 for stp, p in (dumpmod.dump_files(rd.path, pat) if pat else []):
                     if stp > start_step:
                         p.unlink()
+            _keep_checkpoint_contacts(rd, plan, start_step)
         writer = ResultsWriter(rd)
         writer.truncate_after(start_step if restart_file else -1)
         conv = _Converter(rd, plan, writer)
@@ -543,6 +573,7 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
                 bar.update(s - bar.n)
 
         t0 = time.monotonic()
+        cpu0 = _children_cpu_s()
         proc = engine.launch(input_file, rd.path, screen, rd.segments / f"log.{k}.liggghts",
                              nprocs, on_line=on_line)
         running.append(proc)
@@ -571,6 +602,7 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
         if proc.write_error is not None:
             raise proc.write_error
         dtw = time.monotonic() - t0
+        cpu_seg = _children_cpu_s() - cpu0
         bar.close()
         wall += dtw
         text = screen.read_text(errors="replace") if screen.exists() else ""
@@ -578,8 +610,11 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
         version = getattr(engine, "parse_version", parse_version)(text) or version
         plan.markers.update(parse_markers(text))
         errors = engine_errors(text)
-        seg.update(rc=rc, wall_time_s=dtw, finished_at=now_iso())
+        # the engine's own CPU time (all ranks: mpirun reaps them): on a shared machine the
+        # wall time says little about the cost of a run
+        seg.update(rc=rc, wall_time_s=dtw, cpu_time_s=cpu_seg, finished_at=now_iso())
         segments.append(seg)
+        _restore_kept_contacts(rd)
         if unhealthy:
             writer.close()
             rd.write_status(state="failed", engine_version=version, wall_time_s=wall,
@@ -663,6 +698,10 @@ def _finish(rd: RunDir, plan: Plan, writer: ResultsWriter, digest: str, version,
     scene = dict(plan.scene_attrs)
     scene["forcing"] = [list(map(float, c)) for c in plan.forcing]
     n = len(t)
+    if plan.contact_pattern:
+        snaps = [dumpmod.read_contacts(p)
+                 for _, p in dumpmod.dump_files(rd.path, plan.contact_pattern)]
+        writer.write_contacts(snaps, plan.dt)
     writer.finalize(attrs, scene, thermo)
     return rd.write_status(state="done", engine_version=version, wall_time_s=wall,
                            segments=segments, engine_pid=None, finished_at=now_iso(),
@@ -710,5 +749,6 @@ def plan_from_rendered(spec, rdk, deck_dir: Path) -> Plan:
         oscillation_start_step=int(n0) if n0 is not None else None,
         scene=rdk.scene, scene_attrs=dict(rdk.scene_attrs),
         dump_pattern=rdk.dump_pattern, mesh_pattern=rdk.mesh_dump_pattern,
+        contact_pattern=rdk.contact_dump_pattern,
         mesh_file=(Path(geom).resolve() if geom and str(geom).endswith(".stl") else None),
         x_offset=x_off, resume=resume)
