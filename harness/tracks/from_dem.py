@@ -134,9 +134,12 @@ def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
     s = cam.mm_per_px * 1e-3
     idx, fps, note = camera_dumps(results.time, cam)
     scene = dict(results.scene or {})
-    if "forcing" in scene and not scene["forcing"]:
-        raise InputError("scene.forcing", run_path or "results", "a run whose drum oscillates "
-                         "(at least one forcing component)", "no phase lag without forcing")
+    kind = str(results.attrs.get("scene", scene.get("kind", "")))
+    if kind != "layer" and "forcing" in scene and not scene["forcing"]:
+        # (a layer without forcing is a steady flow: its tracks are still wanted)
+        raise InputError("scene.forcing", run_path or "results", "a drum run whose drum "
+                         "oscillates (at least one forcing component)",
+                         "no phase lag without forcing")
     L = period_x(scene)
     if L is not None and cam.image_width * s > L:
         raise InputError("camera.image_width", cam.image_width,
