@@ -60,8 +60,9 @@ def run_cost(run_dir) -> dict:
     missing_steps = 0.0
     for s, b in zip(segs, bounds):
         steps = float((b or 0) - (s.get("start_step", 0) or 0))
-        if s.get("cpu_time_s") is not None:
-            known_cpu += s["cpu_time_s"]
+        cpu = s.get("cpu_time_s", s.get("engine_cpu_s"))    # engine_cpu_s: runs made before the rename
+        if cpu is not None:
+            known_cpu += cpu
             known_steps += steps
         else:
             missing_steps += max(steps, 0.0)
