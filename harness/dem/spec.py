@@ -461,7 +461,9 @@ class Spec:
                              "an empty spec, or one without its scene kind, is refused")
         comps = data.get("forcing", {}).get("components") \
             if isinstance(data.get("forcing"), dict) else None
-        if not comps:
+        # an explicit `components = []` is a deliberate steady flow (the layer's mu(I)
+        # campaign, harness/analysis/RHEOLOGY.md); a missing forcing is refused
+        if not comps and comps != []:
             raise InputError("forcing.components", comps, "at least one [[forcing.components]] "
                              "(frequency and amplitude or peak_acceleration)",
                              "the drum must oscillate: the phase lag is the measurement")
