@@ -58,3 +58,14 @@ def test_sweep_cases_run_after_the_grid_with_stable_names(tmp_path):
     camp = load_sweep(EX / "rheology-campaign.toml")
     assert len(camp.runs) == 9
     assert sum(1 for r in camp.runs if set(r.overrides) == {"scene.theta"}) == 6
+
+
+def test_steady_spec_needs_an_explicit_empty_forcing():
+    text = (EX / "tiny-layer-steady.toml").read_text()
+    from harness.dem.spec import Spec
+    assert Spec.from_toml(text).forcing.components == ()
+    no_forcing = text.replace("[forcing]\ncomponents = []", "")
+    assert "[forcing]" not in no_forcing
+    with pytest.raises(InputError) as e:
+        Spec.from_toml(no_forcing)
+    assert e.value.field == "forcing.components"
