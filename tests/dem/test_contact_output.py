@@ -60,12 +60,15 @@ def test_sweep_cases_run_after_the_grid_with_stable_names(tmp_path):
     assert sum(1 for r in camp.runs if set(r.overrides) == {"scene.theta"}) == 6
 
 
-def test_steady_spec_needs_an_explicit_empty_forcing():
-    text = (EX / "tiny-layer-steady.toml").read_text()
+
+def test_a_layer_may_be_steady_a_drum_must_oscillate():
     from harness.dem.spec import Spec
+    text = (EX / "tiny-layer-steady.toml").read_text().replace("[forcing]\ncomponents = []", "")
+    assert "[forcing]" not in text
     assert Spec.from_toml(text).forcing.components == ()
-    no_forcing = text.replace("[forcing]\ncomponents = []", "")
-    assert "[forcing]" not in no_forcing
+    drum = "\n".join(line for line in (EX / "tiny-drum.toml").read_text().splitlines())
+    import re
+    drum = re.sub(r"\[\[forcing\.components\]\][^\[]*", "", drum)
     with pytest.raises(InputError) as e:
-        Spec.from_toml(no_forcing)
+        Spec.from_toml(drum)
     assert e.value.field == "forcing.components"
