@@ -243,8 +243,10 @@ def run_point(argv: list[str] | tuple[str, ...], run_dir: str | Path, digest: st
             out.write(f"--- {time.strftime('%Y-%m-%dT%H:%M:%S')} on {os.uname().nodename} "
                       f"pid {os.getpid()}\n".encode())
             out.flush()
+            # cwd given: a worker restarted by its nanny may sit in a folder that is gone
             rc = subprocess.call(list(argv), stdout=out, stderr=subprocess.STDOUT,
                                  stdin=subprocess.DEVNULL, preexec_fn=_pdeathsig,
+                                 cwd=str(rd.path.parent),
                                  env={**os.environ, **(env or {})})
     if not rd.is_done(digest):
         st = rd.status()

@@ -213,8 +213,8 @@ def run_sweep(sweep: Sweep, runs_dir: str | Path = "runs", jobs: int = 1, nprocs
         else:
             sp = root / "specs" / f"{r.name}.toml"
             atomic_write_text(sp, r.spec.to_toml())
-            argv = (sys.executable, "-m", "harness.cli", "run", str(sp), "--runs-dir",
-                    str(root), "--name", r.name, "--np", str(int(nprocs)), "--json",
+            argv = (sys.executable, "-m", "harness.cli", "run", str(sp.absolute()), "--runs-dir",
+                    str(root.absolute()), "--name", r.name, "--np", str(int(nprocs)), "--json",
                     "--no-progress") + (("--engine", engine) if engine != "liggghts" else ())
             tasks.append((row, RunTask(r.name, argv, rd.path, digest)))
             row.update(state=rd.status().get("state", "pending"), action="queued")
