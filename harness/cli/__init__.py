@@ -23,6 +23,7 @@ COMMAND_MODULES = [
     "harness.cli.tracks",   # drumrheo tracks / phase
     "harness.cli.analysis", # drumrheo compare / demo
     "harness.cli.rheology", # drumrheo profiles / rheology
+    "harness.cli.calibrate",# drumrheo calibrate
     "harness.cli.video",    # drumrheo track; drumrheo bench tracker
 ]
 

@@ -216,3 +216,25 @@ def _mean_surface(fits: list) -> Surface:
     last = fits[-1]
     return Surface(a, b, math.atan(abs(b)), last.y_lo, last.y_hi, (0.0, ey, ez),
                    (0.0, -b / nrm, 1.0 / nrm))
+
+
+def dynamic_angle(results, stride: int = 5, blocks: int = 5, skip_s: float = 0.0):
+    """The drum's dynamic angle: the free-surface line (:func:`fit_surface`) of every
+    ``stride``-th record dump, averaged (mean slope) over the record; its standard error from
+    ``blocks`` consecutive time blocks (the surface of a thin slab wanders slowly, so frames
+    are not independent). Returns (theta, se, n_frames) in rad."""
+    t = np.asarray(results.time, float)
+    idx = np.arange(len(t))[t - t[0] >= skip_s][::max(int(stride), 1)]
+    if idx.size < 2 * blocks:
+        raise InputError("results.h5", str(getattr(results, "path", "")),
+                         f">= {2 * blocks} record dumps to measure the dynamic angle",
+                         f"{idx.size} dumps")
+    slopes = []
+    for k in idx:
+        d = results.dump(int(k))
+        slopes.append(fit_surface(d["pos"], d["radius"]).b)
+    slopes = np.asarray(slopes)
+    theta = math.atan(abs(float(np.mean(slopes))))
+    blk = np.array([math.atan(abs(float(np.mean(s)))) for s in np.array_split(slopes, blocks)])
+    se = float(np.std(blk, ddof=1) / math.sqrt(blocks))
+    return theta, se, int(idx.size)
