@@ -360,7 +360,8 @@ def scene_attrs(spec: Spec) -> dict:
     else:
         d = {"kind": "layer", "theta": sc.theta, "h": sc.depth, "lx": spec.slab_length,
              "ly": spec.layer_ly, "base_spacing": sc.base_spacing,
-             "base_jitter": sc.base_jitter}
+             "base_jitter": sc.base_jitter,
+             "base_lateral_jitter": sc.base_lateral_jitter or 0.0}
     d["forcing"] = [list(c) for c in spec.forcing.table()]
     d["grains"] = {f.name: (list(getattr(g, f.name)) if isinstance(getattr(g, f.name), tuple)
                             else getattr(g, f.name)) for f in fields(g)}

@@ -55,9 +55,13 @@ def drum_stl_text(radius: float, length: float, facets: int = 120) -> str:
     return "\n".join(lines) + "\n"
 
 
-def base_grains(lx: float, ly: float, d: float, spacing: float, jitter: float, seed: int):
+def base_grains(lx: float, ly: float, d: float, spacing: float, jitter: float, seed: int,
+                lateral: float | None = None):
     """Frozen base: (lx_used, ly_used, [(x, y, z), ...]). The lattice is made commensurate
-    with (lx, ly) by stretching the spacing (<= half a cell), rows even for periodicity."""
+    with (lx, ly) by stretching the spacing (<= half a cell), rows even for periodicity.
+    ``lateral``: each centre also moves by uniform(-lateral/2, lateral/2) lattice cells in x
+    and in y (wrapped into the periodic box); drawn after the vertical jitter, so the vertical
+    jitter of a spec is the same with and without it."""
     import numpy as np
     s = spacing * d
     nx = max(2, int(round(lx / s)))
@@ -67,12 +71,16 @@ def base_grains(lx: float, ly: float, d: float, spacing: float, jitter: float, s
     sx, sy = lx / nx, ly / ny
     rng = np.random.Generator(np.random.PCG64(seed))
     dz = rng.random(nx * ny) * jitter * d
+    if lateral:
+        dxy = (rng.random((nx * ny, 2)) - 0.5) * float(lateral)
+    else:
+        dxy = np.zeros((nx * ny, 2))
     pts = []
     k = 0
     for j in range(ny):
         for i in range(nx):
-            x = (i + 0.5 * (j % 2) + 0.25) * sx
-            y = (j + 0.5) * sy
+            x = ((i + 0.5 * (j % 2) + 0.25 + dxy[k, 0]) * sx) % lx
+            y = ((j + 0.5 + dxy[k, 1]) * sy) % ly
             pts.append((x, y, -float(dz[k])))
             k += 1
     # the highest base centre defines z = 0
@@ -103,7 +111,7 @@ def layer_geometry(spec) -> dict:
     g, sc = spec.grains, spec.scene
     d = g.d_max
     lx, ly, pts = base_grains(spec.slab_length, spec.layer_ly, d, sc.base_spacing,
-                              sc.base_jitter, spec.numerics.seed)
+                              sc.base_jitter, spec.numerics.seed, sc.base_lateral_jitter)
     zlo = min(p[2] for p in pts) - d
     zhi = 3.0 * sc.depth + 10 * d     # room for the loose insertion and dilation
     return {"lx": lx, "ly": ly, "zlo": zlo, "zhi": zhi, "points": pts, "d_base": d}

@@ -181,6 +181,10 @@ class InclinedLayer:
     packing_fraction: float = 0.60
     base_spacing: float = 1.1          # lattice spacing of the frozen base, in d_max
     base_jitter: float = 0.5           # vertical jitter of base grains, in d_max
+    # lateral (x, y) jitter of the base grains, in lattice spacings (uniform in +-j/2); None
+    # = 0, the plain hexagonal lattice. Below ~24 deg monodisperse grains order on the plain
+    # lattice (density peaks every ~1.75 mm) and then slide fast, hiding h_stop.
+    base_lateral_jitter: float | None = None
 
     def validate(self, grains: Grains, p: str = "scene") -> None:
         d = grains.d_max
@@ -194,6 +198,9 @@ class InclinedLayer:
         check_range(f"{p}.packing_fraction", self.packing_fraction, 0.3, 0.74)
         check_range(f"{p}.base_spacing", self.base_spacing, 1.0, 1.5, lo_open=False)
         check_range(f"{p}.base_jitter", self.base_jitter, 0.0, 1.0, lo_open=False)
+        if self.base_lateral_jitter is not None:
+            check_range(f"{p}.base_lateral_jitter", self.base_lateral_jitter, 0.0, 1.0,
+                        lo_open=False)
 
 
 SCENES = {"drum": DrumSlab, "layer": InclinedLayer}

@@ -379,3 +379,29 @@ def test_binary_mixture_variables(tmp_path):
 def ts_rayleigh(s):
     from harness.dem import rayleigh as timestep
     return timestep.rayleigh_time_closed(0.002, 2500.0, 5e6, 0.25)
+
+
+def test_layer_base_lateral_jitter_destroys_lattice_order():
+    """Lateral jitter j (uniform +-j/2 cells in x): the base's structure factor at the lattice
+    vector G = 4 pi / s_x along x is 1 for the plain lattice and E|S| = sin(2 pi j)/(2 pi j)
+    with jitter (closed form of the uniform distribution's characteristic function)."""
+    s = Spec.from_toml(EX / "tiny-layer.toml").replace(
+        **{"scene.lx": 0.05, "scene.ly": 0.05})
+    plain = meshmod.layer_geometry(s)
+    P0 = np.array(plain["points"])
+    nx = len(np.unique(np.round(P0[:, 1], 12)))        # rows
+    sx = plain["lx"] / (len(P0) / nx)
+
+    def S(P):
+        return abs(np.exp(1j * 4 * np.pi * P[:, 0] / sx).mean())
+
+    assert S(P0) == pytest.approx(1.0, abs=1e-9)
+    j = 0.25
+    J = np.array(meshmod.layer_geometry(s.replace(**{"scene.base_lateral_jitter": j}))["points"])
+    assert np.array_equal(J[:, 2], P0[:, 2])            # the vertical jitter is unchanged
+    assert (J[:, 0] >= 0).all() and (J[:, 0] < plain["lx"]).all()
+    assert (J[:, 1] >= 0).all() and (J[:, 1] < plain["ly"]).all()
+    expect = np.sin(2 * np.pi * j) / (2 * np.pi * j)    # 0.637
+    assert S(J) == pytest.approx(expect, abs=4 / np.sqrt(len(J)))
+    # no jitter given: the spec (and so its digest) is the one of before
+    assert "base_lateral_jitter" not in s.to_toml()
