@@ -213,15 +213,13 @@ def figures(results: list[dict], out: Path) -> dict:
     for i, r in enumerate(results):
         c = f"C{i % 10}"
         y = np.array([x["phase_lag_rad"] for x in r["rows"]])
-        e = np.array([[x["phase_lag_rad"] - x["ci_low"], x["ci_high"] - x["phase_lag_rad"]]
-                      for x in r["rows"]]).T
-        e = np.maximum(np.nan_to_num(e), 0)
+        e = honest_error(r["rows"])
         ax.errorbar([x["tau_tan"] for x in r["rows"]], y, yerr=e, fmt="o", color=c,
                     mfc="none", capsize=2, label=f"{r['run']}: τ with μ = tanθ")
         ax.errorbar([x["tau_fit"] for x in r["rows"]], y, yerr=e, fmt="s", color=c, ms=4,
                     capsize=2, label=f"{r['run']}: τ with fitted μ")
     ax.set_xlabel("τ = t_η / t_f = 3 u_top f / (2 μ g cosθ)")
-    ax.set_ylabel("δφ [rad]")
+    ax.set_ylabel("δφ [rad] (95 %: wider of noise floor and bootstrap over tracks)")
     ax.set_title("collapse")
     ax.legend(fontsize=7, loc="upper left")
     fig.text(0.01, 0.01, _phi_note(results), fontsize=7, va="bottom")
@@ -242,6 +240,17 @@ def figures(results: list[dict], out: Path) -> dict:
     fig.tight_layout()
     paths["mu_vs_tan_theta"] = str(_save(fig, out / "mu_vs_tan_theta.png"))
     return paths
+
+
+def honest_error(rows) -> np.ndarray:
+    """(2, n) error bars of delta_phi: the wider of the bootstrap over tracks and the
+    noise-floor interval below and above (the bootstrap alone misses the noise the surface
+    grains share: about +-0.1 rad against +-0.38 rad on the demo drum)."""
+    lo = [np.nanmax([x["phase_lag_rad"] - x["ci_low"], x["phase_lag_rad"] - x.get("ci_noise_low", np.nan)])
+          for x in rows]
+    hi = [np.nanmax([x["ci_high"] - x["phase_lag_rad"], x.get("ci_noise_high", np.nan) - x["phase_lag_rad"]])
+          for x in rows]
+    return np.maximum(np.nan_to_num(np.array([lo, hi], float)), 0)
 
 
 def markdown(results: list[dict], paths: dict) -> str:

@@ -24,6 +24,7 @@ COMMAND_MODULES = [
     "harness.cli.analysis", # drumrheo compare / demo
     "harness.cli.rheology", # drumrheo profiles / rheology
     "harness.cli.calibrate",# drumrheo calibrate
+    "harness.cli.campaign", # drumrheo drum-campaign
     "harness.cli.video",    # drumrheo track; drumrheo bench tracker
 ]
 

@@ -1,0 +1,68 @@
+"""CLI: ``drumrheo drum-campaign RUN_DIR... --out DIR`` (finished drum runs -> the campaign's
+summary.json, summary.md and figures). Parsing and printing only: the work is in
+harness.analysis.drum_campaign.
+
+    drumrheo drum-campaign RUN_DIR... --out DIR [--material FILE] [--calibration FILE]
+                          [--window S ...] [--n-boot N] [--tracks-dir DIR] [--json]
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def register(subparsers, bench_subparsers) -> None:
+    p = subparsers.add_parser("drum-campaign", help="drum runs -> the campaign summary: delta_phi(f) "
+                                                    "per (d, Omega), collapse, fitted mu, CPU against CI")
+    p.add_argument("runs", nargs="+", metavar="RUN_DIR", help="finished drum runs; the first is the main run")
+    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="summary folder")
+    p.add_argument("--material", type=Path, default=None, metavar="FILE",
+                   help="material TOML (e.g. dem_inputs/materials/glass-2mm.toml): the "
+                        "finite-amplitude continuum at each run's forcing")
+    p.add_argument("--calibration", type=Path, default=None, metavar="FILE",
+                   help="the calibration TOML that drumrheo calibrate wrote")
+    p.add_argument("--window", type=float, nargs="+", default=[2.096], metavar="S",
+                   help="record windows [s] from the start of the record analysed beside the "
+                        "whole record and its halves (default 2.096: one camera record)")
+    p.add_argument("--n-boot", type=int, default=400)
+    p.add_argument("--top-depth", type=float, default=1.0,
+                   help="top layer: grains whose top is within this many d of the surface (1)")
+    p.add_argument("--tracks-dir", type=Path, default=None,
+                   help="where the camera tracks go (default OUT/tracks)")
+    p.add_argument("--json", action="store_true", help="one JSON object per row, then a summary object")
+    p.set_defaults(func=cmd_drum_campaign)
+
+
+def cmd_drum_campaign(args) -> int:
+    from continuum.errors import InputError
+    from harness.analysis.drum_campaign import drum_campaign
+    for opt, f in (("--material", args.material), ("--calibration", args.calibration)):
+        if f is not None and not Path(f).is_file():
+            raise InputError(opt, str(f), "an existing TOML file")
+    material = None
+    if args.material is not None:
+        from continuum.material import load_material      # validates (InputError) first
+        load_material(args.material)
+        material = str(args.material)
+    s = drum_campaign([Path(r) for r in args.runs], args.out, material=material,
+                      calibration=args.calibration, windows=tuple(args.window),
+                      n_boot=args.n_boot, top_depth=args.top_depth, tracks_dir=args.tracks_dir,
+                      progress=not args.json)
+    if args.json:
+        from harness.cli import emit_json
+        for x in s["rows"]:
+            emit_json(x)
+        emit_json({"summary": str(Path(args.out) / "summary.json"), "figures": s["figures"],
+                   "mu_fit": s["mu_fit"], "exponent_by_source": s["cost_vs_ci"]["exponent_by_source"]})
+        return 0
+    print(f"drum campaign: {Path(args.out) / 'summary.md'}")
+    for x in s["rows"]:
+        print(f"{x['run']:>24} {x['source']:>9} f={x['f']:.4g} Hz tau={x['tau']:.3f} "
+              f"dphi={x['phase_lag_rad']:.3f} [{x['ci_low']:.3f}, {x['ci_high']:.3f}] "
+              f"{x['cpu_min']:.1f} CPU-min")
+    for m in s["mu_fit"]:
+        mu = m["mu"]
+        print(f"{m['run']:>24} fitted mu = {'-' if mu is None else f'{mu:.3f}'} "
+              f"(tan theta = {m['tan_theta']:.3f}; the paper {m['paper_mu'][0]}-{m['paper_mu'][1]})")
+    for k, p in s["figures"].items():
+        print(f"  {k}: {p}")
+    return 0
