@@ -34,7 +34,8 @@ def _err(xs):
 
 def _note(fig, text=PHI_NOTE):
     import textwrap
-    fig.text(0.01, 0.005, "\n".join(textwrap.wrap(text, 150)), fontsize=6.5, va="bottom")
+    width = int(fig.get_figwidth() * 19)           # characters of 6.5 pt per line
+    fig.text(0.01, 0.005, "\n".join(textwrap.wrap(text, width)), fontsize=6.5, va="bottom")
 
 
 def fig2(results, out: Path) -> str:
@@ -73,7 +74,7 @@ def fig2(results, out: Path) -> str:
         ax.legend(fontsize=6, loc="upper left")
     fig.suptitle("Fig. 2 in DEM: phase lag of the surface grains against the drum", fontsize=10)
     _note(fig)
-    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
     return str(save_png(fig, out / "fig2_dphi_vs_f.png"))
 
 
@@ -102,7 +103,7 @@ def fig3(results, out: Path) -> str:
     ax.set_title("Fig. 3 in DEM: collapse against t_η/t_f", fontsize=10)
     ax.legend(fontsize=6.5, loc="upper left")
     _note(fig)
-    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
     return str(save_png(fig, out / "fig3_collapse.png"))
 
 
