@@ -108,3 +108,15 @@ def test_spinup_state_reads_the_runs_own_decision(tmp_path):
     assert spinup_state(tmp_path)["steady"] is True
     (tmp_path / "status.json").write_text(json.dumps({"markers": {}}))
     assert spinup_state(tmp_path) == {}
+
+
+def test_collapse_error_bars_are_the_noise_seeing_interval():
+    # the collapse figure's bars: the wider of the bootstrap over tracks and the noise floor
+    from harness.analysis.compare import honest_error
+    rows = [{"phase_lag_rad": 1.0, "ci_low": 0.9, "ci_high": 1.1, "ci_noise_low": 0.62,
+             "ci_noise_high": 1.38},
+            {"phase_lag_rad": 0.5, "ci_low": 0.2, "ci_high": 0.9, "ci_noise_low": 0.4,
+             "ci_noise_high": 0.6}]
+    e = honest_error(rows)
+    assert e[:, 0] == pytest.approx([0.38, 0.38])
+    assert e[:, 1] == pytest.approx([0.3, 0.4])
