@@ -147,6 +147,10 @@ def cost_figure(cvc, out: Path) -> str:
                         ":", color=f"C{fs.index(x['f']) % 10}", lw=0.8)
                 ax.plot(x["cpu_min_for_target"], cvc["target_rad"], "*", ms=8,
                         color=f"C{fs.index(x['f']) % 10}", mfc="none" if src == "camera" else None)
+    ref = [x for x in cvc["projection"] if x["cpu_min_for_target_if_p_half"] is not None]
+    if ref:
+        ax.plot([x["cpu_min_for_target_if_p_half"] for x in ref], [cvc["target_rad"]] * len(ref),
+                "+", color="0.4", ms=9, label="±0.03 if p = 1/2 (white-noise reference, not measured)")
     ax.axhline(cvc["target_rad"], color="k", ls="--", lw=0.8, label="±0.03 rad")
     ax.axvline(30, color="0.5", ls=":", lw=0.8, label="30 CPU-min per curve")
     ax.set_xscale("log")
@@ -168,6 +172,14 @@ def figures(results, cvc, out: Path) -> dict:
 
 def _f(v, fmt=".3f") -> str:
     return "—" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, fmt)
+
+
+def _fa(fa) -> str:
+    if isinstance(fa, dict):
+        return (f"finite-amplitude layer under the run's superposed law ({fa.get('solver')}), "
+                f"material {fa.get('material')}: μs = {fa.get('mu_s', float('nan')):.3g}, "
+                f"μ2 = {fa.get('mu_2', float('nan')):.3g}, I0 = {fa.get('i0', float('nan')):.3g}")
+    return str(fa or "linear closed form only")
 
 
 def markdown(s: dict) -> str:
@@ -195,7 +207,7 @@ def markdown(s: dict) -> str:
               f"- engine CPU {r['cost']['cpu_s'] / 60:.2f} min (record {r['cost']['record_cpu_s'] / 60:.2f} min)",
               f"- fitted μ = {_f(mf.get('mu'))} ± {_f(mf.get('se_mu'))} ({mf.get('method', '')}); "
               f"tanθ = {r['tan_theta']:.3f}; the paper 0.45–0.54",
-              f"- continuum at the forcing: {r['continuum'].get('finite_amplitude') or 'finite amplitude, material law'}",
+              f"- continuum at the forcing: {_fa(r['continuum'].get('finite_amplitude'))}",
               "", "| source | f [Hz] | τ | a | δφ [rad] | 95 % CI | δφ linear | δφ at forcing |",
               "|---|---|---|---|---|---|---|---|"]
         for x in [y for y in s["rows"] if y["run"] == r["run"]]:
