@@ -338,8 +338,8 @@ def _record_for(full: dict, target: float, p: float):
 
 def cost_vs_ci(results: list[dict], target: float = TARGET_HALF_RAD) -> dict:
     """The table (one row per run, source, window, component) and the projection to
-    ``target`` per (run, source, component) with the measured exponent: its own p and the
-    median p of that source over every run and component (the more robust one)."""
+    ``target`` per (run, source, component) with the measured exponent of that source (one
+    log-log slope over every run and component; each group's own p is reported beside it)."""
     table = []
     groups: dict = {}
     for r in results:

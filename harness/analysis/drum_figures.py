@@ -222,7 +222,7 @@ def markdown(s: dict) -> str:
     for x in cvc["table"]:
         L.append(f"| {x['run']} | {x['source']} | {x['window']} | {x['record_s']:.3f} | {x['f']:.4g} | "
                  f"{x['a']:.3f} | {x['ci_half_rad']:.3f} | {x['cpu_min']:.2f} |")
-    L += ["", "Measured exponent of hw ∝ L^−p (median over runs and components): " + ", ".join(
+    L += ["", "Measured exponent of hw ∝ L^−p (one log–log slope per source over every run and component, each with its own intercept): " + ", ".join(
         f"{k} p = {_f(v, '.2f')}" for k, v in cvc["exponent_by_source"].items()), "",
           "| run | source | f [Hz] | ±CI full [rad] | p (own) | record for ±0.03 [s] | CPU-min for ±0.03 | "
           "reference p = 1/2: record [s] | CPU-min |",
