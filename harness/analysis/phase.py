@@ -453,13 +453,13 @@ def drum_fit(tracks, n_freq=None, f_hint=None):
 def analyse(tracks, n_boot: int = 300, ci: float = 0.95, seed: int = 0, n_freq=None,
             f_hint=None, progress: bool = False) -> list[PhaseResult]:
     """Phase lag per drum frequency for a :class:`harness.tracks.format.Tracks`."""
-    from harness.tracks.flowstate import u_top_from_velocities
+    from harness.tracks.flowstate import u_top_from_tracks
     comps_d, _, _ = drum_fit(tracks, n_freq=n_freq, f_hint=f_hint)
     freqs = [c.f for c in comps_d]
     fps = tracks.fps
     vs = velocities(tracks.features, fps, tracks.t0)
     comps_p, u0, _ = fit_grains(vs, freqs, fps)
-    u_top = u_top_from_velocities(vs, tracks.meta)
+    u_top = u_top_from_tracks(tracks.features, fps, tracks.meta)     # the chord window
     lags = np.array([wrap_lag(d.phi - p.phi) for d, p in zip(comps_d, comps_p)])
     rng = np.random.default_rng(seed)
     P = vs.particles.size

@@ -1,18 +1,41 @@
-"""Flow state of the surface layer: u_top, theta and h (t_eta and tau: ``continuum.params``).
+"""Flow state of the surface layer: one definition each of theta, h and u_top, used by the DEM
+route (``dem_flow_state``, ``from_dem``), the camera/video route (``u_top_from_tracks``) and what
+``harness.analysis.compare`` passes to the continuum (t_eta and tau: ``continuum.params``).
 
-* ``u_top`` [m/s]: mean downhill speed of the camera-visible grains, from the same linked
-  positions the phase fit uses (mean over all consecutive-frame pairs of dy/dt), converted
-  px -> m with ``mm_per_px`` and from image-y to along-surface speed with the camera's
-  ``downhill_scale`` (1/cos(theta) for a camera looking vertically down on a surface inclined
-  at theta; 1 for a camera along the surface normal or for video unless given).
-* ``theta`` [rad]: DEM: slope of a straight line fitted to the free surface (the top of the
-  highest grain in bins along the chord, central part of the chord); video: an input.
-* ``h`` [m]: DEM flowing-layer thickness: depth (normal to the surface, at the centre of the
-  chord) where the mean downhill velocity profile crosses zero (drum: the flowing layer /
-  solid-body-rotation interface); where it never reverses (inclined layer on a base), the
-  depth where it falls to 5 % of its surface value.
-* ``t_eta = 3 u_top / (2 mu g cos theta)``, ``tau = t_eta f``: ``continuum.params.t_eta_from_u_top``
-  and ``tau_from_u_top``.
+Frame of the drum cross-section (y, z), gravity -z: the **surface line** is the mean over frames
+of the line z = a + b y fitted to the top of the highest grain in bins of 2 d along y over the
+central 60 % of the occupied chord (:func:`fit_surface`, :func:`_mean_surface`). Coordinates
+along it: ``s`` = distance along the downhill direction from the chord middle, ``zeta`` = depth
+of a grain centre below the line along its normal (:func:`chord_coords`). The **chord window**
+is |s| <= W, W = R/4 (R the drum radius; ``chord_window``; without R a quarter of the fitted
+chord part).
+
+* ``theta`` [rad]: atan|b| of the mean surface line (per-frame spread ``theta_sd``; the record
+  mean with a block error: :func:`dynamic_angle`). Video: an input.
+* ``h`` [m]: depth (zeta) where the time-pooled mean downhill velocity of the grains in the chord
+  window crosses zero (drum: the flowing layer / solid-body-rotation interface; the zero of the
+  downhill velocity itself, not of the velocity relative to solid-body rotation, which differs by
+  Omega x the distance of the surface line from the axis, 3 mm/s on the demo); where it never
+  reverses (inclined layer) the depth where it falls to 5 % of its surface value (a layer run:
+  the spec's depth).
+* ``u_top`` [m/s]: mean downhill speed of the **surface grains** -- the grains a camera looking
+  down along g sees (z-buffer occlusion, ``harness.tracks.camera``, >= half the disk visible) --
+  whose centres lie in the chord window, pooled over all (frame, grain) samples (each frame pair
+  of each visible grain counts once; the per-frame (Eulerian) mean differs by < 0.1 % on the
+  demo). The visible grains' centres lie at zeta ~ 1.2 d below the top-envelope line on the
+  demo (``zeta_visible``): u_top is the velocity at that depth, not at the envelope.
+  - DEM route: the dumped velocities of those grains (downhill component); ``from_dem`` over
+    every camera frame, :func:`dem_flow_state` over the frames it is given.
+  - camera/video route (:func:`u_top_from_tracks`): image-y displacement of linked grains in
+    consecutive frames whose midpoint lies in the window's image rows (``camera.window_px``;
+    none given, e.g. video: the whole image) x ``mm_per_px`` x ``downhill_scale`` (1/cos theta
+    for a vertical camera, with the flow state's theta; 1 along the normal or for video unless
+    given).
+  On the demo drum the two agree to 0.2 % (finite difference and projection); the earlier DEM
+  "surface layer" (centres within 1 d of the line, |s| <= 12 mm) gave 0.219 m/s against the
+  camera's 0.186 m/s over its whole 57 mm view: 10 % from depth, 6 % from the window
+  (``u_top_band`` keeps that value for reference). See FLOWSTATE.md.
+* ``t_eta = 3 u_top / (2 mu g cos theta)``, ``tau = t_eta f``: ``continuum.params``.
 """
 from __future__ import annotations
 
@@ -30,9 +53,39 @@ def downhill_scale(meta: dict) -> float:
 
 
 def u_top_from_velocities(vs, meta: dict) -> float:
-    """Mean downhill speed [m/s] of the tracked grains (all consecutive-frame pairs)."""
+    """Mean downhill speed [m/s] of ALL tracked grain pairs (no chord window): the video route
+    when nothing says where the chord middle is; :func:`u_top_from_tracks` is the definition."""
     uy = vs.Sy.sum() / vs.N.sum()
     return float(uy) * float(meta["mm_per_px"]) * 1e-3 * downhill_scale(meta)
+
+
+def window_px(meta: dict):
+    """Image rows [lo, hi] (px, image y) of the chord window, or None (the whole image)."""
+    w = (meta.get("camera", {}) or {}).get("window_px")
+    return None if w is None else (float(min(w)), float(max(w)))
+
+
+def u_top_from_tracks(features, fps: float, meta: dict) -> float:
+    """u_top [m/s] by the camera route (module docstring): linked grains in consecutive frames,
+    the pair's midpoint inside the chord window's image rows, mean image-y speed x mm_per_px x
+    downhill_scale. Every (pair, grain) counts once."""
+    df = features
+    p = df["particle"].to_numpy()
+    keep = p >= 0
+    fr, p = df["frame"].to_numpy()[keep], p[keep]
+    y = df["y"].to_numpy()[keep]
+    o = np.lexsort((fr, p))
+    fr, p, y = fr[o], p[o], y[o]
+    ok = (p[1:] == p[:-1]) & (fr[1:] - fr[:-1] == 1)
+    dy, ym = (y[1:] - y[:-1])[ok], 0.5 * (y[1:] + y[:-1])[ok]
+    w = window_px(meta)
+    if w is not None:
+        sel = (ym >= w[0]) & (ym <= w[1])
+        dy = dy[sel]
+    if dy.size == 0:
+        raise InputError("tracks", "no linked grain pair in the chord window",
+                         f"linked grains in consecutive frames inside image rows {w}")
+    return float(np.mean(dy)) * float(fps) * float(meta["mm_per_px"]) * 1e-3 * downhill_scale(meta)
 
 
 # --- DEM: surface and flowing layer --------------------------------------------------------
@@ -46,10 +99,13 @@ class Surface:
     y_hi: float
     downhill: tuple              # unit vector (0, ey, ez) along the surface, pointing down
     normal: tuple                # unit vector (0, ny, nz), pointing up out of the grains
+    y_chord: float | None = None  # y of the chord middle when known (drum: the axis foot)
 
     @property
     def y_mid(self) -> float:
-        return 0.5 * (self.y_lo + self.y_hi)
+        """The chord middle: the foot of the perpendicular from the drum axis (y = z = 0) on
+        the line when set (:func:`with_axis_foot`), else the middle of the fitted part."""
+        return self.y_chord if self.y_chord is not None else 0.5 * (self.y_lo + self.y_hi)
 
     def height(self, y):
         return self.a + self.b * np.asarray(y, float)
@@ -102,6 +158,14 @@ def fit_surface(pos, radius, bin_width=None, central=0.6) -> Surface:
                    (0.0, ey, ez), normal)
 
 
+def with_axis_foot(surf: Surface) -> Surface:
+    """The same line with its chord middle at the foot of the perpendicular from the drum axis
+    (the decks' cylinder is about x through y = z = 0): the true middle of the chord the line
+    cuts from the drum circle, whatever part of it the fit used (4 mm off on the demo)."""
+    from dataclasses import replace
+    return replace(surf, y_chord=float(-surf.a * surf.b / (1.0 + surf.b ** 2)))
+
+
 def layer_surface(pos, radius, theta: float) -> Surface:
     """Inclined layer (base at z = 0, gravity (0, g sin th, -g cos th)): the surface is the
     plane z = a, a = mean over y bins of the top of the highest grain; downhill +y."""
@@ -118,19 +182,71 @@ def layer_surface(pos, radius, theta: float) -> Surface:
                    (0.0, 0.0, 1.0))
 
 
-def velocity_profile(pos, vel, surface: Surface, half_width=None, bin_width=None, d=None):
-    """Mean downhill velocity against depth below the surface, grains near the chord centre.
+WINDOW_R = 0.25      # chord window half-width [drum radii]
 
-    Returns (depth_centres, mean_u_downhill, counts)."""
+
+def chord_window(surface: Surface, radius=None) -> float:
+    """Half-width W [m] of the chord window along the surface: R/4, or without a drum radius a
+    quarter of the fitted chord part (the rule before the window had a name)."""
+    if radius:
+        return WINDOW_R * float(radius)
+    return 0.25 * (surface.y_hi - surface.y_lo)
+
+
+def chord_coords(pos, surface: Surface):
+    """(s, zeta) of lab positions: s along the downhill direction from the chord middle,
+    zeta the depth below the surface line along its normal (m)."""
+    pos = np.asarray(pos, float)
+    e = np.asarray(surface.downhill)
+    s = (pos[:, 1] - surface.y_mid) * e[1] + (pos[:, 2] - surface.height(surface.y_mid)) * e[2]
+    return s, surface.depth(pos)
+
+
+def vertical_view(surface: Surface, half_width: float, period_x=None, x_mid=0.0,
+                  mm_per_px: float = 0.1):
+    """The standard vertical camera over the chord window (the DEM route's visibility): looking
+    down along g, centred on the chord middle, the window plus 4 mm each side downhill, the
+    slab's periodic length (or 20 mm) across."""
+    from harness.tracks.camera import Camera, camera_axes
+    px = mm_per_px * 1e-3
+    h_m = 2 * half_width * math.cos(surface.theta) + 8e-3
+    w_m = 0.999 * period_x if period_x else 20e-3
+    cam = Camera(view="vertical", mm_per_px=mm_per_px, image_width=max(int(w_m / px), 8),
+                 image_height=max(int(h_m / px), 8)).validate()
+    centre = (x_mid, surface.y_mid, surface.height(surface.y_mid))
+    frame = camera_axes(cam, surface.downhill, surface.normal, surface.theta, centre)
+    return cam, frame
+
+
+def surface_sample(pos, vel, radius, surface: Surface, half_width: float, visible=None,
+                   period_x=None, x_mid=None, backend: str = "numba") -> tuple:
+    """The surface grains of one dump in the chord window (module docstring): their downhill
+    velocities and depths. ``visible``: indices a vertical camera sees (from_dem passes its
+    own view); None: :func:`vertical_view`'s."""
+    pos = np.asarray(pos, float)
+    if visible is None:
+        from harness.tracks.camera import observe
+        xm = float(np.mean(pos[:, 0])) if x_mid is None else x_mid
+        cam, frame = vertical_view(surface, half_width, period_x, xm)
+        visible = observe(pos, radius, frame, cam, period_x=period_x, backend=backend).index
+    visible = np.asarray(visible, int)
+    s, zeta = chord_coords(pos[visible], surface)
+    m = np.abs(s) <= half_width
+    u = np.asarray(vel, float)[visible[m]] @ np.asarray(surface.downhill)
+    return u, zeta[m]
+
+
+def velocity_profile(pos, vel, surface: Surface, half_width=None, bin_width=None, d=None):
+    """Mean downhill velocity against depth below the surface, grains with |s| <= half_width
+    (default :func:`chord_window` without a radius), in depth bins of d/2. Returns (mean depth of
+    the grains in each bin, mean_u, counts)."""
     pos = np.asarray(pos, float)
     vel = np.asarray(vel, float)
-    span = surface.y_hi - surface.y_lo
-    hw = 0.25 * span if half_width is None else half_width
+    hw = chord_window(surface) if half_width is None else half_width
     e = np.asarray(surface.downhill)
-    # position along the surface from the chord centre
-    s_along = (pos[:, 1] - surface.y_mid) * e[1] + (pos[:, 2] - surface.height(surface.y_mid)) * e[2]
+    s_along, depth = chord_coords(pos, surface)
     sel = np.abs(s_along) <= hw
-    depth = surface.depth(pos[sel])
+    depth = depth[sel]
     u = vel[sel] @ e
     dd = (d if d is not None else 2e-3)
     bw = 0.5 * dd if bin_width is None else bin_width
@@ -140,9 +256,12 @@ def velocity_profile(pos, vel, surface: Surface, half_width=None, bin_width=None
     idx = np.clip((depth[ok] / bw).astype(int), 0, nb - 1)
     cnt = np.bincount(idx, minlength=nb)
     su = np.bincount(idx, weights=u[ok], minlength=nb)
+    sz = np.bincount(idx, weights=depth[ok], minlength=nb)
     with np.errstate(invalid="ignore", divide="ignore"):
         mu_ = su / cnt
-    return 0.5 * (edges[:-1] + edges[1:]), mu_, cnt
+        # the grains' mean depth in each bin (not the bin centre: no d/4 quantisation of h)
+        zc = np.where(cnt > 0, sz / np.maximum(cnt, 1), 0.5 * (edges[:-1] + edges[1:]))
+    return zc, mu_, cnt
 
 
 def layer_thickness(depth, u, counts, min_count=3) -> tuple[float, str]:
@@ -166,12 +285,17 @@ def layer_thickness(depth, u, counts, min_count=3) -> tuple[float, str]:
 class FlowState:
     theta: float                 # rad
     h: float                     # m
-    u_top_dem: float             # m/s, mean downhill speed of grains within d of the surface
+    u_top_dem: float             # m/s, the module's u_top (drum: surface grains in the window)
     d: float                     # m, mean grain diameter
     h_method: str
     surface: dict
     theta_sd: float = 0.0        # rad, spread of the per-frame surface inclination
     n_frames: int = 1            # frames pooled for the flow state
+    window_half_m: float = float("nan")   # chord window half-width W along the surface
+    zeta_visible: float = float("nan")    # mean centre depth of the surface grains [m]
+    n_surface: int = 0                    # (frame, grain) samples in u_top_dem
+    u_top_band: float = float("nan")      # old rule: centres 0 <= zeta < d, |s| <= W
+    u_top_rule: str = ""
 
     def to_dict(self) -> dict:
         out = asdict(self)
@@ -179,10 +303,28 @@ class FlowState:
         return out
 
 
-def dem_flow_state(frames, surface: Surface | None = None, h_scene=None) -> FlowState:
-    """Flow state from a list of DEM dumps (dicts with pos, vel, radius), pooled in time.
-    Inclined layer: pass its ``surface`` (:func:`layer_surface`); the whole layer then spans
-    the profile (``half_width`` = the box)."""
+def mean_surface(frames, axis: bool = False) -> tuple[Surface, float]:
+    """The flow state's surface line (the mean of the per-frame fits) and the per-frame sd of
+    theta: the free surface of one frame of a thin slab fluctuates by ~1 deg. ``axis``: the
+    chord middle is the drum axis' foot (:func:`with_axis_foot`)."""
+    fits = [fit_surface(f["pos"], f["radius"]) for f in frames]
+    surf = _mean_surface(fits)
+    return (with_axis_foot(surf) if axis else surf), float(np.std([s_.theta for s_ in fits]))
+
+
+U_TOP_RULE = ("mean downhill velocity of the grains a vertical camera sees (>= half visible) "
+              "with centres in the chord window |s| <= W, all (frame, grain) samples")
+
+
+def dem_flow_state(frames, surface: Surface | None = None, h_scene=None, radius=None,
+                   period_x=None, surface_sum=None) -> FlowState:
+    """Flow state from a list of DEM dumps (dicts with pos, vel, radius), pooled in time
+    (module docstring). Drum: ``radius`` (the drum's R) sets the chord window, ``period_x`` the
+    slab's periodic length for the visibility; ``surface_sum`` = (sum u, sum zeta, n) of the
+    surface grains accumulated by the caller over more frames (``from_dem``: every camera frame)
+    replaces this function's own sample of ``frames``. Inclined layer: pass its ``surface``
+    (:func:`layer_surface`); the whole layer then spans the profile, h is ``h_scene`` and u_top
+    the grains with centres within d of the surface."""
     pos = np.concatenate([f["pos"] for f in frames])
     vel = np.concatenate([f["vel"] for f in frames])
     rad = np.concatenate([f["radius"] for f in frames])
@@ -191,20 +333,32 @@ def dem_flow_state(frames, surface: Surface | None = None, h_scene=None) -> Flow
     if layer:
         surf = surface
     else:
-        # the free surface of one frame of a thin slab fluctuates by several degrees (sd 3 deg
-        # over a 2.1 s demo record): the flow state's surface is the mean line of all frames
-        fits = [fit_surface(f["pos"], f["radius"]) for f in frames]
-        surf = _mean_surface(fits)
-        theta_sd = float(np.std([s_.theta for s_ in fits]))
+        surf, theta_sd = mean_surface(frames, axis=bool(radius))
     d = 2 * float(np.mean(rad))
-    z, u, c = velocity_profile(pos, vel, surf, d=d,
-                               half_width=np.inf if layer else None)
+    hw = np.inf if layer else chord_window(surf, radius)
+    z, u, c = velocity_profile(pos, vel, surf, d=d, half_width=hw)
     h, how = layer_thickness(z, u, c, min_count=max(3, len(frames) // 2))
     if layer and h_scene:
         h, how = float(h_scene), "inclined layer: the spec's depth (flows down to the base)"
     top = (z < d) & (c > 0)
-    u_top = float(np.nansum(u[top] * c[top]) / max(c[top].sum(), 1))
-    return FlowState(surf.theta, h, u_top, d, how, surf.to_dict(), theta_sd, len(frames))
+    band = float(np.nansum(u[top] * c[top]) / max(c[top].sum(), 1))
+    if layer:
+        return FlowState(surf.theta, h, band, d, how, surf.to_dict(), theta_sd, len(frames),
+                         u_top_band=band, u_top_rule="inclined layer: centres within d of the surface")
+    if surface_sum is None:
+        su = sz = 0.0
+        n = 0
+        for f in frames:
+            uu, zz = surface_sample(f["pos"], f["vel"], f["radius"], surf, hw, period_x=period_x)
+            su, sz, n = su + float(uu.sum()), sz + float(zz.sum()), n + uu.size
+    else:
+        su, sz, n = surface_sum
+    if n == 0:
+        raise InputError("dem.particles", "no surface grain in the chord window",
+                         f"visible grains with |s| <= {hw * 1e3:.3g} mm")
+    return FlowState(surf.theta, h, su / n, d, how, surf.to_dict(), theta_sd, len(frames),
+                     window_half_m=float(hw), zeta_visible=sz / n, n_surface=int(n),
+                     u_top_band=band, u_top_rule=U_TOP_RULE)
 
 
 def _mean_surface(fits: list) -> Surface:

@@ -95,9 +95,10 @@ def camera_dumps(time: np.ndarray, cam: Camera) -> tuple[np.ndarray, float, str]
     return idx, 1.0 / (stride * dtd), note
 
 
-def aim(cam: Camera, first: dict, scene: dict, is_layer: bool, L):
-    """Surface, camera axes and the layer's downhill period from the first filmed dump: the
-    camera looks at the chord middle (drum) or the box middle (layer) of the free surface."""
+def aim(cam: Camera, first: dict, scene: dict, is_layer: bool, L, surface=None):
+    """Surface, camera axes and the layer's downhill period: the camera looks at the chord
+    middle (drum; of ``surface``, the flow state's mean line, else the first filmed dump's) or
+    the box middle (layer) of the free surface."""
     s = cam.mm_per_px * 1e-3
     Ly = None
     if is_layer:
@@ -108,7 +109,7 @@ def aim(cam: Camera, first: dict, scene: dict, is_layer: bool, L):
         gravity = (0.0, math.sin(th), -math.cos(th))
         Ly = float(scene["ly"]) if "ly" in scene else None
     else:
-        surf = flowstate.fit_surface(first["pos"], first["radius"])
+        surf = surface or flowstate.fit_surface(first["pos"], first["radius"])
         gravity = (0.0, 0.0, -1.0)
     if cam.center is None:
         xc = (float(np.min(first["pos"][:, 0])) + float(np.max(first["pos"][:, 0]))) / 2
@@ -147,15 +148,20 @@ def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
                          f"{cam.mm_per_px:g} mm/px)", "a grain would be seen twice")
     first = results.dump(int(idx[0]))
     is_layer = str(results.attrs.get("scene", scene.get("kind", ""))) == "layer"
-    surf, frame, Ly = aim(cam, first, scene, is_layer, L)
+    pick = np.linspace(0, idx.size - 1, min(10, idx.size)).astype(int).tolist()
+    flow_frames = [_slim(first if k == 0 else results.dump(int(idx[k]))) for k in pick]
+    mean_surf = None if is_layer else flowstate.mean_surface(
+        flow_frames, axis=bool(scene.get("radius")))[0]
+    surf, frame, Ly = aim(cam, first, scene, is_layer, L, surface=mean_surf)
+    hw = flowstate.chord_window(surf, scene.get("radius"))
+    window = _window_px(surf, hw, frame, cam) if not is_layer else None
+    acc = [0.0, 0.0, 0]                      # surface grains in the window: sum u, sum zeta, n
     it = range(idx.size)
     if progress:
         from tqdm import tqdm
         it = tqdm(it, desc="camera", unit="frame", file=sys.stderr)
     cols = {c: [] for c in ("frame", "particle", "x", "y", "mass", "size", "signal",
                             "raw_mass", "depth_m", "ux_dem")}
-    flow_frames = []
-    pick = set(np.linspace(0, idx.size - 1, min(10, idx.size)).astype(int).tolist())
     for k in it:
         d = first if k == 0 else results.dump(int(idx[k]))
         if not (np.isfinite(d["pos"]).all() and np.isfinite(d["vel"]).all()):
@@ -175,13 +181,23 @@ def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
         cols["raw_mass"].append(math.pi * view.r_px**2)
         cols["depth_m"].append(surf.depth(np.asarray(d["pos"])[view.index]))
         cols["ux_dem"].append(np.asarray(d["vel"])[view.index, 0])
-        if k in pick:
-            flow_frames.append({"pos": d["pos"], "vel": d["vel"], "radius": d["radius"]})
+        if not is_layer:
+            # the DEM route of u_top: this camera's own visible set when it looks down along
+            # g, else the standard vertical view (flowstate.surface_sample)
+            uu, zz = flowstate.surface_sample(
+                d["pos"], d["vel"], d["radius"], surf, hw, period_x=L, backend=backend,
+                visible=view.index if cam.view == "vertical" else None,
+                x_mid=float(frame.center[0]))
+            acc[0] += float(uu.sum())
+            acc[1] += float(zz.sum())
+            acc[2] += int(uu.size)
     df = pd.DataFrame({c: np.concatenate(v) if v else np.zeros(0) for c, v in cols.items()})
     df["ecc"] = 0.0
     df["ep"] = 0.0
     flow = flowstate.dem_flow_state(flow_frames, surface=surf if is_layer else None,
-                                    h_scene=scene.get("h") if is_layer else None).to_dict()
+                                    h_scene=scene.get("h") if is_layer else None,
+                                    radius=scene.get("radius"), period_x=L,
+                                    surface_sum=None if is_layer else tuple(acc)).to_dict()
     disp = np.asarray(results.drum_displacement, float)[idx]
     drum = pd.DataFrame({"frame": np.arange(idx.size), "x_drum": disp / s})
     t_ref = phase_reference_time(results.attrs)
@@ -189,6 +205,8 @@ def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
     camd.update(frame.to_dict())
     camd["period_x_m"] = L
     camd["period_y_m"] = Ly
+    camd["window_px"] = window
+    camd["window_half_m"] = None if is_layer else hw
     source = {"kind": "dem", "path": str(run_path), "scene": results.attrs.get("scene", ""),
               "spec_digest": results.attrs.get("spec_digest", ""),
               "forcing": scene.get("forcing", []), "t_ref": t_ref,
@@ -199,6 +217,20 @@ def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
                        image_height=cam.image_height, camera=camd, source=source,
                        t0=float(results.time[idx[0]]) - t_ref, flow=flow)
     return T.Tracks(df, drum, meta).validate()
+
+
+def _slim(d: dict) -> dict:
+    return {"pos": d["pos"], "vel": d["vel"], "radius": d["radius"]}
+
+
+def _window_px(surf, hw: float, frame, cam: Camera) -> list:
+    """Image rows [lo, hi] of the chord window |s| <= hw (its two ends projected)."""
+    from harness.tracks.camera import project
+    e = np.asarray(surf.downhill)
+    mid = np.array([frame.center[0], surf.y_mid, surf.height(surf.y_mid)])
+    ends = np.array([mid - hw * e, mid + hw * e])
+    _, v, _ = project(ends, frame, cam)
+    return [float(min(v)), float(max(v))]
 
 
 def run_to_tracks(run_dir, camera: Camera | None = None, out=None,

@@ -47,3 +47,101 @@ def test_flow_state_theta_is_the_mean_surface_of_all_frames():
     assert math.degrees(fs.theta_sd) == pytest.approx(np.std(single), rel=1e-9)
     assert fs.n_frames == len(frames) and fs.to_dict()["theta_sd"] == fs.theta_sd
     assert fs.u_top_dem > 0
+
+
+# --- a hand-built drum flow: u_top, h and theta by the DEM and the camera routes --------------
+R_DRUM, THETA, U0, H, L_SLAB = 0.03, 27.0, 0.2, 0.008, 4 * D
+
+
+def _shape(s):
+    """Along-chord factor of the prescribed flow: fastest at the chord middle."""
+    return 1.0 - 0.2 * (s / (0.5 * R_DRUM)) ** 2
+
+
+class _DrumFlow:
+    """A results-like drum cross-section: square rows of d = 2 mm grains parallel to the surface
+    line z = A0 + tan(THETA) y (downhill = -y), row k's centres at depth zeta_k = d/2 + k d below
+    it, s from the chord middle (the drum axis' foot on the line), inside the drum circle; 4 grains across the 8 mm periodic slab. Prescribed velocity
+    u(zeta, s) = U0 (1 - zeta/H) _shape(s) downhill (zero at zeta = H, reversed below like the
+    drum's solid-body return flow), constant per grain: positions advance exactly."""
+
+    A0 = 0.002
+
+    def __init__(self, n_dumps=25):
+        th = math.radians(THETA)
+        self.e = np.array([-math.cos(th), -math.sin(th)])        # (y, z) downhill
+        self.n = np.array([-math.sin(th), math.cos(th)])         # (y, z) up-normal
+        b = math.tan(th)
+        yc = -self.A0 * b / (1 + b * b)              # the chord middle: the axis' foot on the line
+        mid = np.array([yc, self.A0 + b * yc])
+        rows = []
+        for k in range(12):
+            for j in range(-20, 21):
+                for i in range(4):
+                    zeta, s = D / 2 + k * D, j * D
+                    yz = mid + s * self.e - zeta * self.n
+                    if np.hypot(*yz) <= R_DRUM - D / 2:
+                        rows.append((i * D + D / 2, yz[0], yz[1], zeta, s))
+        a = np.array(rows)
+        self.x0, self.yz0, self.zeta, self.s0 = a[:, 0], a[:, 1:3], a[:, 3], a[:, 4]
+        self.u = U0 * (1 - self.zeta / H) * _shape(self.s0)
+        self.id = np.arange(self.zeta.size) + 1
+        self.time = np.arange(n_dumps) / 500.0
+        self.drum_displacement = 1e-4 * np.cos(2 * np.pi * 5.0 * self.time)
+        self.scene = {"kind": "drum", "radius": R_DRUM, "slab_length": L_SLAB, "x_lo": 0.0,
+                      "forcing": [[1e-4, 5.0, 0.0]]}
+        self.attrs = {"scene": "drum", "phase_reference": {"t0": 0.0}}
+
+    def dump(self, k):
+        t = self.time[k]
+        yz = self.yz0 + (self.u * t)[:, None] * self.e[None, :]
+        vel = np.column_stack([np.zeros_like(self.u), self.u[:, None] * self.e[None, :]])
+        pos = np.column_stack([self.x0, yz])
+        return {"id": self.id, "type": np.ones_like(self.id), "radius": np.full(self.id.size, D / 2),
+                "pos": pos, "vel": vel, "time": float(t), "step": k}
+
+    def truth_u_top(self, ks):
+        """The prescribed field on the top row (the grains a camera sees) in |s| <= R/4."""
+        top = self.zeta < D
+        us = []
+        for k in ks:
+            s = self.s0 + self.u * self.time[k]
+            m = top & (np.abs(s) <= 0.25 * R_DRUM)
+            us.append(self.u[m])
+        return float(np.mean(np.concatenate(us)))
+
+
+def test_hand_built_drum_flow_u_top_h_theta_by_both_routes():
+    """Reference: the prescribed flow. theta to 0.3 deg (the top-grain fit's bin quantisation),
+    h to 0.1 mm below the fitted line's offset delta (< d/4, read from the visible grains'
+    depth), u_top = the prescribed velocity of the top row in the window to 1 %; the camera
+    route (tracks, finite differences, image rows of the window) and the DEM route (dumped
+    velocities, its own vertical view) agree to 1 % (window membership by a dump's positions
+    against a frame pair's midpoint, and cos theta of the fit); without the window the camera would
+    read a chord-averaged speed lower by > 5 %."""
+    from harness.tracks import from_dem
+    from harness.tracks.camera import Camera
+    flow = _DrumFlow()
+    cam = Camera(fps=500.0, duration=0.04, mm_per_px=0.1, image_width=79, image_height=512)
+    tr = from_dem.dem_to_tracks(flow, cam, progress=False)
+    fm = tr.meta["flow"]
+    assert fm["theta_deg"] == pytest.approx(THETA, abs=0.3)
+    assert fm["window_half_m"] == pytest.approx(R_DRUM / 4)
+    # the top-envelope line lies delta above the prescribed one (top of the highest grain per
+    # 2 d bin, and a centre d/2 below along the normal is d/(2 cos theta) below vertically)
+    delta = fm["zeta_visible"] - D / 2
+    assert 0 <= delta < D / 4
+    assert fm["h"] - delta == pytest.approx(H, abs=1e-4)
+    frames = range(5, 25)                         # the camera's 20 frames: the last 0.04 s
+    truth = flow.truth_u_top(frames)
+    u_cam = F.u_top_from_tracks(tr.features, tr.fps, tr.meta)
+    assert u_cam == pytest.approx(truth, rel=0.01)
+    assert fm["u_top_dem"] == pytest.approx(u_cam, rel=0.01)
+    # the DEM route on its own (its own vertical view of the dumps, no camera tracks)
+    fs = F.dem_flow_state([flow.dump(k) for k in frames], radius=R_DRUM, period_x=L_SLAB)
+    assert fs.u_top_dem == pytest.approx(u_cam, rel=0.01)
+    assert fs.h - delta == pytest.approx(H, abs=1e-4)       # its own 20 frames, from_dem 10
+    # the whole image (no window) sees slower grains away from the chord middle
+    from harness.analysis.phase import velocities
+    u_all = F.u_top_from_velocities(velocities(tr.features, tr.fps, tr.t0), tr.meta)
+    assert u_all < 0.95 * truth
