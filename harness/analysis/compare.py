@@ -125,7 +125,12 @@ def compare_run(run_dir, out_dir: Path, camera=None, n_boot=300, progress=True,
                  amplitude_ratio_continuum=pred["amplitude_ratio"][j],
                  tau_fit=pred_fit["tau"][j], mu_fit=fit["mu"], se_phi_used=float(err[j]))
     forcing = tr.meta["source"].get("forcing", [])
-    return {"run": name, "run_dir": str(run_dir), "tracks": str(tpath), "rows": rows,
+    from harness.analysis.drum_profiles import drum_report
+    try:                      # the cross-section and "is the drum an incline?" (drum_flow)
+        drum = drum_report(run_dir, out_dir, u_top=u_top, material=material, progress=progress)
+    except InputError as exc:
+        drum = {"error": str(exc)}
+    return {"drum_flow": drum, "run": name, "run_dir": str(run_dir), "tracks": str(tpath), "rows": rows,
             "theta_deg": math.degrees(theta), "tan_theta": math.tan(theta), "h": h, "d": d,
             "u_top": u_top, "u_top_dem": flow.get("u_top_dem"), "h_method": flow.get("h_method"),
             "mu_fit": fit, "continuum": pred, "forcing": forcing,
@@ -255,7 +260,7 @@ def markdown(results: list[dict], paths: dict) -> str:
               f"{r.get('theta_frames', 1)} frames, per-frame sd {r.get('theta_sd_deg', 0.0):.1f}°), h = "
               f"{(r['h'] or float('nan')) * 1e3:.2f} mm ({r['h_method']}), d = "
               f"{(r['d'] or float('nan')) * 1e3:.2f} mm",
-              f"- u_top = {r['u_top']:.4f} m/s (camera tracks); DEM surface layer "
+              f"- u_top = {r['u_top']:.4f} m/s (camera tracks, chord window); DEM surface grains "
               f"{(r['u_top_dem'] or float('nan')):.4f} m/s; {r['n_tracks']} tracks",
               f"- record: {r.get('record_s', float('nan')):.3f} s, {r.get('n_frames', 0)} frames at "
               f"{r.get('fps', float('nan')):g} fps, {r.get('grains_per_frame', float('nan')):.1f} "
@@ -285,6 +290,8 @@ def markdown(results: list[dict], paths: dict) -> str:
             L.append(f"- **warning: spin-up not steady** after its maximum of {sp['chunks']} chunks "
                      f"(last relative change of the mean kinetic energy {sp['last_rel_change']:.2f}): "
                      f"the record starts while the flow still changes; read the lags with that in mind")
+        from harness.analysis.drum_profiles import markdown_lines
+        L += markdown_lines(r.get("drum_flow"))
         L += ["", "| f [Hz] | δφ DEM [rad] | 95 % CI (bootstrap) | 95 % CI (noise floor) | SNR | "
                   "τ (μ=tanθ) | δφ continuum | A_P/A_D DEM | A_P/A_D continuum |",
               "|---|---|---|---|---|---|---|---|---|"]
@@ -337,6 +344,9 @@ def run_compare(runs, out, camera=None, n_boot=300, progress=True, material=None
         results.append(compare_run(rd, out, camera, n_boot=n_boot, progress=progress,
                                    material=material))
     paths = figures(results, out)
+    for i, r in enumerate(results):           # figure keys cross_section, drum_profiles
+        for k, p in (r.get("drum_flow", {}).get("figures") or {}).items():
+            paths[k if i == 0 else f"{k}_{r['run']}"] = p
     summary = {"report": str(out), "figures": paths, "runs": results}
     write_json(out / "summary.json", summary)
     atomic_write_text(out / "summary.md", markdown(results, paths))
