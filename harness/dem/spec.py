@@ -199,7 +199,9 @@ class InclinedLayer:
         check_range(f"{p}.base_spacing", self.base_spacing, 1.0, 1.5, lo_open=False)
         check_range(f"{p}.base_jitter", self.base_jitter, 0.0, 1.0, lo_open=False)
         if self.base_lateral_jitter is not None:
-            check_range(f"{p}.base_lateral_jitter", self.base_lateral_jitter, 0.0, 1.0,
+            # above ~1/2 cell, holes open in the base (measured: at 1.0 a grain fell through
+            # it and was lost at 22 deg)
+            check_range(f"{p}.base_lateral_jitter", self.base_lateral_jitter, 0.0, 0.5,
                         lo_open=False)
 
 
