@@ -109,31 +109,16 @@ def test_bad_input_one_line_before_any_work(tmp_path):
 def test_kill9_in_the_record_resumes_the_contact_snapshots_bitwise(steady_run, tmp_path):
     """kill -9 of `drumrheo run` after a record checkpoint, then the same command: the contact
     snapshots are those of the uninterrupted run (1 rank: bitwise), none lost or doubled."""
-    import os
-    import signal
-    import time
-    from harness.dem.dump import read_thermo
     from harness.dem.store import RunDir, load_results
+    from killwait import kill_past_checkpoint
     spec = REPO / "dem_inputs" / "examples" / "tiny-layer-steady.toml"
     rd = RunDir(tmp_path / "runs" / "k")
     argv = DRUMRHEO + ["run", str(spec), "--runs-dir", str(tmp_path / "runs"), "--name", "k",
                        "--no-progress"]
     p = subprocess.Popen(argv, cwd=REPO, start_new_session=True, stdout=subprocess.DEVNULL,
                          stderr=subprocess.DEVNULL)
-    killed, t_end = False, time.monotonic() + 240
-    while time.monotonic() < t_end and p.poll() is None:
-        recs = sorted(s for s, f in rd.checkpoints() if f.name.startswith("record-")) \
-            if rd.restart.is_dir() else []
-        scr = rd.segments / "screen.0.txt"
-        seen = read_thermo(scr.read_text(errors="replace"))["step"] \
-            if len(recs) >= 2 and scr.is_file() else []
-        if len(seen) and int(seen.max()) > recs[1] + 2000:
-            os.killpg(p.pid, signal.SIGKILL)
-            killed = True
-            break
-        time.sleep(0.1)
-    p.wait()
-    assert killed, "the run ended before it could be killed"
+    assert kill_past_checkpoint(p, rd, 240, min_records=2, margin=2000, poll=0.1), \
+        "the run ended before it could be killed"
     out = subprocess.run(argv + ["--json"], cwd=REPO, capture_output=True, text=True,
                          timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]

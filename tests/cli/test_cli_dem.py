@@ -8,10 +8,8 @@ from __future__ import annotations
 import json
 import math
 import os
-import signal
 import subprocess
 import sys
-import time
 import tomllib
 from pathlib import Path
 
@@ -19,8 +17,8 @@ import numpy as np
 import pytest
 
 from harness.cli import main
-from harness.dem.dump import read_thermo
 from harness.dem.store import RunDir, load_results
+from killwait import kill_past_checkpoint
 
 REPO = Path(__file__).resolve().parents[2]
 DRUMRHEO = [sys.executable, "-m", "harness.cli"]
@@ -150,22 +148,8 @@ def test_kill9_drumrheo_run_then_run_again(reference_run, tmp_path):
                        "--no-progress"]
     p = subprocess.Popen(argv, cwd=tmp_path, start_new_session=True,
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    killed = False
-    t_end = time.monotonic() + 60
-    while time.monotonic() < t_end and p.poll() is None:
-        recs = [s for s, f in rd.checkpoints() if f.name.startswith("record-")] \
-            if rd.restart.is_dir() else []
-        scr = rd.segments / "screen.0.txt"
-        seen = read_thermo(scr.read_text(errors="replace"))["step"] \
-            if len(recs) >= 3 and scr.is_file() else []
-        # kill once the screen (what the runner resumes from) is past a mid-record checkpoint
-        if len(seen) and int(seen.max()) > sorted(recs)[1]:
-            os.killpg(p.pid, signal.SIGKILL)
-            killed = True
-            break
-        time.sleep(0.05)
-    p.wait()
-    assert killed, "the run ended before it could be killed"
+    # kill once the screen (what the runner resumes from) is past a mid-record checkpoint
+    assert kill_past_checkpoint(p, rd, 60), "the run ended before it could be killed"
     assert rd.status()["state"] == "running" and not rd.results.exists()
     out = subprocess.run(argv + ["--json"], cwd=tmp_path, capture_output=True, text=True,
                          timeout=120)
@@ -222,20 +206,7 @@ def test_kill9_resume_on_two_ranks_bitwise(tmp_path):
     rd = RunDir(tmp_path / "runs" / "k")
     p = subprocess.Popen(base + ["--name", "k"], cwd=REPO, start_new_session=True,
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    killed, t_end = False, time.monotonic() + 60
-    while time.monotonic() < t_end and p.poll() is None:
-        recs = sorted(s for s, f in rd.checkpoints() if f.name.startswith("record-")) \
-            if rd.restart.is_dir() else []
-        scr = rd.segments / "screen.0.txt"
-        seen = read_thermo(scr.read_text(errors="replace"))["step"] \
-            if len(recs) >= 3 and scr.is_file() else []
-        if len(seen) and int(seen.max()) > recs[1]:
-            os.killpg(p.pid, signal.SIGKILL)
-            killed = True
-            break
-        time.sleep(0.05)
-    p.wait()
-    assert killed, "the run ended before it could be killed"
+    assert kill_past_checkpoint(p, rd, 60), "the run ended before it could be killed"
     out = subprocess.run(base + ["--name", "k"], capture_output=True, text=True, cwd=REPO,
                          timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]

@@ -169,10 +169,8 @@ def test_kill9_then_run_again_is_bitwise(tmp_path, case):
     same command again: every dump equals the uninterrupted run's, bit for bit (the deck
     re-issues the pair style after read_restart, the wall fix restores its region's
     motion, fix move the base's origin)."""
-    import signal
-    import time
-    from harness.dem.dump import read_thermo
     from harness.dem.store import RunDir
+    from killwait import kill_past_checkpoint
     spec = tmp_path / "s.toml"
     spec.write_text(Spec.from_toml(EX / f"{case}.toml").replace(**SHORT).to_toml())
     env = dict(os.environ, PYTHONPATH=str(REPO))
@@ -184,20 +182,7 @@ def test_kill9_then_run_again_is_bitwise(tmp_path, case):
     rd = RunDir(tmp_path / "runs" / "k")
     p = subprocess.Popen(base + ["--name", "k"], start_new_session=True, env=env,
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    killed, t_end = False, time.monotonic() + 120
-    while time.monotonic() < t_end and p.poll() is None:
-        recs = [s for s, f in rd.checkpoints() if f.name.startswith("record-")] \
-            if rd.restart.is_dir() else []
-        scr = rd.segments / "screen.0.txt"
-        seen = read_thermo(scr.read_text(errors="replace"))["step"] \
-            if len(recs) >= 3 and scr.is_file() else []
-        if len(seen) and int(seen.max()) > sorted(recs)[1]:
-            os.killpg(p.pid, signal.SIGKILL)
-            killed = True
-            break
-        time.sleep(0.05)
-    p.wait()
-    assert killed, "the run ended before it could be killed"
+    assert kill_past_checkpoint(p, rd, 120), "the run ended before it could be killed"
     assert rd.status()["state"] == "running" and not rd.results.exists()
     again = subprocess.run(base + ["--name", "k", "--json"], capture_output=True, text=True,
                            env=env, timeout=300)
