@@ -18,7 +18,7 @@ import math
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from continuum.errors import InputError, check_range
 
@@ -147,6 +147,8 @@ class Grains:
 @dataclass(frozen=True)
 class DrumSlab:
     """A periodic slab of the rotating drum: axis x, centre y = z = 0, gravity -z."""
+    # a drum must oscillate: the phase lag is its measurement (see scene_requires_forcing)
+    requires_forcing: ClassVar[bool] = True
     kind: str = "drum"
     radius: float = 0.05
     length: float | None = None        # None: SLAB_RULE_DIAMETERS * d_max
@@ -173,6 +175,8 @@ class DrumSlab:
 @dataclass(frozen=True)
 class InclinedLayer:
     """Periodic in x (oscillation) and y (downhill); frozen rough base at z = 0."""
+    # a layer may be steady: without forcing it is the flow the material's mu(I) is measured on
+    requires_forcing: ClassVar[bool] = False
     kind: str = "layer"
     theta: float = 0.4189              # rad (24 deg)
     depth: float = 0.01                # h, m
@@ -204,6 +208,14 @@ class InclinedLayer:
 
 
 SCENES = {"drum": DrumSlab, "layer": InclinedLayer}
+
+
+def scene_requires_forcing(kind) -> bool:
+    """Whether a scene of this kind needs at least one forcing component: the one rule for
+    specs (Spec.from_toml) and for runs (harness.tracks.from_dem). A kind that is not known
+    needs it (its own error, naming the kind, comes from the spec's validation)."""
+    scene = SCENES.get(kind) if isinstance(kind, str) else None
+    return True if scene is None else scene.requires_forcing
 
 
 # ----------------------------------------------------------------------------- forcing
@@ -468,9 +480,7 @@ class Spec:
                              "an empty spec, or one without its scene kind, is refused")
         comps = data.get("forcing", {}).get("components") \
             if isinstance(data.get("forcing"), dict) else None
-        # a drum must oscillate (the phase lag is its measurement); an inclined layer without
-        # forcing is the steady flow the material's mu(I) is measured on
-        if not comps and data["scene"].get("kind") != "layer":
+        if not comps and scene_requires_forcing(data["scene"].get("kind")):
             raise InputError("forcing.components", comps, "at least one [[forcing.components]] "
                              "(frequency and amplitude or peak_acceleration)",
                              "the drum must oscillate: the phase lag is the measurement")

@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 
 from continuum.errors import InputError
+from harness.dem.spec import scene_requires_forcing
 from harness.tracks.camera import Camera, camera_axes, observe
 from harness.tracks import flowstate
 from harness.tracks import format as T
@@ -135,7 +136,7 @@ def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
     idx, fps, note = camera_dumps(results.time, cam)
     scene = dict(results.scene or {})
     kind = str(results.attrs.get("scene", scene.get("kind", "")))
-    if kind != "layer" and "forcing" in scene and not scene["forcing"]:
+    if "forcing" in scene and not scene["forcing"] and scene_requires_forcing(kind):
         # (a layer without forcing is a steady flow: its tracks are still wanted)
         raise InputError("scene.forcing", run_path or "results", "a drum run whose drum "
                          "oscillates (at least one forcing component)",

@@ -266,3 +266,20 @@ def test_demo_dt_matches_facts():
     assert s.dt == pytest.approx(2e-5)
     assert ts.rayleigh_time(s) == pytest.approx(1.21e-4, rel=0.01)
     assert np.isclose(s.forcing.peak_acceleration / 9.81, 0.015, atol=0.005)
+
+
+def test_a_drum_must_oscillate_a_layer_may_be_steady():
+    """One scene-level rule (scene_requires_forcing) for specs and runs: a drum spec without
+    forcing components is refused naming them, a layer spec without them is a steady flow."""
+    import tomli_w
+    from harness.dem.spec import SCENES, scene_requires_forcing
+    assert {k: scene_requires_forcing(k) for k in SCENES} == {"drum": True, "layer": False}
+    assert scene_requires_forcing("box") and scene_requires_forcing(None)
+    drum = base()
+    drum["forcing"]["components"] = []
+    with pytest.raises(InputError) as ei:
+        Spec.from_toml(tomli_w.dumps(drum))
+    assert ei.value.field == "forcing.components" and "must oscillate" in str(ei.value)
+    layer = tomllib.loads((REPO / "dem_inputs" / "examples" / "tiny-layer.toml").read_text())
+    layer["forcing"]["components"] = []
+    assert Spec.from_toml(tomli_w.dumps(layer)).forcing.components == ()
