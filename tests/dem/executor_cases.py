@@ -1,9 +1,13 @@
-"""Shared pieces of the executor tests (Dask, Slurm): a short tiny-drum sweep, waiting for a
-point to be half way, finding its processes, and the "nothing lost, nothing duplicated"
-check against the run store."""
+"""Shared pieces of the executor tests (Dask, Slurm): a short tiny-drum sweep, the
+``drumrheo sweep`` command line on it, waiting for a point to be half way, finding its
+processes, and the "nothing lost, nothing duplicated" check against the run store."""
 from __future__ import annotations
 
+import json
 import os
+import subprocess
+import sys
+import threading
 import time
 from pathlib import Path
 
@@ -32,6 +36,69 @@ def short_sweep(d: Path, values=(2.5, 3.0, 3.5), name="exec-scan", executor: str
     p.write_text(f'name = "{name}"\nbase = "base.toml"\n[grid]\n"scene.omega" = [{grid}]\n'
                  + executor)
     return p
+
+
+def sweep_argv(sweep_file: Path, executor: str, runs: Path, *more: str) -> list[str]:
+    """``drumrheo sweep SWEEP --executor EXECUTOR [more] --runs-dir RUNS --json``."""
+    return [sys.executable, "-m", "harness.cli", "sweep", str(sweep_file), "--executor",
+            executor, *more, "--runs-dir", str(runs), "--json"]
+
+
+def sweep_case(tmp_path: Path, values=(2.5, 3.0, 3.5), name: str = "exec-scan"):
+    """The short sweep, loaded: (sweep, runs folder, sweep root, point names)."""
+    from harness.dem.sweep import load_sweep
+    sw = load_sweep(short_sweep(tmp_path, values=values, name=name))
+    runs = tmp_path / "runs"
+    return sw, runs, runs / sw.name, [r.name for r in sw.runs]
+
+
+def sweep_in_thread(sw, runs: Path, ex):
+    """``run_sweep`` on ``ex`` in a thread, so that the test can hurt it meanwhile:
+    (thread, out); see join_sweep."""
+    from harness.dem.sweep import run_sweep
+    out = {}
+
+    def go():
+        try:
+            out["res"] = run_sweep(sw, runs, executor=ex, progress=False)
+        except BaseException as exc:  # noqa: BLE001 - reported by join_sweep
+            out["exc"] = exc
+    t = threading.Thread(target=go)
+    t.start()
+    return t, out
+
+
+def join_sweep(t: threading.Thread, out: dict) -> dict:
+    """The sweep's summary, once its thread ended (within LIMIT s) without raising."""
+    t.join(timeout=LIMIT)
+    assert not t.is_alive(), f"the sweep did not end within {LIMIT} s"
+    assert "exc" not in out, out.get("exc")
+    return out["res"]
+
+
+def cli_sweep_case(tmp_path: Path, name: str, executor: str, *more: str):
+    """The two-point short sweep ``name`` and its command line: (argv, sweep root, names)."""
+    sw, runs, root, names = sweep_case(tmp_path, values=(2.5, 3.0), name=name)
+    return sweep_argv(tmp_path / "SWEEP.toml", executor, runs, *more), root, names
+
+
+def _cli_env() -> dict:
+    # read at call time: the slurm fixture sets SLURM_CONF after this module is imported
+    return {**os.environ, "PYTHONPATH": str(REPO)}
+
+
+def start_cli(argv, new_session: bool = False) -> subprocess.Popen:
+    """Start a ``drumrheo`` command line in the background, its output discarded."""
+    return subprocess.Popen(argv, cwd=REPO, env=_cli_env(), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=new_session)
+
+
+def run_cli(argv) -> list[dict]:
+    """Run a ``drumrheo ... --json`` command line to its end (exit 0): its JSON lines."""
+    out = subprocess.run(argv, cwd=REPO, env=_cli_env(), capture_output=True, text=True,
+                         timeout=LIMIT)
+    assert out.returncode == 0, out.stderr[-3000:]
+    return [json.loads(ln) for ln in out.stdout.strip().splitlines()]
 
 
 def record_checkpoints(run_dir: Path) -> int:

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from continuum.errors import InputError
-from executor_cases import LIMIT, REPO, short_sweep
+from executor_cases import REPO, short_sweep
 from harness.dem.executors import ExecutorOptions, executor_options
 from harness.dem.sweep import load_sweep
 
@@ -101,28 +101,20 @@ def test_local_executor_requeues_a_failed_run_which_resumes(tmp_path):
     again (requeue = 1) and it resumes from its checkpoint; every dump once."""
     import os
     import signal
-    import threading
 
-    from executor_cases import assert_complete_once, engine_of, wait_half_way
+    from executor_cases import (assert_complete_once, engine_of, join_sweep, sweep_case,
+                                sweep_in_thread, wait_half_way)
     from harness.dem.executors import make_executor
     from harness.dem.store import RunDir
-    from harness.dem.sweep import run_sweep
-    sw = load_sweep(short_sweep(tmp_path, values=(2.5, 3.0)))
-    names = [r.name for r in sw.runs]
-    runs = tmp_path / "runs"
-    root = runs / sw.name
+    sw, runs, root, names = sweep_case(tmp_path, values=(2.5, 3.0))
     ex = make_executor(executor_options(kind="local", jobs=2, requeue=1), root)
-    out = {}
-    t = threading.Thread(target=lambda: out.update(res=run_sweep(sw, runs, executor=ex,
-                                                                 progress=False)))
-    t.start()
+    t, out = sweep_in_thread(sw, runs, ex)
     a = wait_half_way(root, names)
     assert a is not None
     eng = engine_of(root / a)
     assert eng is not None
     os.kill(eng, signal.SIGKILL)
-    t.join(timeout=LIMIT)
-    assert not t.is_alive() and out["res"]["n_done"] == 2
+    assert join_sweep(t, out)["n_done"] == 2
     segs = assert_complete_once(root, names)
     assert segs[a] >= 2 and RunDir(root / a).status()["segments"][-1]["start_step"] > 0
     import json as _json

@@ -7,21 +7,18 @@ engine (the run ends ``failed``, Dask's retry = requeue resumes it). The sweep c
 every dump once, nothing redone."""
 from __future__ import annotations
 
-import json
 import os
 import signal
-import subprocess
-import sys
-import threading
 import time
 
 import pytest
 
-from executor_cases import (LIMIT, REPO, assert_complete_once, driver_of, engine_of,
-                            engines_under, short_sweep, wait_half_way)
+from executor_cases import (REPO, assert_complete_once, cli_sweep_case, driver_of, engine_of,
+                            engines_under, join_sweep, run_cli, start_cli, sweep_argv,
+                            sweep_case, sweep_in_thread, wait_half_way)
 from harness.dem.executors import DaskExecutor, executor_options
 from harness.dem.store import RunDir
-from harness.dem.sweep import load_sweep, run_sweep
+from harness.dem.sweep import run_sweep
 
 pytestmark = [pytest.mark.dask, pytest.mark.engine]
 
@@ -39,30 +36,14 @@ def cluster():
     lc.close()
 
 
-def _sweep_in_thread(sw, runs, ex):
-    out = {}
-
-    def go():
-        try:
-            out["res"] = run_sweep(sw, runs, executor=ex, progress=False)
-        except BaseException as exc:  # noqa: BLE001
-            out["exc"] = exc
-    t = threading.Thread(target=go)
-    t.start()
-    return t, out
-
-
 @pytest.mark.timeout(600)
 def test_kill_worker_and_engine_mid_sweep_completes_nothing_lost(tmp_path, cluster):
-    sw = load_sweep(short_sweep(tmp_path))
-    names = [r.name for r in sw.runs]
-    runs = tmp_path / "runs"
-    root = runs / sw.name
+    sw, runs, root, names = sweep_case(tmp_path)
     ex = DaskExecutor(executor_options(kind="dask", scheduler=cluster.scheduler_address,
                                        requeue=2))
     workers = set(ex.client.run(os.getpid).values())
     assert len(workers) == 2
-    t, out = _sweep_in_thread(sw, runs, ex)
+    t, out = sweep_in_thread(sw, runs, ex)
 
     # 1. kill -9 the worker process that runs a point half way
     a = wait_half_way(root, names)
@@ -77,9 +58,7 @@ def test_kill_worker_and_engine_mid_sweep_completes_nothing_lost(tmp_path, clust
     assert eng is not None
     os.kill(eng, signal.SIGKILL)
 
-    t.join(timeout=LIMIT)
-    assert not t.is_alive() and "exc" not in out, out.get("exc")
-    res = out["res"]
+    res = join_sweep(t, out)
     assert res["n_done"] == 3 and res["executor"] == "dask"
     segs = assert_complete_once(root, names)
     assert segs[a] >= 2 and segs[b] >= 2             # both resumed from a checkpoint
@@ -101,13 +80,8 @@ def test_kill_worker_and_engine_mid_sweep_completes_nothing_lost(tmp_path, clust
 def test_cli_tiny_sweep_on_dask_both_done(tmp_path):
     """The contract: drumrheo sweep dem_inputs/examples/tiny-sweep.toml --executor dask
     --runs-dir DIR (a LocalCluster of the sweep file's 2 workers) -> both runs done."""
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
-    out = subprocess.run([sys.executable, "-m", "harness.cli", "sweep",
-                          str(REPO / "dem_inputs" / "examples" / "tiny-sweep.toml"),
-                          "--executor", "dask", "--runs-dir", str(tmp_path), "--json"],
-                         cwd=REPO, capture_output=True, text=True, timeout=LIMIT, env=env)
-    assert out.returncode == 0, out.stderr[-3000:]
-    lines = [json.loads(ln) for ln in out.stdout.strip().splitlines()]
+    lines = run_cli(sweep_argv(REPO / "dem_inputs" / "examples" / "tiny-sweep.toml", "dask",
+                               tmp_path))
     assert [r["state"] for r in lines[:-1]] == ["done", "done"]
     assert lines[-1]["n_done"] == 2 and lines[-1]["executor"] == "dask"
     for r in lines[:-1]:
@@ -129,15 +103,9 @@ def test_kill9_of_the_dask_driver_leaves_nothing_and_resumes(tmp_path):
     """kill -9 of ``drumrheo sweep --executor dask`` alone (its LocalCluster's workers and
     their engines are its children): nothing survives it; the same command again finishes
     every point, the interrupted ones resumed from their checkpoints."""
-    sw_file = short_sweep(tmp_path, values=(2.5, 3.0), name="drv")
-    runs = tmp_path / "runs"
-    root = runs / "drv"
-    names = [r.name for r in load_sweep(sw_file).runs]
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
-    cmd = [sys.executable, "-m", "harness.cli", "sweep", str(sw_file), "--executor", "dask",
-           "--jobs", "2", "--runs-dir", str(runs), "--json"]
-    p = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL,
-                         stderr=subprocess.DEVNULL)
+    cmd, root, names = cli_sweep_case(tmp_path, "drv", "dask", "--jobs", "2")
+    runs = root.parent
+    p = start_cli(cmd)
     a = wait_half_way(root, names, n_ck=2)
     assert a is not None
     os.kill(p.pid, signal.SIGKILL)
@@ -147,7 +115,6 @@ def test_kill9_of_the_dask_driver_leaves_nothing_and_resumes(tmp_path):
         time.sleep(0.2)
     assert engines_under(runs) == [] and driver_of(a) is None   # no orphan
     assert RunDir(root / a).status()["state"] == "running"      # killed half way
-    out = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=LIMIT)
-    assert out.returncode == 0, out.stderr[-3000:]
+    run_cli(cmd)
     segs = assert_complete_once(root, names)
     assert segs[a] >= 2 and RunDir(root / a).status()["segments"][-1]["start_step"] > 0

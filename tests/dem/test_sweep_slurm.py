@@ -13,15 +13,14 @@ import json
 import os
 import signal
 import subprocess
-import sys
-import threading
 import time
 from pathlib import Path
 
 import pytest
 
-from executor_cases import (LIMIT, REPO, assert_complete_once, engine_of, engines_under,
-                            short_sweep, wait_half_way)
+from executor_cases import (REPO, assert_complete_once, cli_sweep_case, engine_of,
+                            engines_under, join_sweep, run_cli, short_sweep, start_cli,
+                            sweep_argv, sweep_case, sweep_in_thread, wait_half_way)
 from harness.dem.executors import SlurmExecutor, executor_options
 from harness.dem.store import RunDir
 from harness.dem.sweep import load_sweep, run_sweep
@@ -49,16 +48,10 @@ def _task_of(sweep_dir: Path, name: str, timeout: float = 10.0) -> str:
 
 @pytest.mark.timeout(600)
 def test_scancel_and_engine_kill_mid_sweep_requeued_nothing_lost(tmp_path, slurm):
-    sw = load_sweep(short_sweep(tmp_path))
-    names = [r.name for r in sw.runs]
-    runs = tmp_path / "runs"
-    root = runs / sw.name
+    sw, runs, root, names = sweep_case(tmp_path)
     ex = SlurmExecutor(executor_options(kind="slurm", requeue=2, poll_s=0.3),
                        root / "slurm")
-    out = {}
-    t = threading.Thread(target=lambda: out.update(res=run_sweep(sw, runs, executor=ex,
-                                                                 progress=False)))
-    t.start()
+    t, out = sweep_in_thread(sw, runs, ex)
     a = wait_half_way(root, names)
     assert a is not None, "no point got half way"
     task_a = _task_of(root, a)
@@ -68,9 +61,7 @@ def test_scancel_and_engine_kill_mid_sweep_requeued_nothing_lost(tmp_path, slurm
     eng = engine_of(root / b)
     assert eng is not None
     os.kill(eng, signal.SIGKILL)                                 # the engine dies: FAILED
-    t.join(timeout=LIMIT)
-    assert not t.is_alive()
-    res = out["res"]
+    res = join_sweep(t, out)
     assert res["n_done"] == 3 and res["executor"] == "slurm", res
     segs = assert_complete_once(root, names)
     assert segs[a] >= 2 and segs[b] >= 2
@@ -97,23 +88,15 @@ def test_scancel_and_engine_kill_mid_sweep_requeued_nothing_lost(tmp_path, slurm
 def test_killed_driver_adopts_running_tasks(tmp_path, slurm):
     """kill -9 of the sweep driver while its array runs; the sweep started again adopts
     the queued/running tasks (no second submission) and completes."""
-    sw_file = short_sweep(tmp_path, values=(2.5, 3.0), name="adopt")
-    runs = tmp_path / "runs"
-    root = runs / "adopt"
-    names = [r.name for r in load_sweep(sw_file).runs]
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
-    cmd = [sys.executable, "-m", "harness.cli", "sweep", str(sw_file), "--executor", "slurm",
-           "--runs-dir", str(runs), "--json"]
-    p = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL,
-                         stderr=subprocess.DEVNULL, start_new_session=True)
+    cmd, root, names = cli_sweep_case(tmp_path, "adopt", "slurm")
+    p = start_cli(cmd, new_session=True)
     a = wait_half_way(root, names, n_ck=1)
     assert a is not None
     os.killpg(p.pid, signal.SIGKILL)
     p.wait()
     job = _task_of(root, a).split("_")[0]
     assert any(s == "RUNNING" for s in _squeue(job).values())  # the array outlives it
-    out = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=LIMIT)
-    assert out.returncode == 0, out.stderr[-3000:]
+    run_cli(cmd)
     jobs = json.loads((root / "slurm" / "jobs.json").read_text())
     assert all(len(jobs[n]["attempts"]) == 1 for n in names), jobs   # adopted, not resubmitted
     assert_complete_once(root, names)
@@ -122,13 +105,8 @@ def test_killed_driver_adopts_running_tasks(tmp_path, slurm):
 @pytest.mark.timeout(600)
 def test_cli_tiny_sweep_on_slurm_both_done(tmp_path, slurm):
     """The contract: drumrheo sweep dem_inputs/examples/tiny-sweep.toml --executor slurm."""
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
-    out = subprocess.run([sys.executable, "-m", "harness.cli", "sweep",
-                          str(REPO / "dem_inputs" / "examples" / "tiny-sweep.toml"),
-                          "--executor", "slurm", "--runs-dir", str(tmp_path), "--json"],
-                         cwd=REPO, capture_output=True, text=True, timeout=LIMIT, env=env)
-    assert out.returncode == 0, out.stderr[-3000:]
-    lines = [json.loads(ln) for ln in out.stdout.strip().splitlines()]
+    lines = run_cli(sweep_argv(REPO / "dem_inputs" / "examples" / "tiny-sweep.toml", "slurm",
+                               tmp_path))
     assert [r["state"] for r in lines[:-1]] == ["done", "done"]
     assert lines[-1]["n_done"] == 2 and lines[-1]["executor"] == "slurm"
     jobs = json.loads((tmp_path / "tiny-sweep" / "slurm" / "jobs.json").read_text())
@@ -162,13 +140,8 @@ def test_dask_on_slurm_cluster_runs_the_sweep(tmp_path, slurm):
     """--executor dask --dask-cluster slurm: dask-jobqueue's SLURMCluster submits the Dask
     workers as Slurm jobs; the points run on them into the same run store."""
     sw_file = short_sweep(tmp_path, values=(2.5, 3.0), name="dask-slurm")
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
-    out = subprocess.run([sys.executable, "-m", "harness.cli", "sweep", str(sw_file),
-                          "--executor", "dask", "--dask-cluster", "slurm", "--jobs", "2",
-                          "--runs-dir", str(tmp_path / "runs"), "--json"], cwd=REPO, env=env,
-                         capture_output=True, text=True, timeout=LIMIT)
-    assert out.returncode == 0, out.stderr[-3000:]
-    lines = [json.loads(ln) for ln in out.stdout.strip().splitlines()]
+    lines = run_cli(sweep_argv(sw_file, "dask", tmp_path / "runs", "--dask-cluster", "slurm",
+                               "--jobs", "2"))
     assert lines[-1]["n_done"] == 2 and lines[-1]["executor"] == "dask"
     root = tmp_path / "runs" / "dask-slurm"
     assert_complete_once(root, [r["name"] for r in lines[:-1]])
@@ -199,19 +172,13 @@ def test_controller_restart_mid_sweep_completes(tmp_path, slurm):
     """slurmctld stopped for 3 s and started again while the array runs: squeue fails
     meanwhile (the driver asks again, it does not take the tasks for lost), slurmctld
     recovers the jobs from its state folder, every point done once, one attempt each."""
-    sw = load_sweep(short_sweep(tmp_path, values=(2.5, 3.0), name="ctld"))
-    names = [r.name for r in sw.runs]
-    runs = tmp_path / "runs"
-    root = runs / sw.name
+    sw, runs, root, names = sweep_case(tmp_path, values=(2.5, 3.0), name="ctld")
     ex = SlurmExecutor(executor_options(kind="slurm", requeue=0, poll_s=0.3), root / "slurm")
-    out = {}
-    t = threading.Thread(target=lambda: out.update(res=run_sweep(sw, runs, executor=ex,
-                                                                 progress=False)))
-    t.start()
+    t, out = sweep_in_thread(sw, runs, ex)
     assert wait_half_way(root, names, n_ck=1) is not None
     slurm.restart("slurmctld", down_s=3.0)
-    t.join(timeout=LIMIT)
-    assert not t.is_alive() and out["res"]["n_done"] == 2, out.get("res")
+    res = join_sweep(t, out)
+    assert res["n_done"] == 2, res
     segs = assert_complete_once(root, names)
     assert all(v == 1 for v in segs.values())                  # never interrupted
     jobs = json.loads((root / "slurm" / "jobs.json").read_text())
