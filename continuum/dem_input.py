@@ -15,7 +15,8 @@ state (theta, h, u_top, d), read from the first of
 3. ``RUN_DIR/tracks.h5``, attribute ``flow`` (what ``drumrheo tracks RUN_DIR --out
    RUN_DIR/tracks.h5`` writes).
 
-These are the contract for the harness (it may write 1 or 2 after a run). With a measured u_top
+These are the contract for the harness: ``drumrheo tracks RUN_DIR`` (and ``compare`` of a drum
+run) writes 1, the flow state of the camera's record it used. With a measured u_top
 the continuum is scaled with it: t_eta = 3 u_top / (2 tan(theta) g cos(theta)), a_k = V_k / u_top.
 """
 from __future__ import annotations

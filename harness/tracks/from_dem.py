@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -202,10 +203,37 @@ def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
     return T.Tracks(df, drum, meta).validate()
 
 
+FLOW_STATE_FILE = "flow_state.json"
+
+
+def write_flow_state(run_dir, tr: T.Tracks):
+    """``RUN_DIR/flow_state.json`` (atomic): the flow state the camera's record measured, as
+    ``continuum --run RUN_DIR`` reads it first (continuum/dem_input.py): theta [rad], h [m],
+    u_top [m/s], d [m]; the rest of ``meta['flow']`` and the record it comes from beside them.
+    The path, or None if the folder cannot be written (a read-only store: a warning, the
+    tracks are still made; continuum then reads the tracks file's ``flow``)."""
+    import warnings
+    from continuum.io import write_json
+    flow = dict(tr.meta.get("flow") or {})
+    src = tr.meta.get("source", {})
+    doc = {**flow, "u_top": flow.get("u_top_dem"),   # theta, h, d are flowstate's names
+           "record": {"t0": tr.t0, "fps": tr.fps, "n_frames": int(len(tr.drum)),
+                      "first_dump": src.get("first_dump"),
+                      "dump_stride": src.get("dump_stride")}}
+    path = Path(run_dir) / FLOW_STATE_FILE
+    try:
+        return write_json(path, doc)
+    except OSError as exc:
+        warnings.warn(f"{path} not written: {exc.strerror or exc}", RuntimeWarning,
+                      stacklevel=2)
+        return None
+
+
 def run_to_tracks(run_dir, camera: Camera | None = None, out=None,
                   progress: bool = True) -> T.Tracks:
     """results.h5 of ``run_dir`` -> Tracks through ``camera`` (default ``Camera()``; an image
-    size left as None is fitted to a periodic box), written to ``out`` when given."""
+    size left as None is fitted to a periodic box), written to ``out`` when given; the flow
+    state to ``run_dir/flow_state.json`` (:func:`write_flow_state`)."""
     from harness.dem.store import load_results
     try:
         res = load_results(run_dir)
@@ -216,4 +244,5 @@ def run_to_tracks(run_dir, camera: Camera | None = None, out=None,
     tr = dem_to_tracks(res, cam, run_path=str(run_dir), progress=progress)
     if out is not None:
         T.write_tracks(out, tr)
+    write_flow_state(run_dir, tr)
     return tr

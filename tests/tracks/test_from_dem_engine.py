@@ -84,3 +84,34 @@ def test_tracks_from_tiny_dem_run(tiny_run, tmp_path):
             agree += not blocks.any()
             total += 1
     assert total > 50 and agree / total >= 0.95
+
+
+def test_tracks_write_the_flow_state_that_continuum_run_reads(tiny_run, tmp_path, capsys):
+    """``drumrheo tracks RUN_DIR`` writes RUN_DIR/flow_state.json; ``drumrheo continuum
+    periodic --run RUN_DIR`` then takes theta, h, u_top, d from it (its ``source`` names the
+    file): the same numbers as the tracks file's own ``flow`` (written elsewhere, so the
+    continuum cannot have read them there)."""
+    import json
+    from harness.cli import main
+    _, run_dir = tiny_run
+    out = tmp_path / "t.h5"
+    assert main(["tracks", str(run_dir), "--out", str(out), "--json"]) == 0
+    n_frames = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["n_frames"]
+    fs_path = run_dir / "flow_state.json"
+    fs = json.loads(fs_path.read_text())
+    flow = T.read_tracks(out).meta["flow"]
+    assert fs["theta"] == flow["theta"] and fs["h"] == flow["h"] and fs["d"] == flow["d"]
+    assert fs["u_top"] == flow["u_top_dem"] > 0 and fs["record"]["n_frames"] == n_frames
+    assert not list(run_dir.glob(".flow_state.json.tmp*"))            # written atomically
+    # an admissible mu(I) law around the measured angle (mu_s < tan theta < mu_2)
+    mu = math.tan(flow["theta"])
+    rc = main(["continuum", "periodic", "--run", str(run_dir), "--mu-s", f"{0.8 * mu:.6g}",
+               "--mu-2", f"{1.5 * mu:.6g}", "--json"])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    row = json.loads(cap.out.strip().splitlines()[0])
+    assert row["source"]["flow_state"] == str(fs_path)
+    assert row["theta_deg"] == pytest.approx(math.degrees(flow["theta"]), rel=1e-12)
+    assert row["h"] == pytest.approx(flow["h"], rel=1e-12)
+    assert row["d"] == pytest.approx(flow["d"], rel=1e-12)
+    assert row["u_top"] == pytest.approx(flow["u_top_dem"], rel=1e-12)
