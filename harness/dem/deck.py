@@ -221,9 +221,12 @@ def _schedule_variables(spec: Spec) -> dict:
                               if out.contact_rate else 0)}
 
 
-def header_text(spec: Spec, variables: dict) -> str:
+def header_text(spec: Spec, variables: dict, source: str | None = None) -> str:
+    """The variable header; ``source`` names the body it precedes (default the LIGGGHTS
+    template of the spec's scene)."""
+    source = source or f"dem_inputs/templates/{spec.scene.kind}.in"
     lines = [f"# drumrheo deck for spec '{spec.name}' (digest {spec.digest()})",
-             f"# scene {spec.scene.kind}; rendered from dem_inputs/templates/{spec.scene.kind}.in",
+             f"# scene {spec.scene.kind}; rendered from {source}",
              f"# Young's modulus {spec.grains.youngs_modulus:g} Pa used, softened by "
              f"{spec.grains.softening:g} from {spec.grains.youngs_modulus_real:g} Pa"]
     for k, val in variables.items():
@@ -233,10 +236,6 @@ def header_text(spec: Spec, variables: dict) -> str:
             lines.append(f"variable {k} equal {_num(val)}")
     lines.append(HEADER_MARK)
     return "\n".join(lines) + "\n"
-
-
-def template_text(scene: str) -> str:
-    return (TEMPLATES / f"{scene}.in").read_text()
 
 
 # ----------------------------------------------------------------------------- phase law
@@ -317,12 +316,47 @@ def _resolve_dirs(out_dir, run_dir):
     return out_dir, run_dir
 
 
-def _write(spec: Spec, out_dir, run_dir, resume: dict | None, name: str) -> RenderedDeck:
+class DeckTemplate:
+    """What one engine's decks are made of; :func:`write_deck` renders any of them. The
+    engine *profile* (how to start the binary) is apart, in harness.dem.engine (LIGGGHTS)
+    and harness.dem.lammps.LammpsEngine. This class is the LIGGGHTS template; the LAMMPS
+    one (harness.dem.lammps.LammpsTemplate) overrides the hooks below."""
+    engine = "liggghts"
+    templates = TEMPLATES                 # <templates>/<scene>.in is the deck's body
+    dump_pattern = "dump/dump.*.bin"      # relative to run_dir (binary dump custom)
+    contact_dumps = True                  # the body dumps contacts when contact_every > 0
+
+    def check(self, spec: Spec) -> None:
+        """Refuse what this engine's decks cannot express (before anything is written)."""
+
+    def prepare_resume(self, spec: Spec, run_dir: Path, resume: dict) -> None:
+        """Add engine-specific entries to a resume's info (its file already relative)."""
+
+    def add_variables(self, spec: Spec, variables: dict, resume: dict | None) -> None:
+        """Header entries only this engine's bodies use, added in place."""
+
+    def source(self, spec: Spec) -> str | None:
+        return None                       # header_text's default: the LIGGGHTS template
+
+    def phase_reference(self, spec: Spec, n0: int | None) -> dict:
+        return phase_reference(spec, n0)
+
+    def extra(self) -> dict:
+        return {}
+
+    def scene_attrs(self, spec: Spec) -> dict:
+        return scene_attrs(spec)
+
+
+def write_deck(tpl: DeckTemplate, spec: Spec, out_dir, run_dir, resume: dict | None,
+               name: str) -> RenderedDeck:
+    """Header + body of ``tpl`` for ``spec`` into ``out_dir/name``, the geometry beside it."""
+    tpl.check(spec)
     out_dir, run_dir = _resolve_dirs(out_dir, run_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "dump").mkdir(parents=True, exist_ok=True)
     (run_dir / "restart").mkdir(parents=True, exist_ok=True)
-    if spec.scene.kind == "drum":
+    if spec.scene.kind == "drum":      # (LAMMPS' wall is a region: its STL is for the record)
         geometry = meshmod.write_drum_stl(spec, out_dir / "drum.stl")
     else:
         geometry = meshmod.write_layer_data(spec, out_dir / "base.data")
@@ -331,8 +365,11 @@ def _write(spec: Spec, out_dir, run_dir, resume: dict | None, name: str) -> Rend
         rf = Path(resume["file"])
         rf = rf if rf.is_absolute() else run_dir / rf       # relative = to the run folder
         resume["file"] = os.path.relpath(rf.resolve(), run_dir)
+        tpl.prepare_resume(spec, run_dir, resume)
     variables = deck_variables(spec, _paths(spec, out_dir, run_dir, geometry), resume)
-    text = header_text(spec, variables) + template_text(spec.scene.kind)
+    tpl.add_variables(spec, variables, resume)
+    text = header_text(spec, variables, tpl.source(spec)) + \
+        (tpl.templates / f"{spec.scene.kind}.in").read_text()
     inp = atomic_write_text(out_dir / name, text)
     v = variables
     pre = v["fill_chunk_steps"] * v["fill_max_chunks"] + v["settle_steps"]
@@ -342,13 +379,19 @@ def _write(spec: Spec, out_dir, run_dir, resume: dict | None, name: str) -> Rend
                + spin * (v["spin_min_chunks"] + v["spin_consecutive"]) + v["record_steps"])
     n0 = None if resume is None else resume.get("osc_start_step")
     return RenderedDeck(input=inp, geometry=geometry, variables=variables,
-                        phase_reference=phase_reference(spec, n0), run_dir=run_dir,
+                        phase_reference=tpl.phase_reference(spec, n0), run_dir=run_dir,
                         scene=spec.scene.kind, max_steps=max_steps, nominal_steps=nominal,
-                        extra={"timestep": ts.report(spec), "n_grains": v["ngrains"]},
+                        extra={"timestep": ts.report(spec), "n_grains": v["ngrains"],
+                               **tpl.extra()},
+                        dump_pattern=tpl.dump_pattern,
                         mesh_dump_pattern=("dump/mesh.*.stl" if v["mesh_dump"] else None),
-                        contact_dump_pattern=("dump/contacts.*.txt" if v["contact_every"]
+                        contact_dump_pattern=("dump/contacts.*.txt"
+                                              if tpl.contact_dumps and v["contact_every"]
                                               else None),
-                        scene_attrs=scene_attrs(spec))
+                        scene_attrs=tpl.scene_attrs(spec))
+
+
+LIGGGHTS = DeckTemplate()
 
 
 def scene_attrs(spec: Spec) -> dict:
@@ -374,7 +417,7 @@ def scene_attrs(spec: Spec) -> dict:
 
 def render_deck(spec: Spec, out_dir, run_dir=None) -> RenderedDeck:
     """Write in.liggghts + geometry into out_dir; see the module doc for paths."""
-    return _write(spec, out_dir, run_dir, None, "in.liggghts")
+    return write_deck(LIGGGHTS, spec, out_dir, run_dir, None, "in.liggghts")
 
 
 def render_resume(spec: Spec, out_dir, restart_file, restart_step: int | None = None,
@@ -394,7 +437,7 @@ def render_resume(spec: Spec, out_dir, restart_file, restart_step: int | None = 
     if osc_start_step is not None:
         info["osc_start_step"] = osc_start_step
     info["file"] = str(restart_file)
-    return _write(spec, out_dir, run_dir, info, "in.resume.liggghts")
+    return write_deck(LIGGGHTS, spec, out_dir, run_dir, info, "in.resume.liggghts")
 
 
 def complete_phase_reference(spec: Spec, log_text: str) -> dict:

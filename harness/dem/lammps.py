@@ -35,10 +35,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from continuum.errors import InputError
-from continuum.io import atomic_write_text
 from harness.dem import deck as deckmod
 from harness.dem import mesh as meshmod
-from harness.dem import rayleigh as ts
 from harness.dem.engine import MPI_ENV, Engine
 from harness.dem.spec import Spec
 
@@ -210,50 +208,44 @@ def _spin_start(run_dir: Path, info: dict) -> int:
     return max(steps)
 
 
-def _write(spec: Spec, out_dir, run_dir, resume: dict | None, name: str):
-    check_supported(spec)
-    out_dir, run_dir = deckmod._resolve_dirs(out_dir, run_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "dump").mkdir(parents=True, exist_ok=True)
-    (run_dir / "restart").mkdir(parents=True, exist_ok=True)
-    if spec.scene.kind == "drum":
-        geometry = meshmod.write_drum_stl(spec, out_dir / "drum.stl")   # for the record
-    else:
-        geometry = meshmod.write_layer_data(spec, out_dir / "base.data")
-    if resume is not None:
-        resume = dict(resume)
-        rf = Path(resume["file"])
-        rf = rf if rf.is_absolute() else run_dir / rf
-        resume["file"] = os.path.relpath(rf.resolve(), run_dir)
+class LammpsTemplate(deckmod.DeckTemplate):
+    """The LAMMPS decks: the shared header plus lammps_variables, the bodies in
+    dem_inputs/templates/lammps/, text dumps, no contact or mesh dumps."""
+    engine = "lammps"
+    templates = TEMPLATES
+    dump_pattern = "dump/dump.*.txt"
+    contact_dumps = False
+
+    def check(self, spec: Spec) -> None:
+        check_supported(spec)
+
+    def prepare_resume(self, spec: Spec, run_dir: Path, resume: dict) -> None:
         if spec.scene.kind == "drum":
             resume["spin_start_step"] = _spin_start(run_dir, resume)
-    variables = deckmod.deck_variables(spec, deckmod._paths(spec, out_dir, run_dir, geometry),
-                                       resume)
-    variables.update(lammps_variables(spec, resume))
-    variables["mesh_dump"] = 0
-    head = deckmod.header_text(spec, variables).replace(
-        f"rendered from dem_inputs/templates/{spec.scene.kind}.in",
-        f"rendered from dem_inputs/templates/lammps/{spec.scene.kind}.in (LAMMPS)")
-    text = head + (TEMPLATES / f"{spec.scene.kind}.in").read_text()
-    inp = atomic_write_text(out_dir / name, text)
-    v = variables
-    pre = v["fill_chunk_steps"] * v["fill_max_chunks"] + v["settle_steps"]
-    spin = v["spin_chunk_steps"]
-    max_steps = pre + spin * v["spin_max_chunks"] + v["record_steps"]
-    nominal = (v["fill_chunk_steps"] * 3 + v["settle_steps"]
-               + spin * (v["spin_min_chunks"] + v["spin_consecutive"]) + v["record_steps"])
-    n0 = None if resume is None else resume.get("osc_start_step")
-    pref = deckmod.phase_reference(spec, n0)
-    pref["engine_fix"] = ("region cylinder move v_xd rotate v_rot + fix wall/gran/region"
-                          if spec.scene.kind == "drum" else
-                          "fix move variable on the frozen base") + \
-        " with x_D(t) - x_D(t0) on the absolute step (LAMMPS)"
-    return deckmod.RenderedDeck(
-        input=inp, geometry=geometry, variables=variables, phase_reference=pref,
-        run_dir=run_dir, scene=spec.scene.kind, max_steps=max_steps, nominal_steps=nominal,
-        extra={"timestep": ts.report(spec), "n_grains": v["ngrains"], "engine": "lammps"},
-        dump_pattern="dump/dump.*.txt", mesh_dump_pattern=None,
-        scene_attrs=scene_attrs(spec))
+
+    def add_variables(self, spec: Spec, variables: dict, resume: dict | None) -> None:
+        variables.update(lammps_variables(spec, resume))
+        variables["mesh_dump"] = 0
+
+    def source(self, spec: Spec) -> str:
+        return f"dem_inputs/templates/lammps/{spec.scene.kind}.in (LAMMPS)"
+
+    def phase_reference(self, spec: Spec, n0: int | None) -> dict:
+        pref = deckmod.phase_reference(spec, n0)
+        pref["engine_fix"] = ("region cylinder move v_xd rotate v_rot + fix wall/gran/region"
+                              if spec.scene.kind == "drum" else
+                              "fix move variable on the frozen base") + \
+            " with x_D(t) - x_D(t0) on the absolute step (LAMMPS)"
+        return pref
+
+    def extra(self) -> dict:
+        return {"engine": "lammps"}
+
+    def scene_attrs(self, spec: Spec) -> dict:
+        return scene_attrs(spec)
+
+
+LAMMPS = LammpsTemplate()
 
 
 def scene_attrs(spec: Spec) -> dict:
@@ -271,7 +263,7 @@ def scene_attrs(spec: Spec) -> dict:
 
 def render_deck(spec: Spec, out_dir, run_dir=None):
     """Write in.lammps (+ the geometry file) into out_dir (paths as harness.dem.deck)."""
-    return _write(spec, out_dir, run_dir, None, "in.lammps")
+    return deckmod.write_deck(LAMMPS, spec, out_dir, run_dir, None, "in.lammps")
 
 
 def render_resume(spec: Spec, out_dir, restart_file, restart_step: int | None = None,
@@ -283,7 +275,7 @@ def render_resume(spec: Spec, out_dir, restart_file, restart_step: int | None = 
                          "settle.<step>.restart or record-<n0>.<step>.restart")
     if restart_step is not None and restart_step != info["step"]:
         raise InputError("restart_step", restart_step, f"{info['step']} (from the file name)")
-    return _write(spec, out_dir, run_dir, info, "in.resume.lammps")
+    return deckmod.write_deck(LAMMPS, spec, out_dir, run_dir, info, "in.resume.lammps")
 
 
 # ----------------------------------------------------------------------------- runner
