@@ -78,26 +78,18 @@ def bandpass(image: np.ndarray, noise_size: float, smoothing_size: int,
     import cv2
     raw = np.asarray(image)
     m = smoothing_size
-    if raw.dtype == np.uint8 and m * 255 < 65536:
+    if raw.dtype == np.uint8 and m * 255 < 2 ** 24:
         raw = np.ascontiguousarray(raw)
-        # fast exact path (3x the float path): integer box sums in uint16, and
-        # floor(S/m) = round(S/m - (m-1)/(2m)) for integer S (the offset keeps S/m away from
-        # a rounding tie by >= 1/(2m), far above float32's error), which convertScaleAbs does
+        # fast exact path: the Gaussian straight from uint8 (OpenCV), then one numba kernel
+        # for the truncated boxcar, the subtraction and the threshold (box_floor_u8)
         if noise_size > 0:
             k = gaussian_kernel(noise_size).astype(np.float32)
             low = cv2.sepFilter2D(raw, cv2.CV_32F, k, k, borderType=cv2.BORDER_CONSTANT)
         else:
             low = raw.astype(np.float32)
-        beta = -(m - 1) / (2.0 * m)
-        s = cv2.boxFilter(raw, cv2.CV_16U, (1, m), normalize=False,
-                          borderType=cv2.BORDER_REPLICATE)
-        q = cv2.convertScaleAbs(s, alpha=1.0 / m, beta=beta)
-        s = cv2.boxFilter(q, cv2.CV_16U, (m, 1), normalize=False,
-                          borderType=cv2.BORDER_REPLICATE)
-        q = cv2.convertScaleAbs(s, alpha=1.0 / m, beta=beta)
-        low -= q
-        t = float(np.nextafter(np.float32(threshold), np.float32(-np.inf)))
-        cv2.threshold(low, t, 0.0, cv2.THRESH_TOZERO, dst=low)
+        kb = _kernels()
+        q1 = kb["box_rows_u8"](raw, m)
+        kb["box_sub_u8"](q1, low, m, np.float32(threshold))
         return low
     img = raw.astype(np.float32)
     if noise_size > 0:
@@ -237,6 +229,54 @@ def _kernels():
     if _NB:
         return _NB
     import numba as nb
+
+    @nb.njit(cache=True, nogil=True)
+    def box_rows_u8(raw, m):
+        # trackpy's boxcar pass along axis 0 in uint8: floor of the mean of m rows ('nearest'
+        # border), as float32 padded by m//2 replicated columns for the second pass. The
+        # floor is exact: for an integer sum S, (S + 1/2)/m is >= 1/(2m) from any integer,
+        # far above float32's rounding of it (S <= 255 m < 2^24 is exact in float32)
+        h, w = raw.shape
+        r = m // 2
+        inv = np.float32(1.0 / m)
+        half = np.float32(0.5)
+        cs = np.zeros(w, np.float32)
+        q1 = np.empty((h, w + 2 * r), np.float32)
+        for i in range(-r, r + 1):
+            yy = min(max(i, 0), h - 1)
+            for x in range(w):
+                cs[x] += raw[yy, x]
+        for y in range(h):
+            for x in range(w):
+                q1[y, x + r] = np.float32(np.int32((cs[x] + half) * inv))
+            for i in range(r):
+                q1[y, i] = q1[y, r]
+                q1[y, w + r + i] = q1[y, w + r - 1]
+            ya = min(y + r + 1, h - 1)
+            yb = max(y - r, 0)
+            for x in range(w):
+                cs[x] += np.float32(raw[ya, x]) - np.float32(raw[yb, x])
+        return q1
+
+    @nb.njit(cache=True, nogil=True)
+    def box_sub_u8(q1, low, m, thr):
+        # second pass (axis 1, floor of the mean of m columns of q1), subtracted from the
+        # Gaussian in place, kept where >= thr else 0 (direct sums: loops LLVM vectorises)
+        h, w = low.shape
+        inv = np.float32(1.0 / m)
+        half = np.float32(0.5)
+        z = np.float32(0.0)
+        s = np.empty(w, np.float32)
+        for y in range(h):
+            for x in range(w):
+                s[x] = q1[y, x]
+            for i in range(1, m):
+                for x in range(w):
+                    s[x] += q1[y, x + i]
+            for x in range(w):
+                v = low[y, x] - np.float32(np.int32((s[x] + half) * inv))
+                low[y, x] = v if v >= thr else z
+        return 0
 
     @nb.njit(cache=True, nogil=True)
     def refine(raw, bp, radius, coords, max_iterations, shift_thresh, dy, dx, r2, cm, sm,
@@ -414,7 +454,7 @@ def _kernels():
             return mean, np.nan
         return mean, np.sqrt(max(s2 / n - mean * mean, 0.0))
 
-    _NB.update(pct=pct, refine=refine, gauss_refine=gauss_refine, drop_close=drop_close, noise=noise)
+    _NB.update(box_rows_u8=box_rows_u8, box_sub_u8=box_sub_u8, pct=pct, refine=refine, gauss_refine=gauss_refine, drop_close=drop_close, noise=noise)
     return _NB
 
 
