@@ -70,10 +70,9 @@ def test_kernels_match_numpy_twin(frames):
     g2 = detect.gauss_refine_numpy(bp, a[:, :2], 5, 2.5, 4)
     np.testing.assert_allclose(g1, g2, atol=1e-9)
     sup = (ndimage.binary_dilation(bp > 0, structure=L._disk.astype(bool))).astype(np.uint8)
-    np.testing.assert_allclose(k["noise"](img, sup), detect.noise_numpy(img, sup.astype(bool)),
-                               rtol=1e-9)
-    np.testing.assert_array_equal(L._dilate_disk(sup0 := (bp > 0).astype(np.uint8) * 255),
-                                  cv2.dilate(sup0, L._disk))      # the disk as rectangles
+    ref_noise = detect.noise_numpy(img, sup.astype(bool))
+    np.testing.assert_allclose(L._noise(img, bp.astype(np.float32)), ref_noise, rtol=1e-9)
+    assert 0 < (~sup.astype(bool)).sum() < 0.05 * sup.size     # some background to measure
     # whole pipeline: numba engine vs numpy engine
     fa = detect.Locator(11, minmass=300).locate(img)
     fb = detect.Locator(11, minmass=300, backend="numpy").locate(img)
