@@ -69,6 +69,11 @@ def gaussian_kernel(sigma: float, truncate: float = 4.0) -> np.ndarray:
 # ---------------------------------------------------------------- bandpass
 def bandpass(image: np.ndarray, noise_size: float, smoothing_size: int,
              threshold: float) -> np.ndarray:
+    return bandpass_max(image, noise_size, smoothing_size, threshold)[0]
+
+
+def bandpass_max(image: np.ndarray, noise_size: float, smoothing_size: int,
+                 threshold: float):
     """Gaussian(noise_size) - boxcar(smoothing_size), zero below threshold; float32 (OpenCV).
 
     As in trackpy, the boxcar of an integer image is computed in the image's dtype: scipy's
@@ -90,7 +95,7 @@ def bandpass(image: np.ndarray, noise_size: float, smoothing_size: int,
         kb = _kernels()
         q1 = kb["box_rows_u8"](raw, m)
         kb["box_sub_u8"](q1, low, m, np.float32(threshold))
-        return low
+        return low, (float(cv2.minMaxLoc(low)[1]) if low.size else 0.0)
     img = raw.astype(np.float32)
     if noise_size > 0:
         k = gaussian_kernel(noise_size).astype(np.float32)
@@ -110,7 +115,7 @@ def bandpass(image: np.ndarray, noise_size: float, smoothing_size: int,
     # keep low >= threshold: THRESH_TOZERO keeps src > t, with t the float32 below threshold
     t = float(np.nextafter(np.float32(threshold), np.float32(-np.inf)))
     cv2.threshold(low, t, 0.0, cv2.THRESH_TOZERO, dst=low)
-    return low
+    return low, (float(cv2.minMaxLoc(low)[1]) if low.size else 0.0)
 
 
 def bandpass_numpy(image, noise_size, smoothing_size, threshold):
@@ -261,7 +266,8 @@ def _kernels():
     @nb.njit(cache=True, nogil=True)
     def box_sub_u8(q1, low, m, thr):
         # second pass (axis 1, floor of the mean of m columns of q1), subtracted from the
-        # Gaussian in place, kept where >= thr else 0 (direct sums: loops LLVM vectorises)
+        # Gaussian in place, kept where >= thr else 0 (direct sums: loops LLVM vectorises;
+        # a max reduction here stops that, 1.7x slower than OpenCV's minMaxLoc after it)
         h, w = low.shape
         inv = np.float32(1.0 / m)
         half = np.float32(0.5)
@@ -455,7 +461,8 @@ def _kernels():
     def noise_cand(raw, mask, cand, dy, dx, radius):
         # the background is the complement of mask dilated by the disk; cand (x, y) are the
         # pixels outside mask dilated by a rectangle inside the disk (a superset, ~1 % of the
-        # frame): each is checked against the whole disk, and the raw pixels left are summed
+        # frame): each is checked at the disk's offsets (dy, dx) outside that rectangle, and
+        # the raw pixels left are summed
         h, w = mask.shape
         n = 0
         s = 0.0
@@ -545,6 +552,12 @@ class Locator:
             half[wdt] = ddy
         self._rects = [np.ones((2 * ddy + 1, 2 * wdt + 1), np.uint8) for wdt, ddy in half.items()]
         self._rect_in = max(self._rects, key=lambda k: k.size)
+        # the disk's offsets outside that rectangle: the only ones left to check for a pixel
+        # the rectangle's dilation left out
+        rh, rw = self._rect_in.shape[0] // 2, self._rect_in.shape[1] // 2
+        dy, dx = self.masks[:2]
+        out = (np.abs(dy - r) > rh) | (np.abs(dx - r) > rw)
+        self._ring = (np.ascontiguousarray(dy[out]), np.ascontiguousarray(dx[out]))
         if backend == "numba":
             _kernels()
 
@@ -558,7 +571,7 @@ class Locator:
         cand = cv2.findNonZero(cv2.bitwise_not(cv2.dilate(mask, self._rect_in)))
         if cand is None:
             return np.nan, np.nan
-        dy, dx = self.masks[:2]
+        dy, dx = self._ring
         return _NB["noise_cand"](raw, mask, cand.reshape(-1, 2), dy, dx, self.radius)
 
     def _prepare(self, image):
@@ -575,8 +588,9 @@ class Locator:
         cv2 = self._cv2
         raw, thr = self._prepare(image)
         numba = self.backend == "numba"
+        vmax = None
         if numba:
-            bp = bandpass(raw, self.noise_size, self.smoothing_size, thr)
+            bp, vmax = bandpass_max(raw, self.noise_size, self.smoothing_size, thr)
         else:
             bp = bandpass_numpy(raw, self.noise_size, self.smoothing_size, thr)
         scale = 1.0
@@ -589,7 +603,8 @@ class Locator:
                              else np.uint8).max
                 scale = q / imax
                 bp = np.floor(bp * np.float32(scale))
-        pthr = percentile_threshold(bp, self.percentile, self.backend)
+                vmax = None
+        pthr = percentile_threshold(bp, self.percentile, self.backend, vmax)
         if not np.isfinite(pthr):
             return np.empty((0, 8))
         k = max(self.dil_size, 1)
@@ -597,7 +612,13 @@ class Locator:
         if numba:
             kb = _NB
             dil = grey_dilation(bp, k)
-            ok = cv2.compare(bp, dil, cv2.CMP_EQ) & cv2.compare(bp, float(pthr), cv2.CMP_GT)
+            # bp == dil and bp > pthr in two passes: dil raised to t32 (the least float32
+            # above pthr) where below, so a pixel <= pthr can no longer equal it
+            t32 = np.float32(pthr)
+            if t32 <= pthr:
+                t32 = np.nextafter(t32, np.float32(np.inf))
+            cv2.max(dil, float(t32), dst=dil)
+            ok = cv2.compare(bp, dil, cv2.CMP_EQ)
             ok[:m] = 0
             ok[-m:] = 0
             ok[:, :m] = 0
@@ -645,14 +666,15 @@ class Locator:
         return np.column_stack([ref, ep])
 
 
-def percentile_threshold(bp, percentile, backend="numba"):
+def percentile_threshold(bp, percentile, backend="numba", vmax=None):
     """The percentile of the non-zero bandpassed pixels (trackpy's peak gate), on every other
     row and column (a 1/4 sample: the gate only removes faint noise peaks). numba: from a
-    4096-bin histogram over [0, image max], linear inside the bin (resolution max/4096);
-    numpy: np.percentile."""
+    4096-bin histogram over [0, image max] (``vmax``, if the caller knows it), linear inside
+    the bin (resolution max/4096); numpy: np.percentile."""
     if backend == "numba":
         import cv2
-        vmax = float(cv2.minMaxLoc(bp)[1]) if bp.size else 0.0
+        if vmax is None:
+            vmax = float(cv2.minMaxLoc(bp)[1]) if bp.size else 0.0
         return float(_NB["pct"](bp, float(percentile), 2, vmax))
     sub = bp[::2, ::2]
     nz = sub[sub > 0]
