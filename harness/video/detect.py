@@ -155,8 +155,9 @@ def maxima_numpy(bp, dil, thr, margin):
     return np.stack([ys[keep], xs[keep]], axis=1).astype(np.int64)
 
 
-def refine_numpy(raw, bp, radius, coords, max_iterations, shift_thresh=0.6):
-    """Reference of the numba refinement: one python loop per feature, numpy per window."""
+def refine_numpy(raw, bp, radius, coords, max_iterations, shift_thresh=0.6, offset=0.0):
+    """Reference of the numba refinement: one python loop per feature, numpy per window.
+    The centroid weights are bp - offset (clipped at 0); mass etc. are of bp itself."""
     dy, dx, r2, cm, sm = disk_masks(radius)
     h, w = bp.shape
     out = np.empty((len(coords), 7))
@@ -165,8 +166,9 @@ def refine_numpy(raw, bp, radius, coords, max_iterations, shift_thresh=0.6):
         for _ in range(max_iterations):
             px = bp[cy - radius + dy, cx - radius + dx].astype(np.float64)
             m = px.sum()
-            oy = (px * dy).sum() / m - radius
-            ox = (px * dx).sum() / m - radius
+            wt = np.maximum(px - offset, 0.0)
+            oy = (wt * dy).sum() / wt.sum() - radius
+            ox = (wt * dx).sum() / wt.sum() - radius
             y, x = cy + oy, cx + ox
             sy, sx = cy, cx
             if abs(oy) < shift_thresh and abs(ox) < shift_thresh:
@@ -286,7 +288,7 @@ def _kernels():
 
     @nb.njit(cache=True, nogil=True, fastmath=True)
     def refine(raw, bp, radius, coords, max_iterations, shift_thresh, dy, dx, r2, cm, sm,
-               min_char):
+               min_char, offset):
         # the disk walked row by row over contiguous spans [x0, x1] (the masks are in
         # row-major order), so the sums are contiguous loops LLVM vectorises (fastmath lets
         # it reorder the additions: differences from the twin ~1e-13 relative)
@@ -309,22 +311,27 @@ def _kernels():
             m = 0.0
             for _ in range(max_iterations):
                 m = 0.0
+                mw = 0.0
                 my = 0.0
                 mx = 0.0
                 by = cy - radius
                 bx = cx - radius
                 for j in range(nr):
                     rs = 0.0
+                    rw = 0.0
                     rx = 0.0
                     for c in range(x0[j], x1[j] + 1):
                         p = np.float64(bp[by + j, bx + c])
+                        q = max(p - offset, 0.0)
                         rs += p
-                        rx += p * c
+                        rw += q
+                        rx += q * c
                     m += rs
-                    my += rs * j
+                    mw += rw
+                    my += rw * j
                     mx += rx
-                oy = my / m - radius
-                ox = mx / m - radius
+                oy = my / mw - radius
+                ox = mx / mw - radius
                 y = cy + oy
                 x = cx + ox
                 sy = cy
@@ -500,7 +507,7 @@ class Locator:
     def __init__(self, diameter, minmass=None, maxsize=None, separation=None, noise_size=1.0,
                  smoothing_size=None, threshold=None, invert=False, percentile=64.0,
                  topn=None, max_iterations=10, backend="numba", refine="com",
-                 gauss_sigma=None, gauss_iterations=4, quantize=False):
+                 gauss_sigma=None, gauss_iterations=4, quantize=False, centroid_offset=None):
         d = int(diameter)
         if d != diameter or d < 3 or d % 2 == 0:
             raise InputError("diameter", diameter, "an odd integer >= 3 [px]")
@@ -527,6 +534,17 @@ class Locator:
             raise InputError("refine", refine, "'gauss' or 'com'")
         self.refine = refine
         self.quantize = bool(quantize)
+        # centroid weights bp - centroid_offset * vmax / q (clipped at 0), q the raw dtype's
+        # max: trackpy rescales the bandpass to [0, q] and truncates it to integers, which
+        # takes half a quantum off every weight on average; that, without the dither and the
+        # extra pass, is the default (0.5). It lowers the weight of a compact core's faint
+        # wings (bright-core beads: RMS 0.03961 -> 0.03953 px, trackpy 0.03954); 0 is the
+        # plain centroid of the float bandpass; with quantize=True the truncation is done
+        co = (0.0 if self.quantize else 0.5) if centroid_offset is None else centroid_offset
+        if not 0 <= co <= 2:
+            raise InputError("centroid_offset", centroid_offset,
+                             "0 <= offset <= 2 [quanta of bandpass max / dtype max]")
+        self.centroid_offset = float(co)
         self.gauss_sigma = float(self.radius / 2 if gauss_sigma is None else gauss_sigma)
         if not self.gauss_sigma > 0:
             raise InputError("gauss_sigma", gauss_sigma, "> 0 [px]")
@@ -560,6 +578,16 @@ class Locator:
         self._ring = (np.ascontiguousarray(dy[out]), np.ascontiguousarray(dx[out]))
         if backend == "numba":
             _kernels()
+
+    def _offset(self, raw, bp, vmax):
+        """The centroid weights' offset: centroid_offset quanta of trackpy's rescaling of the
+        bandpass (max -> the raw dtype's max, 255 for float input)."""
+        if self.centroid_offset == 0:
+            return 0.0
+        if vmax is None:
+            vmax = float(bp.max()) if bp.size else 0.0
+        q = np.iinfo(raw.dtype if np.issubdtype(raw.dtype, np.integer) else np.uint8).max
+        return self.centroid_offset * vmax / q
 
     def _noise(self, raw, bp):
         """Mean and std of the raw pixels outside the bandpass's positive pixels dilated by
@@ -628,12 +656,14 @@ class Locator:
                       else np.ascontiguousarray(nz.reshape(-1, 2)[:, ::-1], dtype=np.int64))
             dy, dx, r2, cm, sm = self.masks
             ref = kb["refine"](raw, bp, self.radius, coords, self.max_iterations, 0.6,
-                               dy, dx, r2, cm, sm, self.minmass * scale)
+                               dy, dx, r2, cm, sm, self.minmass * scale,
+                               self._offset(raw, bp, vmax))
         else:
             from scipy import ndimage
             dil = ndimage.grey_dilation(bp, (k, k), mode="constant")
             coords = maxima_numpy(bp, dil, pthr, m)
-            ref = refine_numpy(raw, bp, self.radius, coords, self.max_iterations)
+            ref = refine_numpy(raw, bp, self.radius, coords, self.max_iterations,
+                               offset=self._offset(raw, bp, vmax))
         if len(ref) == 0:
             return np.empty((0, 8))
         if scale != 1.0:

@@ -85,13 +85,36 @@ def position_scores(det, truth, shape, border=8, exclude_rows=None, max_dist=2.0
     e = np.concatenate(errs) if errs else np.empty((0, 2))
     m = len(e)
     fxy = np.concatenate(fx) if fx else np.empty((0, 2))
+    pr = np.concatenate(pairs) if pairs else np.empty((0, 2), np.int64)
     return dict(rms_px=float(np.sqrt(np.mean(e ** 2))) if m else float("nan"),
                 rms_x_px=float(np.sqrt(np.mean(e[:, 0] ** 2))) if m else float("nan"),
                 rms_y_px=float(np.sqrt(np.mean(e[:, 1] ** 2))) if m else float("nan"),
                 bias_x_px=float(e[:, 0].mean()) if m else float("nan"),
                 recall=m / max(len(tru), 1), precision=m / max(len(det), 1),
                 lock=lock_ratio(fxy.ravel()), n_matched=int(m), n_true=int(len(tru)),
-                n_detected=int(len(det)), errors=e, frac=np.mod(fxy, 1.0))
+                n_detected=int(len(det)), errors=e, frac=np.mod(fxy, 1.0),
+                # the truth's index labels of the matched grains, row by row with errors
+                # (to compare detectors on the grains both found)
+                true_index=tru.index.to_numpy()[pr[:, 1]])
+
+
+def common_rms(scores: dict) -> dict:
+    """RMS [px] of each detector over the true grains every detector matched (``scores``:
+    name -> position_scores): the RMS over each one's own matches also depends on which
+    faint grains it found."""
+    names = list(scores)
+    common = None
+    for n in names:
+        ti = scores[n]["true_index"]
+        common = set(ti) if common is None else common & set(ti)
+    idx = np.array(sorted(common)) if common else np.empty(0, np.int64)
+    out = {"n_common": int(len(idx))}
+    for n in names:
+        ti = scores[n]["true_index"]
+        sel = np.isin(ti, idx)
+        e = scores[n]["errors"][sel]
+        out[n] = float(np.sqrt(np.mean(e ** 2))) if len(e) else float("nan")
+    return out
 
 
 def _fit_lag(tracks, sel):

@@ -59,9 +59,10 @@ def test_kernels_match_numpy_twin(frames):
     coords = detect.maxima_numpy(bp, dil, pn, L.margin)
     assert 289 <= len(coords) < 3000              # every spot, plus noise peaks
     dy, dx, r2, cm, sm = L.masks
-    a = k["refine"](img, bp, 5, coords, 10, 0.6, dy, dx, r2, cm, sm, -1.0)
-    b = detect.refine_numpy(img, bp, 5, coords, 10)
-    np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-9)
+    for off in (0.0, 0.5):
+        a = k["refine"](img, bp, 5, coords, 10, 0.6, dy, dx, r2, cm, sm, -1.0, off)
+        b = detect.refine_numpy(img, bp, 5, coords, 10, offset=off)
+        np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-9)
     keep_k = k["drop_close"](a[:, :2].copy(), a[:, 2].copy(), 12.0)
     keep_n = detect.drop_close_numpy(a[:, :2], a[:, 2], 12.0)
     np.testing.assert_array_equal(np.sort(keep_k), keep_n)
