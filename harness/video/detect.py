@@ -450,7 +450,7 @@ def _kernels():
         for y in range(0, h, stride):
             for x in range(0, w, stride):
                 v = bp[y, x]
-                hist[int(max(v, 0.0) * sc)] += 1
+                hist[min(int(max(v, 0.0) * sc), nb_)] += 1
                 n += v > 0
                 ns += 1
         hist[0] -= ns - n
