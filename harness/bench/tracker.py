@@ -155,6 +155,9 @@ def run_movie(optics="gaussian", n_frames=1048, repeats=5, timing_frames=60, see
         st, info = stitch(linked, 10, p["search_range"])
         ps["stitched"] = dict(diagnose(st, region, edge, frames=(0, n_frames - 1)), **info)
         res[name] = ps
+    # the RMS over the true grains both detectors found (their own RMS also depends on
+    # which faint grains each found)
+    common = vs.common_rms({name: res[name] for name in ("drumrheo", "trackpy")})
     edges = vs.band_edges(params["y_range"], p["n_bins"])
     ph = vs.phase_scores(truth, tracked, edges)
     tf = truth.features[vs.scoring_region(truth.features, shape, d, tuple(sr))]
@@ -178,6 +181,8 @@ def run_movie(optics="gaussian", n_frames=1048, repeats=5, timing_frames=60, see
         render_s=t_render, n_frames=n_frames, shape=list(shape),
         grains_per_frame=len(truth.features) / n_frames,
         crlb=cr,
+        rms_px_common_drumrheo=common["drumrheo"], rms_px_common_trackpy=common["trackpy"],
+        n_common=common["n_common"],
         precision_drumrheo=res["drumrheo"]["precision"],
         precision_trackpy=res["trackpy"]["precision"],
         bias_x_px_drumrheo=res["drumrheo"]["bias_x_px"], bias_x_px_trackpy=res["trackpy"]["bias_x_px"],
@@ -240,6 +245,8 @@ def table(out, extra) -> str:
     """The side-by-side table of one optics (``out``/``extra`` of ``run_movie``)."""
     rows = [("frames/s", out["fps_drumrheo"], out["fps_trackpy"], "{:.1f}"),
             ("position RMS [px]", out["rms_px_drumrheo"], out["rms_px_trackpy"], "{:.4f}"),
+            ("  RMS over the grains both found [px]", extra["rms_px_common_drumrheo"],
+             extra["rms_px_common_trackpy"], "{:.5f}"),
             ("  RMS x / y [px]", f"{extra['rms_x_px_drumrheo']:.3f}/{extra['rms_y_px_drumrheo']:.3f}",
              f"{extra['rms_x_px_trackpy']:.3f}/{extra['rms_y_px_trackpy']:.3f}", "{}"),
             ("recall", out["recall_drumrheo"], out["recall_trackpy"], "{:.4f}"),

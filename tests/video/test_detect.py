@@ -277,3 +277,59 @@ def test_highlight_off_centre_biases_both_detectors_alike():
     eo, et = np.concatenate(eo), np.concatenate(et)
     assert -1.5 < eo[:, 1].mean() < -1.0 and abs(eo[:, 0].mean()) < 0.05
     assert np.abs(eo.mean(0) - et.mean(0)).max() < 0.01
+
+
+def test_centroid_offset_closed_form_and_default():
+    """The centroid weights are bp - offset, clipped at 0, while mass stays the sum of bp:
+    a disk of plateau c with one pixel p at (+2, -1) has its centroid at
+    (2, -1) (p - c) / ((N - 1)(c - o) + p - o) from the centre, in both the numba kernel and
+    the numpy twin. The default offset is half a quantum of trackpy's rescaling (max -> 255)."""
+    r, c, p, o = 4, 3.0, 40.0, 0.7
+    bp = np.zeros((21, 21), np.float32)
+    dy, dx, r2, cm, sm = detect.disk_masks(r)
+    bp[10 - r + dy, 10 - r + dx] = c
+    bp[12, 9] = p
+    n = len(dy)
+    w = (p - c) / ((n - 1) * (c - o) + p - o)
+    coords = np.array([[10, 10]], np.int64)
+    raw = bp.astype(np.uint8)
+    for res in (detect._kernels()["refine"](raw, bp, r, coords, 1, 0.6, dy, dx, r2, cm, sm,
+                                            -1.0, o),
+                detect.refine_numpy(raw, bp, r, coords, 1, offset=o)):
+        np.testing.assert_allclose(res[0, :3], [10 + 2 * w, 10 - w, (n - 1) * c + p],
+                                   rtol=1e-12)
+    L = detect.Locator(9)
+    assert L.centroid_offset == 0.5 and detect.Locator(9, quantize=True).centroid_offset == 0
+    assert L._offset(raw, bp, 51.0) == pytest.approx(0.1)              # 0.5 * 51 / 255
+    from continuum.errors import InputError
+    with pytest.raises(InputError, match="centroid_offset"):
+        detect.Locator(9, centroid_offset=-1)
+
+
+def test_noise_background_exact_near_borders():
+    """The noise's background (outside the positive bandpass dilated by the disk), found from
+    the inscribed rectangle's dilation plus a check of the pixels it leaves, is scipy's binary
+    dilation's exactly, with positives on the border and sparse ones everywhere; no background
+    at all gives NaN."""
+    from scipy import ndimage
+    rng = np.random.default_rng(5)
+    for r in (3, 4, 5, 7):
+        L = detect.Locator(2 * r + 1)
+        bp = np.where(rng.random((90, 130)) < 0.004, 5.0, 0.0).astype(np.float32)
+        bp[0, 17] = bp[89, 3] = bp[40, 0] = bp[60, 129] = 2.0
+        raw = rng.integers(0, 256, bp.shape).astype(np.uint8)
+        sup = ndimage.binary_dilation(bp > 0, structure=L._disk.astype(bool))
+        assert 0.05 < sup.mean() < 0.95
+        np.testing.assert_allclose(L._noise(raw, bp), detect.noise_numpy(raw, sup), rtol=1e-12)
+    assert np.isnan(L._noise(raw, np.ones_like(bp))).all()
+
+
+def test_percentile_histogram_edge_cases():
+    """Negative bandpass values (a threshold below 0) are not counted as positive, and a
+    maximum given too low cannot write outside the histogram."""
+    rng = np.random.default_rng(2)
+    bp = rng.normal(0, 3, (200, 220)).astype(np.float32)
+    sub = bp[::2, ::2]
+    ref = np.percentile(sub[sub > 0], 64)
+    assert abs(detect.percentile_threshold(bp, 64) - ref) <= 2 * bp.max() / 4096
+    assert np.isfinite(detect.percentile_threshold(bp, 64, vmax=float(bp.max()) / 2))

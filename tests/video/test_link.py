@@ -100,3 +100,20 @@ def test_stitch_bad_input():
         stitch(df, 0, 5.0)
     with pytest.raises(InputError, match="search_range"):
         stitch(df, 3, -1.0)
+
+
+def test_common_rms_over_grains_both_found():
+    """common_rms: each detector's RMS over the true grains every detector matched, from the
+    matches' true_index; a detector that also finds a far-off faint grain is not charged for
+    it there (closed form: errors 0.1 and 0.2 px on the common grains)."""
+    import pandas as pd
+    from harness.video.score import common_rms, position_scores
+    truth = pd.DataFrame({"frame": [0, 0, 0], "x": [20.0, 40.0, 60.0], "y": [30.0, 30.0, 30.0]})
+    a = pd.DataFrame({"frame": [0, 0, 0], "x": [20.1, 40.1, 61.5], "y": [30.1, 30.1, 30.0]})
+    b = pd.DataFrame({"frame": [0, 0], "x": [20.2, 40.2], "y": [30.2, 30.2]})
+    s = {n: position_scores(d, truth, (64, 80), border=2) for n, d in (("a", a), ("b", b))}
+    assert s["a"]["n_matched"] == 3 and s["b"]["n_matched"] == 2
+    c = common_rms(s)
+    assert c["n_common"] == 2
+    assert c["a"] == pytest.approx(0.1) and c["b"] == pytest.approx(0.2)
+    assert s["a"]["rms_px"] > 0.5                    # its own RMS is charged with the third

@@ -195,6 +195,9 @@ def test_bench_tracker_json(tmp_path, capsys):
         assert (tmp_path / f).exists()
     rep = json.loads((tmp_path / "report.json").read_text())
     assert rep["extra"]["by_optics"]["bright_core"]["n_tracks_true"] > 0
+    ex = rep["extra"]
+    assert 0 < ex["n_common"] <= min(ex["n_matched_drumrheo"], ex["n_matched_trackpy"])
+    assert abs(ex["rms_px_common_drumrheo"] / ex["rms_px_common_trackpy"] - 1) < 0.02
     # bad input: one line naming the field, before any work
     assert main(["bench", "tracker", "--optics", "gaussian,fisheye", "--out-dir",
                  str(tmp_path / "x")]) == 2
