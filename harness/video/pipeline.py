@@ -110,7 +110,8 @@ def track_video(video, out=None, *, diameter: int = 11, minmass=None, separation
                 "fps_from_file": fps_from_file, "warnings": warn,
                 "detector": {"diameter": loc.diameter, "minmass": loc.minmass,
                              "separation": loc.separation, "percentile": loc.percentile,
-                             "invert": loc.invert, "refine": loc.refine},
+                             "invert": loc.invert, "refine": loc.refine,
+                             "centroid_offset": loc.centroid_offset},
                 "link": {"search_range": sr, "memory": memory, "drift": list(drift),
                          "stitch_gap": int(stitch_gap),
                          "breaks": None if diag is None else diag["n_breaks"]}
