@@ -22,17 +22,21 @@ Steps (trackpy 0.7 ``locate``, ``refine_com``, ``grey_dilation``, ``measure_nois
 
 Differences from trackpy, on purpose: the bandpassed image stays float32 (trackpy rescales
 it to the raw dtype, 8 bit for float input, and truncates before centroiding;
-``quantize=True`` reproduces that exactly); the integer boxcar's truncation *is*
-reproduced (it shifts the background by ~1 grey level and decides which faint features
-pass the threshold; for uint8 frames it is computed exactly in integers, see ``bandpass``);
-the percentile gate is taken from a 4096-bin histogram of every other row and column; the
-filters are OpenCV's separable filters, the dilation placed as scipy's (``grey_dilation``);
-size, ecc, signal and raw_mass are only computed above ``minmass``; the hot parts (percentile,
-refinement and characterisation, duplicate removal, noise) are numba kernels
+``quantize=True`` reproduces that exactly); instead the centroid weights are bp minus half
+a quantum of that rescaling (``centroid_offset``), the truncation's mean effect; the
+integer boxcar's truncation *is* reproduced (it shifts the background by ~1 grey level and
+decides which faint features pass the threshold; for uint8 frames exactly, in two numba
+kernels, see ``bandpass``); the percentile gate is taken from a 4096-bin histogram of every
+other row and column; the Gaussian and the dilation are OpenCV's, the dilation placed as
+scipy's (``grey_dilation``); size, ecc, signal and raw_mass are only computed above
+``minmass``; the noise's background is found from the disk's inscribed rectangle's
+dilation plus an exact check of the few pixels it leaves; the hot parts (boxcar,
+percentile, refinement and characterisation, duplicate removal, noise) are numba kernels
 (``backend="numba"``) with a plain-numpy twin (``backend="numpy"``) that the tests use as
-the reference. ``refine="gauss"`` adds a Gaussian-weighted centroid after the COM
-(an option; it did not beat COM under shot noise on the rendered frames, so COM is default). Output columns and definitions are trackpy's: y, x, mass, size, ecc,
-signal, raw_mass, ep (+ frame from ``batch``).
+the reference. ``refine="gauss"`` adds a Gaussian-weighted centroid after the COM (an
+option: 2.5 % below COM's RMS on the bright-core frames, 7 % above it on the Gaussian
+spots, so COM is the default). Output columns and definitions are trackpy's: y, x, mass,
+size, ecc, signal, raw_mass, ep (+ frame from ``batch``).
 """
 from __future__ import annotations
 
@@ -41,9 +45,9 @@ import math
 import numpy as np
 
 from continuum.errors import InputError
+from harness.video.kernels import NB as _NB, kernels as _kernels
 
 COLUMNS = ["y", "x", "mass", "size", "ecc", "signal", "raw_mass", "ep"]
-_NB = {}
 
 
 # ---------------------------------------------------------------- masks (trackpy.masks)
@@ -69,6 +73,11 @@ def gaussian_kernel(sigma: float, truncate: float = 4.0) -> np.ndarray:
 # ---------------------------------------------------------------- bandpass
 def bandpass(image: np.ndarray, noise_size: float, smoothing_size: int,
              threshold: float) -> np.ndarray:
+    return bandpass_max(image, noise_size, smoothing_size, threshold)[0]
+
+
+def bandpass_max(image: np.ndarray, noise_size: float, smoothing_size: int,
+                 threshold: float):
     """Gaussian(noise_size) - boxcar(smoothing_size), zero below threshold; float32 (OpenCV).
 
     As in trackpy, the boxcar of an integer image is computed in the image's dtype: scipy's
@@ -78,27 +87,19 @@ def bandpass(image: np.ndarray, noise_size: float, smoothing_size: int,
     import cv2
     raw = np.asarray(image)
     m = smoothing_size
-    if raw.dtype == np.uint8 and m * 255 < 65536:
+    if raw.dtype == np.uint8 and m * 255 < 2 ** 24:
         raw = np.ascontiguousarray(raw)
-        # fast exact path (3x the float path): integer box sums in uint16, and
-        # floor(S/m) = round(S/m - (m-1)/(2m)) for integer S (the offset keeps S/m away from
-        # a rounding tie by >= 1/(2m), far above float32's error), which convertScaleAbs does
+        # fast exact path: the Gaussian straight from uint8 (OpenCV), then one numba kernel
+        # for the truncated boxcar, the subtraction and the threshold (box_floor_u8)
         if noise_size > 0:
             k = gaussian_kernel(noise_size).astype(np.float32)
             low = cv2.sepFilter2D(raw, cv2.CV_32F, k, k, borderType=cv2.BORDER_CONSTANT)
         else:
             low = raw.astype(np.float32)
-        beta = -(m - 1) / (2.0 * m)
-        s = cv2.boxFilter(raw, cv2.CV_16U, (1, m), normalize=False,
-                          borderType=cv2.BORDER_REPLICATE)
-        q = cv2.convertScaleAbs(s, alpha=1.0 / m, beta=beta)
-        s = cv2.boxFilter(q, cv2.CV_16U, (m, 1), normalize=False,
-                          borderType=cv2.BORDER_REPLICATE)
-        q = cv2.convertScaleAbs(s, alpha=1.0 / m, beta=beta)
-        low -= q
-        t = float(np.nextafter(np.float32(threshold), np.float32(-np.inf)))
-        cv2.threshold(low, t, 0.0, cv2.THRESH_TOZERO, dst=low)
-        return low
+        kb = _kernels()
+        q1 = kb["box_rows_u8"](raw, m)
+        kb["box_sub_u8"](q1, low, m, np.float32(threshold))
+        return low, (float(cv2.minMaxLoc(low)[1]) if low.size else 0.0)
     img = raw.astype(np.float32)
     if noise_size > 0:
         k = gaussian_kernel(noise_size).astype(np.float32)
@@ -118,7 +119,7 @@ def bandpass(image: np.ndarray, noise_size: float, smoothing_size: int,
     # keep low >= threshold: THRESH_TOZERO keeps src > t, with t the float32 below threshold
     t = float(np.nextafter(np.float32(threshold), np.float32(-np.inf)))
     cv2.threshold(low, t, 0.0, cv2.THRESH_TOZERO, dst=low)
-    return low
+    return low, (float(cv2.minMaxLoc(low)[1]) if low.size else 0.0)
 
 
 def bandpass_numpy(image, noise_size, smoothing_size, threshold):
@@ -158,8 +159,9 @@ def maxima_numpy(bp, dil, thr, margin):
     return np.stack([ys[keep], xs[keep]], axis=1).astype(np.int64)
 
 
-def refine_numpy(raw, bp, radius, coords, max_iterations, shift_thresh=0.6):
-    """Reference of the numba refinement: one python loop per feature, numpy per window."""
+def refine_numpy(raw, bp, radius, coords, max_iterations, shift_thresh=0.6, offset=0.0):
+    """Reference of the numba refinement: one python loop per feature, numpy per window.
+    The centroid weights are bp - offset (clipped at 0); mass etc. are of bp itself."""
     dy, dx, r2, cm, sm = disk_masks(radius)
     h, w = bp.shape
     out = np.empty((len(coords), 7))
@@ -168,8 +170,9 @@ def refine_numpy(raw, bp, radius, coords, max_iterations, shift_thresh=0.6):
         for _ in range(max_iterations):
             px = bp[cy - radius + dy, cx - radius + dx].astype(np.float64)
             m = px.sum()
-            oy = (px * dy).sum() / m - radius
-            ox = (px * dx).sum() / m - radius
+            wt = np.maximum(px - offset, 0.0)
+            oy = (wt * dy).sum() / wt.sum() - radius
+            ox = (wt * dx).sum() / wt.sum() - radius
             y, x = cy + oy, cx + ox
             sy, sx = cy, cx
             if abs(oy) < shift_thresh and abs(ox) < shift_thresh:
@@ -232,192 +235,6 @@ def noise_numpy(raw, support):
     return v.mean(), (v.std() if n > 1 else np.nan)
 
 
-# ---------------------------------------------------------------- numba kernels
-def _kernels():
-    if _NB:
-        return _NB
-    import numba as nb
-
-    @nb.njit(cache=True, nogil=True)
-    def refine(raw, bp, radius, coords, max_iterations, shift_thresh, dy, dx, r2, cm, sm,
-               min_char):
-        h, w = bp.shape
-        nm = dy.shape[0]
-        out = np.empty((coords.shape[0], 7))
-        for f in range(coords.shape[0]):
-            cy = coords[f, 0]
-            cx = coords[f, 1]
-            sy = cy
-            sx = cx
-            y = 0.0
-            x = 0.0
-            m = 0.0
-            for _ in range(max_iterations):
-                m = 0.0
-                my = 0.0
-                mx = 0.0
-                by = cy - radius
-                bx = cx - radius
-                for i in range(nm):
-                    p = np.float64(bp[by + dy[i], bx + dx[i]])
-                    m += p
-                    my += p * dy[i]
-                    mx += p * dx[i]
-                oy = my / m - radius
-                ox = mx / m - radius
-                y = cy + oy
-                x = cx + ox
-                sy = cy
-                sx = cx
-                if abs(oy) < shift_thresh and abs(ox) < shift_thresh:
-                    break
-                if oy > shift_thresh:
-                    cy += 1
-                elif oy < -shift_thresh:
-                    cy -= 1
-                if ox > shift_thresh:
-                    cx += 1
-                elif ox < -shift_thresh:
-                    cx -= 1
-                cy = min(max(cy, radius), h - radius - 1)
-                cx = min(max(cx, radius), w - radius - 1)
-            out[f, 0] = y
-            out[f, 1] = x
-            out[f, 2] = m
-            if not m > min_char:
-                # below minmass: only position and mass matter (for the duplicate rule); the
-                # other columns of a feature that is filtered out anyway are not computed
-                out[f, 3:] = np.nan
-                continue
-            by = sy - radius
-            bx = sx - radius
-            rg = 0.0
-            e1 = 0.0
-            e2 = 0.0
-            sig = 0.0
-            rm = 0.0
-            for i in range(nm):
-                p = np.float64(bp[by + dy[i], bx + dx[i]])
-                rg += r2[i] * p
-                e1 += cm[i] * p
-                e2 += sm[i] * p
-                rm += np.float64(raw[by + dy[i], bx + dx[i]])
-                if p > sig:
-                    sig = p
-            out[f, 0] = y
-            out[f, 1] = x
-            out[f, 2] = m
-            out[f, 3] = np.sqrt(rg / m)
-            out[f, 4] = np.sqrt(e1 * e1 + e2 * e2) / (m - np.float64(bp[sy, sx]) + 1e-6)
-            out[f, 5] = sig
-            out[f, 6] = rm
-        return out
-
-    @nb.njit(cache=True, nogil=True)
-    def gauss_refine(bp, yx, radius, s, n_iter, dy, dx):
-        h, w = bp.shape
-        out = yx.copy()
-        inv = 1.0 / (2.0 * s * s)
-        for f in range(out.shape[0]):
-            y = out[f, 0]
-            x = out[f, 1]
-            for _ in range(n_iter):
-                cy = min(max(int(np.floor(y + 0.5)), radius), h - radius - 1)
-                cx = min(max(int(np.floor(x + 0.5)), radius), w - radius - 1)
-                m = 0.0
-                my = 0.0
-                mx = 0.0
-                for i in range(dy.shape[0]):
-                    py = cy - radius + dy[i]
-                    px = cx - radius + dx[i]
-                    wg = np.float64(bp[py, px]) * np.exp(-((py - y) ** 2 + (px - x) ** 2) * inv)
-                    m += wg
-                    my += wg * py
-                    mx += wg * px
-                if not m > 0:
-                    break
-                y = my / m
-                x = mx / m
-            out[f, 0] = y
-            out[f, 1] = x
-        return out
-
-    @nb.njit(cache=True, nogil=True)
-    def drop_close(yx, mass, sep):
-        n = yx.shape[0]
-        keep = np.ones(n, np.bool_)
-        order = np.argsort(yx[:, 0])
-        s2 = sep * sep * (1 - 1e-7) ** 2
-        for a in range(n):
-            i = order[a]
-            for b in range(a + 1, n):
-                j = order[b]
-                ddy = yx[j, 0] - yx[i, 0]
-                if ddy >= sep:
-                    break
-                ddx = yx[j, 1] - yx[i, 1]
-                if ddy * ddy + ddx * ddx < s2:
-                    if mass[i] > mass[j]:
-                        keep[j] = False
-                    elif mass[j] > mass[i]:
-                        keep[i] = False
-                    elif yx[i, 0] + yx[i, 1] > yx[j, 0] + yx[j, 1]:
-                        keep[j] = False
-                    else:
-                        keep[i] = False
-        return np.nonzero(keep)[0]
-
-    @nb.njit(cache=True, nogil=True)
-    def pct(bp, q, stride, vmax):
-        # one pass: the bins span [0, vmax] with vmax the whole image's maximum (OpenCV's
-        # minMaxLoc, SIMD), so the sample's own maximum need not be found first
-        h, w = bp.shape
-        if not vmax > 0:
-            return np.nan
-        nb_ = 4096
-        hist = np.zeros(nb_ + 1, np.int64)
-        sc = nb_ / vmax
-        n = 0
-        for y in range(0, h, stride):
-            for x in range(0, w, stride):
-                v = bp[y, x]
-                if v > 0:
-                    hist[int(v * sc)] += 1
-                    n += 1
-        if n == 0:
-            return np.nan
-        r = q / 100.0 * (n - 1)          # rank (0-based), np.percentile's linear rule
-        c = 0
-        for i in range(nb_ + 1):
-            if c + hist[i] > r:
-                return (i + (r - c + 0.5) / hist[i]) / sc
-            c += hist[i]
-        return vmax
-
-    @nb.njit(cache=True, nogil=True)
-    def noise(raw, support):
-        h, w = raw.shape
-        n = 0
-        s = 0.0
-        s2 = 0.0
-        for y in range(h):
-            for x in range(w):
-                if support[y, x] == 0:
-                    v = np.float64(raw[y, x])
-                    n += 1
-                    s += v
-                    s2 += v * v
-        if n == 0:
-            return np.nan, np.nan
-        mean = s / n
-        if n == 1:
-            return mean, np.nan
-        return mean, np.sqrt(max(s2 / n - mean * mean, 0.0))
-
-    _NB.update(pct=pct, refine=refine, gauss_refine=gauss_refine, drop_close=drop_close, noise=noise)
-    return _NB
-
-
 # ---------------------------------------------------------------- locate
 class Locator:
     """Parameters validated once; ``locate(image)`` -> (N, 8) array in COLUMNS order."""
@@ -425,7 +242,7 @@ class Locator:
     def __init__(self, diameter, minmass=None, maxsize=None, separation=None, noise_size=1.0,
                  smoothing_size=None, threshold=None, invert=False, percentile=64.0,
                  topn=None, max_iterations=10, backend="numba", refine="com",
-                 gauss_sigma=None, gauss_iterations=4, quantize=False):
+                 gauss_sigma=None, gauss_iterations=4, quantize=False, centroid_offset=None):
         d = int(diameter)
         if d != diameter or d < 3 or d % 2 == 0:
             raise InputError("diameter", diameter, "an odd integer >= 3 [px]")
@@ -452,6 +269,17 @@ class Locator:
             raise InputError("refine", refine, "'gauss' or 'com'")
         self.refine = refine
         self.quantize = bool(quantize)
+        # centroid weights bp - centroid_offset * vmax / q (clipped at 0), q the raw dtype's
+        # max: trackpy rescales the bandpass to [0, q] and truncates it to integers, which
+        # takes half a quantum off every weight on average; that, without the dither and the
+        # extra pass, is the default (0.5). It lowers the weight of a compact core's faint
+        # wings (bright-core beads: RMS 0.03961 -> 0.03953 px, trackpy 0.03954); 0 is the
+        # plain centroid of the float bandpass; with quantize=True the truncation is done
+        co = (0.0 if self.quantize else 0.5) if centroid_offset is None else centroid_offset
+        if not 0 <= co <= 2:
+            raise InputError("centroid_offset", centroid_offset,
+                             "0 <= offset <= 2 [quanta of bandpass max / dtype max]")
+        self.centroid_offset = float(co)
         self.gauss_sigma = float(self.radius / 2 if gauss_sigma is None else gauss_sigma)
         if not self.gauss_sigma > 0:
             raise InputError("gauss_sigma", gauss_sigma, "> 0 [px]")
@@ -476,16 +304,38 @@ class Locator:
             wdt = int(self._disk[r + ddy].sum()) // 2
             half[wdt] = ddy
         self._rects = [np.ones((2 * ddy + 1, 2 * wdt + 1), np.uint8) for wdt, ddy in half.items()]
+        self._rect_in = max(self._rects, key=lambda k: k.size)
+        # the disk's offsets outside that rectangle: the only ones left to check for a pixel
+        # the rectangle's dilation left out
+        rh, rw = self._rect_in.shape[0] // 2, self._rect_in.shape[1] // 2
+        dy, dx = self.masks[:2]
+        out = (np.abs(dy - r) > rh) | (np.abs(dx - r) > rw)
+        self._ring = (np.ascontiguousarray(dy[out]), np.ascontiguousarray(dx[out]))
         if backend == "numba":
             _kernels()
 
-    def _dilate_disk(self, mask):
+    def _offset(self, raw, bp, vmax):
+        """The centroid weights' offset: centroid_offset quanta of trackpy's rescaling of the
+        bandpass (max -> the raw dtype's max, 255 for float input)."""
+        if self.centroid_offset == 0:
+            return 0.0
+        if vmax is None:
+            vmax = float(bp.max()) if bp.size else 0.0
+        q = np.iinfo(raw.dtype if np.issubdtype(raw.dtype, np.integer) else np.uint8).max
+        return self.centroid_offset * vmax / q
+
+    def _noise(self, raw, bp):
+        """Mean and std of the raw pixels outside the bandpass's positive pixels dilated by
+        the disk (trackpy's measure_noise). The disk's largest inscribed rectangle is dilated
+        first (OpenCV, separable); only the pixels it leaves (a superset of the background,
+        which is < 1 % of a bench frame) are checked against the whole disk (numba)."""
         cv2 = self._cv2
-        out = None
-        for k in self._rects:
-            d = cv2.dilate(mask, k)
-            out = d if out is None else cv2.bitwise_or(out, d, dst=out)
-        return out
+        mask = cv2.compare(bp, 0.0, cv2.CMP_GT)
+        cand = cv2.findNonZero(cv2.bitwise_not(cv2.dilate(mask, self._rect_in)))
+        if cand is None:
+            return np.nan, np.nan
+        dy, dx = self._ring
+        return _NB["noise_cand"](raw, mask, cand.reshape(-1, 2), dy, dx, self.radius)
 
     def _prepare(self, image):
         raw = np.asarray(image)
@@ -501,8 +351,9 @@ class Locator:
         cv2 = self._cv2
         raw, thr = self._prepare(image)
         numba = self.backend == "numba"
+        vmax = None
         if numba:
-            bp = bandpass(raw, self.noise_size, self.smoothing_size, thr)
+            bp, vmax = bandpass_max(raw, self.noise_size, self.smoothing_size, thr)
         else:
             bp = bandpass_numpy(raw, self.noise_size, self.smoothing_size, thr)
         scale = 1.0
@@ -515,7 +366,8 @@ class Locator:
                              else np.uint8).max
                 scale = q / imax
                 bp = np.floor(bp * np.float32(scale))
-        pthr = percentile_threshold(bp, self.percentile, self.backend)
+                vmax = None
+        pthr = percentile_threshold(bp, self.percentile, self.backend, vmax)
         if not np.isfinite(pthr):
             return np.empty((0, 8))
         k = max(self.dil_size, 1)
@@ -523,7 +375,13 @@ class Locator:
         if numba:
             kb = _NB
             dil = grey_dilation(bp, k)
-            ok = cv2.compare(bp, dil, cv2.CMP_EQ) & cv2.compare(bp, float(pthr), cv2.CMP_GT)
+            # bp == dil and bp > pthr in two passes: dil raised to t32 (the least float32
+            # above pthr) where below, so a pixel <= pthr can no longer equal it
+            t32 = np.float32(pthr)
+            if t32 <= pthr:
+                t32 = np.nextafter(t32, np.float32(np.inf))
+            cv2.max(dil, float(t32), dst=dil)
+            ok = cv2.compare(bp, dil, cv2.CMP_EQ)
             ok[:m] = 0
             ok[-m:] = 0
             ok[:, :m] = 0
@@ -533,12 +391,14 @@ class Locator:
                       else np.ascontiguousarray(nz.reshape(-1, 2)[:, ::-1], dtype=np.int64))
             dy, dx, r2, cm, sm = self.masks
             ref = kb["refine"](raw, bp, self.radius, coords, self.max_iterations, 0.6,
-                               dy, dx, r2, cm, sm, self.minmass * scale)
+                               dy, dx, r2, cm, sm, self.minmass * scale,
+                               self._offset(raw, bp, vmax))
         else:
             from scipy import ndimage
             dil = ndimage.grey_dilation(bp, (k, k), mode="constant")
             coords = maxima_numpy(bp, dil, pthr, m)
-            ref = refine_numpy(raw, bp, self.radius, coords, self.max_iterations)
+            ref = refine_numpy(raw, bp, self.radius, coords, self.max_iterations,
+                               offset=self._offset(raw, bp, vmax))
         if len(ref) == 0:
             return np.empty((0, 8))
         if scale != 1.0:
@@ -561,23 +421,25 @@ class Locator:
                                              self.gauss_iterations, dy, dx) if numba else
                           gauss_refine_numpy(bp, yx, self.radius, self.gauss_sigma,
                                              self.gauss_iterations))
-        support = self._dilate_disk(cv2.compare(bp, 0.0, cv2.CMP_GT))
         if numba:
-            black, noise = _NB["noise"](raw, support)
+            black, noise = self._noise(raw, bp)
         else:
-            black, noise = noise_numpy(raw, support.astype(bool))
+            from scipy import ndimage
+            support = ndimage.binary_dilation(bp > 0, structure=self._disk.astype(bool))
+            black, noise = noise_numpy(raw, support)
         ep = noise / (ref[:, 6] - self.n_disk * black) * self.ep_factor
         return np.column_stack([ref, ep])
 
 
-def percentile_threshold(bp, percentile, backend="numba"):
+def percentile_threshold(bp, percentile, backend="numba", vmax=None):
     """The percentile of the non-zero bandpassed pixels (trackpy's peak gate), on every other
     row and column (a 1/4 sample: the gate only removes faint noise peaks). numba: from a
-    4096-bin histogram over [0, image max], linear inside the bin (resolution max/4096);
-    numpy: np.percentile."""
+    4096-bin histogram over [0, image max] (``vmax``, if the caller knows it), linear inside
+    the bin (resolution max/4096); numpy: np.percentile."""
     if backend == "numba":
         import cv2
-        vmax = float(cv2.minMaxLoc(bp)[1]) if bp.size else 0.0
+        if vmax is None:
+            vmax = float(cv2.minMaxLoc(bp)[1]) if bp.size else 0.0
         return float(_NB["pct"](bp, float(percentile), 2, vmax))
     sub = bp[::2, ::2]
     nz = sub[sub > 0]
