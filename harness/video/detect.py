@@ -431,6 +431,39 @@ class Locator:
         return np.column_stack([ref, ep])
 
 
+def centroid_gain(image, yx, locator) -> np.ndarray:
+    """How much each feature's centroid follows the disk: (N, 2) gains (y, x) =
+    d(centroid)/d(disk centre), from the centroids of the bandpassed image in the locator's
+    disk centred one pixel either side of the rounded position along each axis.
+
+    0: the centroid does not depend on where the disk sits (the feature fits in the disk);
+    ~1 or more: the disk sits on a plateau or a ring (a feature wider than the diameter:
+    the bandpass minus a boxcar smaller than the bead is hollow at the centre), so the
+    position along that axis is undetermined and jumps between near-equal maxima. A
+    truth-free check of ``diameter`` (issue 16: trackpy's brightfield beads at d = 9 give
+    ~1.0 in both axes; at d = 15, 0.03)."""
+    raw, thr = locator._prepare(image)
+    bp = bandpass(raw, locator.noise_size, locator.smoothing_size, thr)
+    r = locator.radius
+    dy, dx = (o - r for o in locator.masks[:2])
+    c = np.rint(np.asarray(yx, float).reshape(-1, 2)).astype(np.int64)
+    h, w = bp.shape
+    out = np.full((len(c), 2), np.nan)
+    for axis in (0, 1):
+        cen = []
+        for s in (-1, 1):
+            p = c.copy()
+            p[:, axis] += s
+            yy = np.clip(p[:, :1] + dy, 0, h - 1)
+            xx = np.clip(p[:, 1:] + dx, 0, w - 1)
+            wgt = bp[yy, xx].astype(np.float64)
+            off = dy if axis == 0 else dx
+            with np.errstate(invalid="ignore", divide="ignore"):
+                cen.append(p[:, axis] + (wgt * off).sum(1) / wgt.sum(1))
+        out[:, axis] = (cen[1] - cen[0]) / 2
+    return out
+
+
 def percentile_threshold(bp, percentile, backend="numba", vmax=None):
     """The percentile of the non-zero bandpassed pixels (trackpy's peak gate), on every other
     row and column (a 1/4 sample: the gate only removes faint noise peaks). numba: from a

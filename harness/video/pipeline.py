@@ -71,12 +71,16 @@ def track_video(video, out=None, *, diameter: int = 11, minmass=None, separation
         raise InputError("video", str(video), "at least 2 frames (linking and the phase "
                          "fit need a time series)", f"{b - a} frame(s) in range")
     try:
-        feats, drum = _detect_frames(reader, loc, roi, a, b, COLUMNS, progress, tqdm)
+        feats, drum, gains = _detect_frames(reader, loc, roi, a, b, COLUMNS, progress, tqdm)
     except InputError:
         raise
     except (OSError, ValueError, IndexError, KeyError) as exc:
         raise InputError("video", str(video), "frames that can all be read",
                          f"{type(exc).__name__}: {exc}") from None
+    gain = _gain_warning(gains, loc.diameter)
+    if gain["warning"]:
+        warn.append(gain["warning"])
+        print(f"drumrheo track: warning: {gain['warning']}", file=sys.stderr)
     fps_from_file = reader.meta.get("fps") if fps is None else None
     reader.close()
     n_link = 0
@@ -111,7 +115,8 @@ def track_video(video, out=None, *, diameter: int = 11, minmass=None, separation
                 "detector": {"diameter": loc.diameter, "minmass": loc.minmass,
                              "separation": loc.separation, "percentile": loc.percentile,
                              "invert": loc.invert, "refine": loc.refine,
-                             "centroid_offset": loc.centroid_offset},
+                             "centroid_offset": loc.centroid_offset,
+                             "centroid_gain": gain["yx"]},
                 "link": {"search_range": sr, "memory": memory, "drift": list(drift),
                          "stitch_gap": int(stitch_gap),
                          "breaks": None if diag is None else diag["n_breaks"]}
@@ -123,17 +128,44 @@ def track_video(video, out=None, *, diameter: int = 11, minmass=None, separation
         write_tracks(out, tr)
     summary = dict(out=None if out is None else str(out), n_frames=b - a,
                    n_features=int(len(feats)), features_per_frame=len(feats) / max(b - a, 1),
-                   n_tracks=n_link, drum_frames=0 if dr is None else int(len(dr)),
+                   n_tracks=n_link, centroid_gain=gain["yx"],
+                   drum_frames=0 if dr is None else int(len(dr)),
                    fps=fps_used, mm_per_px=mm,
                    n_breaks=None if diag is None else diag["n_breaks"],
                    one_track_per_grain=None if diag is None else diag["one_track_per_grain"])
     return tr, summary
 
 
+# features of the first GAIN_FRAMES frames are checked for a disk smaller than the beads
+GAIN_FRAMES = 5
+# median centroid gain above which the positions are called undetermined: well-sized disks
+# give < 0.06 (rendered bright-core beads at d = 9, Gaussian spots at d = 11), the real
+# brightfield beads of issue 16 at d = 9 give 0.5-0.7 (VIDEO.md)
+GAIN_WARN = 0.3
+
+
+def _gain_warning(gains, diameter):
+    """Median centroid gain (y, x) of the checked features and the warning, if any."""
+    g = np.concatenate(gains) if gains else np.empty((0, 2))
+    g = g[np.all(np.isfinite(g), axis=1)]
+    if not len(g):
+        return {"yx": None, "warning": None}
+    med = [float(v) for v in np.median(g, axis=0)]
+    msg = None
+    if max(med) > GAIN_WARN:
+        msg = (f"centroids follow the disk (median gain y {med[0]:.2f}, x {med[1]:.2f}; "
+               f"0 = determined, 1 = undetermined): the features are wider than --diameter "
+               f"{diameter}, their positions jump between maxima of a hollow bandpass; "
+               f"use a diameter that holds the whole bead")
+    return {"yx": med, "warning": msg}
+
+
 def _detect_frames(reader, loc, roi, a, b, columns, progress, tqdm):
-    """Features of frames a..b-1 (grains in the stripe band dropped) and the drum positions."""
+    """Features of frames a..b-1 (grains in the stripe band dropped), the drum positions and
+    the centroid gains (detect.centroid_gain) of the first GAIN_FRAMES frames' features."""
+    from harness.video.detect import centroid_gain
     from harness.video.stripe import StripeTracker
-    parts, drum = [], []
+    parts, drum, gains = [], [], []
     st = StripeTracker(roi) if roi else None
     for k in tqdm(range(a, b), desc="track", unit="frame", file=sys.stderr, disable=not progress):
         im = reader[k]
@@ -142,8 +174,10 @@ def _detect_frames(reader, loc, roi, a, b, columns, progress, tqdm):
             drum.append((k - a, st.update(im)))
             r0, r1 = roi[0] or 0, roi[1] if roi[1] is not None else im.shape[0]
             f = f[(f[:, 0] < r0 - loc.radius) | (f[:, 0] >= r1 + loc.radius)]
+        if k - a < GAIN_FRAMES and len(f):
+            gains.append(centroid_gain(im, f[:, :2], loc))
         parts.append(np.column_stack([f, np.full(len(f), k - a)]))
     feats = pd.DataFrame(np.concatenate(parts) if parts else np.empty((0, len(columns) + 1)),
                          columns=list(columns) + ["frame"])
     feats["frame"] = feats["frame"].astype(np.int64)
-    return feats, drum
+    return feats, drum, gains
