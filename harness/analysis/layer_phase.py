@@ -150,6 +150,38 @@ def block_length(resid, dt: float) -> int:
     return int(min(max(math.ceil(b), math.ceil(n ** (1 / 3))), max(n // 6, 1)))
 
 
+def band_noise(t, resid, X, freqs, band_hz: float = 0.5, min_dof: int = 16):
+    """White-equivalent noise variance of the residual near each of ``freqs``, from the
+    residual's own periodogram in a band of fixed width in Hz (widened until it holds
+    ``min_dof`` free dimensions): sigma^2 = E_B / (N_B - tr(P_B H)), E_B the residual energy
+    in the band's Fourier bins, N_B their real dimensions and tr(P_B H) the part of the fit's
+    hat matrix in the band (the dimensions the fit took out). Unlike the probes k/T, whose
+    avoidance zones 0.75/T push them out of the forced band when T is short (a red spectrum
+    then reads low), the band stays where the components are at every T.
+    Returns (sigma2, dof) per frequency."""
+    n = resid.size
+    dt = float(np.median(np.diff(t)))
+    g = np.fft.rfftfreq(n, dt)
+    w = np.full(g.size, 2.0)
+    w[0] = 1.0
+    if n % 2 == 0:
+        w[-1] = 1.0
+    E = w * np.abs(np.fft.rfft(resid)) ** 2 / n                    # energy per bin
+    Q = np.linalg.qr(X)[0]
+    L = w * np.sum(np.abs(np.fft.rfft(Q, axis=0)) ** 2, axis=1) / n  # leverage per bin
+    out = []
+    for f in freqs:
+        half = band_hz
+        while True:
+            m = np.abs(g - f) <= half
+            dof = float(np.sum(w[m]) - np.sum(L[m]))
+            if dof >= min_dof or m.all():
+                break
+            half *= 1.5
+        out.append((float(np.sum(E[m]) / dof) if dof > 0 else float("inf"), dof))
+    return out
+
+
 def block_bootstrap(resid: np.ndarray, block: int, n_boot: int, rng) -> np.ndarray:
     """(n, n_boot) circular moving-block resamples of ``resid``."""
     n = resid.size
@@ -208,6 +240,18 @@ def fit_response(t, u, law: BaseLaw, *, n_boot: int = 400, block: int | None = N
     # freedom (the normal quantile covered 0.92 instead of 0.95 with 4 probes, measured)
     z = _t_quantile(ci, 2 * min(n_local, max(len(probes), 1)))
     a = 0.5 * (1.0 - ci)
+    # band floor: the residual's own spectrum near each component, through the fit's
+    # covariance sigma^2 (X'X)^-1 (it sees the inflation by nearly collinear nuisance terms)
+    cov = np.linalg.pinv(X.T @ X)
+    se_band, dof_band = [], []
+    for j, (s2, dof) in enumerate(band_noise(t, resid, X, forced)):
+        ca, cb = beta[2 * j], beta[2 * j + 1]
+        va, vb, cab = cov[2 * j, 2 * j], cov[2 * j + 1, 2 * j + 1], cov[2 * j, 2 * j + 1]
+        V2 = ca * ca + cb * cb
+        # delta method for psi = atan2(-b, a): grad = (b, -a) / V^2
+        var = s2 * (cb * cb * va + ca * ca * vb - 2 * ca * cb * cab) / (V2 * V2) if V2 > 0 else float("inf")
+        se_band.append(math.sqrt(var))
+        dof_band.append(dof)
     # moving-block bootstrap over time
     b = block if block is not None else block_length(resid, dt)
     rng = np.random.default_rng(seed)
@@ -226,7 +270,9 @@ def fit_response(t, u, law: BaseLaw, *, n_boot: int = 400, block: int | None = N
         se_n = sig / (math.sqrt(2.0) * V[j]) if V[j] > 0 else float("inf")
         lo_n, hi_n = float(lag[j] - z * se_n), float(lag[j] + z * se_n)
         lo_b, hi_b = (float(x) for x in np.quantile(lag_b[:, j], [a, 1 - a]))
-        lo, hi = min(lo_n, lo_b), max(hi_n, hi_b)
+        zb = _t_quantile(ci, max(dof_band[j], 1.0))
+        lo_s, hi_s = float(lag[j] - zb * se_band[j]), float(lag[j] + zb * se_band[j])
+        lo, hi = min(lo_n, lo_b, lo_s), max(hi_n, hi_b, hi_s)
         row = {"f": float(f), "phase_lag_rad": float(lag[j]), "ci_low": lo, "ci_high": hi,
                "amplitude_ratio": float(ratio[j]), "V_base": float(law.V[j]),
                "V_grains": float(V[j]), "phi_grains": float(phi_p[j]), "phi_base": float(law.phi[j]),
@@ -234,6 +280,8 @@ def fit_response(t, u, law: BaseLaw, *, n_boot: int = 400, block: int | None = N
                "se_ratio_noise": sig / (math.sqrt(2.0) * float(law.V[j])),
                "noise_floor_m_s": sig, "snr": float(V[j] / sig) if sig > 0 else float("inf"),
                "ci_block_low": lo_b, "ci_block_high": hi_b, "block_s": b * dt,
+               "ci_band_low": lo_s, "ci_band_high": hi_s, "se_phi_band": se_band[j],
+               "dof_band": dof_band[j],
                "se_phi_block": float(np.std(lag_b[:, j])),
                "record_s": T, "n_samples": int(n), "n_boot": int(n_boot), "ci_level": ci,
                "n_probe": len(probes), "n_nuisance": len(nuis),
@@ -246,7 +294,7 @@ def fit_response(t, u, law: BaseLaw, *, n_boot: int = 400, block: int | None = N
     return out
 
 
-def _t_quantile(ci: float, dof: int) -> float:
+def _t_quantile(ci: float, dof: float) -> float:
     from scipy.stats import t as student_t
     return float(student_t.ppf(0.5 + 0.5 * ci, dof))
 

@@ -139,3 +139,46 @@ def test_profile_rows_recover_a_known_depth_profile():
         assert r["amplitude_ratio"] == pytest.approx(abs(complex(linear.profile(sv, tau[k]))), abs=1e-9)
         assert r["phase_lag_rad"] == pytest.approx(
             wrap_lag(float(linear.phase_lag_profile(sv, tau[k]))), abs=1e-9)
+
+
+# the drum's design: six components at k/12 s; windows much shorter than 12 s push the probes
+# k/T out of the forced band (their avoidance zones 0.75/T cover it), the band floor stays
+DRUM = BaseLaw((0.00796, 0.00531, 0.00298, 0.00199, 0.00136, 0.000974),
+               (0.5, 0.75, 4 / 3, 2.0, 35 / 12, 49 / 12), (0.0, 5.24, 3.14, 0.0, 2.09, 3.14))
+DRUM_LAG = np.array([0.2, 0.25, 0.4, 0.6, 0.8, 1.1])
+DT_D = 1 / 500
+
+
+def drum_record(T, noise, rng):
+    t = np.arange(int(round(T / DT_D))) * DT_D
+    V = DRUM.V * 0.95
+    u = sum(V[k] * np.cos(2 * np.pi * DRUM.f[k] * t + DRUM.phi[k] + np.pi / 2 - DRUM_LAG[k])
+            for k in range(6))
+    return t, u + noise(t.size, rng)
+
+
+def white(n, rng):
+    return rng.normal(size=n) * 0.004
+
+
+def test_band_floor_covers_short_windows_of_white_noise():
+    """2 s windows of the drum design with white noise: 60 records x 6 components. Reference:
+    the known lag (coverage, binomial sd 0.01 at 0.95 over 360 intervals) and the measured
+    scatter of the estimates (the band's se within 25 % of it; the probes', which miss the
+    inflation by the nearly collinear components at 0.5 and 0.75 Hz, read low there).
+    Red noise in a window this short is NOT covered by any residual-based floor (the fit
+    takes the band's dimensions): measured 4x low, measured, not asserted here."""
+    rng = np.random.default_rng(5)
+    lags, se_b, se_p, hit = [], [], [], 0
+    for rec in range(60):
+        t, u = drum_record(2.0, white, rng)
+        rows = fit_response(t, u, DRUM, n_boot=10, seed=rec)
+        lags.append([r["phase_lag_rad"] for r in rows])
+        se_b.append([r["se_phi_band"] for r in rows])
+        se_p.append([r["se_phi_noise"] for r in rows])
+        hit += sum(r["ci_band_low"] <= DRUM_LAG[k] <= r["ci_band_high"] for k, r in enumerate(rows))
+    sd = np.std(lags, axis=0, ddof=1)
+    assert hit / 360 >= 0.91
+    assert np.mean(se_b, axis=0) == pytest.approx(sd, rel=0.25)
+    assert np.all(np.mean(se_p, axis=0)[:2] < 0.65 * sd[:2])      # the probes' defect
+
