@@ -111,19 +111,23 @@ def _load(run_dir):
 
 
 # --- record windows ------------------------------------------------------------------------------
-def record_windows(n: int, dt: float, windows=(2.096,), f_min: float = 1.0) -> list[tuple]:
-    """(name, i0, i1) sample ranges: the whole record, its first ``w`` s for each ``w`` that
-    is shorter than the record, its two halves, and its quarters when a quarter holds two
-    periods of the lowest frequency ``f_min`` (the exponent of hw ~ L^-p is read from them)."""
-    out = [("full", 0, n)]
+def record_windows(n: int, dt: float, windows=(2.096,), f_min: float = 1.0,
+                   skip: float = 0.0) -> list[tuple]:
+    """(name, i0, i1) sample ranges after the first ``skip`` s (the switch-on, not analysed):
+    the whole rest, its first ``w`` s for each ``w`` that is shorter, its two halves, and its
+    quarters when a quarter holds two periods of the lowest frequency ``f_min`` (the
+    exponent of hw ~ L^-p is read from them)."""
+    s0 = int(round(skip / dt)) if skip > 0 else 0
+    n -= s0
+    out = [("full", s0, s0 + n)]
     for w in windows:
         m = int(round(w / dt))
         if 16 <= m < n:
-            out.append((f"first_{w:g}s", 0, m))
+            out.append((f"first_{w:g}s", s0, s0 + m))
     for k, name in ((2, "half"), (4, "quarter")):
         m = n // k
         if m >= 32 and (k == 2 or m * dt >= 2.0 / f_min):
-            out += [(f"{name}_{j + 1}", j * m, (j + 1) * m) for j in range(k)]
+            out += [(f"{name}_{j + 1}", s0 + j * m, s0 + (j + 1) * m) for j in range(k)]
     return out
 
 
@@ -216,7 +220,8 @@ def _spec(run_dir) -> dict:
 
 
 def drum_run(run_dir, out_dir: Path, *, material=None, windows=(2.096,), n_boot: int = 400,
-             top_depth: float = 1.0, tracks_dir=None, progress: bool = True) -> dict:
+             top_depth: float = 1.0, tracks_dir=None, progress: bool = True,
+             skip: float = 0.2) -> dict:
     """Everything of one run: rows per (source, component) on the whole record, the window
     study, the flow state, the continuum at its forcing, fitted mu, the cost."""
     from continuum.params import t_eta_from_u_top
@@ -246,7 +251,8 @@ def drum_run(run_dir, out_dir: Path, *, material=None, windows=(2.096,), n_boot:
     # the window study: both sources on every window
     dt_s = float(np.median(np.diff(series.t)))
     study = []
-    for wname, i0, i1 in record_windows(series.t.size, dt_s, windows, f_min=min(law.f)):
+    for wname, i0, i1 in record_windows(series.t.size, dt_s, windows, f_min=min(law.f),
+                                        skip=skip):
         L = (i1 - i0) * dt_s
         top = top_layer_window_rows(series, i0, i1, n_boot)
         k0, k1 = int(round(i0 * dt_s * tr.fps)), int(round(i1 * dt_s * tr.fps))
@@ -406,11 +412,13 @@ def read_calibration(path) -> dict | None:
 
 def drum_campaign(run_dirs, out_dir, material=None, calibration=None, windows=(2.096,),
                   n_boot: int = 400, top_depth: float = 1.0, tracks_dir=None,
-                  progress: bool = True) -> dict:
+                  progress: bool = True, skip: float = 0.2) -> dict:
     """The campaign's summary of finished drum runs (the first is the main run) in
     ``out_dir``: summary.json, summary.md, fig2_dphi_vs_f.png, fig3_collapse.png,
     mu_vs_tan_theta.png, cost_vs_ci.png. ``material``: a material file (the finite-amplitude
-    continuum at each run's forcing); ``calibration``: the calibration TOML."""
+    continuum at each run's forcing); ``calibration``: the calibration TOML; ``skip``: seconds
+    of each record not analysed (the switch-on; the drum-dphi specs record 0.2 s + whole
+    periods of their design)."""
     from harness.analysis.drum_figures import figures, markdown
     if not run_dirs:
         raise InputError("RUN_DIR", "none", "at least one finished drum run")
@@ -425,7 +433,8 @@ def drum_campaign(run_dirs, out_dir, material=None, calibration=None, windows=(2
         if progress:
             print(f"[drum-campaign] run {i + 1}/{len(run_dirs)}: {rd}", file=sys.stderr, flush=True)
         results.append(drum_run(rd, out, material=material, windows=windows, n_boot=n_boot,
-                                top_depth=top_depth, tracks_dir=tracks_dir, progress=progress))
+                                top_depth=top_depth, tracks_dir=tracks_dir, progress=progress,
+                                skip=skip))
     cvc = cost_vs_ci(results)
     paths = figures(results, cvc, out)
     rows = [{k: x[k] for k in ROW_KEYS} | {kk: v for kk, v in x.items() if kk not in ROW_KEYS}

@@ -24,6 +24,8 @@ def register(subparsers, bench_subparsers) -> None:
                    help="record windows [s] from the start of the record analysed beside the "
                         "whole record and its halves (default 2.096: one camera record)")
     p.add_argument("--n-boot", type=int, default=400)
+    p.add_argument("--skip", type=float, default=0.2,
+                   help="seconds of each record not analysed (the switch-on), default 0.2")
     p.add_argument("--top-depth", type=float, default=1.0,
                    help="top layer: grains whose top is within this many d of the surface (1)")
     p.add_argument("--tracks-dir", type=Path, default=None,
@@ -38,13 +40,15 @@ def cmd_drum_campaign(args) -> int:
     for opt, f in (("--material", args.material), ("--calibration", args.calibration)):
         if f is not None and not Path(f).is_file():
             raise InputError(opt, str(f), "an existing TOML file")
+    from continuum.errors import check_range
+    check_range("--skip", args.skip, 0, 1e4, lo_open=False, unit="s")
     material = None
     if args.material is not None:
         from continuum.material import load_material      # validates (InputError) first
         load_material(args.material)
         material = str(args.material)
     s = drum_campaign([Path(r) for r in args.runs], args.out, material=material,
-                      calibration=args.calibration, windows=tuple(args.window),
+                      calibration=args.calibration, windows=tuple(args.window), skip=args.skip,
                       n_boot=args.n_boot, top_depth=args.top_depth, tracks_dir=args.tracks_dir,
                       progress=not args.json)
     if args.json:

@@ -215,3 +215,15 @@ def test_camera_interval_covers_with_shared_noise_where_the_bootstrap_does_not()
     # 80 intervals: binomial sd 0.024 at 0.95
     assert cov["ci"] >= 0.88
     assert cov["boot"] <= 0.6
+
+
+def test_record_windows_leave_out_the_switch_on():
+    from harness.analysis.drum_campaign import record_windows
+    dt = 0.002
+    w = {name: (i0, i1) for name, i0, i1 in record_windows(6101, dt, (2.096,), f_min=0.5,
+                                                           skip=0.2)}
+    assert w["full"] == (100, 6101)                    # 12.0 s: whole periods of k/12 s
+    assert (w["full"][1] - w["full"][0]) * dt == pytest.approx(12.0, abs=1.5 * dt)
+    assert w["first_2.096s"] == (100, 100 + 1048)
+    assert w["half_1"][0] == 100 and w["half_2"][1] <= 6101
+    assert record_windows(6101, dt, (), f_min=0.5)[0] == ("full", 0, 6101)
