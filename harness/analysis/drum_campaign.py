@@ -243,7 +243,10 @@ def drum_run(run_dir, out_dir: Path, *, material=None, windows=(2.096,), n_boot:
     scene = spec.get("scene", {})
     omega = float(scene.get("omega", float("nan")))
     try:
-        cont = continuum_at_forcing(run_dir, law, u_top, theta, h, d, material=material)
+        # BDF4 time stepping: 3 s for the six-component 12 s law; harmonic balance over that
+        # common period (the layer's default) took > 15 min (the two agree to 1e-5 rad)
+        cont = continuum_at_forcing(run_dir, law, u_top, theta, h, d, material=material,
+                                    solver="response")
     except InputError as exc:      # theta outside the material's steady range, say
         cont = continuum_at_forcing(run_dir, law, u_top, theta, h, d, material=None)
         cont["finite_amplitude"] = f"not computed: {exc}"
