@@ -227,8 +227,7 @@ def drum_run(run_dir, out_dir: Path, *, material=None, windows=(2.096,), n_boot:
     from continuum.params import t_eta_from_u_top
     from harness.analysis.compare import fit_mu
     from harness.analysis.layer_compare import continuum_at_forcing, run_cost
-    from harness.analysis.phase import velocities
-    from harness.tracks.flowstate import u_top_from_velocities
+    from harness.tracks.flowstate import u_top_from_tracks
     run_dir = Path(run_dir)
     name = run_dir.name
     series = drum_series(run_dir, top_depth=top_depth, progress=progress)
@@ -236,7 +235,9 @@ def drum_run(run_dir, out_dir: Path, *, material=None, windows=(2.096,), n_boot:
     tr = camera_tracks(run_dir, td / f"{name}.h5", progress=progress)
     flow = tr.meta.get("flow", {}) or {}
     theta, h, d = float(flow["theta"]), flow.get("h"), flow.get("d") or series.d
-    u_top = u_top_from_velocities(velocities(tr.features, tr.fps, tr.t0), tr.meta)
+    # the one u_top of harness/tracks/FLOWSTATE.md (the camera route in the chord window), as
+    # phase.analyse and compare take it
+    u_top = u_top_from_tracks(tr.features, tr.fps, tr.meta)
     law = series.law
     cost = run_cost(run_dir)
     spec = _spec(run_dir)
