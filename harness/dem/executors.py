@@ -429,9 +429,16 @@ class SlurmExecutor:
         self._save_jobs()
 
     def _save_jobs(self) -> None:
-        jobs = {p.task.name: {"attempts": [list(a) for a in p.attempts], "states": p.states}
-                for p in self.points}
-        atomic_write_text(self.dir / "jobs.json", json.dumps(jobs, indent=1) + "\n")
+        # points of an earlier driver that this one does not run (they finished meanwhile)
+        # keep their history: the file is the sweep's record, not this driver's
+        f = self.dir / "jobs.json"
+        try:
+            jobs = json.loads(f.read_text()) if f.exists() else {}
+        except ValueError:
+            jobs = {}
+        jobs.update({p.task.name: {"attempts": [list(a) for a in p.attempts],
+                                   "states": p.states} for p in self.points})
+        atomic_write_text(f, json.dumps(jobs, indent=1) + "\n")
 
     def _adoptable(self) -> dict:
         """Points whose last recorded array task is still queued or running."""

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from harness.dem.dump import read_thermo
 from harness.dem.runner import run_spec
 from harness.dem.store import RunDir, load_results
 from test_runner_tinydeck import DEFAULT, TinyRenderer
@@ -141,7 +142,12 @@ def test_kill9_then_resume_matches_uninterrupted(tmp_path):
     killed_at = None
     while time.monotonic() < t_end and proc.poll() is None:
         cps = [s for s, _ in rd.checkpoints()] if rd.restart.is_dir() else []
-        if cps and max(cps) >= 5000:
+        # kill once the engine's screen has passed the checkpoint too (the runner resumes
+        # from the last checkpoint the screen passed; under load the screen lags behind)
+        scr = rd.segments / "screen.0.txt"
+        seen = read_thermo(scr.read_text(errors="replace"))["step"] \
+            if cps and max(cps) >= 5000 and scr.is_file() else []
+        if len(seen) and int(seen.max()) >= max(cps):
             os.killpg(proc.pid, signal.SIGKILL)          # driver and engine: kill -9
             killed_at = max(cps)
             break
