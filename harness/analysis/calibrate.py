@@ -124,6 +124,9 @@ def calibrate(base, param: str, target_deg: float, bracket=(0.15, 0.45), tol_deg
                       float(step), str(runs_dir))
     memo: dict = {}
 
+    def snap(x):                # the parameter on its grid: the digest of a value repeats
+        return round(round(float(x) / step) * step, 12)
+
     def write():
         if out is not None:
             text = cal.to_toml()
@@ -132,7 +135,7 @@ def calibrate(base, param: str, target_deg: float, bracket=(0.15, 0.45), tol_deg
             atomic_write_text(out, text)
 
     def f(x):
-        x = round(round(float(x) / step) * step, 12)
+        x = snap(x)
         if x not in memo:
             if len(memo) >= max_evals:
                 raise ComputationFailed(f"calibration: no convergence in {max_evals} runs "
@@ -160,8 +163,7 @@ def calibrate(base, param: str, target_deg: float, bracket=(0.15, 0.45), tol_deg
         if flo * fhi > 0:
             raise ComputationFailed(
                 f"calibration: {param} in [{lo:g}, {hi:g}] gives theta "
-                f"{memo[round(round(lo / step) * step, 12)].theta_deg:.2f} .. "
-                f"{memo[round(round(hi / step) * step, 12)].theta_deg:.2f} deg, which does not "
+                f"{memo[snap(lo)].theta_deg:.2f} .. {memo[snap(hi)].theta_deg:.2f} deg, which does not "
                 f"bracket {target_deg} deg: widen --bracket")
         brentq(f, lo, hi, xtol=step, maxiter=max_evals)
     except _Converged as c:

@@ -64,22 +64,17 @@ class DrumSeries:
 
 def drum_series(run_dir, top_depth: float = 1.0, progress: bool = True) -> DrumSeries:
     """Top-layer means of every dump of a finished drum run (module docstring)."""
-    from harness.analysis.layer_phase import BaseLaw
+    from harness.analysis.layer_phase import dump_range, record_clock
     from harness.dem.store import load_results
     from harness.tracks.flowstate import fit_surface
-    from harness.tracks.from_dem import phase_reference_time
     res = _load(run_dir)
     scene = dict(res.scene or {})
     if str(res.attrs.get("scene", scene.get("kind", ""))) == "layer":
         raise InputError("RUN_DIR", str(run_dir), "a drum run (scene kind 'drum')")
-    law = BaseLaw.from_table(scene.get("forcing", []))
-    t = np.asarray(res.time, float) - phase_reference_time(res.attrs)
+    law, t, _ = record_clock(res)
     K = t.size
     ux, us, nt, th = (np.full(K, np.nan) for _ in range(4))
-    it = range(K)
-    if progress:
-        from tqdm import tqdm
-        it = tqdm(it, desc="top layer", unit="dump", file=sys.stderr)
+    it = dump_range(K, progress, "top layer")
     d_mean = float("nan")
     for k in it:
         dmp = res.dump(k)

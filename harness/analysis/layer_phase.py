@@ -334,11 +334,27 @@ class LayerSeries:
         return np.arange(i0, i1)
 
 
+def record_clock(res):
+    """(law, t, t_ref): the run's base law (results.h5 /scene forcing), its dump times on that
+    law's clock and the phase reference t0 the run logged. One place for the series readers."""
+    from harness.tracks.from_dem import phase_reference_time
+    scene = dict(res.scene or {})
+    t_ref = phase_reference_time(res.attrs)
+    return BaseLaw.from_table(scene.get("forcing", [])), np.asarray(res.time, float) - t_ref, t_ref
+
+
+def dump_range(n: int, progress: bool, desc: str):
+    """range(n) over the dumps, with a tqdm bar on stderr when ``progress``."""
+    if not progress:
+        return range(n)
+    from tqdm import tqdm
+    return tqdm(range(n), desc=desc, unit="dump", file=sys.stderr)
+
+
 def layer_series(run_dir, top_depth: float = 1.0, progress: bool = True) -> LayerSeries:
     """Top-layer means of every dump of a finished layer run (see module docstring)."""
     from harness.dem.store import load_results
     from harness.tracks.flowstate import layer_surface
-    from harness.tracks.from_dem import phase_reference_time
     try:
         res = load_results(run_dir)
     except FileNotFoundError as exc:
@@ -347,16 +363,11 @@ def layer_series(run_dir, top_depth: float = 1.0, progress: bool = True) -> Laye
     scene = dict(res.scene or {})
     if str(res.attrs.get("scene", scene.get("kind", ""))) != "layer":
         raise InputError("RUN_DIR", str(run_dir), "an inclined-layer run (scene kind 'layer')")
-    law = BaseLaw.from_table(scene.get("forcing", []))
+    law, t, t_ref = record_clock(res)
     theta = float(scene["theta"])
-    t_ref = phase_reference_time(res.attrs)
-    t = np.asarray(res.time, float) - t_ref
     K = t.size
     ux, uy, nt, zs = (np.full(K, np.nan) for _ in range(4))
-    it = range(K)
-    if progress:
-        from tqdm import tqdm
-        it = tqdm(it, desc="top layer", unit="dump", file=sys.stderr)
+    it = dump_range(K, progress, "top layer")
     d_mean = float("nan")
     for k in it:
         dmp = res.dump(k)
@@ -412,7 +423,6 @@ def profile_series(run_dir, width: float | None = None, dz: float | None = None,
     from harness.analysis import coarse
     from harness.dem.store import load_results
     from harness.tracks.flowstate import layer_surface
-    from harness.tracks.from_dem import phase_reference_time
     res = load_results(run_dir)
     scene = dict(res.scene or {})
     theta = float(scene["theta"])
@@ -428,15 +438,12 @@ def profile_series(run_dir, width: float | None = None, dz: float | None = None,
     grid = np.arange(0.0, ztop + step, step)
     kern = coarse.Gaussian(w)
     coord = coarse.HeightZ(grid, area)
-    t = np.asarray(res.time, float) - phase_reference_time(res.attrs)
+    _, t, _ = record_clock(res)
     K = t.size
     ux = np.full((K, grid.size), np.nan)
     ph = np.full((K, grid.size), np.nan)
     zs = np.empty(K)
-    it = range(K)
-    if progress:
-        from tqdm import tqdm
-        it = tqdm(it, desc="profiles", unit="dump", file=sys.stderr)
+    it = dump_range(K, progress, "profiles")
     for k in it:
         dmp = res.dump(k)
         m = np.asarray(dmp["type"]) != BASE_TYPE
