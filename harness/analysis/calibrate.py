@@ -16,8 +16,8 @@ as |theta - target| <= ``stop_deg`` (half the tolerance by default, leaving room
 measured angle's own standard error, which is recorded for every evaluation).
 
 The dynamic angle is ``harness.tracks.flowstate.dynamic_angle`` (the free-surface line fitted
-over the central 60 % of the chord in every frame, averaged over the record; error from
-block means).
+over the central 60 % of the chord in every 5th frame, averaged over the record; error from
+block means), the same estimator as the flow state's theta (``flowstate.surface_of_fits``).
 """
 from __future__ import annotations
 

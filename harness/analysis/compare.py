@@ -141,9 +141,15 @@ def compare_run(run_dir, out_dir: Path, camera=None, n_boot=300, progress=True,
             "noise_probe_m_s": rows[0].get("noise_probe_m_s", []) if rows else [],
             "phi_continuum": pred["phi"],
             "theta_sd_deg": math.degrees(float(flow.get("theta_sd", 0.0) or 0.0)),
-            "theta_frames": int(flow.get("n_frames", 1) or 1),
+            # the fits behind theta (tracks made before it was the dynamic angle: n_frames)
+            "theta_frames": int(flow.get("n_angle_frames") or flow.get("n_frames", 1) or 1),
+            "theta_se_deg": flow.get("theta_se_deg"),
             "record_note": tr.meta["source"].get("record_note", ""),
             "spinup": spinup_state(run_dir)}
+
+
+def _deg(x) -> str:
+    return "n/a" if x is None or not math.isfinite(float(x)) else f"{float(x):.2f}°"
 
 
 def spinup_state(run_dir) -> dict:
@@ -266,7 +272,8 @@ def markdown(results: list[dict], paths: dict) -> str:
     for r in results:
         L += [f"## {r['run']}", "",
               f"- θ = {r['theta_deg']:.2f}° (tanθ = {r['tan_theta']:.3f}; mean surface line of "
-              f"{r.get('theta_frames', 1)} frames, per-frame sd {r.get('theta_sd_deg', 0.0):.1f}°), h = "
+              f"{r.get('theta_frames', 1)} frames, SE {_deg(r.get('theta_se_deg'))} from 5 time "
+              f"blocks, per-frame sd {r.get('theta_sd_deg', 0.0):.1f}°), h = "
               f"{(r['h'] or float('nan')) * 1e3:.2f} mm ({r['h_method']}), d = "
               f"{(r['d'] or float('nan')) * 1e3:.2f} mm",
               f"- u_top = {r['u_top']:.4f} m/s (camera tracks, chord window); DEM surface grains "

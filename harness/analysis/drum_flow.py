@@ -54,20 +54,14 @@ def _record_index(results, skip: float, stride: int) -> np.ndarray:
 
 
 def _dumps(results, idx):
-    """Dumps ``idx`` (pos, vel, radius, time), the file opened once for a real run."""
-    path, off = getattr(results, "path", None), getattr(results, "offsets", None)
-    if path is None or off is None:
-        for k in idx:
-            yield results.dump(int(k))
+    """Dumps ``idx`` (pos, vel, radius, time), the file opened once for a real run
+    (``Results.dumps``)."""
+    many = getattr(results, "dumps", None)
+    if many is not None:
+        yield from many(idx, ("pos", "vel", "radius"))
         return
-    import h5py
-    with h5py.File(path, "r") as f:
-        P = {n: f[f"particles/{n}"] for n in ("pos", "vel", "radius")}
-        for k in idx:
-            a, b = int(off[k]), int(off[k + 1])
-            out = {n: v[a:b] for n, v in P.items()}
-            out["time"] = float(results.time[k])
-            yield out
+    for k in idx:
+        yield results.dump(int(k))
 
 
 def _geometry(results):

@@ -4,14 +4,18 @@ route (``dem_flow_state``, ``from_dem``), the camera/video route (``u_top_from_t
 
 Frame of the drum cross-section (y, z), gravity -z: the **surface line** is the mean over frames
 of the line z = a + b y fitted to the top of the highest grain in bins of 2 d along y over the
-central 60 % of the occupied chord (:func:`fit_surface`, :func:`_mean_surface`). Coordinates
+central 60 % of the occupied chord (:func:`fit_surface`, :func:`surface_of_fits`); the flow
+state's frames are those of the dynamic angle, every 5th dump of the camera's record
+(:func:`angle_index`). Coordinates
 along it: ``s`` = distance along the downhill direction from the chord middle, ``zeta`` = depth
 of a grain centre below the line along its normal (:func:`chord_coords`). The **chord window**
 is |s| <= W, W = R/4 (R the drum radius; ``chord_window``; without R a quarter of the fitted
 chord part).
 
-* ``theta`` [rad]: atan|b| of the mean surface line (per-frame spread ``theta_sd``; the record
-  mean with a block error: :func:`dynamic_angle`). Video: an input.
+* ``theta`` [rad]: atan|b| of the mean surface line, the drum's dynamic angle (one estimator,
+  :func:`surface_of_fits`: ``dynamic_angle`` over the camera's record is the same number), with
+  its standard error from 5 time blocks ``theta_se`` and the per-frame spread ``theta_sd``.
+  Video: an input.
 * ``h`` [m]: depth (zeta) where the time-pooled mean downhill velocity of the grains in the chord
   window crosses zero (drum: the flowing layer / solid-body-rotation interface; the zero of the
   downhill velocity itself, not of the velocity relative to solid-body rotation, which differs by
@@ -290,26 +294,67 @@ class FlowState:
     h_method: str
     surface: dict
     theta_sd: float = 0.0        # rad, spread of the per-frame surface inclination
-    n_frames: int = 1            # frames pooled for the flow state
+    n_frames: int = 1            # frames pooled for h and u_top (the velocity profile)
     window_half_m: float = float("nan")   # chord window half-width W along the surface
     zeta_visible: float = float("nan")    # mean centre depth of the surface grains [m]
     n_surface: int = 0                    # (frame, grain) samples in u_top_dem
     u_top_band: float = float("nan")      # old rule: centres 0 <= zeta < d, |s| <= W
     u_top_rule: str = ""
+    theta_se: float = float("nan")        # rad, block standard error of theta (drum)
+    n_angle_frames: int = 0               # per-frame surface fits behind theta (drum)
 
     def to_dict(self) -> dict:
         out = asdict(self)
         out["theta_deg"] = math.degrees(self.theta)
+        out["theta_se_deg"] = math.degrees(self.theta_se)
         return out
 
 
-def mean_surface(frames, axis: bool = False) -> tuple[Surface, float]:
-    """The flow state's surface line (the mean of the per-frame fits) and the per-frame sd of
-    theta: the free surface of one frame of a thin slab fluctuates by ~1 deg. ``axis``: the
-    chord middle is the drum axis' foot (:func:`with_axis_foot`)."""
-    fits = [fit_surface(f["pos"], f["radius"]) for f in frames]
+ANGLE_STRIDE = 5     # the dynamic angle fits every 5th record dump ...
+ANGLE_BLOCKS = 5     # ... and takes its error from 5 consecutive time blocks
+
+
+def angle_index(time, stride: int = ANGLE_STRIDE, skip_s: float = 0.0, last=None):
+    """Record dumps of the dynamic angle: every ``stride``-th dump from the first at least
+    ``skip_s`` after the first dump, up to dump ``last`` (inclusive; None: the end)."""
+    t = np.asarray(time, float)
+    idx = np.arange(t.size)[t - t[0] >= skip_s][::max(int(stride), 1)]
+    return idx if last is None else idx[idx <= int(last)]
+
+
+def record_fits(results, idx) -> list:
+    """The free-surface line (:func:`fit_surface`) of each record dump ``idx`` (positions and
+    radii only, through ``results.dumps`` when it has it: 1200 dumps of 4500 grains in 0.6 s
+    instead of 2.4 s)."""
+    many = getattr(results, "dumps", None)
+    it = many(idx, ("pos", "radius")) if many else (results.dump(int(k)) for k in idx)
+    return [fit_surface(d["pos"], d["radius"]) for d in it]
+
+
+def surface_of_fits(fits: list, axis: bool = False, blocks: int = ANGLE_BLOCKS):
+    """The one estimator of the drum's surface line and dynamic angle from per-frame fits:
+    the mean line (mean a, mean b; theta = atan|<b>|), the per-frame sd of theta and the
+    standard error of theta from ``blocks`` consecutive time blocks of the fits (the surface
+    of a thin slab wanders slowly, so frames are not independent; NaN with fewer than
+    2 ``blocks`` fits). ``axis``: the chord middle is the drum axis' foot
+    (:func:`with_axis_foot`). Returns (Surface, theta_sd, theta_se)."""
     surf = _mean_surface(fits)
-    return (with_axis_foot(surf) if axis else surf), float(np.std([s_.theta for s_ in fits]))
+    sd = float(np.std([s_.theta for s_ in fits]))
+    se = float("nan")
+    if len(fits) >= 2 * blocks:
+        slopes = np.array([s_.b for s_ in fits])
+        blk = np.array([math.atan(abs(float(np.mean(b_))))
+                        for b_ in np.array_split(slopes, blocks)])
+        se = float(np.std(blk, ddof=1) / math.sqrt(blocks))
+    return (with_axis_foot(surf) if axis else surf), sd, se
+
+
+def mean_surface(frames, axis: bool = False) -> tuple[Surface, float]:
+    """The mean surface line of ``frames`` (dicts with pos, radius) and the per-frame sd of
+    theta (:func:`surface_of_fits`): the free surface of one frame of a thin slab fluctuates
+    by ~1 deg."""
+    surf, sd, _ = surface_of_fits([fit_surface(f["pos"], f["radius"]) for f in frames], axis)
+    return surf, sd
 
 
 U_TOP_RULE = ("mean downhill velocity of the grains a vertical camera sees (>= half visible) "
@@ -317,23 +362,28 @@ U_TOP_RULE = ("mean downhill velocity of the grains a vertical camera sees (>= h
 
 
 def dem_flow_state(frames, surface: Surface | None = None, h_scene=None, radius=None,
-                   period_x=None, surface_sum=None) -> FlowState:
+                   period_x=None, surface_sum=None, fits=None) -> FlowState:
     """Flow state from a list of DEM dumps (dicts with pos, vel, radius), pooled in time
     (module docstring). Drum: ``radius`` (the drum's R) sets the chord window, ``period_x`` the
     slab's periodic length for the visibility; ``surface_sum`` = (sum u, sum zeta, n) of the
     surface grains accumulated by the caller over more frames (``from_dem``: every camera frame)
-    replaces this function's own sample of ``frames``. Inclined layer: pass its ``surface``
+    replaces this function's own sample of ``frames``; ``fits`` = the per-frame surface lines
+    of the record (``from_dem``: :func:`angle_index` and :func:`record_fits`, the frames of
+    :func:`dynamic_angle`) give theta, its SE and the line h and u_top are measured from
+    (:func:`surface_of_fits`; None: the fits of ``frames``). Inclined layer: pass its ``surface``
     (:func:`layer_surface`); the whole layer then spans the profile, h is ``h_scene`` and u_top
     the grains with centres within d of the surface."""
     pos = np.concatenate([f["pos"] for f in frames])
     vel = np.concatenate([f["vel"] for f in frames])
     rad = np.concatenate([f["radius"] for f in frames])
     layer = surface is not None
-    theta_sd = 0.0
+    theta_sd, theta_se = 0.0, float("nan")
     if layer:
         surf = surface
     else:
-        surf, theta_sd = mean_surface(frames, axis=bool(radius))
+        if fits is None:
+            fits = [fit_surface(f["pos"], f["radius"]) for f in frames]
+        surf, theta_sd, theta_se = surface_of_fits(fits, axis=bool(radius))
     d = 2 * float(np.mean(rad))
     hw = np.inf if layer else chord_window(surf, radius)
     z, u, c = velocity_profile(pos, vel, surf, d=d, half_width=hw)
@@ -358,7 +408,8 @@ def dem_flow_state(frames, surface: Surface | None = None, h_scene=None, radius=
                          f"visible grains with |s| <= {hw * 1e3:.3g} mm")
     return FlowState(surf.theta, h, su / n, d, how, surf.to_dict(), theta_sd, len(frames),
                      window_half_m=float(hw), zeta_visible=sz / n, n_surface=int(n),
-                     u_top_band=band, u_top_rule=U_TOP_RULE)
+                     u_top_band=band, u_top_rule=U_TOP_RULE, theta_se=theta_se,
+                     n_angle_frames=len(fits))
 
 
 def _mean_surface(fits: list) -> Surface:
@@ -372,23 +423,16 @@ def _mean_surface(fits: list) -> Surface:
                    (0.0, -b / nrm, 1.0 / nrm))
 
 
-def dynamic_angle(results, stride: int = 5, blocks: int = 5, skip_s: float = 0.0):
+def dynamic_angle(results, stride: int = ANGLE_STRIDE, blocks: int = ANGLE_BLOCKS,
+                  skip_s: float = 0.0):
     """The drum's dynamic angle: the free-surface line (:func:`fit_surface`) of every
-    ``stride``-th record dump, averaged (mean slope) over the record; its standard error from
-    ``blocks`` consecutive time blocks (the surface of a thin slab wanders slowly, so frames
-    are not independent). Returns (theta, se, n_frames) in rad."""
-    t = np.asarray(results.time, float)
-    idx = np.arange(len(t))[t - t[0] >= skip_s][::max(int(stride), 1)]
+    ``stride``-th record dump from ``skip_s`` on (:func:`angle_index`), the mean line's
+    inclination and its block standard error (:func:`surface_of_fits`, the flow state's own
+    estimator). Returns (theta, se, n_frames) in rad."""
+    idx = angle_index(results.time, stride, skip_s)
     if idx.size < 2 * blocks:
         raise InputError("results.h5", str(getattr(results, "path", "")),
                          f">= {2 * blocks} record dumps to measure the dynamic angle",
                          f"{idx.size} dumps")
-    slopes = []
-    for k in idx:
-        d = results.dump(int(k))
-        slopes.append(fit_surface(d["pos"], d["radius"]).b)
-    slopes = np.asarray(slopes)
-    theta = math.atan(abs(float(np.mean(slopes))))
-    blk = np.array([math.atan(abs(float(np.mean(s)))) for s in np.array_split(slopes, blocks)])
-    se = float(np.std(blk, ddof=1) / math.sqrt(blocks))
-    return theta, se, int(idx.size)
+    surf, _, se = surface_of_fits(record_fits(results, idx), blocks=blocks)
+    return surf.theta, se, int(idx.size)

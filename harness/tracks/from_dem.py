@@ -152,8 +152,11 @@ def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
     is_layer = str(results.attrs.get("scene", scene.get("kind", ""))) == "layer"
     pick = np.linspace(0, idx.size - 1, min(10, idx.size)).astype(int).tolist()
     flow_frames = [_slim(first if k == 0 else results.dump(int(idx[k]))) for k in pick]
-    mean_surf = None if is_layer else flowstate.mean_surface(
-        flow_frames, axis=bool(scene.get("radius")))[0]
+    # drum: the surface line (theta, and the line h and u_top are measured from) is the
+    # dynamic angle's, from every 5th dump of the record (flowstate.surface_of_fits)
+    fits = None if is_layer else angle_fits(results, idx)
+    mean_surf = None if is_layer else flowstate.surface_of_fits(
+        fits, axis=bool(scene.get("radius")))[0]
     surf, frame, Ly = aim(cam, first, scene, is_layer, L, surface=mean_surf)
     hw = flowstate.chord_window(surf, scene.get("radius"))
     window = _window_px(surf, hw, frame, cam) if not is_layer else None
@@ -199,7 +202,8 @@ def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
     flow = flowstate.dem_flow_state(flow_frames, surface=surf if is_layer else None,
                                     h_scene=scene.get("h") if is_layer else None,
                                     radius=scene.get("radius"), period_x=L,
-                                    surface_sum=None if is_layer else tuple(acc)).to_dict()
+                                    surface_sum=None if is_layer else tuple(acc),
+                                    fits=fits).to_dict()
     disp = np.asarray(results.drum_displacement, float)[idx]
     drum = pd.DataFrame({"frame": np.arange(idx.size), "x_drum": disp / s})
     t_ref = phase_reference_time(results.attrs)
@@ -219,6 +223,15 @@ def dem_to_tracks(results, cam: Camera | None = None, run_path: str = "",
                        image_height=cam.image_height, camera=camd, source=source,
                        t0=float(results.time[idx[0]]) - t_ref, flow=flow)
     return T.Tracks(df, drum, meta).validate()
+
+
+def angle_fits(results, idx) -> list:
+    """The surface fits of the dynamic angle over the camera's record ``idx`` (dump indices):
+    every ``flowstate.ANGLE_STRIDE``-th dump from its first to its last, i.e.
+    ``dynamic_angle(results, skip_s=time[idx[0]] - time[0])`` when the record ends the run."""
+    t = np.asarray(results.time, float)
+    ia = flowstate.angle_index(t, skip_s=float(t[idx[0]] - t[0]), last=int(idx[-1]))
+    return flowstate.record_fits(results, ia)
 
 
 def _slim(d: dict) -> dict:

@@ -55,6 +55,16 @@ def test_round_trip_contract_a(tmp_path):
     np.testing.assert_array_equal(d["vel"], p["vel"])
     np.testing.assert_array_equal(d["id"], p["id"])
     assert d["step"] == 1250 and len(list(r.frames())) == 3
+    # the one-open reader gives the same dumps, only the sets asked for
+    for k, e in zip([2, 0, -2], r.dumps([2, 0, -2], ("pos", "radius"))):
+        ref = r.dump(k)
+        assert set(e) == {"pos", "radius", "time", "step"}
+        np.testing.assert_array_equal(e["pos"], ref["pos"])
+        np.testing.assert_array_equal(e["radius"], ref["radius"])
+        assert (e["time"], e["step"]) == (ref["time"], ref["step"])
+    assert [set(e) for e in r.dumps([1])] == [set(d)]
+    with pytest.raises(IndexError):
+        list(r.dumps([3]))
     assert r.attrs["phase_reference"] == {"step": 1000, "time": 0.01}
     assert r.scene["forcing"] == [[1e-4, 20.0, -1.57]] and r.scene["axis"] == "x"
     np.testing.assert_allclose(r.drum_displacement, [1e-3, 1.25e-3, 1.5e-3])

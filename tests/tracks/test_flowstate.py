@@ -145,3 +145,58 @@ def test_hand_built_drum_flow_u_top_h_theta_by_both_routes():
     from harness.analysis.phase import velocities
     u_all = F.u_top_from_velocities(velocities(tr.features, tr.fps, tr.t0), tr.meta)
     assert u_all < 0.95 * truth
+
+
+class _TiltedDrumFlow(_DrumFlow):
+    """The hand-built drum flow with its whole cross-section turned about the drum axis by a
+    different small angle alpha_k in every dump (a wandering free surface: the mean line
+    depends on which dumps are averaged; inclination 27 deg + alpha_k). The grains stay where
+    they are at t = 0 (over 0.12 s the prescribed shear would deform the surface)."""
+
+    def __init__(self, n_dumps=60):
+        super().__init__(n_dumps)
+        self.tilt = np.radians(np.random.default_rng(7).uniform(-2.0, 2.0, n_dumps))
+
+    def dump(self, k):
+        out = super().dump(0)
+        out["time"], out["step"] = float(self.time[k]), k
+        c, s = math.cos(self.tilt[k]), math.sin(self.tilt[k])
+        rot = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+        out["pos"], out["vel"] = out["pos"] @ rot.T, out["vel"] @ rot.T
+        return out
+
+
+def test_drum_flow_state_theta_is_the_dynamic_angle():
+    """Reference: dynamic_angle on the same results (every 5th dump, block SE), computed on
+    its own: the flow state's theta and theta_se equal it to 1e-12; h and u_top are measured
+    from that same mean line (the surface dict); a 10-frame mean line would differ."""
+    from harness.tracks import from_dem
+    from harness.tracks.camera import Camera
+    flow = _TiltedDrumFlow()
+    cam = Camera(fps=500.0, duration=0.12, mm_per_px=0.1, image_width=79, image_height=512)
+    tr = from_dem.dem_to_tracks(flow, cam, progress=False)
+    fm = tr.meta["flow"]
+    th, se, n = F.dynamic_angle(flow)
+    assert n == 12 and fm["n_angle_frames"] == n
+    assert fm["theta"] == pytest.approx(th, abs=1e-12)
+    assert fm["theta_se"] == pytest.approx(se, abs=1e-12) and se > 0
+    assert fm["theta_se_deg"] == pytest.approx(math.degrees(se), abs=1e-10)
+    assert fm["surface"]["theta"] == fm["theta"]
+    b = np.mean([F.fit_surface(flow.dump(k)["pos"], flow.dump(k)["radius"]).b
+                 for k in range(0, 60, 5)])
+    assert fm["surface"]["b"] == pytest.approx(b, abs=1e-12)
+    # the camera was aimed at the same line's chord middle (the axis' foot)
+    assert tr.meta["camera"]["window_half_m"] == pytest.approx(R_DRUM / 4)
+    assert fm["surface"]["y_chord"] == pytest.approx(-fm["surface"]["a"] * b / (1 + b * b),
+                                                     abs=1e-15)
+    ten = F.mean_surface([flow.dump(k) for k in np.linspace(0, 59, 10).astype(int)])[0]
+    assert abs(ten.theta - th) > 1e-4       # the test tells the two frame sets apart
+    # and the line is the prescribed one: 27 deg + the mean tilt of those dumps (0.3 deg: the
+    # top-grain fit's bin quantisation)
+    assert fm["theta_deg"] == pytest.approx(THETA + np.degrees(flow.tilt[::5].mean()), abs=0.3)
+
+
+def test_flow_state_without_enough_frames_has_no_angle_error():
+    """Fewer than 2 x 5 fits: no block error (NaN, JSON null), theta still the mean line."""
+    fs = F.dem_flow_state([_frame(25.0 + k) for k in range(4)])
+    assert math.isnan(fs.theta_se) and fs.n_angle_frames == 4
