@@ -3,7 +3,9 @@
 ``drumrheo drum-campaign RUN_DIR... --out DIR`` (dem_inputs/campaigns/drum-dphi/). Per run:
 
 * ``top_layer`` (the contract rows): every grain within ``top_depth`` d of the free surface,
-  read from every dump of results.h5 (:func:`drum_series`). The surface of each dump is the
+  read from every dump of results.h5 (:func:`drum_series`; the per-dump means are cached beside
+  the camera tracks as ``RUN.top_layer.npz`` under the run's results.h5 size, mtime and
+  ``top_depth``). The surface of each dump is the
   fitted line of ``harness.tracks.flowstate.fit_surface`` (central 60 % of the chord, where the
   line holds); a grain is in the top layer if its top is at most ``top_depth`` d below the line
   and its centre lies over that central chord. Its mean u_x (the drum axis, the oscillation)
@@ -62,21 +64,43 @@ class DrumSeries:
     meta: dict = field(default_factory=dict)
 
 
-def drum_series(run_dir, top_depth: float = 1.0, progress: bool = True) -> DrumSeries:
-    """Top-layer means of every dump of a finished drum run (module docstring)."""
-    from harness.analysis.layer_phase import dump_range, record_clock
-    from harness.dem.store import load_results
-    from harness.tracks.flowstate import fit_surface
+def drum_series(run_dir, top_depth: float = 1.0, progress: bool = True,
+                cache=None) -> DrumSeries:
+    """Top-layer means of every dump of a finished drum run (module docstring). ``cache``: an
+    .npz path (``drum_run``: beside the camera tracks) holding the per-dump means under their
+    key (:func:`series_key`: the run, its results.h5 size and mtime, ``top_depth``): read when
+    the key matches, else extracted (~1 min for a 12 s record) and written atomically."""
+    from harness.analysis.layer_phase import record_clock
     res = _load(run_dir)
     scene = dict(res.scene or {})
     if str(res.attrs.get("scene", scene.get("kind", ""))) == "layer":
         raise InputError("RUN_DIR", str(run_dir), "a drum run (scene kind 'drum')")
     law, t, _ = record_clock(res)
     K = t.size
+    key = series_key(run_dir, top_depth) if cache is not None else None
+    got = read_series_cache(cache, key, K) if cache is not None else None
+    how = "read" if got is not None else ("written" if cache is not None else "none")
+    if got is None:
+        got = top_layer_means(res, K, top_depth, progress)
+        if cache is not None:
+            write_series_cache(cache, key, got)
+    disp = np.asarray(res.drum_displacement, float)
+    dev = disp - law.displacement(t)
+    base_check = float(np.max(np.abs(dev - np.median(dev)))) if K else float("nan")
+    return DrumSeries(t, got["ux"], got["us"], got["nt"], got["th"], law, float(got["d"]),
+                      base_check, {"run_dir": str(run_dir), "top_depth_d": top_depth,
+                                   "n_dumps": int(K), "cache": how})
+
+
+def top_layer_means(res, K: int, top_depth: float, progress: bool) -> dict:
+    """Per dump: mean u_x and downhill speed of the top layer, its grain count and the
+    surface's inclination (NaN where no grain is in it); ``d`` the first dump's mean
+    diameter. The slow part of :func:`drum_series` (every dump of results.h5)."""
+    from harness.analysis.layer_phase import dump_range
+    from harness.tracks.flowstate import fit_surface
     ux, us, nt, th = (np.full(K, np.nan) for _ in range(4))
-    it = dump_range(K, progress, "top layer")
     d_mean = float("nan")
-    for k in it:
+    for k in dump_range(K, progress, "top layer"):
         dmp = res.dump(k)
         pos, vel, r = dmp["pos"], dmp["vel"], dmp["radius"]
         if k == 0:
@@ -89,11 +113,52 @@ def drum_series(run_dir, top_depth: float = 1.0, progress: bool = True) -> DrumS
         ux[k] = vel[top, 0].mean()
         us[k] = (vel[top] @ np.asarray(s.downhill)).mean()
         nt[k], th[k] = top.sum(), s.theta
-    disp = np.asarray(res.drum_displacement, float)
-    dev = disp - law.displacement(t)
-    base_check = float(np.max(np.abs(dev - np.median(dev)))) if K else float("nan")
-    return DrumSeries(t, ux, us, nt, th, law, d_mean, base_check,
-                      {"run_dir": str(run_dir), "top_depth_d": top_depth, "n_dumps": int(K)})
+    return {"ux": ux, "us": us, "nt": nt, "th": th, "d": d_mean}
+
+
+# the cache of top_layer_means: bump when the extraction changes what it computes
+SERIES_CACHE_VERSION = 1
+_SERIES = ("ux", "us", "nt", "th", "d")
+
+
+def series_key(run_dir, top_depth: float) -> dict:
+    """What a cached series depends on: the run folder, its results.h5 (size and mtime in
+    ns: a rerun or a resumed run rewrites it), the extraction's parameter and version."""
+    from harness.dem.store import RESULTS
+    rd = Path(run_dir).resolve()
+    st = (rd / RESULTS).stat()
+    return {"version": SERIES_CACHE_VERSION, "run_dir": str(rd), "results_size": st.st_size,
+            "results_mtime_ns": st.st_mtime_ns, "top_depth_d": float(top_depth)}
+
+
+def read_series_cache(path, key: dict, K: int):
+    """The cached means if ``path`` holds them under ``key`` for ``K`` dumps, else None (a
+    missing, foreign, stale or unreadable file is a miss, never an error)."""
+    import json
+    import zipfile
+    try:
+        with np.load(Path(path), allow_pickle=False) as z:
+            if json.loads(str(z["key"])) != key:
+                return None
+            got = {n: np.asarray(z[n], float) for n in _SERIES}
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+    if any(got[n].shape != (K,) for n in _SERIES[:-1]):
+        return None
+    got["d"] = float(got["d"])
+    return got
+
+
+def write_series_cache(path, key: dict, got: dict) -> Path:
+    """The means and their key as one .npz, written atomically (continuum.io): a killed
+    write leaves the old file or none, never a partial one that looks complete."""
+    import io
+    import json
+    from continuum.io import atomic_write_bytes
+    buf = io.BytesIO()
+    np.savez(buf, key=np.array(json.dumps(key, sort_keys=True)),
+             **{n: np.asarray(got[n], float) for n in _SERIES})
+    return atomic_write_bytes(path, buf.getvalue())
 
 
 def _load(run_dir):
@@ -225,8 +290,9 @@ def drum_run(run_dir, out_dir: Path, *, material=None, windows=(2.096,), n_boot:
     from harness.tracks.flowstate import u_top_from_tracks
     run_dir = Path(run_dir)
     name = run_dir.name
-    series = drum_series(run_dir, top_depth=top_depth, progress=progress)
     td = Path(tracks_dir) if tracks_dir is not None else Path(out_dir) / "tracks"
+    series = drum_series(run_dir, top_depth=top_depth, progress=progress,
+                         cache=td / f"{name}.top_layer.npz")
     tr = camera_tracks(run_dir, td / f"{name}.h5", progress=progress)
     flow = tr.meta.get("flow", {}) or {}
     theta, h, d = float(flow["theta"]), flow.get("h"), flow.get("d") or series.d

@@ -29,7 +29,8 @@ def register(subparsers, bench_subparsers) -> None:
     p.add_argument("--top-depth", type=float, default=1.0,
                    help="top layer: grains whose top is within this many d of the surface (1)")
     p.add_argument("--tracks-dir", type=Path, default=None,
-                   help="where the camera tracks go (default OUT/tracks)")
+                   help="where the camera tracks and the cached top-layer series go "
+                        "(default OUT/tracks)")
     p.add_argument("--json", action="store_true", help="one JSON object per row, then a summary object")
     p.set_defaults(func=cmd_drum_campaign)
 

@@ -227,3 +227,46 @@ def test_record_windows_leave_out_the_switch_on():
     assert w["first_2.096s"] == (100, 100 + 1048)
     assert w["half_1"][0] == 100 and w["half_2"][1] <= 6101
     assert record_windows(6101, dt, (), f_min=0.5)[0] == ("full", 0, 6101)
+
+
+def test_top_layer_series_is_cached_beside_the_tracks(tmp_path):
+    """Reference: the extraction without a cache. The second call reads the cache (a cache
+    file rewritten with marked values under the same key is what it returns, the file is not
+    rewritten), a changed top_depth or a rewritten results.h5 re-extracts, a broken cache file
+    is a miss."""
+    import os
+    from harness.analysis.drum_campaign import (drum_series, read_series_cache, series_key,
+                                                write_series_cache)
+    run, _ = write_run(tmp_path / "hand-drum")
+    ref = drum_series(run, progress=False)
+    cache = tmp_path / "tracks" / "hand-drum.top_layer.npz"
+    first = drum_series(run, progress=False, cache=cache)
+    assert first.meta["cache"] == "written" and cache.is_file()
+    st = cache.stat()
+    second = drum_series(run, progress=False, cache=cache)
+    assert second.meta["cache"] == "read"
+    assert (cache.stat().st_ino, cache.stat().st_mtime_ns) == (st.st_ino, st.st_mtime_ns)
+    for s in (first, second):
+        for n in ("ux_top", "us_top", "n_top", "theta", "t"):
+            np.testing.assert_array_equal(getattr(s, n), getattr(ref, n))
+        assert s.d == ref.d and s.base_check == ref.base_check
+    # the values come from the file: mark them and read them back
+    key = series_key(run, 1.0)
+    got = read_series_cache(cache, key, ref.t.size)
+    write_series_cache(cache, key, dict(got, ux=got["ux"] + 1.0))
+    np.testing.assert_array_equal(drum_series(run, progress=False, cache=cache).ux_top,
+                                  ref.ux_top + 1.0)
+    # another parameter: extracted again (and the cache now holds that one)
+    deep = drum_series(run, top_depth=2.0, progress=False, cache=cache)
+    assert deep.meta["cache"] == "written"
+    np.testing.assert_array_equal(deep.n_top, drum_series(run, top_depth=2.0,
+                                                          progress=False).n_top)
+    assert np.nanmean(deep.n_top) > np.nanmean(ref.n_top)
+    # a rewritten results.h5 (new mtime): extracted again
+    h5 = run / "results.h5"
+    os.utime(h5, ns=(h5.stat().st_atime_ns, h5.stat().st_mtime_ns + 10**9))
+    assert drum_series(run, top_depth=2.0, progress=False, cache=cache).meta["cache"] == "written"
+    cache.write_bytes(b"PK\x03\x04 not a whole file")
+    again = drum_series(run, progress=False, cache=cache)
+    assert again.meta["cache"] == "written"
+    np.testing.assert_array_equal(again.ux_top, ref.ux_top)
