@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 import tomllib
 from pathlib import Path
 
@@ -58,18 +56,27 @@ def test_calibrate_tiny_drum_friction(tmp_path):
             == seg[e.name]
 
 
-def test_calibrate_cli_refuses_bad_input_before_any_run(tmp_path):
-    spec = REPO / "dem_inputs" / "examples" / "tiny-drum.toml"
-    for args, field in ((["--bracket", "0.5", "0.5"], "--bracket"),
-                        (["--param", "grains.nosuch"], "grains.nosuch"),
-                        (["--target-deg", "-3"], "--target-deg")):
-        r = subprocess.run([sys.executable, "-m", "harness.cli", "calibrate", str(spec),
-                            "--out", str(tmp_path / "c.toml"), "--runs-dir",
-                            str(tmp_path / "r"), *args], capture_output=True, text=True)
-        assert r.returncode == 2, r.stderr
-        assert field in r.stderr and "Traceback" not in r.stderr
-        assert not (tmp_path / "r").exists()
-    layer = REPO / "dem_inputs" / "examples" / "tiny-layer.toml"
-    r = subprocess.run([sys.executable, "-m", "harness.cli", "calibrate", str(layer),
-                        "--out", str(tmp_path / "c.toml")], capture_output=True, text=True)
-    assert r.returncode == 2 and "scene.kind" in r.stderr
+@pytest.mark.parametrize("spec_name, args, field", [
+    ("tiny-drum.toml", ["--bracket", "0.5", "0.5"], "--bracket"),
+    ("tiny-drum.toml", ["--param", "grains.nosuch"], "grains.nosuch"),
+    ("tiny-drum.toml", ["--target-deg", "-3"], "--target-deg"),
+    ("tiny-layer.toml", [], "scene.kind"),
+])
+def test_calibrate_cli_refuses_bad_input_before_any_run(spec_name, args, field, tmp_path,
+                                                        capsys, monkeypatch):
+    """In-process (``harness.cli.main``, as tests/cli/test_bad_inputs.py): one error line
+    naming the field, exit 2, no run folder and no calibration file."""
+    from harness.cli import main
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("DRUMRHEO_LIGGGHTS", "/bin/false")   # a case that got to the engine fails
+    argv = ["calibrate", str(REPO / "dem_inputs" / "examples" / spec_name),
+            "--out", str(tmp_path / "c.toml"), "--runs-dir", str(tmp_path / "r"), *args]
+    try:
+        rc = main(argv)
+    except SystemExit as exc:              # argparse: usage error
+        rc = exc.code
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.strip().splitlines() if "error:" in ln]
+    assert rc == 2, err
+    assert len(lines) == 1 and field in lines[0] and "Traceback" not in err, err
+    assert not (tmp_path / "r").exists() and not (tmp_path / "c.toml").exists()
