@@ -332,6 +332,9 @@ class SlurmExecutor:
         check_slurm()                                 # sbatch, squeue, a live slurmctld
         self._check_directives()
         self.dir.mkdir(parents=True, exist_ok=True)
+        # earlier drivers' record of the sweep, read once: every save merges this driver's
+        # points into it in memory (the file is the sweep's record, not this driver's)
+        self._history = self._read_jobs()
 
     def _directives(self) -> list[str]:
         o = self.opts
@@ -428,28 +431,28 @@ class SlurmExecutor:
                              len(p.attempts) == 1 else "requeued", "job": f"{job}_{k}"})
         self._save_jobs()
 
-    def _save_jobs(self) -> None:
-        # points of an earlier driver that this one does not run (they finished meanwhile)
-        # keep their history: the file is the sweep's record, not this driver's
+    def _read_jobs(self) -> dict:
+        """jobs.json as the last driver left it ({} if none or unreadable)."""
         f = self.dir / "jobs.json"
         try:
-            jobs = json.loads(f.read_text()) if f.exists() else {}
+            return json.loads(f.read_text()) if f.exists() else {}
         except ValueError:
-            jobs = {}
-        jobs.update({p.task.name: {"attempts": [list(a) for a in p.attempts],
-                                   "states": p.states} for p in self.points})
-        atomic_write_text(f, json.dumps(jobs, indent=1) + "\n")
+            return {}
+
+    def _jobs(self) -> dict:
+        """The sweep's record as jobs.json holds it: the earlier drivers' (read at start),
+        this driver's points over them. Points of an earlier driver that this one does not
+        run (they finished meanwhile) keep their history."""
+        return {**self._history, **{p.task.name: {"attempts": [list(a) for a in p.attempts],
+                                                  "states": p.states} for p in self.points}}
+
+    def _save_jobs(self) -> None:
+        atomic_write_text(self.dir / "jobs.json", json.dumps(self._jobs(), indent=1) + "\n")
 
     def _adoptable(self) -> dict:
         """Points whose last recorded array task is still queued or running."""
-        f = self.dir / "jobs.json"
-        if not f.exists():
-            return {}
-        try:
-            jobs = json.loads(f.read_text())
-        except ValueError:
-            return {}
-        last = {n: tuple(v["attempts"][-1]) for n, v in jobs.items() if v.get("attempts")}
+        last = {n: tuple(v["attempts"][-1]) for n, v in self._jobs().items()
+                if v.get("attempts")}
         states = self._states({j for j, _ in last.values()}) or {}
         return {n: a for n, a in last.items() if states.get(a) in ACTIVE}
 
