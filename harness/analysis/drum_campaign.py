@@ -69,7 +69,7 @@ def drum_series(run_dir, top_depth: float = 1.0, progress: bool = True,
     """Top-layer means of every dump of a finished drum run (module docstring). ``cache``: an
     .npz path (``drum_run``: beside the camera tracks) holding the per-dump means under their
     key (:func:`series_key`: the run, its results.h5 size and mtime, ``top_depth``): read when
-    the key matches, else extracted (~1 min for a 12 s record) and written atomically."""
+    the key matches, else extracted (every dump of results.h5) and written atomically."""
     from harness.analysis.layer_phase import record_clock
     res = _load(run_dir)
     scene = dict(res.scene or {})
