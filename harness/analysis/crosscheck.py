@@ -286,11 +286,39 @@ def _engine_phase(per_run: list[list[dict]]) -> dict:
     return out
 
 
+def top_layer_lags(run_a, run_b, skip: float = 1.0) -> dict:
+    """The layer's delta_phi and amplitude ratio per component through the oscillated
+    layer's own analysis (``layer_phase.top_layer_rows``: the switch-on's first ``skip`` s
+    left out, 95 % intervals that see the collective noise), one run per engine, as
+    ``agree`` entries keyed ``dphi_top_layer_<f>Hz`` / ``ratio_top_layer_<f>Hz``. Empty
+    with a reason when the record after ``skip`` holds less than one period of the lowest
+    forcing frequency."""
+    from harness.analysis.layer_phase import layer_series, top_layer_rows
+    sa, sb = layer_series(run_a, progress=False), layer_series(run_b, progress=False)
+    f_low = min(float(f) for f in sa.law.f)
+    span = min(float(s.t[-1] - s.t[0]) for s in (sa, sb)) - skip
+    if f_low <= 0 or span < 1.0 / f_low:
+        return {"reason": f"record after the {skip:g} s switch-on ({span:.3g} s) is shorter "
+                          f"than one period of {f_low:g} Hz"}
+    ra, rb = top_layer_rows(sa, skip=skip), top_layer_rows(sb, skip=skip)
+    out: dict = {}
+    for a, b in zip(ra, rb):
+        pa, pb = ({"mean": r["phase_lag_rad"], "n": 1,
+                   "half_width": max(r["phase_lag_rad"] - r["ci_low"],
+                                     r["ci_high"] - r["phase_lag_rad"])} for r in (a, b))
+        out[f"dphi_top_layer_{a['f']:g}Hz"] = dict(agree(pa, pb), tau=(a["tau"], b["tau"]))
+        qa, qb = ({"mean": r["amplitude_ratio"], "n": 1,
+                   "half_width": 1.96 * r["se_ratio_noise"]} for r in (a, b))
+        out[f"ratio_top_layer_{a['f']:g}Hz"] = agree(qa, qb)
+    return out
+
+
 def crosscheck(runs_a, runs_b, names=("liggghts", "lammps"), blocks: int = 4,
-               phase: bool | None = None) -> dict:
+               phase: bool | None = None, skip: float = 1.0) -> dict:
     """``phase``: the camera chain's delta_phi (default: drum only; the layer's top grains
     move ~2 d per frame at the campaign's 100 dumps/s, too far for the linker, so the
-    layer's delta_phi is taken from the dumps, :func:`surface_lag_dem`)."""
+    layer's delta_phi is taken from the dumps, :func:`surface_lag_dem` over the whole record
+    and :func:`top_layer_lags` after ``skip`` s)."""
     from harness.dem.store import load_results
     ra = [load_results(p) for p in runs_a]
     rb = [load_results(p) for p in runs_b]
@@ -330,6 +358,11 @@ def crosscheck(runs_a, runs_b, names=("liggghts", "lammps"), blocks: int = 4,
             q[f"dphi_dem_{f:g}Hz"] = dict(agree(sa["lags"][f], sb["lags"][f]), tau=(ta, tb),
                                           continuum_linear=(float(phase_lag(ta)),
                                                             float(phase_lag(tb))))
+        tl = top_layer_lags(runs_a[0], runs_b[0], skip=skip)
+        if "reason" in tl:
+            out["top_layer_lags"] = tl["reason"]
+        else:
+            q.update(tl)
         out["h"] = float(ra[0].scene["h"])
         out["theta_deg"] = math.degrees(float(ra[0].scene["theta"]))
     else:

@@ -79,6 +79,9 @@ def register(subparsers, bench_subparsers) -> None:
                    help="finished LAMMPS run folders of the same spec")
     p.add_argument("--out", type=Path, required=True, help="folder for NAME.json + NAME.png")
     p.add_argument("--name", default="crosscheck", help="report name (default crosscheck)")
+    p.add_argument("--skip", type=float, default=1.0,
+                   help="layer: seconds of the record before the top-layer delta_phi (switch-on; "
+                        "default 1)")
     p.add_argument("--blocks", type=int, default=4, help="time blocks per run (default 4)")
     p.add_argument("--json", action="store_true", help="one JSON summary line")
     p.set_defaults(func=cmd_crosscheck)
@@ -237,7 +240,9 @@ def cmd_crosscheck(args) -> int:
     for p in [*args.liggghts, *args.lammps]:
         if not RunDir(p).is_done():
             raise InputError("RUN_DIR", str(p), "a finished run folder (status done, results.h5)")
-    res = xc.crosscheck(args.liggghts, args.lammps, blocks=args.blocks)
+    if not 0 <= args.skip < 1e4:
+        raise InputError("--skip", args.skip, "0 <= skip < 1e4 [s]")
+    res = xc.crosscheck(args.liggghts, args.lammps, blocks=args.blocks, skip=args.skip)
     data = xc.write_report(res, args.out, args.name)
     if args.json:
         from harness.cli import emit_json

@@ -265,3 +265,21 @@ def test_tracks_and_phase_run_unchanged_on_a_lammps_run(drum):
     assert abs((j["phi_drum"] - ph + math.pi) % (2 * math.pi) - math.pi) < 0.02
     assert j["ci_low"] <= j["phase_lag_rad"] <= j["ci_high"]
     assert np.isfinite(j["ci_low"]) and j["ci_high"] - j["ci_low"] < math.pi
+
+
+def test_crosscheck_top_layer_route_on_a_real_layer(layer):
+    """The engine cross-check's delta_phi route (the oscillated layer's own analysis after the
+    switch-on): a run against itself differs by exactly 0 with a finite, positive interval at
+    every forcing frequency (the two sides are the same analysis of the same data), and a
+    record too short after ``skip`` is refused with its reason, not fitted."""
+    from harness.analysis import crosscheck as xc
+    rd = layer["run_dir"]
+    out = xc.top_layer_lags(rd, rd, skip=0.1)
+    freqs = [c.frequency for c in layer["spec"].forcing.components]
+    assert sorted(out) == sorted([f"dphi_top_layer_{f:g}Hz" for f in freqs]
+                                 + [f"ratio_top_layer_{f:g}Hz" for f in freqs])
+    for v in out.values():
+        assert v["difference"] == 0.0 and v["agree"] is True
+        assert 0.0 < v["half_width"] < 10.0
+    short = xc.top_layer_lags(rd, rd, skip=0.35)
+    assert set(short) == {"reason"} and "shorter than one period" in short["reason"]
