@@ -198,6 +198,23 @@ def independence(ref: dict, variants: dict) -> list[dict]:
     return rows
 
 
+def law_band_check(law: dict, variant: dict) -> dict:
+    """A variant run against the fitted *law* rather than against the run at its angle: its
+    bulk (I, mu) point against mu(I) of the fit at that I, with the 95 % band of the bootstrap
+    laws there (percentiles) widened by the point's own 95 % error in mu. ``within_law_band``:
+    the numerics change moves the law by less than the law's own interval."""
+    I = float(variant["I_bulk"])
+    mu = float(variant["stress_ratio_bulk"])
+    b = law["bootstrap"]
+    boot = np.array([mu_of_I(I, s, m2, i0) for s, m2, i0 in zip(b["mu_s"], b["mu_2"], b["I0"])])
+    lo, hi = (float(np.percentile(boot, q)) for q in (2.5, 97.5))
+    fit = float(mu_of_I(I, law["mu_s"], law["mu_2"], law["I0"]))
+    err = 1.96 * float(variant.get("stress_ratio_bulk_err", 0.0))
+    return {"I_bulk": I, "mu": mu, "mu_law": fit, "mu_law_band95": [lo, hi],
+            "mu_point_ci95": err, "mu_minus_law": mu - fit,
+            "within_law_band": bool(lo - err <= mu <= hi + err)}
+
+
 # ---------------------------------------------------------------------------------- material
 def material_document(law: dict, d: float, rho_p: float, name: str, provenance: dict) -> dict:
     """The shared material file layout (dem_inputs/materials/*.toml)."""

@@ -145,6 +145,8 @@ def cmd_rheology(args) -> int:
             if ref is None:
                 raise InputError("--variants", name, "a run at the angle of a fitted run")
             var += rheology.independence(ref, {name: s})
+    for r in var:
+        r["law_check"] = rheology.law_band_check(law, vs[r["variant"]])
     d, rho_p = profs[0].d, profs[0].rho_p
     cmd = "drumrheo " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     extra = {"left_out_unsteady": left, "n_boot": law["n_boot"]}
@@ -193,7 +195,9 @@ def cmd_rheology(args) -> int:
         for v in var:
             print(f"  {v['variant']}: I_bulk {v['I_bulk']:.4f} vs {v['I_bulk_ref']:.4f} "
                   f"(diff {v['I_bulk_diff']:+.4f}, 95 % {v['I_bulk_diff_ci95']:.4f}: "
-                  f"{'within' if v['I_bulk_within_ci'] else 'OUTSIDE'})")
+                  f"{'within' if v['I_bulk_within_ci'] else 'OUTSIDE'}); against the law: mu "
+                  f"{v['law_check']['mu']:.4f} vs {v['law_check']['mu_law']:.4f} at its I "
+                  f"({'within' if v['law_check']['within_law_band'] else 'OUTSIDE'} the band)")
         print(f"material: {args.out}")
     return 0
 

@@ -68,3 +68,26 @@ def test_independence_verdict_uses_both_errors():
     rows = rheology.independence(ref, {"near": near, "far": far})
     assert rows[0]["I_bulk_within_ci"] and not rows[1]["I_bulk_within_ci"]
     assert rows[0]["I_bulk_diff_ci95"] == pytest.approx(1.96 * math.sqrt(2) * 0.002)
+
+
+def test_law_band_check_against_the_closed_form_law():
+    """A point on the law is inside its band; a point moved along I (the stiffer grains'
+    signature: the same mu at a smaller I) by more than the band is outside. The band is the
+    bootstrap laws' spread at that I (closed-form mu(I) of each replicate)."""
+    rng = np.random.default_rng(3)
+    law = {"mu_s": 0.30, "mu_2": 0.70, "I0": 0.60,
+           "bootstrap": {"mu_s": list(0.30 + 0.005 * rng.standard_normal(200)),
+                         "mu_2": list(0.70 + 0.005 * rng.standard_normal(200)),
+                         "I0": list(0.60 + 0.01 * rng.standard_normal(200))}}
+    I = 0.3
+    mu = float(rheology.mu_of_I(I, 0.30, 0.70, 0.60))          # 0.4333
+    on = rheology.law_band_check(law, {"I_bulk": I, "stress_ratio_bulk": mu,
+                                       "stress_ratio_bulk_err": 0.001})
+    assert on["within_law_band"] and abs(on["mu_minus_law"]) < 1e-12
+    lo, hi = on["mu_law_band95"]
+    assert lo < mu < hi and hi - lo < 0.02
+    # the same mu at I 20 % lower: mu_law there is 0.4074, 0.026 below: outside
+    off = rheology.law_band_check(law, {"I_bulk": 0.8 * I, "stress_ratio_bulk": mu,
+                                        "stress_ratio_bulk_err": 0.001})
+    assert not off["within_law_band"]
+    assert off["mu_minus_law"] == pytest.approx(mu - float(rheology.mu_of_I(0.24, 0.3, 0.7, 0.6)))
