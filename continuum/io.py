@@ -13,11 +13,14 @@ import contextlib
 import json
 import math
 import os
+import threading
 from pathlib import Path
 
 
 def _tmp_name(path: Path) -> Path:
-    return path.with_name(f".{path.name}.tmp{os.getpid()}")
+    # process *and* thread: two threads of one process writing the same file (a sweep's
+    # done-callbacks and its final save) must not rename each other's temporary away
+    return path.with_name(f".{path.name}.tmp{os.getpid()}.{threading.get_ident()}")
 
 
 @contextlib.contextmanager

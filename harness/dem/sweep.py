@@ -251,7 +251,8 @@ def run_sweep(sweep: Sweep, runs_dir: str | Path = "runs", jobs: int = 1, nprocs
         f.exception()
     ex.shutdown()
     bar.close()
-    save()
+    with lock:              # a done-callback may still be saving on the executor's thread
+        save()
     n_done = sum(r["state"] == "done" for r in rows)
     return {"sweep": sweep.name, "engine": engine, "sweep_dir": str(root),
             "executor": getattr(ex, "kind", type(ex).__name__), "n_runs": len(rows),

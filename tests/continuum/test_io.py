@@ -1,4 +1,4 @@
-"""The one atomic PNG writer every layer uses."""
+"""The atomic writers every layer uses (PNG, text)."""
 import matplotlib
 
 matplotlib.use("Agg")
@@ -40,3 +40,31 @@ def test_atomic_write_leaves_nothing_half_written(tmp_path):
     atomic_write_text(p, "one")
     atomic_write_text(p, "two")
     assert p.read_text() == "two" and [q.name for q in p.parent.iterdir()] == ["x.txt"]
+
+
+def test_atomic_writes_from_two_threads_of_one_process_do_not_collide(tmp_path):
+    """A sweep saves its manifest from the executor's done-callback thread and from the
+    driver thread. With one temporary name per process the second rename found its
+    temporary already renamed away (FileNotFoundError, seen in CI); now each thread has its
+    own, so every write lands whole and the file is always one of the writes."""
+    import threading
+    from continuum.io import atomic_write_text
+    target = tmp_path / "sweep.json"
+    texts = {f"writer {k}\n" * 200 for k in range(2)}
+    errors = []
+
+    def writer(text):
+        try:
+            for _ in range(300):
+                atomic_write_text(target, text)
+        except Exception as exc:      # noqa: BLE001 - the failure is what is tested
+            errors.append(exc)
+
+    ts = [threading.Thread(target=writer, args=(t,)) for t in texts]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join()
+    assert errors == []
+    assert target.read_text() in texts
+    assert not list(tmp_path.glob(".sweep.json.tmp*"))
