@@ -215,6 +215,34 @@ def law_band_check(law: dict, variant: dict) -> dict:
             "within_law_band": bool(lo - err <= mu <= hi + err)}
 
 
+def stiffness_series(points: list[dict]) -> dict:
+    """I_bulk at one angle for Young's moduli in a geometric series E0, rE0, r^2E0 (the same
+    grains otherwise): the consecutive differences, whether each step moves I by less than its
+    95 % interval, and a Richardson estimate of the stiff limit. With I(E) = I_inf + c E^-p,
+    p = ln(D1/D2)/ln r from the two differences D1 = I(E0) - I(rE0), D2 = I(rE0) - I(r^2E0),
+    and I_inf = I(r^2E0) - D2/(r^p - 1). ``points``: dicts with E, I_bulk, I_bulk_err."""
+    pts = sorted(points, key=lambda q: q["E"])
+    steps = []
+    for a, b in zip(pts, pts[1:]):
+        diff = b["I_bulk"] - a["I_bulk"]
+        half = 1.96 * math.hypot(a["I_bulk_err"], b["I_bulk_err"])
+        steps.append({"E_from": a["E"], "E_to": b["E"], "I_diff": diff,
+                      "I_diff_rel": diff / a["I_bulk"], "I_diff_ci95": half,
+                      "within_ci": bool(abs(diff) <= half)})
+    out = {"E": [q["E"] for q in pts], "I_bulk": [q["I_bulk"] for q in pts],
+           "I_bulk_err": [q["I_bulk_err"] for q in pts], "steps": steps,
+           "order_p": None, "I_stiff_limit": None}
+    if len(pts) == 3:
+        r1, r2 = pts[1]["E"] / pts[0]["E"], pts[2]["E"] / pts[1]["E"]
+        d1, d2 = -steps[0]["I_diff"], -steps[1]["I_diff"]
+        # Richardson needs a geometric series and monotone convergence (same-sign, shrinking)
+        if abs(r1 / r2 - 1.0) < 1e-6 and d1 * d2 > 0 and abs(d2) < abs(d1):
+            p = math.log(d1 / d2) / math.log(r1)
+            out["order_p"] = p
+            out["I_stiff_limit"] = pts[2]["I_bulk"] - d2 / (r1 ** p - 1.0)
+    return out
+
+
 # ---------------------------------------------------------------------------------- material
 def material_document(law: dict, d: float, rho_p: float, name: str, provenance: dict) -> dict:
     """The shared material file layout (dem_inputs/materials/*.toml)."""

@@ -147,6 +147,7 @@ def cmd_rheology(args) -> int:
             var += rheology.independence(ref, {name: s})
     for r in var:
         r["law_check"] = rheology.law_band_check(law, vs[r["variant"]])
+    stiff = _stiffness_series(sums, args.variants, vs if args.variants else {})
     d, rho_p = profs[0].d, profs[0].rho_p
     cmd = "drumrheo " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     extra = {"left_out_unsteady": left, "n_boot": law["n_boot"]}
@@ -172,7 +173,8 @@ def cmd_rheology(args) -> int:
                                  if k not in ("points", "bootstrap")} if half else None),
             "runs": [{k: v for k, v in s.items() if k not in ("frame", "bulk_rule")}
                      for s in sums],
-            "bagnold": bag, "independence": var, "left_out_unsteady": left,
+            "bagnold": bag, "independence": var, "stiffness_series": stiff,
+            "left_out_unsteady": left,
             "record_length": rheology.record_length(profs),
             "cost": [rheology.run_cost(r) for r in list(args.runs) + list(args.variants)],
             "command": cmd})
@@ -198,8 +200,44 @@ def cmd_rheology(args) -> int:
                   f"{'within' if v['I_bulk_within_ci'] else 'OUTSIDE'}); against the law: mu "
                   f"{v['law_check']['mu']:.4f} vs {v['law_check']['mu_law']:.4f} at its I "
                   f"({'within' if v['law_check']['within_law_band'] else 'OUTSIDE'} the band)")
+        for st in stiff:
+            lim = st["I_stiff_limit"]
+            print(f"  stiffness series {st['theta_deg']:.2f} deg: E "
+                  + ", ".join(f"{e:.3g}" for e in st["E"]) + ": I_bulk "
+                  + ", ".join(f"{i:.4f}" for i in st["I_bulk"])
+                  + (f"; order {st['order_p']:.2f}, stiff limit {lim:.4f}" if lim else ""))
         print(f"material: {args.out}")
     return 0
+
+
+def _stiffness_series(sums: list, variants: list, vs: dict) -> list:
+    """Each angle where variants differ from the fitted run in Young's modulus alone: the
+    series I_bulk(E) (harness.analysis.rheology.stiffness_series)."""
+    from harness.analysis import rheology
+    from harness.dem.store import load_results
+
+    def grains(run):
+        return load_results(Path(run)).scene.get("grains", {})
+
+    out = []
+    for ref in sums:
+        g0 = grains(ref["run_dir"])
+        pts = [{"E": g0["youngs_modulus"], "I_bulk": ref["I_bulk"],
+                "I_bulk_err": ref["I_bulk_err"], "run_dir": ref["run_dir"]}]
+        for v in variants:
+            s = vs[str(v)]
+            g = grains(v)
+            if round(s["theta_deg"], 3) != round(ref["theta_deg"], 3):
+                continue
+            same = all(g.get(k) == g0.get(k) for k in set(g) | set(g0)
+                       if k not in ("youngs_modulus", "softening"))
+            if same and g.get("youngs_modulus") != g0.get("youngs_modulus"):
+                pts.append({"E": g["youngs_modulus"], "I_bulk": s["I_bulk"],
+                            "I_bulk_err": s["I_bulk_err"], "run_dir": str(v)})
+        if len(pts) > 1:
+            out.append(dict(rheology.stiffness_series(pts), theta_deg=ref["theta_deg"],
+                            runs=[q["run_dir"] for q in sorted(pts, key=lambda q: q["E"])]))
+    return out
 
 
 def _ci(c) -> str:

@@ -91,3 +91,22 @@ def test_law_band_check_against_the_closed_form_law():
                                         "stress_ratio_bulk_err": 0.001})
     assert not off["within_law_band"]
     assert off["mu_minus_law"] == pytest.approx(mu - float(rheology.mu_of_I(0.24, 0.3, 0.7, 0.6)))
+
+
+def test_stiffness_series_recovers_the_closed_form_stiff_limit():
+    """I(E) = I_inf + c E^-p on E0, 4 E0, 16 E0: Richardson's estimate gives p and I_inf back
+    exactly; a step larger than its interval is flagged, a small one is not."""
+    I_inf, c, p = 0.26, 0.0484 * 5e6 ** 0.4, 0.4
+    pts = [{"E": E, "I_bulk": I_inf + c * E ** -p, "I_bulk_err": 0.0015}
+           for E in (8e7, 5e6, 2e7)]                         # any order
+    s = rheology.stiffness_series(pts)
+    assert s["E"] == [5e6, 2e7, 8e7]
+    assert s["order_p"] == pytest.approx(p, rel=1e-9)
+    assert s["I_stiff_limit"] == pytest.approx(I_inf, rel=1e-9)
+    d1, d2 = (st["I_diff"] for st in s["steps"])
+    assert d1 == pytest.approx(-0.0484 * (1 - 4 ** -p), rel=1e-9)       # -0.0206
+    assert not s["steps"][0]["within_ci"]                    # 0.0206 > 1.96 sqrt(2) 0.0015
+    assert s["steps"][1]["within_ci"] is (abs(d2) <= 1.96 * math.sqrt(2) * 0.0015)
+    # not converging (the second step larger): no extrapolation
+    bad = [dict(pts[0]), dict(pts[1]), dict(pts[2], I_bulk=pts[2]["I_bulk"] + 0.05)]
+    assert rheology.stiffness_series(bad)["I_stiff_limit"] is None
