@@ -329,11 +329,13 @@ def _mean_u(s: dict) -> float:
 
 def compute_layer_profiles(run_dir, kernel=None, dz: float | None = None,
                            n_blocks: int | None = None, skip: float = 0.0,
-                           progress: bool = False) -> LayerProfiles:
+                           progress: bool = False, bulk_base: float = 3.0,
+                           bulk_surface: float = 2.0) -> LayerProfiles:
     """Coarse-grain a finished layer run (results.h5 with /contacts) over its whole record
     (after ``skip`` s): grain fields from every dump, contact stress from every contact
     snapshot, both split into ``n_blocks`` equal time blocks (None: :func:`auto_blocks`,
-    blocks of at least 2 tau_int of the layer's mean velocity, 4 to 10 of them)."""
+    blocks of at least 2 tau_int of the layer's mean velocity, 4 to 10 of them). The bulk
+    is ``bulk_base`` d above the base to ``bulk_surface`` d below the surface."""
     from tqdm import tqdm
     from harness.dem.store import load_results
     r = load_results(run_dir)
@@ -430,7 +432,8 @@ def compute_layer_profiles(run_dir, kernel=None, dz: float | None = None,
                          grain_volume_per_area=vol0 / area)
     mean = prof.mean_fields()
     z_s, phi_ref = _surface(z, mean["phi"], d)
-    bulk = (z >= 3 * d) & (z <= z_s - 2 * d)
+    lo, hi = bulk_base * d, z_s - bulk_surface * d
+    bulk = (z >= lo) & (z <= hi)
     # time correlation of the collective motion and of the bulk contact stress ratio
     t_series, u_series = np.array(t_series), np.array(u_series)
     ddt = float(np.median(np.diff(t_series))) if len(t_series) > 1 else float("nan")
@@ -440,16 +443,17 @@ def compute_layer_profiles(run_dir, kernel=None, dz: float | None = None,
         if bulk.any() else np.zeros(0)
     prof.info = {
         "run_dir": str(run_dir), "spec_digest": r.spec_digest, "z_surface": z_s,
-        "phi_ref": phi_ref, "bulk": [3 * d, z_s - 2 * d],
-        "bulk_rule": "3 d above the base (z = 0: the highest base centre) to 2 d below the "
-                     "surface z_s (phi = half its bulk value)",
+        "phi_ref": phi_ref, "bulk": [lo, hi],
+        "bulk_rule": f"{bulk_base:g} d above the base (z = 0: the highest base centre) to "
+                     f"{bulk_surface:g} d below the surface z_s (phi = half its bulk value)",
         "n_dumps": len(kd), "n_contact_snapshots": len(kc), "record": [tmin, tmax],
         "block_s": (tmax - tmin) / n_blocks, "dump_interval": ddt, "contact_interval": cdt,
         "blocks_rule": ("auto: blocks >= 2 tau_int of the mean velocity, 4-10"
                         if tau_auto is not None else "given"),
         "t": t_series, "u_mean": u_series,
         "tau_int_u": integrated_autocorrelation_time(u_series, ddt),
-        "tau_int_stress_ratio": integrated_autocorrelation_time(ratio_series, cdt),
+        "tau_int_stress_ratio": (integrated_autocorrelation_time(ratio_series, cdt)
+                                 if len(ratio_series) > 1 else float("nan")),
         "markers": r.attrs.get("markers", {}), "spec_toml": r.attrs.get("spec_toml", ""),
         "drumrheo_commit": r.attrs.get("drumrheo_commit", ""),
     }

@@ -116,6 +116,34 @@ def continuum_at_forcing(run_dir, law, u_top: float, theta: float, h: float, d: 
     return out
 
 
+def continuum_for_summary(summary: dict, material, solver: str = "periodic") -> list[dict]:
+    """The finite-amplitude continuum of every run of a layer ``summary`` (``compare``'s
+    summary.json, ``runs`` with their theta, h, d, measured u_top and the spec's forcing) under
+    ``material``, without the raw runs: the continuum depends on nothing else. One entry per
+    (run, component): the stored ``phase_lag_continuum_rad`` and amplitude ratio beside the
+    new ones. With the material the summary was made with it gives the stored values back."""
+    from harness.analysis.layer_phase import BaseLaw
+    from continuum.material import load_material
+    mat = load_material(material) if not hasattr(material, "layer") else material
+    out = []
+    for r in summary["runs"]:
+        comps = r["spec"]["forcing"]["components"]
+        law = BaseLaw(tuple(float(c["amplitude"]) for c in comps),
+                      tuple(float(c["frequency"]) for c in comps),
+                      tuple(float(c.get("phase", 0.0)) for c in comps))
+        c = continuum_at_forcing(r["run_dir"], law, r["u_top"], math.radians(r["theta_deg"]),
+                                 r["h"], r["d"], material=mat, solver=solver)
+        old = r["continuum"]
+        for k, f in enumerate(law.f):
+            out.append({"run": r["run"], "f": float(f), "tau": c["tau"][k],
+                        "phase_lag_continuum_rad": c["phase_lag_rad"][k],
+                        "amplitude_ratio_continuum": c["amplitude_ratio"][k],
+                        "stored_phase_lag_continuum_rad": old["phase_lag_rad"][k],
+                        "stored_amplitude_ratio_continuum": old["amplitude_ratio"][k],
+                        "shift_rad": c["phase_lag_rad"][k] - old["phase_lag_rad"][k]})
+    return out
+
+
 # --- one run ------------------------------------------------------------------------------------
 def _wider(r):
     lo = np.nanmin([r.get("ci_low", np.nan), r.get("ci_noise_low", np.nan)])

@@ -26,6 +26,10 @@ def _cg_options(p) -> None:
                         "of the layer's mean velocity, 4 to 10 of them)")
     p.add_argument("--skip", type=float, default=0.0,
                    help="seconds of the record left out at its start (default 0)")
+    p.add_argument("--bulk-base", type=float, default=3.0, metavar="D",
+                   help="the bulk starts D grain diameters above the base (default 3)")
+    p.add_argument("--bulk-surface", type=float, default=2.0, metavar="D",
+                   help="the bulk ends D grain diameters below the surface (default 2)")
 
 
 def register(subparsers, bench_subparsers) -> None:
@@ -67,11 +71,16 @@ def _profiles(run: Path, args):
         raise InputError("--width", args.width, "width > 0 [grain diameters]")
     if args.blocks is not None and args.blocks < 3:
         raise InputError("--blocks", args.blocks, "an integer >= 3")
+    for opt, v in (("--bulk-base", args.bulk_base), ("--bulk-surface", args.bulk_surface)):
+        if not (math.isfinite(v) and v >= 0):
+            raise InputError(opt, v, "a distance >= 0 [grain diameters]")
     from harness.dem.store import load_results
     d = float(max(load_results(run).scene.get("grains", {}).get("diameters", [0.002])))
     kern = coarse.make_kernel(args.kernel, args.width * d)
     return coarse.compute_layer_profiles(run, kern, n_blocks=args.blocks, skip=args.skip,
-                                         progress=not getattr(args, "json", False))
+                                         progress=not getattr(args, "json", False),
+                                         bulk_base=args.bulk_base,
+                                         bulk_surface=args.bulk_surface)
 
 
 def cmd_profiles(args) -> int:
@@ -115,6 +124,11 @@ def cmd_rheology(args) -> int:
     profs, sums, left = [], [], []
     for run in args.runs:
         p = _profiles(run, args)
+        if not coarse.bulk_mask(p).any():
+            raise InputError("--bulk-base/--bulk-surface",
+                             f"{args.bulk_base:g} d / {args.bulk_surface:g} d",
+                             f"a bulk inside {run} (its surface is "
+                             f"{p.info['z_surface'] / p.d:.1f} d above the base)")
         s = coarse.summary(p)
         sums.append(s)
         if s["steady"] or args.include_unsteady:

@@ -97,6 +97,22 @@ def test_rheology_cli_writes_the_material_and_the_json_contract(steady_run, tmp_
     assert t["provenance"]["runs"][0]["spec_digest"]
 
 
+def test_bulk_options_move_the_bulk_and_an_empty_bulk_is_one_line(steady_run, tmp_path):
+    out = subprocess.run(DRUMRHEO + ["profiles", str(steady_run), "--json", "--blocks", "8",
+                                     "--bulk-base", "5", "--bulk-surface", "3"],
+                         capture_output=True, text=True, check=True, cwd=REPO)
+    s = json.loads(out.stdout.splitlines()[-1])
+    d = 0.004
+    assert s["bulk"][0] == pytest.approx(5 * d) and s["bulk"][1] == pytest.approx(s["h"] - 3 * d)
+    assert s["bulk_rule"].startswith("5 d above the base") and "3 d below" in s["bulk_rule"]
+    bad = subprocess.run(DRUMRHEO + ["rheology", str(steady_run), "--out",
+                                     str(tmp_path / "x.toml"), "--bulk-base", "50", "--json"],
+                         capture_output=True, text=True, cwd=REPO)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1, bad.stderr
+    assert "--bulk-base" in bad.stderr and "Traceback" not in bad.stderr
+    assert not (tmp_path / "x.toml").exists()
+
+
 def test_bad_input_one_line_before_any_work(tmp_path):
     out = subprocess.run(DRUMRHEO + ["profiles", str(tmp_path), "--json"],
                          capture_output=True, text=True, cwd=REPO)

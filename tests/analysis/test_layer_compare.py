@@ -137,3 +137,22 @@ def test_continuum_at_forcing_small_amplitude_is_the_closed_form(tmp_path):
     assert c["phase_lag_rad"][0] == pytest.approx(float(linear.phase_lag(0.5)), abs=2e-3)
     assert c["amplitude_ratio"][0] == pytest.approx(float(linear.amplitude_ratio(0.5)), abs=2e-3)
     assert c["finite_amplitude"]["mu_s"] == 0.38
+
+
+def test_continuum_for_summary_gives_the_committed_continuum_back():
+    """The continuum column of a committed layer summary depends only on what the summary
+    stores (theta, h, d, measured u_top, the spec's forcing) and the material: re-evaluated
+    from the summary alone with the material it was made with, it is the value the full
+    compare path wrote from the raw run (independent: that path read the run's results.h5)."""
+    import json
+    from harness.analysis.layer_compare import continuum_for_summary
+    root = Path(__file__).resolve().parents[2]
+    s = json.loads((root / "dem_inputs/campaigns/layer-dphi/precise/summary.json").read_text())
+    run = next(r for r in s["runs"] if r["run"] == "001-theta0.471239")        # 27 deg
+    out = continuum_for_summary({"runs": [run]},
+                                root / "dem_inputs/materials/glass-2mm-5runs.toml")
+    assert [round(x["f"], 6) for x in out] == [0.333333, 1.0, 3.0, 5.0]
+    for x in out:
+        assert abs(x["shift_rad"]) < 1e-9
+        assert x["amplitude_ratio_continuum"] == pytest.approx(
+            x["stored_amplitude_ratio_continuum"], abs=1e-9)
