@@ -144,6 +144,24 @@ def continuum_for_summary(summary: dict, material, solver: str = "periodic") -> 
     return out
 
 
+def write_law_update(summary_path, material, out_path) -> dict:
+    """A committed layer summary against another material file: its top-layer rows with the
+    continuum re-evaluated (:func:`continuum_for_summary`) and DEM - continuum, as JSON."""
+    s = json.loads(Path(summary_path).read_text())
+    top = {(x["run"], round(x["f"], 6)): x for x in s["rows"] if x["source"] == "top_layer"}
+    rows = continuum_for_summary(s, material)
+    for x in rows:
+        t = top[(x["run"], round(x["f"], 6))]
+        x.update(phase_lag_rad=t["phase_lag_rad"], ci_low=t["ci_low"], ci_high=t["ci_high"],
+                 dem_minus_continuum_rad=t["phase_lag_rad"] - x["phase_lag_continuum_rad"])
+    doc = {"summary": str(summary_path), "material_file": str(material),
+           "source": "top_layer rows of the summary; the continuum re-evaluated from the "
+                     "summary alone (harness.analysis.layer_compare.continuum_for_summary)",
+           "rows": rows}
+    write_json(out_path, doc)
+    return doc
+
+
 # --- one run ------------------------------------------------------------------------------------
 def _wider(r):
     lo = np.nanmin([r.get("ci_low", np.nan), r.get("ci_noise_low", np.nan)])
