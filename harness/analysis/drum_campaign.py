@@ -100,10 +100,9 @@ def top_layer_means(res, K: int, top_depth: float, progress: bool) -> dict:
     from harness.tracks.flowstate import fit_surface
     ux, us, nt, th = (np.full(K, np.nan) for _ in range(4))
     d_mean = float("nan")
+    from harness.dem.store import iter_dumps
     # positions, velocities and radii only, the file opened once (Results.dumps)
-    many = getattr(res, "dumps", None)
-    rng = dump_range(K, progress, "top layer")
-    it = many(rng, ("pos", "vel", "radius")) if many else (res.dump(k) for k in rng)
+    it = iter_dumps(res, dump_range(K, progress, "top layer"), ("pos", "vel", "radius"))
     for k, dmp in zip(range(K), it):
         pos, vel, r = dmp["pos"], dmp["vel"], dmp["radius"]
         if k == 0:

@@ -54,14 +54,9 @@ def _record_index(results, skip: float, stride: int) -> np.ndarray:
 
 
 def _dumps(results, idx):
-    """Dumps ``idx`` (pos, vel, radius, time), the file opened once for a real run
-    (``Results.dumps``)."""
-    many = getattr(results, "dumps", None)
-    if many is not None:
-        yield from many(idx, ("pos", "vel", "radius"))
-        return
-    for k in idx:
-        yield results.dump(int(k))
+    """Dumps ``idx`` (pos, vel, radius, time), the file opened once for a real run."""
+    from harness.dem.store import iter_dumps
+    return iter_dumps(results, idx, ("pos", "vel", "radius"))
 
 
 def _geometry(results):

@@ -77,10 +77,15 @@ def _profiles(run: Path, args):
     from harness.dem.store import load_results
     d = float(max(load_results(run).scene.get("grains", {}).get("diameters", [0.002])))
     kern = coarse.make_kernel(args.kernel, args.width * d)
-    return coarse.compute_layer_profiles(run, kern, n_blocks=args.blocks, skip=args.skip,
-                                         progress=not getattr(args, "json", False),
-                                         bulk_base=args.bulk_base,
-                                         bulk_surface=args.bulk_surface)
+    p = coarse.compute_layer_profiles(run, kern, n_blocks=args.blocks, skip=args.skip,
+                                      progress=not getattr(args, "json", False),
+                                      bulk_base=args.bulk_base, bulk_surface=args.bulk_surface)
+    if not coarse.bulk_mask(p).any():     # its surface is known only now
+        raise InputError("--bulk-base/--bulk-surface",
+                         f"{args.bulk_base:g} d / {args.bulk_surface:g} d",
+                         f"a bulk inside {run} (its surface is "
+                         f"{p.info['z_surface'] / p.d:.1f} d above the base)")
+    return p
 
 
 def cmd_profiles(args) -> int:
@@ -124,11 +129,6 @@ def cmd_rheology(args) -> int:
     profs, sums, left = [], [], []
     for run in args.runs:
         p = _profiles(run, args)
-        if not coarse.bulk_mask(p).any():
-            raise InputError("--bulk-base/--bulk-surface",
-                             f"{args.bulk_base:g} d / {args.bulk_surface:g} d",
-                             f"a bulk inside {run} (its surface is "
-                             f"{p.info['z_surface'] / p.d:.1f} d above the base)")
         s = coarse.summary(p)
         sums.append(s)
         if s["steady"] or args.include_unsteady:
@@ -233,16 +233,20 @@ def _stiffness_series(sums: list, variants: list, vs: dict) -> list:
     def grains(run):
         return load_results(Path(run)).scene.get("grains", {})
 
+    def angle(s):
+        return round(s["theta_deg"], 3)
+
+    g_var = {str(v): grains(v) for v in variants}         # each run's file read once
     out = []
     for ref in sums:
+        at = [v for v in variants if angle(vs[str(v)]) == angle(ref)]
+        if not at:
+            continue
         g0 = grains(ref["run_dir"])
         pts = [{"E": g0["youngs_modulus"], "I_bulk": ref["I_bulk"],
                 "I_bulk_err": ref["I_bulk_err"], "run_dir": ref["run_dir"]}]
-        for v in variants:
-            s = vs[str(v)]
-            g = grains(v)
-            if round(s["theta_deg"], 3) != round(ref["theta_deg"], 3):
-                continue
+        for v in at:
+            s, g = vs[str(v)], g_var[str(v)]
             same = all(g.get(k) == g0.get(k) for k in set(g) | set(g0)
                        if k not in ("youngs_modulus", "softening"))
             if same and g.get("youngs_modulus") != g0.get("youngs_modulus"):

@@ -396,15 +396,7 @@ class Results:
         return self.attrs.get("spec_digest", "")
 
     def dump(self, k: int) -> dict:
-        import h5py
-        if not -len(self) <= k < len(self):
-            raise IndexError(f"dump {k} of {len(self)}")
-        k %= len(self)
-        a, b = int(self.offsets[k]), int(self.offsets[k + 1])
-        with h5py.File(self.path, "r") as f:
-            out = {n: f[f"particles/{n}"][a:b] for n, _, _ in _PARTICLE_SETS}
-        out["time"], out["step"] = float(self.time[k]), int(self.step[k])
-        return out
+        return next(self.dumps([k]))
 
     def contacts(self, k: int) -> dict:
         """Contact snapshot k: {"pos_i", "pos_j", "id", "force", "time", "step"} (see
@@ -421,8 +413,7 @@ class Results:
         return out
 
     def frames(self) -> Iterator[dict]:
-        for k in range(len(self)):
-            yield self.dump(k)
+        return self.dumps(range(len(self)))
 
     def dumps(self, idx, names=None) -> Iterator[dict]:
         """Dumps ``idx`` as :meth:`dump` gives them, the file opened once and only the particle
@@ -442,6 +433,15 @@ class Results:
                 out = {n: v[a:b] for n, v in sets.items()}
                 out["time"], out["step"] = float(self.time[k]), int(self.step[k])
                 yield out
+
+
+def iter_dumps(results, idx, names=None) -> Iterator[dict]:
+    """Dumps ``idx`` of ``results``: :meth:`Results.dumps` (the file opened once, only the
+    sets ``names``) when it has it, else its ``dump`` per index (hand-built results in tests)."""
+    many = getattr(results, "dumps", None)
+    if many is not None:
+        return many(idx, names)
+    return (results.dump(int(k)) for k in idx)
 
 
 def load_results(run_dir: str | Path) -> Results:

@@ -326,9 +326,8 @@ def record_fits(results, idx) -> list:
     """The free-surface line (:func:`fit_surface`) of each record dump ``idx`` (positions and
     radii only, through ``results.dumps`` when it has it: 1200 dumps of 4500 grains in 0.6 s
     instead of 2.4 s)."""
-    many = getattr(results, "dumps", None)
-    it = many(idx, ("pos", "radius")) if many else (results.dump(int(k)) for k in idx)
-    return [fit_surface(d["pos"], d["radius"]) for d in it]
+    from harness.dem.store import iter_dumps
+    return [fit_surface(d["pos"], d["radius"]) for d in iter_dumps(results, idx, ("pos", "radius"))]
 
 
 def surface_of_fits(fits: list, axis: bool = False, blocks: int = ANGLE_BLOCKS):

@@ -105,8 +105,15 @@ def test_stiffness_series_recovers_the_closed_form_stiff_limit():
     assert s["I_stiff_limit"] == pytest.approx(I_inf, rel=1e-9)
     d1, d2 = (st["I_diff"] for st in s["steps"])
     assert d1 == pytest.approx(-0.0484 * (1 - 4 ** -p), rel=1e-9)       # -0.0206
+    assert d2 == pytest.approx(-0.0484 * (4 ** -p - 16 ** -p), rel=1e-9)   # -0.0118
     assert not s["steps"][0]["within_ci"]                    # 0.0206 > 1.96 sqrt(2) 0.0015
-    assert s["steps"][1]["within_ci"] is (abs(d2) <= 1.96 * math.sqrt(2) * 0.0015)
+    assert not s["steps"][1]["within_ci"]                    # 0.0118 > 0.0042
+    # the stiffest point 10x less certain: its step (0.0118) is inside 1.96 sqrt(0.0015^2 +
+    # 0.01^2) = 0.0198, and only that step's interval widens
+    loose = rheology.stiffness_series([dict(q, I_bulk_err=0.01) if q["E"] == 8e7 else q
+                                       for q in pts])
+    assert [st["within_ci"] for st in loose["steps"]] == [False, True]
+    assert loose["steps"][1]["I_diff_ci95"] == pytest.approx(1.96 * math.hypot(0.0015, 0.01))
     # not converging (the second step larger): no extrapolation
     bad = [dict(pts[0]), dict(pts[1]), dict(pts[2], I_bulk=pts[2]["I_bulk"] + 0.05)]
     assert rheology.stiffness_series(bad)["I_stiff_limit"] is None
