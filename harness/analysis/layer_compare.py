@@ -384,6 +384,40 @@ def spec_change(base: dict, other: dict) -> str:
     return "; ".join(diffs) if diffs else "none"
 
 
+def lag_at_tau(curve, tau_from: float, lag_from: float, tau_to: float) -> float:
+    """δφ carried from tau_from to tau_to along a measured curve's shape: log δφ against log τ
+    interpolated piecewise-linearly through ``curve`` [(tau, lag), ...] (extrapolated by the end
+    segments), anchored at (tau_from, lag_from). Exact for a power law δφ ∝ τ^s. A numerics
+    change that moves u_top moves τ = t_η f with it; comparing δφ at one τ needs this."""
+    pts = sorted((float(t), float(y)) for t, y in curve if t > 0 and y > 0)
+    if len(pts) < 2 or lag_from <= 0 or tau_from <= 0 or tau_to <= 0:
+        return float("nan")
+    lt, ly = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+
+    def L(x):
+        x = math.log(x)
+        k = int(np.clip(np.searchsorted(lt, x) - 1, 0, len(lt) - 2))
+        return ly[k] + (ly[k + 1] - ly[k]) * (x - lt[k]) / (lt[k + 1] - lt[k])
+    return float(lag_from * math.exp(L(tau_to) - L(tau_from)))
+
+
+def matched_tau(entry: dict, baseline_rows: list[dict]) -> dict:
+    """The shift of an independence entry at one τ: the baseline's δφ carried to the changed
+    run's τ along the baseline's own top-layer δφ(τ) (``lag_at_tau``), against the same
+    interval of the difference."""
+    top = [r for r in baseline_rows if r["source"] == "top_layer"]
+    b = next(r for r in top if r["f"] == entry["f"])
+    at = lag_at_tau([(r["tau"], r["phase_lag_rad"]) for r in top], b["tau"],
+                    entry["baseline_phase_lag_rad"], entry["tau"])
+    if not math.isfinite(at):             # a curve of one point has no shape to carry along
+        return {"baseline_tau": b["tau"], "baseline_phase_lag_at_tau_rad": None,
+                "shift_at_tau_rad": None, "within_ci_at_tau": None}
+    shift = entry["phase_lag_rad"] - at
+    return {"baseline_tau": b["tau"], "baseline_phase_lag_at_tau_rad": at,
+            "shift_at_tau_rad": shift,
+            "within_ci_at_tau": bool(abs(shift) <= entry["ci_of_difference_half_rad"])}
+
+
 def independence(results: list[dict], baseline: str, baseline_rows_for=None) -> list[dict]:
     """One entry per (changed run, component) of the top layer against the baseline run.
     ``baseline_rows_for(length_s)``: the baseline's top-layer rows over a window of that
@@ -415,7 +449,25 @@ def independence(results: list[dict], baseline: str, baseline_rows_for=None) -> 
                         "shift_rad": x["phase_lag_rad"] - b["phase_lag_rad"],
                         "within_ci": abs(x["phase_lag_rad"] - b["phase_lag_rad"]) <= half,
                         "ci_of_difference_half_rad": half})
+            out[-1].update(matched_tau(out[-1], base["rows"]))
     return out
+
+
+def write_matched_tau(summary_path, baseline: str, out_path=None) -> list[dict]:
+    """Fill the independence entries of a committed layer summary with their shift at one τ
+    (``matched_tau``), from the summary alone: ``baseline`` names the run whose rows give the
+    δφ(τ) shape. Written to ``out_path``, or in place (the summary's own indentation kept)."""
+    path = Path(summary_path)
+    text = path.read_text()
+    s = json.loads(text)
+    rows = [r for r in s["rows"] if r["run"] == baseline]
+    if not rows:
+        raise InputError("baseline", baseline, f"a run of {summary_path}")
+    for e in s["independence"]:
+        e.update(matched_tau(e, rows))
+    indent = 1 if text.startswith('{\n "') else 2
+    write_json(out_path or path, s, indent=indent)
+    return s["independence"]
 
 
 # --- figures ----------------------------------------------------------------------------------
@@ -577,11 +629,16 @@ def markdown(summary: dict) -> str:
         L.append("")
     if summary.get("independence"):
         L += ["## Numerics independence (top layer)", "",
-              "| change | f [Hz] | δφ [rad] | 95 % CI | baseline δφ | shift | within CI |", "|---|---|---|---|---|---|---|"]
+              "| change | f [Hz] | δφ [rad] | 95 % CI | baseline δφ | shift | within CI "
+              "| shift at the run's τ | within |", "|---|---|---|---|---|---|---|---|---|"]
         for x in summary["independence"]:
+            at = x.get("shift_at_tau_rad")
+            at_s = "—" if at is None else f"{at:+.3f}"
+            w = x.get("within_ci_at_tau")
             L.append(f"| {x['change']} | {x['f']:.4g} | {x['phase_lag_rad']:.3f} | [{x['ci_low']:.3f}, "
                      f"{x['ci_high']:.3f}] | {x['baseline_phase_lag_rad']:.3f} | {x['shift_rad']:+.3f} | "
-                     f"{'yes' if x['within_ci'] else 'NO'} |")
+                     f"{'yes' if x['within_ci'] else 'NO'} | {at_s} | "
+                     f"{'—' if w is None else ('yes' if w else 'NO')} |")
         L.append("")
     L += ["## Figures", ""] + [f"![{k}]({Path(p).name})" for k, p in summary["figures"].items()] + [""]
     return "\n".join(L)

@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.analysis.layer_compare import ROW_KEYS, independence, spec_change
+from harness.analysis.layer_compare import (ROW_KEYS, independence, lag_at_tau, spec_change,
+                                            write_matched_tau)
 
 REPO = Path(__file__).resolve().parents[2]
 EX = REPO / "dem_inputs" / "examples"
@@ -115,6 +116,48 @@ def test_independence_entries():
     assert x["baseline_phase_lag_rad"] == 1.00 and x["phase_lag_rad"] == 1.02
     assert x["ci_of_difference_half_rad"] == pytest.approx(math.hypot(0.1, 0.1) / 2)
     assert x["within_ci"]
+    assert x["shift_at_tau_rad"] is None            # one frequency: no δφ(τ) shape to carry along
+
+
+def test_independence_at_one_tau_follows_the_baselines_curve(tmp_path):
+    """A change that only slows the flow (τ 7 % lower at every f) and leaves δφ(τ) alone: on a
+    power law δφ = 1.2 τ^0.8 (log-log interpolation is exact there) the raw shift is large and
+    outside the interval, the shift at one τ is zero; a true 0.1 rad offset stays 0.1."""
+    taus = [0.09, 0.27, 0.8, 1.3]
+    curve = lambda t: 1.2 * t ** 0.8
+
+    def run(name, scale, offset, E):
+        return {"run": name, "run_dir": name, "theta_deg": 25.0,
+                "spec": {"grains": {"youngs_modulus": E}},
+                "rows": [{"source": "top_layer", "f": f, "tau": t * scale,
+                          "phase_lag_rad": curve(t * scale) + offset,
+                          "ci_low": curve(t * scale) + offset - 0.01,
+                          "ci_high": curve(t * scale) + offset + 0.01}
+                         for f, t in zip((1 / 3, 1.0, 3.0, 5.0), taus)]}
+    for offset, expect in ((0.0, True), (0.1, False)):
+        res = [run("base", 1.0, 0.0, 5e6), run("E4", 0.93, offset, 2e7)]
+        ind = independence(res, "base")
+        assert len(ind) == 4
+        for x in ind:
+            assert x["shift_at_tau_rad"] == pytest.approx(offset, abs=1e-12)
+            assert x["within_ci_at_tau"] is expect
+        if offset == 0.0:
+            assert not any(x["within_ci"] for x in ind[1:])   # the raw shift: 0.024-0.075 rad against 0.014
+        if offset == 0.1:                  # the same from a written summary alone
+            f = tmp_path / "summary.json"
+            strip = [{k: v for k, v in x.items() if "at_tau" not in k and k != "baseline_tau"}
+                     for x in ind]
+            f.write_text(json.dumps({"rows": [dict(r, run="base") for r in res[0]["rows"]],
+                                     "independence": strip}, indent=1))
+            again = write_matched_tau(f, "base")
+            assert [x["shift_at_tau_rad"] for x in again] == \
+                pytest.approx([x["shift_at_tau_rad"] for x in ind], abs=1e-12)
+            assert json.loads(f.read_text())["independence"][0]["within_ci_at_tau"] is False
+    # between and beyond the points, against the closed form
+    assert lag_at_tau([(t, curve(t)) for t in taus], 0.27, curve(0.27), 0.5) == \
+        pytest.approx(curve(0.5), rel=1e-12)
+    assert lag_at_tau([(t, curve(t)) for t in taus], 0.09, curve(0.09), 0.05) == \
+        pytest.approx(curve(0.05), rel=1e-12)
 
 
 def test_continuum_at_forcing_small_amplitude_is_the_closed_form(tmp_path):
