@@ -345,6 +345,10 @@ def layer_run(run_dir, out_dir: Path, *, skip: float = 1.0, n_boot: int = 400, m
         if prof:
             prof_png = str(plot_profiles(prof, series, cont, out_dir / f"profiles_{name}.png"))
     fig = plot_series(series, idx, top, out_dir / f"series_{name}.png")
+    st = flow_steady_test(series, idx)
+    if not st["steady"]:
+        print(f"[compare] {name}: the mean flow drifts over the window: {st['decision']}",
+              file=sys.stderr)
     return {"run": name, "run_dir": str(run_dir), "theta_deg": math.degrees(series.theta),
             "h": series.h, "d": series.d, "u_top": u_top, "t_eta": cont["t_eta"],
             "window_s": [float(series.t[idx[0]]), float(series.t[idx[-1]])], "skip_s": skip,
@@ -352,7 +356,19 @@ def layer_run(run_dir, out_dir: Path, *, skip: float = 1.0, n_boot: int = 400, m
             "n_top_mean": top[0]["n_top_mean"], "base_check_m": series.base_check,
             "cost": cost, "continuum": cont, "rows": rows, "record_length": study,
             "spec": _spec(run_dir), "figure": str(fig), "profiles": prof,
-            "profiles_figure": prof_png}
+            "profiles_figure": prof_png, "steady_test": st}
+
+
+def flow_steady_test(series, idx) -> dict:
+    """Is the mean flow steady over the analysed window? ``coarse.steady_test`` on the top
+    layer's mean downhill velocity (blocks of at least 2 τ_int): a layer still accelerating
+    through its record has a drifting u_top, hence a drifting τ."""
+    from harness.analysis.coarse import auto_blocks, steady_test
+    t, u = series.t[idx], series.uy_top[idx]
+    nb, tau_int = auto_blocks(t, u)
+    out = steady_test(t, u, nb, 9.81 * math.sin(series.theta))
+    out["tau_int_s"] = tau_int
+    return out
 
 
 def _spec(run_dir) -> dict:
@@ -600,6 +616,8 @@ def markdown(summary: dict) -> str:
               f"- engine CPU {c['cpu_s'] / 60:.2f} min ({c['cpu_s_measured'] / 60:.2f} measured, "
               f"{c['steps_estimated']:.0f} steps estimated); record {c['record_cpu_s'] / 60:.2f} min",
               f"- continuum: {r['continuum'].get('finite_amplitude') or 'finite amplitude at the run forcing'}",
+              f"- mean flow over the window: {r['steady_test']['decision']}" if r.get("steady_test")
+              else "- mean flow over the window: not tested",
               "", "| source | f [Hz] | τ | a | δφ [rad] | 95 % CI | δφ continuum | δφ linear | ratio | ratio linear | SNR |",
               "|---|---|---|---|---|---|---|---|---|---|---|"]
         for x in r["rows"]:

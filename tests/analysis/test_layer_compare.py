@@ -199,3 +199,19 @@ def test_continuum_for_summary_gives_the_committed_continuum_back():
         assert abs(x["shift_rad"]) < 1e-9
         assert x["amplitude_ratio_continuum"] == pytest.approx(
             x["stored_amplitude_ratio_continuum"], abs=1e-9)
+
+
+def test_flow_steady_test_tells_a_drifting_layer():
+    """The oscillated layer's mean-flow check: a steady u_y with red-ish noise passes, the same
+    with a 2 %/s ramp (u_top, hence τ, moving 30 % over the window) does not."""
+    from types import SimpleNamespace
+    from harness.analysis.layer_compare import flow_steady_test
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 15.0, 0.005)
+    noise = np.convolve(rng.normal(0, 0.01, t.size), np.ones(20) / 20, mode="same")
+    idx = np.arange(t.size)
+    flat = SimpleNamespace(t=t, uy_top=1.0 + noise, theta=math.radians(25.0))
+    ramp = SimpleNamespace(t=t, uy_top=1.0 + 0.02 * t + noise, theta=math.radians(25.0))
+    a, b = flow_steady_test(flat, idx), flow_steady_test(ramp, idx)
+    assert a["steady"] and not b["steady"]
+    assert b["accel"] == pytest.approx(0.02, rel=0.05)
