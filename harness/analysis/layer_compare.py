@@ -486,6 +486,21 @@ def write_matched_tau(summary_path, baseline: str, out_path=None) -> list[dict]:
     return s["independence"]
 
 
+def add_campaign(summary_path, part_path, name: str) -> dict:
+    """Merge a campaign's layer summary (``compare``'s summary.json) into the campaign folder's
+    top-level summary: its rows tagged ``"campaign": name`` (replacing rows of that name, so a
+    rerun does not duplicate them) and everything else under the key ``name``. The top-level
+    summary's own indentation is kept."""
+    path = Path(summary_path)
+    text = path.read_text()
+    s, part = json.loads(text), json.loads(Path(part_path).read_text())
+    s["rows"] = ([r for r in s["rows"] if r.get("campaign") != name]
+                 + [dict(r, campaign=name) for r in part["rows"]])
+    s[name] = {k: v for k, v in part.items() if k != "rows"}
+    write_json(path, s, indent=1 if text.startswith('{\n "') else 2)
+    return s
+
+
 # --- figures ----------------------------------------------------------------------------------
 def plot_series(series, idx, rows, png):
     import matplotlib

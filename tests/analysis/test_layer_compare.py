@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.analysis.layer_compare import (ROW_KEYS, independence, lag_at_tau, spec_change,
-                                            write_matched_tau)
+from harness.analysis.layer_compare import (ROW_KEYS, add_campaign, independence, lag_at_tau,
+                                            spec_change, write_matched_tau)
 
 REPO = Path(__file__).resolve().parents[2]
 EX = REPO / "dem_inputs" / "examples"
@@ -215,3 +215,19 @@ def test_flow_steady_test_tells_a_drifting_layer():
     a, b = flow_steady_test(flat, idx), flow_steady_test(ramp, idx)
     assert a["steady"] and not b["steady"]
     assert b["accel"] == pytest.approx(0.02, rel=0.05)
+
+
+def test_add_campaign_tags_rows_and_replaces_on_rerun(tmp_path):
+    top, part = tmp_path / "summary.json", tmp_path / "part.json"
+    top.write_text(json.dumps({"rows": [{"run": "a", "f": 1.0, "campaign": "precise"}],
+                               "independence": []}, indent=1))
+    part.write_text(json.dumps({"rows": [{"run": "b", "f": 1.0}, {"run": "b", "f": 2.0}],
+                                "runs": [{"run": "b"}]}))
+    for _ in range(2):                      # a second merge replaces, it does not duplicate
+        s = add_campaign(top, part, "deep")
+    again = json.loads(top.read_text())
+    assert again == s
+    assert [(r["run"], r["campaign"]) for r in again["rows"]] == \
+        [("a", "precise"), ("b", "deep"), ("b", "deep")]
+    assert again["deep"] == {"runs": [{"run": "b"}]}
+    assert top.read_text().startswith('{\n "rows"')          # the file's indentation kept
