@@ -27,6 +27,7 @@ sigma_{y zeta} = -sigma_yz > 0 and mu = sigma_{y zeta} / sigma_zz; the shear rat
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -304,7 +305,9 @@ class LayerProfiles:
     def errors(self) -> dict:
         """Standard errors of the derived fields from the scatter of the block values."""
         bf = self.block_fields()
-        return {k: np.nanstd(v, 0, ddof=1) / math.sqrt(self.n_blocks) for k, v in bf.items()}
+        with warnings.catch_warnings():     # bins above the surface are NaN in every block
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return {k: np.nanstd(v, 0, ddof=1) / math.sqrt(self.n_blocks) for k, v in bf.items()}
 
 
 def _surface(z, phi, d):
