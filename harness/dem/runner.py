@@ -57,6 +57,7 @@ class Plan:
     mesh_pattern: str | None = "post/mesh.*.stl"
     contact_pattern: str | None = None    # contact dumps (dump local), converted at the end
     mesh_file: Path | None = None         # the mesh at rest (the deck's STL)
+    dump_every: int | None = None         # steps between dumps (the converter's gap guard)
     x_offset: float = 0.0                 # law constant: x_mesh - x_rest = offset + sum(...)
     resume: Callable[[Path, int], Path] | None = None
     markers: dict = field(default_factory=dict)
@@ -195,6 +196,12 @@ class _Converter:
                 continue
             if not final and i == len(files) - 1:
                 break          # the newest file may still be being written
+            de = self.plan.dump_every
+            if not final and de and self.last >= 0 and step != self.last + de:
+                # a directory listing taken while the engine writes can miss a file created
+                # during it (readdir order is not creation order): wait for the next poll
+                # instead of stepping over it, which would leave a gap for good
+                break
             try:
                 snaps = dumpmod.read_dump(path)
             except (ValueError, IndexError):
@@ -751,4 +758,4 @@ def plan_from_rendered(spec, rdk, deck_dir: Path) -> Plan:
         dump_pattern=rdk.dump_pattern, mesh_pattern=rdk.mesh_dump_pattern,
         contact_pattern=rdk.contact_dump_pattern,
         mesh_file=(Path(geom).resolve() if geom and str(geom).endswith(".stl") else None),
-        x_offset=x_off, resume=resume)
+        x_offset=x_off, resume=resume, dump_every=int(spec.dump_every))

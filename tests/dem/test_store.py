@@ -191,3 +191,41 @@ def test_corrupt_results_h5_is_one_clear_error(tmp_path, content):
     p.write_bytes(content)
     with pytest.raises(InputError, match="results.h5"):
         load_results(p)
+
+
+def test_live_conversion_never_steps_over_a_dump_not_listed_yet(tmp_path):
+    """The converter polls the dump folder while the engine writes. A listing taken during a
+    write can hold a newer file but miss an older one (readdir order is not creation order;
+    seen once in a 12,000-dump run). The live poll must stop at the hole and take the file at
+    the next poll, so results.partial.h5 has every dump in order and no gap."""
+    from harness.dem.runner import Plan, _Converter
+    rd = RunDir(tmp_path / "r").create()
+    (rd.path / "dump").mkdir()
+    src = (DATA / "dump.1500.txt").read_text()
+    de = 100
+
+    def put(step):
+        (rd.path / "dump" / f"dump.{step}.txt").write_text(src)
+    plan = Plan(input_file=tmp_path / "in", dt=1e-4, forcing=[], phase_reference={},
+                scene="layer", dump_pattern="dump/dump.*.txt", mesh_pattern=None,
+                dump_every=de)
+    w = ResultsWriter(rd)
+    conv = _Converter(rd, plan, w)
+    for s in (0, 100, 300, 400):          # 200 not listed yet; 400 is the newest (skipped)
+        put(s)
+    assert conv.poll() == 2 and list(w.steps) == [0, 100]
+    put(200)
+    put(500)
+    assert conv.poll() == 3 and list(w.steps) == [0, 100, 200, 300, 400]
+    assert conv.poll(final=True) == 1
+    assert list(w.steps) == [0, 100, 200, 300, 400, 500]
+    # without the interval the old behaviour: the hole is stepped over for good
+    rd2 = RunDir(tmp_path / "r2").create()
+    (rd2.path / "dump").mkdir()
+    for s in (0, 100, 300, 400):
+        (rd2.path / "dump" / f"dump.{s}.txt").write_text(src)
+    plan.dump_every = None
+    w2 = ResultsWriter(rd2)
+    c2 = _Converter(rd2, plan, w2)
+    c2.rd = rd2
+    assert c2.poll() == 3 and list(w2.steps) == [0, 100, 300]
