@@ -364,9 +364,10 @@ def flow_steady_test(series, idx) -> dict:
     layer's mean downhill velocity (blocks of at least 2 τ_int): a layer still accelerating
     through its record has a drifting u_top, hence a drifting τ."""
     from harness.analysis.coarse import auto_blocks, steady_test
+    from continuum.params import G
     t, u = series.t[idx], series.uy_top[idx]
     nb, tau_int = auto_blocks(t, u)
-    out = steady_test(t, u, nb, 9.81 * math.sin(series.theta))
+    out = steady_test(t, u, nb, G * math.sin(series.theta))
     out["tau_int_s"] = tau_int
     return out
 
@@ -469,20 +470,33 @@ def independence(results: list[dict], baseline: str, baseline_rows_for=None) -> 
     return out
 
 
-def write_matched_tau(summary_path, baseline: str, out_path=None) -> list[dict]:
+def _indent_of(text: str) -> int:
+    """The indentation a committed JSON summary was written with (1 or 2), so that a rewrite
+    changes only what it adds."""
+    return 1 if text.startswith('{\n "') else 2
+
+
+def write_matched_tau(summary_path, baseline: str, out_path=None,
+                      campaign: str | None = None) -> list[dict]:
     """Fill the independence entries of a committed layer summary with their shift at one τ
     (``matched_tau``), from the summary alone: ``baseline`` names the run whose rows give the
-    δφ(τ) shape. Written to ``out_path``, or in place (the summary's own indentation kept)."""
+    δφ(τ) shape; in a merged summary (``add_campaign``) run names repeat across campaigns, so
+    ``campaign`` says whose rows. Written to ``out_path``, or in place (the summary's own
+    indentation kept)."""
     path = Path(summary_path)
     text = path.read_text()
     s = json.loads(text)
-    rows = [r for r in s["rows"] if r["run"] == baseline]
+    rows = [r for r in s["rows"] if r["run"] == baseline
+            and (campaign is None or r.get("campaign") == campaign)]
     if not rows:
         raise InputError("baseline", baseline, f"a run of {summary_path}")
+    fs = [(r["source"], r["f"]) for r in rows]
+    if len(set(fs)) != len(fs):
+        raise InputError("campaign", campaign, "the campaign whose rows hold the baseline run "
+                         f"{baseline!r} once (its name repeats in {summary_path})")
     for e in s["independence"]:
         e.update(matched_tau(e, rows))
-    indent = 1 if text.startswith('{\n "') else 2
-    write_json(out_path or path, s, indent=indent)
+    write_json(out_path or path, s, indent=_indent_of(text))
     return s["independence"]
 
 
@@ -497,7 +511,7 @@ def add_campaign(summary_path, part_path, name: str) -> dict:
     s["rows"] = ([r for r in s["rows"] if r.get("campaign") != name]
                  + [dict(r, campaign=name) for r in part["rows"]])
     s[name] = {k: v for k, v in part.items() if k != "rows"}
-    write_json(path, s, indent=1 if text.startswith('{\n "') else 2)
+    write_json(path, s, indent=_indent_of(text))
     return s
 
 

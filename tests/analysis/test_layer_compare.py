@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from continuum.errors import InputError
+
 from harness.analysis.layer_compare import (ROW_KEYS, add_campaign, independence, lag_at_tau,
                                             spec_change, write_matched_tau)
 
@@ -153,6 +155,17 @@ def test_independence_at_one_tau_follows_the_baselines_curve(tmp_path):
             assert [x["shift_at_tau_rad"] for x in again] == \
                 pytest.approx([x["shift_at_tau_rad"] for x in ind], abs=1e-12)
             assert json.loads(f.read_text())["independence"][0]["within_ci_at_tau"] is False
+            # merged with a campaign whose run has the same name: refused unless named
+            merged = json.loads(f.read_text())
+            merged["rows"] = ([dict(r, campaign="precise") for r in merged["rows"]]
+                              + [dict(r, campaign="deep", phase_lag_rad=9.0)
+                                 for r in merged["rows"]])
+            f.write_text(json.dumps(merged, indent=1))
+            with pytest.raises(InputError):
+                write_matched_tau(f, "base")
+            named = write_matched_tau(f, "base", campaign="precise")
+            assert [x["shift_at_tau_rad"] for x in named] == \
+                pytest.approx([x["shift_at_tau_rad"] for x in ind], abs=1e-12)
     # between and beyond the points, against the closed form
     assert lag_at_tau([(t, curve(t)) for t in taus], 0.27, curve(0.27), 0.5) == \
         pytest.approx(curve(0.5), rel=1e-12)

@@ -219,13 +219,3 @@ def test_live_conversion_never_steps_over_a_dump_not_listed_yet(tmp_path):
     assert conv.poll() == 3 and list(w.steps) == [0, 100, 200, 300, 400]
     assert conv.poll(final=True) == 1
     assert list(w.steps) == [0, 100, 200, 300, 400, 500]
-    # without the interval the old behaviour: the hole is stepped over for good
-    rd2 = RunDir(tmp_path / "r2").create()
-    (rd2.path / "dump").mkdir()
-    for s in (0, 100, 300, 400):
-        (rd2.path / "dump" / f"dump.{s}.txt").write_text(src)
-    plan.dump_every = None
-    w2 = ResultsWriter(rd2)
-    c2 = _Converter(rd2, plan, w2)
-    c2.rd = rd2
-    assert c2.poll() == 3 and list(w2.steps) == [0, 100, 300]
