@@ -503,16 +503,28 @@ def write_matched_tau(summary_path, baseline: str, out_path=None,
 def add_campaign(summary_path, part_path, name: str) -> dict:
     """Merge a campaign's layer summary (``compare``'s summary.json) into the campaign folder's
     top-level summary: its rows tagged ``"campaign": name`` (replacing rows of that name, so a
-    rerun does not duplicate them) and everything else under the key ``name``. The top-level
-    summary's own indentation is kept."""
-    path = Path(summary_path)
-    text = path.read_text()
-    s, part = json.loads(text), json.loads(Path(part_path).read_text())
+    rerun does not duplicate them) and, under the key ``name``, the part's path (relative to
+    the top-level file) and sha256 with its small entries. The runs' depth profiles and rows
+    stay in the part alone (committed beside it): copying them made the top-level summary
+    1 MB. The top-level summary's own indentation is kept."""
+    import hashlib
+    import os
+    path, part_path = Path(summary_path), Path(part_path)
+    text, part_text = path.read_text(), part_path.read_text()
+    s, part = json.loads(text), json.loads(part_text)
     s["rows"] = ([r for r in s["rows"] if r.get("campaign") != name]
                  + [dict(r, campaign=name) for r in part["rows"]])
-    s[name] = {k: v for k, v in part.items() if k != "rows"}
+    entry = {k: v for k, v in part.items() if k not in ("rows", "runs")}
+    entry["runs"] = [{k: v for k, v in r.items() if k not in _PART_ONLY}
+                     for r in part.get("runs", [])]
+    entry["summary"] = os.path.relpath(part_path.resolve(), path.resolve().parent)
+    entry["sha256"] = hashlib.sha256(part_text.encode()).hexdigest()
+    s[name] = entry
     write_json(path, s, indent=_indent_of(text))
     return s
+
+
+_PART_ONLY = ("profiles", "rows")     # the bulky per-run entries a merged summary points to
 
 
 # --- figures ----------------------------------------------------------------------------------

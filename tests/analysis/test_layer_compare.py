@@ -8,6 +8,7 @@ lags must agree within the combined interval); the engine's CPU time against its
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -235,12 +236,16 @@ def test_add_campaign_tags_rows_and_replaces_on_rerun(tmp_path):
     top.write_text(json.dumps({"rows": [{"run": "a", "f": 1.0, "campaign": "precise"}],
                                "independence": []}, indent=1))
     part.write_text(json.dumps({"rows": [{"run": "b", "f": 1.0}, {"run": "b", "f": 2.0}],
-                                "runs": [{"run": "b"}]}))
+                                "runs": [{"run": "b", "profiles": [1, 2], "rows": [3]}],
+                                "speed_vs_error": {"k": 1}}))
     for _ in range(2):                      # a second merge replaces, it does not duplicate
         s = add_campaign(top, part, "deep")
     again = json.loads(top.read_text())
     assert again == s
     assert [(r["run"], r["campaign"]) for r in again["rows"]] == \
         [("a", "precise"), ("b", "deep"), ("b", "deep")]
-    assert again["deep"] == {"runs": [{"run": "b"}]}
+    # a pointer to the part (relative path, digest) and its small entries, not its profiles
+    assert again["deep"] == {"runs": [{"run": "b"}], "speed_vs_error": {"k": 1},
+                             "summary": "part.json",
+                             "sha256": hashlib.sha256(part.read_bytes()).hexdigest()}
     assert top.read_text().startswith('{\n "rows"')          # the file's indentation kept
