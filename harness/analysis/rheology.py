@@ -346,18 +346,17 @@ def run_cost(run_dir) -> dict:
     """What a run cost: engine wall and CPU time (status.json segments; CPU is what the
     runner's reaped engine processes used), steps and grains (results.h5)."""
     import json
-    from harness.dem.store import load_results
+    from harness.dem.store import load_results, run_cpu
     p = Path(run_dir)
     st = json.loads((p / "status.json").read_text())
-    segs = st.get("segments", [])
-    cpu = [s.get("cpu_time_s") for s in segs]
+    cost = run_cpu(st)
     r = load_results(p)
     n = int((r.dump(0)["type"] != coarse.BASE_TYPE).sum()) if len(r) else 0   # mobile
     last = int(r.thermo["step"][-1]) if "step" in r.thermo and len(r.thermo["step"]) else 0
     dt = float(r.attrs.get("dt", 0.0))
     return {"run_dir": str(p), "wall_s": float(st.get("wall_time_s") or 0.0),
-            "cpu_s": float(sum(c for c in cpu if c is not None)) if all(
-                c is not None for c in cpu) and cpu else None,
+            "cpu_s": cost["cpu_s"] if math.isfinite(cost["cpu_s"]) else None,
+            "cpu_s_estimated_steps": cost["steps_estimated"],
             "steps": last, "simulated_s": last * dt, "grains": n,
             "record_s": float(r.time[-1] - r.time[0]) if len(r) else 0.0,
             "markers": {k: v for k, v in (st.get("markers") or {}).items()

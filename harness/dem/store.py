@@ -173,6 +173,37 @@ class RunLocked(InputError):
                          "locked by another process")
 
 
+def run_cpu(st: dict) -> dict:
+    """Engine CPU seconds of a run from its status.json ``st`` (segments), split into the
+    preparation (fill, settle, spin-up) and the record by steps. A segment without its CPU
+    time (killed before it was reaped, or older than the field) is estimated at the CPU per
+    step of the others (``steps_estimated`` says how many steps were), so a resumed run's
+    cost is never missing; it is NaN only if no segment was reaped. The one definition of a
+    run's cost (layer and drum comparisons, the rheology campaign)."""
+    m = st.get("markers", {})
+    n0 = m.get("record_start.step") or m.get("oscillation_start_step")
+    n_end = m.get("record_start.end_step") or m.get("end_step")
+    segs = st.get("segments", [])
+    bounds = [s.get("start_step", 0) or 0 for s in segs[1:]] + [n_end]
+    known_cpu = known_steps = 0.0
+    missing_steps = 0.0
+    for s, b in zip(segs, bounds):
+        steps = float((b or 0) - (s.get("start_step", 0) or 0))
+        cpu = s.get("cpu_time_s", s.get("engine_cpu_s"))    # engine_cpu_s: runs made before the rename
+        if cpu is not None:
+            known_cpu += cpu
+            known_steps += steps
+        else:
+            missing_steps += max(steps, 0.0)
+    per_step = known_cpu / known_steps if known_steps > 0 else float("nan")
+    total = known_cpu + missing_steps * per_step
+    rec_steps = float(n_end - n0) if (n0 is not None and n_end is not None) else float("nan")
+    return {"cpu_s": total, "cpu_s_measured": known_cpu, "steps_estimated": missing_steps,
+            "cpu_s_per_step": per_step, "record_steps": rec_steps,
+            "prep_cpu_s": total - rec_steps * per_step, "record_cpu_s": rec_steps * per_step,
+            "dt": m.get("record_start.dt"), "wall_s": st.get("wall_time_s")}
+
+
 def log_tail(path: str | Path, nlines: int = 40) -> str:
     try:
         lines = Path(path).read_text(errors="replace").splitlines()

@@ -5,6 +5,7 @@ The particle data come from the canned real dump (tests/data/dem/README.md).
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import h5py
@@ -219,3 +220,25 @@ def test_live_conversion_never_steps_over_a_dump_not_listed_yet(tmp_path):
     assert conv.poll() == 3 and list(w.steps) == [0, 100, 200, 300, 400]
     assert conv.poll(final=True) == 1
     assert list(w.steps) == [0, 100, 200, 300, 400, 500]
+
+
+def test_run_cpu_estimates_a_killed_segment_at_the_others_rate():
+    from harness.dem.store import run_cpu
+    # three segments: 0-1000 (10 s), 1000-3000 killed (no CPU reaped), 3000-4000 (12 s);
+    # the record is steps 2000-4000
+    st = {"markers": {"record_start.step": 2000, "record_start.end_step": 4000},
+          "wall_time_s": 30.0,
+          "segments": [{"start_step": 0, "cpu_time_s": 10.0},
+                       {"start_step": 1000},
+                       {"start_step": 3000, "cpu_time_s": 12.0}]}
+    c = run_cpu(st)
+    per = 22.0 / 2000                               # the reaped segments' CPU per step
+    assert c["cpu_s_per_step"] == pytest.approx(per)
+    assert c["steps_estimated"] == 2000
+    assert c["cpu_s_measured"] == pytest.approx(22.0)
+    assert c["cpu_s"] == pytest.approx(22.0 + 2000 * per)
+    assert c["record_cpu_s"] == pytest.approx(2000 * per)
+    assert c["prep_cpu_s"] + c["record_cpu_s"] == pytest.approx(c["cpu_s"])
+    # no segment reaped: the cost is unknown (NaN), not zero
+    assert math.isnan(run_cpu({"segments": [{"start_step": 0}],
+                               "markers": {"end_step": 10}})["cpu_s"])
