@@ -249,3 +249,38 @@ def test_add_campaign_tags_rows_and_replaces_on_rerun(tmp_path):
                              "summary": "part.json",
                              "sha256": hashlib.sha256(part.read_bytes()).hexdigest()}
     assert top.read_text().startswith('{\n "rows"')          # the file's indentation kept
+
+
+def test_merged_verdict_uses_the_law_update_and_flags_the_excess(tmp_path):
+    from harness.analysis.layer_verdict import merged_points, write_merged_verdict
+    row = dict(source="top_layer", theta_deg=25.0, a=0.1, cpu_min=5.0)
+    top = tmp_path / "summary.json"
+    top.write_text(json.dumps({"rows": [
+        dict(row, run="r1", f=1.0, tau=0.3, phase_lag_rad=1.00, ci_low=0.98, ci_high=1.029,
+             phase_lag_continuum_rad=0.90, campaign="old"),          # recomputed below
+        dict(row, run="r1", f=1.0, tau=0.3, phase_lag_rad=1.00, ci_low=0.90, ci_high=1.10,
+             phase_lag_continuum_rad=0.50, campaign="old", source="camera"),
+        dict(row, run="r2", f=2.0, tau=1.2, phase_lag_rad=2.00, ci_low=1.95, ci_high=2.04,
+             phase_lag_continuum_rad=1.90, campaign="new"),
+        dict(row, run="r2", f=3.0, tau=1.8, phase_lag_rad=3.00, ci_low=2.80, ci_high=3.30,
+             phase_lag_continuum_rad=3.10, campaign="new"),
+        dict(row, run="r2-E4", f=3.0, tau=1.8, phase_lag_rad=3.00, ci_low=2.80, ci_high=3.30,
+             phase_lag_continuum_rad=3.10, campaign="new")],            # a numerics variant
+        "independence": [{"run": "r2-E4"}]}))
+    upd = tmp_path / "law-update.json"
+    upd.write_text(json.dumps({"rows": [{"run": "r1", "f": 1.0, "phase_lag_continuum_rad": 1.01}]}))
+    pts = merged_points(top, ["old", "new"], {"old": upd})
+    assert len(pts) == 3                  # top layer only, the numerics variant left out
+    p0, p1, p2 = pts
+    assert p0["dem_minus_continuum_rad"] == pytest.approx(-0.01)     # the updated law
+    assert (p0["diff_low"], p0["diff_high"]) == pytest.approx((-0.03, 0.019))
+    assert p0["half_width_rad"] == pytest.approx(0.029) and p0["reaches"] and p0["beyond"] == 0
+    assert p1["beyond"] == 1 and p1["half_width_rad"] == pytest.approx(0.05) and not p1["reaches"]
+    assert p2["beyond"] == 0 and p2["half_width_rad"] == pytest.approx(0.30)
+    v = write_merged_verdict(top, ["old", "new"], tmp_path, law="test law", law_updates={"old": upd})
+    assert Path(v["png"]).is_file() and (tmp_path / "verdict_all.md").is_file()
+    assert v["tau_reaching_target"] == {"25": [0.3, 0.3]}
+    assert v["n_beyond"] == {"more": 1, "less": 0}
+    assert v["max_abs_excess_beyond"] == pytest.approx(0.10)
+    with pytest.raises(InputError):
+        merged_points(top, ["absent"])
