@@ -13,7 +13,7 @@ import math
 from pathlib import Path
 
 from continuum.errors import InputError
-from continuum.io import save_png
+from continuum.io import save_png, write_json
 
 _MARKERS = {25: "o", 26: "^", 27: "s"}
 
@@ -96,6 +96,36 @@ def plot_merged(points: list[dict], png, law: str, target: float = 0.03) -> Path
     return save_png(fig, png)
 
 
+def plot_speed(points: list[dict], png, target: float = 0.03) -> Path:
+    """CPU-minutes of each run (preparation + record) against each component's half-width,
+    colour = campaign (a design), τ written beside each point: the designs side by side."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    camps = list(dict.fromkeys(p["campaign"] for p in points))
+    fig, ax = plt.subplots(figsize=(8, 5.5))
+    seen = set()
+    for p in points:
+        if p.get("cpu_min") is None:
+            continue
+        i = camps.index(p["campaign"])
+        th = round(p["theta_deg"])
+        lab = f"{p['campaign']} {th}°" if (p["campaign"], th) not in seen else None
+        seen.add((p["campaign"], th))
+        ax.plot(p["cpu_min"], p["half_width_rad"], _MARKERS.get(th, "D"), color=f"C{i}", label=lab)
+        ax.annotate(f"{p['tau']:.2g}", (p["cpu_min"], p["half_width_rad"]), fontsize=6,
+                    xytext=(3, 2), textcoords="offset points")
+    ax.axhline(target, color="k", ls="--", lw=0.8, label=f"±{target:g} rad")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("engine CPU minutes per curve (preparation + record)")
+    ax.set_ylabel("95 % half-width of δφ [rad] (numbers: τ)")
+    ax.set_title("speed against error, every design measured (top layer)", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return save_png(fig, png)
+
+
 def markdown_table(points: list[dict]) -> str:
     """The verdict as a Markdown table, by τ."""
     L = ["| campaign | θ | f [Hz] | τ | a | δφ DEM | δφ continuum | DEM − continuum (95 %) | ±0.03? | beyond |",
@@ -111,19 +141,24 @@ def markdown_table(points: list[dict]) -> str:
 
 def write_merged_verdict(summary_path, campaigns, out_dir, law: str,
                          law_updates: dict | None = None) -> dict:
-    """``verdict_all.png`` and ``verdict_all.md`` in ``out_dir``; returns the points and the
+    """``verdict_all.png``, ``speed_vs_error_all.png``, ``verdict_all.md`` and
+    ``verdict_all.json`` (this return value, file names relative) in ``out_dir``; returns the points and the
     τ range (per angle) where the half-width reaches ±0.03 rad."""
     pts = merged_points(summary_path, campaigns, law_updates)
     out = Path(out_dir)
     png = plot_merged(pts, out / "verdict_all.png", law)
+    speed = plot_speed(pts, out / "speed_vs_error_all.png")
     (out / "verdict_all.md").write_text(markdown_table(pts))
     reach = {}
     for th in sorted({round(p["theta_deg"]) for p in pts}):
         taus = [p["tau"] for p in pts if round(p["theta_deg"]) == th and p["reaches"]]
         reach[str(th)] = [min(taus), max(taus)] if taus else None
-    return {"points": pts, "png": str(png), "tau_reaching_target": reach,
-            "max_abs_excess_beyond": max((abs(p["dem_minus_continuum_rad"]) for p in pts
-                                          if p["beyond"] > 0), default=0.0),
-            "n_beyond": {"more": sum(p["beyond"] > 0 for p in pts),
-                         "less": sum(p["beyond"] < 0 for p in pts)},
-            "finite": all(math.isfinite(p["dem_minus_continuum_rad"]) for p in pts)}
+    v = {"law": law, "campaigns": list(campaigns), "tau_reaching_target": reach,
+         "max_abs_excess_beyond": max((abs(p["dem_minus_continuum_rad"]) for p in pts
+                                       if p["beyond"] > 0), default=0.0),
+         "n_beyond": {"more": sum(p["beyond"] > 0 for p in pts),
+                      "less": sum(p["beyond"] < 0 for p in pts)},
+         "finite": all(math.isfinite(p["dem_minus_continuum_rad"]) for p in pts),
+         "png": png.name, "speed_png": speed.name, "points": pts}
+    write_json(out / "verdict_all.json", v)
+    return dict(v, png=str(png), speed_png=str(speed))

@@ -279,6 +279,8 @@ def test_merged_verdict_uses_the_law_update_and_flags_the_excess(tmp_path):
     assert p2["beyond"] == 0 and p2["half_width_rad"] == pytest.approx(0.30)
     v = write_merged_verdict(top, ["old", "new"], tmp_path, law="test law", law_updates={"old": upd})
     assert Path(v["png"]).is_file() and (tmp_path / "verdict_all.md").is_file()
+    assert Path(v["speed_png"]).is_file()
+    assert json.loads((tmp_path / "verdict_all.json").read_text())["n_beyond"] == v["n_beyond"]
     assert v["tau_reaching_target"] == {"25": [0.3, 0.3]}
     assert v["n_beyond"] == {"more": 1, "less": 0}
     assert v["max_abs_excess_beyond"] == pytest.approx(0.10)
