@@ -13,7 +13,7 @@ import math
 from pathlib import Path
 
 from continuum.errors import InputError
-from continuum.io import save_png, write_json
+from continuum.io import atomic_write_text, save_png, write_json
 
 _MARKERS = {25: "o", 26: "^", 27: "s"}
 
@@ -148,7 +148,7 @@ def write_merged_verdict(summary_path, campaigns, out_dir, law: str,
     out = Path(out_dir)
     png = plot_merged(pts, out / "verdict_all.png", law)
     speed = plot_speed(pts, out / "speed_vs_error_all.png")
-    (out / "verdict_all.md").write_text(markdown_table(pts))
+    atomic_write_text(out / "verdict_all.md", markdown_table(pts))
     reach = {}
     for th in sorted({round(p["theta_deg"]) for p in pts}):
         taus = [p["tau"] for p in pts if round(p["theta_deg"]) == th and p["reaches"]]
