@@ -48,8 +48,8 @@ def is_layer_run(run_dir) -> bool:
 # --- cost ---------------------------------------------------------------------------------------
 def run_cost(run_dir) -> dict:
     """Engine CPU seconds of a run, preparation and record apart (``store.run_cpu``)."""
-    from harness.dem.store import run_cpu
-    return run_cpu(json.loads((Path(run_dir) / "status.json").read_text()))
+    from harness.dem.store import RunDir, run_cpu
+    return run_cpu(RunDir(run_dir).status())
 
 
 # --- the continuum at the run's forcing -----------------------------------------------------------
@@ -477,6 +477,9 @@ def write_matched_tau(summary_path, baseline: str, out_path=None,
     return s["independence"]
 
 
+_PART_ONLY = ("profiles", "rows")     # the bulky per-run entries a merged summary points to
+
+
 def add_campaign(summary_path, part_path, name: str) -> dict:
     """Merge a campaign's layer summary (``compare``'s summary.json) into the campaign folder's
     top-level summary: its rows tagged ``"campaign": name`` (replacing rows of that name, so a
@@ -499,9 +502,6 @@ def add_campaign(summary_path, part_path, name: str) -> dict:
     s[name] = entry
     write_json(path, s, indent=_indent_of(text))
     return s
-
-
-_PART_ONLY = ("profiles", "rows")     # the bulky per-run entries a merged summary points to
 
 
 # --- figures ----------------------------------------------------------------------------------

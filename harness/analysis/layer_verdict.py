@@ -58,27 +58,32 @@ def merged_points(summary_path, campaigns, law_updates: dict | None = None,
     return points
 
 
+def _styled(points: list[dict]):
+    """(point, colour, marker, legend label or None): colour = campaign, marker = angle, one
+    label per (campaign, angle). The two figures share it."""
+    camps = list(dict.fromkeys(p["campaign"] for p in points))
+    seen = set()
+    for p in points:
+        th = round(p["theta_deg"])
+        key = (p["campaign"], th)
+        lab = f"{p['campaign']} {th}°" if key not in seen else None
+        seen.add(key)
+        yield p, f"C{camps.index(p['campaign'])}", _MARKERS.get(th, "D"), lab
+
+
 def plot_merged(points: list[dict], png, law: str, target: float = 0.03) -> Path:
     """Two panels against τ: DEM − continuum with its 95 % interval, and the half-width with
     the target; colour = campaign, marker = angle."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    camps = list(dict.fromkeys(p["campaign"] for p in points))
     fig, ax = plt.subplots(1, 2, figsize=(13, 5))
-    seen = set()
-    for p in points:
-        i = camps.index(p["campaign"])
-        th = round(p["theta_deg"])
-        key = (p["campaign"], th)
-        lab = f"{p['campaign']} {th}°" if key not in seen else None
-        seen.add(key)
-        mk = _MARKERS.get(th, "D")
+    for p, c, mk, lab in _styled(points):
         ax[0].errorbar(p["tau"], p["dem_minus_continuum_rad"],
                        yerr=[[p["dem_minus_continuum_rad"] - p["diff_low"]],
                              [p["diff_high"] - p["dem_minus_continuum_rad"]]],
-                       fmt=mk, color=f"C{i}", capsize=3, label=lab)
-        ax[1].plot(p["tau"], p["half_width_rad"], mk, color=f"C{i}", label=lab)
+                       fmt=mk, color=c, capsize=3, label=lab)
+        ax[1].plot(p["tau"], p["half_width_rad"], mk, color=c, label=lab)
     ax[0].axhline(0, color="k", lw=0.8)
     ax[0].set_xscale("log")
     ax[0].set_xlabel("τ = t_η f (t_η from the measured u_top; φ does not enter)")
@@ -102,17 +107,9 @@ def plot_speed(points: list[dict], png, target: float = 0.03) -> Path:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    camps = list(dict.fromkeys(p["campaign"] for p in points))
     fig, ax = plt.subplots(figsize=(8, 5.5))
-    seen = set()
-    for p in points:
-        if p.get("cpu_min") is None:
-            continue
-        i = camps.index(p["campaign"])
-        th = round(p["theta_deg"])
-        lab = f"{p['campaign']} {th}°" if (p["campaign"], th) not in seen else None
-        seen.add((p["campaign"], th))
-        ax.plot(p["cpu_min"], p["half_width_rad"], _MARKERS.get(th, "D"), color=f"C{i}", label=lab)
+    for p, c, mk, lab in _styled([p for p in points if p.get("cpu_min") is not None]):
+        ax.plot(p["cpu_min"], p["half_width_rad"], mk, color=c, label=lab)
         ax.annotate(f"{p['tau']:.2g}", (p["cpu_min"], p["half_width_rad"]), fontsize=6,
                     xytext=(3, 2), textcoords="offset points")
     ax.axhline(target, color="k", ls="--", lw=0.8, label=f"±{target:g} rad")

@@ -345,10 +345,9 @@ def plot_law(law: dict, profs: list, path, title: str = "") -> Path:
 def run_cost(run_dir) -> dict:
     """What a run cost: engine wall and CPU time (status.json segments; CPU is what the
     runner's reaped engine processes used), steps and grains (results.h5)."""
-    import json
-    from harness.dem.store import load_results, run_cpu
+    from harness.dem.store import RunDir, load_results, run_cpu
     p = Path(run_dir)
-    st = json.loads((p / "status.json").read_text())
+    st = RunDir(p).status()
     cost = run_cpu(st)
     r = load_results(p)
     n = int((r.dump(0)["type"] != coarse.BASE_TYPE).sum()) if len(r) else 0   # mobile
