@@ -1,0 +1,175 @@
+"""The drum's precision levers side by side: CPU-minutes against the 95 % half-width of δφ.
+
+Each ``drum-campaign`` summary holds, per run, its window study (``cost_vs_ci.table``: the
+whole record, the first camera record, the halves and quarters, each with the CPU a run of that
+record costs). This module reads those tables from several summaries (no run folder) and puts
+every (run, window) of one drum, grain size and Ω on one figure: the record lever (windows and
+longer records), the amplitude lever and the slab lever. A curve "reaches" when the half-width
+at every one of its frequencies is within the target.
+
+The half-width here is 0.5 (ci_high − ci_low), the drum campaign's own (``cost_vs_ci``).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from continuum.errors import InputError
+from continuum.io import atomic_write_text, save_png, write_json
+
+TARGET_RAD = 0.03
+BUDGET_CPU_MIN = 30.0
+
+
+def lever_points(summaries: dict, source: str = "top_layer", omega=None, d=None) -> list[dict]:
+    """One point per (summary, run, window) of ``source``: the slab length L [m], the record
+    [s], the largest drum velocity amplitude V [m/s], the CPU-minutes of that record, the
+    frequencies and their half-widths, the largest half-width and how many reach
+    ``TARGET_RAD``. ``summaries``: {label: path of a drum-campaign summary.json}; ``omega``
+    [rad/s] and ``d`` [m], when given, keep only runs of that drum (to 0.5 %)."""
+    import json
+    points = []
+    for label, path in summaries.items():
+        s = json.loads(Path(path).read_text(encoding="utf-8"))
+        table = (s.get("cost_vs_ci") or {}).get("table")
+        if not table:
+            raise InputError("summary", str(path), "a drum-campaign summary.json with cost_vs_ci.table")
+        groups: dict = {}
+        for r in table:
+            if r["source"] != source:
+                continue
+            if omega is not None and abs(r["omega"] / omega - 1.0) > 5e-3:
+                continue
+            if d is not None and abs(r["d"] / d - 1.0) > 5e-3:
+                continue
+            groups.setdefault((r["run"], r["window"]), []).append(r)
+        for (run, window), rows in groups.items():
+            rows = sorted(rows, key=lambda r: r["f"])
+            hw = [float(r["ci_half_rad"]) for r in rows]
+            ok = [h for h in hw if math.isfinite(h)]
+            points.append({
+                "summary": label, "run": run, "window": window, "full": window == "full",
+                "slab_length": float(rows[0]["slab_length"]), "record_s": float(rows[0]["record_s"]),
+                "V_max": max(float(r["V_drum"]) for r in rows),
+                "n_components": int(rows[0]["n_components"]),
+                "cpu_min": float(rows[0]["cpu_min"]),
+                "f": [float(r["f"]) for r in rows], "half_width_rad": hw,
+                "max_half_width_rad": max(ok) if len(ok) == len(hw) else float("inf"),
+                "n_reach": sum(1 for h in ok if h <= TARGET_RAD), "n_f": len(hw),
+                "reaches": len(ok) == len(hw) and all(h <= TARGET_RAD for h in ok)})
+    if not points:
+        raise InputError("summaries", ", ".join(map(str, summaries.values())),
+                         f"at least one {source} row of the chosen drum")
+    return points
+
+
+def _label(p) -> str:
+    return (f"{1e3 * p['slab_length']:.0f} mm, {p['record_s']:.0f} s, "
+            f"{1e3 * p['V_max']:.0f} mm/s")
+
+
+def plot_levers(points, png, title: str = "") -> Path:
+    """Left: the largest half-width over a curve's frequencies against its CPU-minutes (every
+    window small, the whole records large; colour = slab length). Right: the whole records'
+    half-width per frequency."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    lengths = sorted({round(p["slab_length"], 6) for p in points})
+    cmap = plt.get_cmap("viridis")
+    col = {L: cmap(i / max(len(lengths) - 1, 1)) for i, L in enumerate(lengths)}
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 5.2))
+    for p in points:
+        c = col[round(p["slab_length"], 6)]
+        y = p["max_half_width_rad"]
+        if not math.isfinite(y):
+            continue
+        big = p["full"]
+        mk = "o" if p["V_max"] < 0.03 else ("s" if p["V_max"] < 0.04 else "D")
+        mk = "v" if p["V_max"] < 0.02 else mk
+        a1.plot(p["cpu_min"], y, mk, ms=9 if big else 4, color=c, alpha=1.0 if big else 0.55,
+                mec="k" if big else "none")
+        if big:
+            a1.annotate(_label(p), (p["cpu_min"], y), fontsize=6.5, xytext=(4, 3),
+                        textcoords="offset points")
+            a2.plot(p["f"], p["half_width_rad"], "-" + mk, color=c, ms=5, label=_label(p))
+    for a in (a1, a2):
+        a.axhline(TARGET_RAD, color="r", ls="--", lw=1)
+        a.set_yscale("log")
+        a.set_ylim(0.015, 0.6)          # windows of a part of a period are off the top
+        a.grid(alpha=0.3, which="both")
+    a1.axvline(BUDGET_CPU_MIN, color="grey", ls=":", lw=1)
+    a1.axvline(0.5 * BUDGET_CPU_MIN, color="grey", ls=":", lw=0.6)
+    a1.set_xscale("log")
+    from matplotlib.ticker import FuncFormatter
+    plain = FuncFormatter(lambda v, _: f"{v:g}")
+    for a in (a1, a2):
+        for ax in (a.xaxis, a.yaxis):
+            ax.set_major_formatter(plain)
+            ax.set_minor_formatter(plain)
+    a1.set_xlabel("CPU-minutes per curve (preparation + record)")
+    a1.set_ylabel("largest 95 % half-width over the curve's frequencies [rad]")
+    a1.set_title("every window (small) and whole record (large); colour: slab length",
+                 fontsize=9)
+    for L in lengths:
+        a1.plot([], [], "o", color=col[L], label=f"slab {1e3 * L:.0f} mm")
+    a1.plot([], [], "v", color="k", label="V 12.5 mm/s")
+    a1.plot([], [], "o", color="k", label="V 25 mm/s")
+    a1.plot([], [], "D", color="k", label="V 50-60 mm/s")
+    a1.legend(fontsize=7, loc="lower left")
+    a2.set_xscale("log")
+    a2.set_xlabel("f [Hz]")
+    a2.set_ylabel("95 % half-width [rad] (whole records)")
+    a2.legend(fontsize=6.5)
+    fig.suptitle(title or "drum precision levers: red dashed = ±0.03 rad, dotted = 30 and 15 "
+                          "CPU-min; intervals see the collective noise", fontsize=10)
+    fig.tight_layout()
+    return save_png(fig, png)
+
+
+def markdown_table(points) -> str:
+    head = ("| summary | run | window | slab | record | V | CPU-min | half-widths [rad] | "
+            "reach ±0.03 |\n|---|---|---|---|---|---|---|---|---|")
+    lines = [head]
+    for p in sorted(points, key=lambda p: (not p["full"], p["cpu_min"])):
+        hw = ", ".join(f"{h:.3f}" for h in p["half_width_rad"])
+        lines.append(f"| {p['summary']} | {p['run'][:28]} | {p['window']} | "
+                     f"{1e3 * p['slab_length']:.0f} mm | {p['record_s']:.1f} s | "
+                     f"{1e3 * p['V_max']:.0f} mm/s | {p['cpu_min']:.1f} | {hw} | "
+                     f"{p['n_reach']}/{p['n_f']} |")
+    return "\n".join(lines) + "\n"
+
+
+def cheapest(points) -> dict | None:
+    """The cheapest whole-record curve that reaches the target at every frequency, if any."""
+    ok = [p for p in points if p["reaches"]]
+    return min(ok, key=lambda p: p["cpu_min"]) if ok else None
+
+
+def write_levers(summaries: dict, out_dir, *, omega=None, d=None, stem: str = "levers_all") -> dict:
+    """``stem``.png, .md and .json in ``out_dir`` from the summaries' window studies."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    pts = lever_points(summaries, omega=omega, d=d)
+    png = plot_levers(pts, out / f"{stem}.png")
+    best = cheapest(pts)
+    full = [p for p in pts if p["full"]]
+    doc = {"target_rad": TARGET_RAD, "budget_cpu_min": BUDGET_CPU_MIN,
+           "summaries": {k: str(v) for k, v in summaries.items()}, "omega": omega, "d": d,
+           "cheapest_reaching": best,
+           "best_within_budget": min((p for p in pts if p["cpu_min"] <= BUDGET_CPU_MIN),
+                                     key=lambda p: p["max_half_width_rad"], default=None),
+           "n_points": len(pts), "n_full": len(full), "points": pts}
+    write_json(out / f"{stem}.json", doc)
+    atomic_write_text(out / f"{stem}.md", markdown_table(pts))
+    return {"png": str(png), "json": str(out / f"{stem}.json"), "md": str(out / f"{stem}.md"),
+            "doc": doc}
+
+
+def median_ratio(a: dict, b: dict) -> float:
+    """Median over common frequencies of half-width b / half-width a (two points)."""
+    fa = {round(f, 6): h for f, h in zip(a["f"], a["half_width_rad"])}
+    r = [h / fa[round(f, 6)] for f, h in zip(b["f"], b["half_width_rad"]) if round(f, 6) in fa]
+    return float(np.median(r)) if r else float("nan")
