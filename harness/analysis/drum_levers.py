@@ -103,12 +103,14 @@ def plot_levers(points, png, title: str = "") -> Path:
     a1.axvline(BUDGET_CPU_MIN, color="grey", ls=":", lw=1)
     a1.axvline(0.5 * BUDGET_CPU_MIN, color="grey", ls=":", lw=0.6)
     a1.set_xscale("log")
-    from matplotlib.ticker import FuncFormatter
+    from matplotlib.ticker import FuncFormatter, NullFormatter
     plain = FuncFormatter(lambda v, _: f"{v:g}")
-    for a in (a1, a2):
-        for ax in (a.xaxis, a.yaxis):
-            ax.set_major_formatter(plain)
-            ax.set_minor_formatter(plain)
+    for ax in (a1.yaxis, a2.xaxis, a2.yaxis):
+        ax.set_major_formatter(plain)
+        ax.set_minor_formatter(plain)
+    a1.xaxis.set_major_formatter(plain)
+    a1.xaxis.set_minor_formatter(NullFormatter())
+    a1.set_xticks([5, 10, 15, 20, 30, 50, 100, 150])
     a1.set_xlabel("CPU-minutes per curve (preparation + record)")
     a1.set_ylabel("largest 95 % half-width over the curve's frequencies [rad]")
     a1.set_title("every window (small) and whole record (large); colour: slab length",
@@ -119,7 +121,9 @@ def plot_levers(points, png, title: str = "") -> Path:
     a1.plot([], [], "o", color="k", label="V 25 mm/s")
     a1.plot([], [], "D", color="k", label="V 50-60 mm/s")
     a1.legend(fontsize=7, loc="lower left")
-    a2.set_xscale("log")
+    a2.set_xscale("log")                    # (resets the axis' formatters)
+    a2.xaxis.set_major_formatter(plain)
+    a2.xaxis.set_minor_formatter(plain)
     a2.set_xlabel("f [Hz]")
     a2.set_ylabel("95 % half-width [rad] (whole records)")
     a2.legend(fontsize=6.5)
