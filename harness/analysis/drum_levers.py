@@ -11,10 +11,9 @@ The half-width here is 0.5 (ci_high − ci_low), the drum campaign's own (``cost
 """
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
-
-import numpy as np
 
 from continuum.errors import InputError
 from continuum.io import atomic_write_text, save_png, write_json
@@ -29,7 +28,6 @@ def lever_points(summaries: dict, source: str = "top_layer", omega=None, d=None)
     frequencies and their half-widths, the largest half-width and how many reach
     ``TARGET_RAD``. ``summaries``: {label: path of a drum-campaign summary.json}; ``omega``
     [rad/s] and ``d`` [m], when given, keep only runs of that drum (to 0.5 %)."""
-    import json
     points = []
     for label, path in summaries.items():
         s = json.loads(Path(path).read_text(encoding="utf-8"))
@@ -48,7 +46,7 @@ def lever_points(summaries: dict, source: str = "top_layer", omega=None, d=None)
         for (run, window), rows in groups.items():
             rows = sorted(rows, key=lambda r: r["f"])
             hw = [float(r["ci_half_rad"]) for r in rows]
-            ok = [h for h in hw if math.isfinite(h)]
+            worst = max(h if math.isfinite(h) else math.inf for h in hw)
             points.append({
                 "summary": label, "run": run, "window": window, "full": window == "full",
                 "slab_length": float(rows[0]["slab_length"]), "record_s": float(rows[0]["record_s"]),
@@ -56,13 +54,18 @@ def lever_points(summaries: dict, source: str = "top_layer", omega=None, d=None)
                 "n_components": int(rows[0]["n_components"]),
                 "cpu_min": float(rows[0]["cpu_min"]),
                 "f": [float(r["f"]) for r in rows], "half_width_rad": hw,
-                "max_half_width_rad": max(ok) if len(ok) == len(hw) else float("inf"),
-                "n_reach": sum(1 for h in ok if h <= TARGET_RAD), "n_f": len(hw),
-                "reaches": len(ok) == len(hw) and all(h <= TARGET_RAD for h in ok)})
+                "max_half_width_rad": worst,
+                "n_reach": sum(1 for h in hw if h <= TARGET_RAD), "n_f": len(hw),
+                "reaches": worst <= TARGET_RAD})
     if not points:
         raise InputError("summaries", ", ".join(map(str, summaries.values())),
                          f"at least one {source} row of the chosen drum")
     return points
+
+
+def _marker(V: float) -> str:
+    """The drum velocity amplitude's marker: 12.5, 25, 35 and 50-60 mm/s."""
+    return "v" if V < 0.02 else ("o" if V < 0.03 else ("s" if V < 0.04 else "D"))
 
 
 def _label(p) -> str:
@@ -74,9 +77,9 @@ def plot_levers(points, png, title: str = "") -> Path:
     """Left: the largest half-width over a curve's frequencies against its CPU-minutes (every
     window small, the whole records large; colour = slab length). Right: the whole records'
     half-width per frequency."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+    from harness.analysis.drum_figures import _plt
+    plt = _plt()
     lengths = sorted({round(p["slab_length"], 6) for p in points})
     cmap = plt.get_cmap("viridis")
     col = {L: cmap(i / max(len(lengths) - 1, 1)) for i, L in enumerate(lengths)}
@@ -87,8 +90,7 @@ def plot_levers(points, png, title: str = "") -> Path:
         if not math.isfinite(y):
             continue
         big = p["full"]
-        mk = "o" if p["V_max"] < 0.03 else ("s" if p["V_max"] < 0.04 else "D")
-        mk = "v" if p["V_max"] < 0.02 else mk
+        mk = _marker(p["V_max"])
         a1.plot(p["cpu_min"], y, mk, ms=9 if big else 4, color=c, alpha=1.0 if big else 0.55,
                 mec="k" if big else "none")
         if big:
@@ -103,9 +105,8 @@ def plot_levers(points, png, title: str = "") -> Path:
     a1.axvline(BUDGET_CPU_MIN, color="grey", ls=":", lw=1)
     a1.axvline(0.5 * BUDGET_CPU_MIN, color="grey", ls=":", lw=0.6)
     a1.set_xscale("log")
-    from matplotlib.ticker import FuncFormatter, NullFormatter
     plain = FuncFormatter(lambda v, _: f"{v:g}")
-    for ax in (a1.yaxis, a2.xaxis, a2.yaxis):
+    for ax in (a1.yaxis, a2.yaxis):
         ax.set_major_formatter(plain)
         ax.set_minor_formatter(plain)
     a1.xaxis.set_major_formatter(plain)
@@ -117,9 +118,8 @@ def plot_levers(points, png, title: str = "") -> Path:
                  fontsize=9)
     for L in lengths:
         a1.plot([], [], "o", color=col[L], label=f"slab {1e3 * L:.0f} mm")
-    a1.plot([], [], "v", color="k", label="V 12.5 mm/s")
-    a1.plot([], [], "o", color="k", label="V 25 mm/s")
-    a1.plot([], [], "D", color="k", label="V 50-60 mm/s")
+    for V, name in ((0.0125, "V 12.5 mm/s"), (0.025, "V 25 mm/s"), (0.055, "V 50-60 mm/s")):
+        a1.plot([], [], _marker(V), color="k", label=name)
     a1.legend(fontsize=7, loc="lower left")
     a2.set_xscale("log")                    # (resets the axis' formatters)
     a2.xaxis.set_major_formatter(plain)
@@ -147,7 +147,8 @@ def markdown_table(points) -> str:
 
 
 def cheapest(points) -> dict | None:
-    """The cheapest whole-record curve that reaches the target at every frequency, if any."""
+    """The cheapest point (a whole record or a window of one) that reaches the target at every
+    frequency, if any."""
     ok = [p for p in points if p["reaches"]]
     return min(ok, key=lambda p: p["cpu_min"]) if ok else None
 
@@ -171,9 +172,3 @@ def write_levers(summaries: dict, out_dir, *, omega=None, d=None, stem: str = "l
     return {"png": str(png), "json": str(out / f"{stem}.json"), "md": str(out / f"{stem}.md"),
             "doc": doc}
 
-
-def median_ratio(a: dict, b: dict) -> float:
-    """Median over common frequencies of half-width b / half-width a (two points)."""
-    fa = {round(f, 6): h for f, h in zip(a["f"], a["half_width_rad"])}
-    r = [h / fa[round(f, 6)] for f, h in zip(b["f"], b["half_width_rad"]) if round(f, 6) in fa]
-    return float(np.median(r)) if r else float("nan")

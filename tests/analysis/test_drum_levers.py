@@ -5,7 +5,7 @@ import json
 import pytest
 
 from continuum.errors import InputError
-from harness.analysis.drum_levers import (cheapest, lever_points, median_ratio, write_levers)
+from harness.analysis.drum_levers import cheapest, lever_points, write_levers
 
 F = [0.5, 1.0, 2.0]
 
@@ -33,7 +33,7 @@ def summaries(tmp_path):
     return {"a": a, "b": b}
 
 
-def test_points_reach_and_cheapest(summaries):
+def test_points_reach_and_cheapest(summaries, tmp_path):
     pts = lever_points(summaries, omega=1.13097, d=0.002)
     assert len(pts) == 4                                   # the other drum is left out
     by = {(p["run"], p["window"]): p for p in pts}
@@ -42,11 +42,15 @@ def test_points_reach_and_cheapest(summaries):
     assert p8["n_reach"] == 1 and not p8["reaches"]        # 0.03 counts as reached
     assert by[("r16", "full")]["reaches"] and by[("r32", "full")]["reaches"]
     assert cheapest(pts)["run"] == "r16"
-    assert median_ratio(p8, by[("r16", "full")]) == pytest.approx(0.025 / 0.04)
     # camera rows are twice the top layer's here
     cam = {(p["run"], p["window"]): p for p in lever_points(summaries, source="camera",
                                                              omega=1.13097)}
     assert cam[("r8", "full")]["max_half_width_rad"] == pytest.approx(0.10)
+    # a frequency without a finite half-width: the curve does not reach
+    inf = _summary(tmp_path, "inf",
+                   _rows("rinf", "full", 0.032, 16.0, 1.0, [0.01, float("inf"), 0.01]))
+    (q,) = lever_points({"inf": inf})
+    assert q["max_half_width_rad"] == float("inf") and not q["reaches"] and q["n_reach"] == 2
     # without the filter the other drum's curve is the cheapest that reaches
     assert cheapest(lever_points(summaries))["run"] == "other"
 
