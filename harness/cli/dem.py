@@ -99,6 +99,10 @@ def register(subparsers, bench_subparsers) -> None:
                    help="with --engine both: slab length [mm] (default 12, ~6,750 grains)")
     b.add_argument("--ranks", default="1,2",
                    help="with --engine both: rank counts, comma separated (default 1,2)")
+    b.add_argument("--profile", action="store_true",
+                   help="where a step's time goes per scene (drum, layer) beside the engine's "
+                        "own granular benchmark (the chute), each deck feature changed alone "
+                        "(runs/bench/dem/profile/; --json: one object per scene)")
     b.set_defaults(func=cmd_bench)
 
 
@@ -267,6 +271,19 @@ def cmd_crosscheck(args) -> int:
 
 def cmd_bench(args) -> int:
     say = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
+    if getattr(args, "profile", False):
+        if args.engine != "liggghts":
+            from continuum.errors import InputError
+            raise InputError("--engine", args.engine, "liggghts with --profile")
+        from harness.bench.dem_profile import run_profile
+        s = run_profile(args.out, steps=args.steps, repeats=args.repeats, say=say)
+        if args.json:
+            from harness.cli import emit_json
+            for row in s["scenes"]:
+                emit_json(row)
+        else:
+            print((Path(args.out) / "profile" / "BENCH_DEM_PROFILE.md").read_text())
+        return 0
     if getattr(args, "engine", "liggghts") == "both":
         from harness.bench.dem_engines import run_bench_engines
         ranks = [int(x) for x in str(args.ranks).split(",") if x.strip()]

@@ -188,8 +188,13 @@ def _scene_variables(spec: Spec) -> dict:
             "zins_hi": geo["zhi"] - 2 * g.d_max, "zhi": geo["zhi"], "nbase": len(geo["points"])}
 
 
+class Formula(str):
+    """An equal-style variable's formula: the header writes ``variable NAME equal "..."``."""
+
+
 def _forcing_variables(spec: Spec) -> dict:
-    """A_k, w_k (rad per step), p_k for every slot of the deck's law (unused slots zero)."""
+    """A_k, w_k (rad per step), p_k for every slot of the deck's law (unused slots zero), and
+    the law itself as formulas (:func:`forcing_formulas`)."""
     comps = spec.forcing.table()
     v = {}
     for k in range(MAX_COMPONENTS):
@@ -197,7 +202,37 @@ def _forcing_variables(spec: Spec) -> dict:
         v[f"A{k + 1}"] = A
         v[f"w{k + 1}"] = 2 * math.pi * f * spec.dt
         v[f"p{k + 1}"] = p
+    v.update(forcing_formulas(v, spec.dt))
     return v
+
+
+def forcing_formulas(v: dict, dt: float) -> dict:
+    """The oscillation law as the engine evaluates it every step: x offset ``xd``, the exact
+    per-step increment's velocity ``vd`` (drum mesh) and the analytic velocity ``ud`` (layer
+    base), with the numbers written into the formula and the zero-amplitude slots left out.
+
+    Why: LIGGGHTS parses an equal-style formula anew at every evaluation, and every v_NAME in
+    it is another variable parsed in turn; the eight-slot formulas with 24 lookups each cost
+    a fifth of a layer step (bench dem --profile). The numbers are written as the engine's
+    lookup of v_NAME returned them (LIGGGHTS 3.8 hands an equal-style variable over as its
+    ``%.15g`` text), and a dropped slot only ever added an exact zero: the law evaluates
+    bitwise as before (tests/dem/test_deck_formula_engine.py)."""
+    ks = [k for k in range(1, MAX_COMPONENTS + 1) if v[f"A{k}"] != 0.0]
+    n = lambda name: _g15(v[name])                      # noqa: E731
+    xd = "+".join(f"{n(f'A{k}')}*(cos({n(f'w{k}')}*(step-v_n0)+{n(f'p{k}')})-cos({n(f'p{k}')}))"
+                  for k in ks)
+    vd = "+".join(f"{n(f'A{k}')}*sin({n(f'w{k}')}*(step-v_n0-0.5)+{n(f'p{k}')})"
+                  f"*sin(0.5*{n(f'w{k}')})" for k in ks)
+    ud = "+".join(f"{n(f'A{k}')}*{n(f'w{k}')}*sin({n(f'w{k}')}*(step-v_n0)+{n(f'p{k}')})"
+                  for k in ks)
+    if not ks:
+        return {"xd": Formula("0.0"), "vd": Formula("0.0"), "ud": Formula("0.0")}
+    return {"xd": Formula(xd), "vd": Formula(f"-2.0*({vd})/{_g15(dt)}"),
+            "ud": Formula(f"-({ud})/{_g15(dt)}")}
+
+
+def _g15(x: float) -> str:
+    return f"{float(x):.15g}"
 
 
 def _schedule_variables(spec: Spec) -> dict:
@@ -230,7 +265,9 @@ def header_text(spec: Spec, variables: dict, source: str | None = None) -> str:
              f"# Young's modulus {spec.grains.youngs_modulus:g} Pa used, softened by "
              f"{spec.grains.softening:g} from {spec.grains.youngs_modulus_real:g} Pa"]
     for k, val in variables.items():
-        if isinstance(val, str):
+        if isinstance(val, Formula):
+            lines.append(f'variable {k} equal "{val}"')
+        elif isinstance(val, str):
             lines.append(f"variable {k} string {val}")
         else:
             lines.append(f"variable {k} equal {_num(val)}")

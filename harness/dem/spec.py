@@ -27,7 +27,7 @@ E_MIN_LIGGGHTS = 5e6            # Pa: LIGGGHTS refuses a smaller Young's modulus
 MAX_COMPONENTS = 8              # forcing sinusoids the deck templates carry (unused ones A = 0)
 SLAB_RULE_DIAMETERS = 10.0      # default drum slab length / layer box lengths, in d_max
 MIN_SLAB_DIAMETERS = 2.0        # shorter periodic slabs are refused
-SKIN_RULE = 0.5                 # default neighbour skin, in d_max
+SKIN_RULE = 0.2                 # default neighbour skin, in d_max (bench dem --profile: 0.5 d cost 1.04-1.12x)
 DT_SAFETY = 0.15                # default dt = DT_SAFETY * Rayleigh time (capped by Hertz)
 ROLLING_MODELS = ("off", "cdt", "epsd2")
 CONTACT_MODELS = ("hertz",)
