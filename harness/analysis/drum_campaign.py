@@ -77,25 +77,34 @@ def drum_series(run_dir, top_depth: float = 1.0, progress: bool = True,
         raise InputError("RUN_DIR", str(run_dir), "a drum run (scene kind 'drum')")
     law, t, _ = record_clock(res)
     K = t.size
-    key = series_key(run_dir, top_depth) if cache is not None else None
+    disp = np.asarray(res.drum_displacement, float)
+    # a closed drum: the top layer of its central half only (the caps' boundary layers left
+    # out), in the drum's frame (the caps move with it)
+    xw = None
+    if scene.get("end_caps"):
+        L = float(scene["slab_length"])
+        xw = (CAPPED_WINDOW[0] * L, CAPPED_WINDOW[1] * L)
+    key = series_key(run_dir, top_depth, xw) if cache is not None else None
     got = read_series_cache(cache, key, K) if cache is not None else None
     how = "read" if got is not None else ("written" if cache is not None else "none")
     if got is None:
-        got = top_layer_means(res, K, top_depth, progress)
+        got = top_layer_means(res, K, top_depth, progress, x_window=xw, drum_x=disp)
         if cache is not None:
             write_series_cache(cache, key, got)
-    disp = np.asarray(res.drum_displacement, float)
     dev = disp - law.displacement(t)
     base_check = float(np.max(np.abs(dev - np.median(dev)))) if K else float("nan")
     return DrumSeries(t, got["ux"], got["us"], got["nt"], got["th"], law, float(got["d"]),
                       base_check, {"run_dir": str(run_dir), "top_depth_d": top_depth,
-                                   "n_dumps": int(K), "cache": how})
+                                   "n_dumps": int(K), "cache": how,
+                                   "x_window_m": None if xw is None else list(xw)})
 
 
-def top_layer_means(res, K: int, top_depth: float, progress: bool) -> dict:
+def top_layer_means(res, K: int, top_depth: float, progress: bool, x_window=None,
+                    drum_x=None) -> dict:
     """Per dump: mean u_x and downhill speed of the top layer, its grain count and the
     surface's inclination (NaN where no grain is in it); ``d`` the first dump's mean
-    diameter. The slow part of :func:`drum_series` (every dump of results.h5)."""
+    diameter. The slow part of :func:`drum_series` (every dump of results.h5).
+    ``x_window`` (lo, hi) [m]: only grains with lo <= x - drum_x[k] <= hi (the drum's frame)."""
     from harness.analysis.layer_phase import dump_range
     from harness.tracks.flowstate import fit_surface
     ux, us, nt, th = (np.full(K, np.nan) for _ in range(4))
@@ -110,6 +119,9 @@ def top_layer_means(res, K: int, top_depth: float, progress: bool) -> dict:
         s = fit_surface(pos, r)
         central = (pos[:, 1] >= s.y_lo) & (pos[:, 1] <= s.y_hi)
         top = central & (s.depth(pos) - r <= top_depth * d_mean)
+        if x_window is not None:
+            xr = pos[:, 0] - (float(drum_x[k]) if drum_x is not None else 0.0)
+            top &= (xr >= x_window[0]) & (xr <= x_window[1])
         if not top.any():
             continue
         ux[k] = vel[top, 0].mean()
@@ -118,19 +130,24 @@ def top_layer_means(res, K: int, top_depth: float, progress: bool) -> dict:
     return {"ux": ux, "us": us, "nt": nt, "th": th, "d": d_mean}
 
 
+# a closed drum's top layer: its central half along the axis (fractions of L, drum frame)
+CAPPED_WINDOW = (0.25, 0.75)
 # the cache of top_layer_means: bump when the extraction changes what it computes
 SERIES_CACHE_VERSION = 1
 _SERIES = ("ux", "us", "nt", "th", "d")
 
 
-def series_key(run_dir, top_depth: float) -> dict:
+def series_key(run_dir, top_depth: float, x_window=None) -> dict:
     """What a cached series depends on: the run folder, its results.h5 (size and mtime in
     ns: a rerun or a resumed run rewrites it), the extraction's parameter and version."""
     from harness.dem.store import RESULTS
     rd = Path(run_dir).resolve()
     st = (rd / RESULTS).stat()
-    return {"version": SERIES_CACHE_VERSION, "run_dir": str(rd), "results_size": st.st_size,
-            "results_mtime_ns": st.st_mtime_ns, "top_depth_d": float(top_depth)}
+    key = {"version": SERIES_CACHE_VERSION, "run_dir": str(rd), "results_size": st.st_size,
+           "results_mtime_ns": st.st_mtime_ns, "top_depth_d": float(top_depth)}
+    if x_window is not None:                          # (periodic runs keep their old keys)
+        key["x_window_m"] = [float(x) for x in x_window]
+    return key
 
 
 def read_series_cache(path, key: dict, K: int):
@@ -281,6 +298,11 @@ def _spec(run_dir) -> dict:
         return {}
 
 
+def _default_seed() -> int:
+    from harness.dem.spec import Numerics
+    return Numerics().seed
+
+
 def drum_run(run_dir, out_dir: Path, *, material=None, windows=(2.096,), n_boot: int = 400,
              top_depth: float = 1.0, tracks_dir=None, progress: bool = True,
              skip: float = 0.2) -> dict:
@@ -360,6 +382,8 @@ def drum_run(run_dir, out_dir: Path, *, material=None, windows=(2.096,), n_boot:
             "u_top_dem": flow.get("u_top_dem"), "u_top_top_layer": main[0]["u_top_top_layer"] if main else None,
             "t_eta": t_eta, "omega": omega, "omega_hz": omega / (2 * math.pi),
             "slab_length": float(scene.get("length", float("nan"))),
+            "seed": int(spec.get("numerics", {}).get("seed", _default_seed())),
+            "end_caps": bool(scene.get("end_caps", False)),
             "n_components": len(law.f), "forcing": [list(x) for x in zip(law.A, law.f, law.phi)],
             "V_drum": law.V.tolist(), "record_s": series.t.size * dt_s,
             "n_top_mean": float(np.nanmean(series.n_top)), "n_tracks": int(tr.n_tracks),

@@ -178,7 +178,16 @@ def _scene_variables(spec: Spec) -> dict:
     sc, g = spec.scene, spec.grains
     if sc.kind == "drum":
         zs = bed_surface_height(sc.radius, sc.fill)
-        return {"L": spec.slab_length, "R": sc.radius, "boxr": 1.1 * sc.radius,
+        L = spec.slab_length
+        if sc.end_caps:
+            # closed: the box holds the caps at their largest axial excursion; grains are
+            # inserted clear of the caps
+            reach = sum(abs(A) for A, _, _ in spec.forcing.table()) + 2 * g.d_max
+            xb = {"xbound": "f", "xlo": -reach, "xhi": L + reach,
+                  "xins_lo": 0.05 * g.d_max, "xins_hi": L - 0.05 * g.d_max}   # all_in: clear
+        else:
+            xb = {"xbound": "p", "xlo": 0.0, "xhi": L, "xins_lo": 0.0, "xins_hi": L}
+        return {"L": L, "R": sc.radius, "boxr": 1.1 * sc.radius, **xb,
                 "rin": sc.radius - 0.1 * g.d_max,
                 "zins": min(zs + max(2 * g.d_max, 0.25 * sc.radius), 0.7 * sc.radius),
                 "omega": sc.omega, "rot_period": 2 * math.pi / sc.omega}
@@ -436,7 +445,8 @@ def scene_attrs(spec: Spec) -> dict:
     sc, g = spec.scene, spec.grains
     if sc.kind == "drum":
         d = {"kind": "drum", "radius": sc.radius, "slab_length": spec.slab_length, "axis": "x",
-             "omega": sc.omega, "fill": sc.fill, "facets": sc.facets}
+             "omega": sc.omega, "fill": sc.fill, "facets": sc.facets,
+             "end_caps": bool(sc.end_caps)}
     else:
         d = {"kind": "layer", "theta": sc.theta, "h": sc.depth, "lx": spec.slab_length,
              "ly": spec.layer_ly, "base_spacing": sc.base_spacing,

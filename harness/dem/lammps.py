@@ -155,6 +155,8 @@ def check_supported(spec: Spec) -> None:
     if n.tangential_model != "history":
         raise InputError("numerics.tangential_model", n.tangential_model,
                          "history (LAMMPS decks: mindlin)")
+    if getattr(spec.scene, "end_caps", None):
+        raise InputError("scene.end_caps", True, "false (the LAMMPS drum deck is a periodic slab)")
 
 
 def tangential_damping_ratio(nu: float) -> float:

@@ -3,7 +3,7 @@
 Drum: an ASCII STL of a regular ``facets``-gon prism around the x axis (centre y = z = 0),
 x from 0 to the slab length L (the periodic box), every facet a rectangle spanning the
 whole length split into two triangles (no seam at the periodic boundary), normals pointing
-inward. The facet planes are tangent to the circle of radius R (vertices at R / cos(pi/n)),
+inward; with ``scene.end_caps`` also the two end discs (a closed drum, not periodic). The facet planes are tangent to the circle of radius R (vertices at R / cos(pi/n)),
 so a grain never sees the wall closer than R to the axis.
 
 Layer: a LIGGGHTS data file holding the box and the frozen rough base: a hexagonal lattice
@@ -24,10 +24,21 @@ def _fmt(v: float) -> str:
     return f"{v:.12e}"
 
 
-def drum_triangles(radius: float, length: float, facets: int):
-    """[(normal, (v0, v1, v2)), ...] with inward normals, counter-clockwise about them."""
+def drum_triangles(radius: float, length: float, facets: int, end_caps: bool = False):
+    """[(normal, (v0, v1, v2)), ...] with inward normals, counter-clockwise about them;
+    ``end_caps``: also the discs x = 0 and x = L, each a fan of ``facets`` triangles from the
+    axis to the prism's vertices (normals +x and -x)."""
     rv = radius / math.cos(math.pi / facets)
     tris = []
+    if end_caps:
+        for i in range(facets):
+            a0 = 2 * math.pi * i / facets
+            a1 = 2 * math.pi * (i + 1) / facets
+            c0, c1 = (math.cos(a0), math.sin(a0)), (math.cos(a1), math.sin(a1))
+            tris.append(((1.0, 0.0, 0.0), ((0.0, 0.0, 0.0), (0.0, rv * c0[0], rv * c0[1]),
+                                           (0.0, rv * c1[0], rv * c1[1]))))
+            tris.append(((-1.0, 0.0, 0.0), ((length, 0.0, 0.0), (length, rv * c1[0], rv * c1[1]),
+                                            (length, rv * c0[0], rv * c0[1]))))
     for i in range(facets):
         a0 = 2 * math.pi * i / facets
         a1 = 2 * math.pi * (i + 1) / facets
@@ -42,9 +53,9 @@ def drum_triangles(radius: float, length: float, facets: int):
     return tris
 
 
-def drum_stl_text(radius: float, length: float, facets: int = 120) -> str:
+def drum_stl_text(radius: float, length: float, facets: int = 120, end_caps: bool = False) -> str:
     lines = ["solid drum"]
-    for n, tri in drum_triangles(radius, length, facets):
+    for n, tri in drum_triangles(radius, length, facets, end_caps):
         lines.append(f"  facet normal {_fmt(n[0])} {_fmt(n[1])} {_fmt(n[2])}")
         lines.append("    outer loop")
         for v in tri:
@@ -103,7 +114,7 @@ def layer_data_text(lx: float, ly: float, zlo: float, zhi: float, d: float, dens
 
 def write_drum_stl(spec, path: Path) -> Path:
     return atomic_write_text(path, drum_stl_text(spec.scene.radius, spec.slab_length,
-                                            spec.scene.facets))
+                                            spec.scene.facets, bool(spec.scene.end_caps)))
 
 
 def layer_geometry(spec) -> dict:

@@ -156,6 +156,9 @@ class DrumSlab:
     omega: float = 1.131               # rad/s about +x (0.18 Hz)
     packing_fraction: float = 0.60     # of the settled bed, to count the grains
     facets: int = 120                  # STL facets around the circumference
+    # closed drum: two end discs in the mesh, rotating and oscillating with the cylinder; the
+    # box is then not periodic along x. None (= false) keeps the periodic slab and its digest.
+    end_caps: bool | None = None
 
     def validate(self, grains: Grains, p: str = "scene") -> None:
         d = grains.d_max
@@ -170,6 +173,8 @@ class DrumSlab:
         check_range(f"{p}.packing_fraction", self.packing_fraction, 0.3, 0.74)
         if not isinstance(self.facets, int) or not 24 <= self.facets <= 2000:
             raise InputError(f"{p}.facets", self.facets, "an integer 24 <= facets <= 2000")
+        if self.end_caps is not None and not isinstance(self.end_caps, bool):
+            raise InputError(f"{p}.end_caps", self.end_caps, "true | false")
 
 
 @dataclass(frozen=True)
@@ -540,7 +545,7 @@ def _coerce(fieldname: str, value, annotation: str):
         if isinstance(value, bool) or not isinstance(value, int):
             raise InputError(fieldname, value, "an integer")
         return value
-    if ann == "bool":
+    if ann in ("bool", "bool | None"):
         if not isinstance(value, bool):
             raise InputError(fieldname, value, "true | false")
         return value
