@@ -4,6 +4,7 @@ harness.analysis.drum_campaign.
 
     drumrheo drum-campaign RUN_DIR... --out DIR [--material FILE] [--calibration FILE]
                           [--window S ...] [--n-boot N] [--tracks-dir DIR] [--json]
+    drumrheo drum-length SUMMARY.json... --out DIR [--json]   (harness.analysis.drum_length)
 """
 from __future__ import annotations
 
@@ -33,6 +34,14 @@ def register(subparsers, bench_subparsers) -> None:
                         "(default OUT/tracks)")
     p.add_argument("--json", action="store_true", help="one JSON object per row, then a summary object")
     p.set_defaults(func=cmd_drum_campaign)
+
+    q = subparsers.add_parser("drum-length", help="drum-campaign summaries -> delta_phi against "
+                                                  "the slab length, its limit L -> inf, seeds")
+    q.add_argument("summaries", nargs="+", type=Path, metavar="SUMMARY.json",
+                   help="drum-campaign summary.json files of one drum, grain and design")
+    q.add_argument("--out", required=True, type=Path, metavar="DIR", help="summary folder")
+    q.add_argument("--json", action="store_true", help="one JSON object per extrapolated row")
+    q.set_defaults(func=cmd_drum_length)
 
 
 def cmd_drum_campaign(args) -> int:
@@ -70,4 +79,25 @@ def cmd_drum_campaign(args) -> int:
               f"(tan theta = {m['tan_theta']:.3f}; the paper {m['paper_mu'][0]}-{m['paper_mu'][1]})")
     for k, p in s["figures"].items():
         print(f"  {k}: {p}")
+    return 0
+
+
+def cmd_drum_length(args) -> int:
+    from continuum.errors import InputError
+    from harness.analysis.drum_length import drum_length
+    for f in args.summaries:
+        if not Path(f).is_file():
+            raise InputError("SUMMARY.json", str(f), "an existing drum-campaign summary.json")
+    s = drum_length(args.summaries, args.out)
+    if args.json:
+        from harness.cli import emit_json
+        for e in s["extrapolated"]:
+            emit_json({k: v for k, v in e.items() if not k.startswith("fit_")})
+        return 0
+    print(f"drum length: {Path(args.out) / 'summary.md'}")
+    for e in s["extrapolated"]:
+        print(f"f={e['f']:g} Hz tau={e['tau']:.3f} dphi_inf={e['phase_lag_rad']:.3f} "
+              f"[{e['ci_low']:.3f}, {e['ci_high']:.3f}] excess_inf={e['excess_rad']:+.3f} "
+              f"[{e['excess_ci_low']:+.3f}, {e['excess_ci_high']:+.3f}] "
+              f"converged={'yes' if e['converged'] else 'no'}")
     return 0

@@ -1,0 +1,295 @@
+"""The drum's δφ against the periodic slab's length: rows, seeds, and the limit L → ∞.
+
+Reads ``drum-campaign`` summaries only (no run folder): every run of the same drum, grain and
+design (forcing frequencies and amplitudes; runs of another design are listed in ``left_out``),
+at whatever slab length, record and seed. Per run and forced frequency (the contract
+source, all top-layer grains):
+
+* ``rows``: ``L_mm``, ``seed``, ``end_caps``, ``f``, ``tau``, ``phase_lag_rad``, ``ci_low``,
+  ``ci_high``, ``phase_lag_continuum_rad`` (the run's own continuum: its θ, h, u_top and
+  forcing), ``cpu_min``, and the excess δφ − δφ_continuum with the run's interval shifted.
+* ``extrapolated`` (one per frequency): a weighted least-squares fit of
+  ``δφ(L) = δφ∞ + b / L`` (``MODEL``: the leading finite-size correction of a periodic slab,
+  whose axial modes k = 2πn/L and their share of the noise and the response scale with 1/L)
+  over every periodic run. Weights 1/σ², σ = half-width / z of each run's 95 % interval; the
+  95 % interval of δφ∞ is z times the fit's standard error, or, where the points scatter beyond
+  their intervals (χ²/dof > 1), Student's t on the covariance scaled by χ²/dof. The model is tested against the points:
+  χ²/dof and its p-value are reported. ``converged`` = the remaining correction at the longest
+  slab, |b| / L_max, is within 1.96 of its standard error and within that slab's own half-width.
+  The excess is extrapolated the same way (each run against its own continuum).
+* ``seeds``: at every (L, record) with two or more realizations, the spread of δφ against the
+  reported intervals: z = (δφ₁ − δφ₂) / √(σ₁² + σ₂²) per pair and frequency (|z| > 1.96 in more
+  than 5 % of the pairs means the intervals miss realization-to-realization noise).
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from continuum.errors import InputError
+from continuum.io import atomic_write_text, save_png, write_json
+
+MODEL = "phase_lag(L) = phase_lag_inf + b / L (weighted least squares, 1/L finite-size term)"
+Z95 = 1.959963984540054
+CONTRACT_SOURCE = "top_layer"
+
+
+def collect_rows(summaries, source: str = CONTRACT_SOURCE) -> list[dict]:
+    """One row per (run, forced frequency) of every summary, periodic and capped alike."""
+    rows = []
+    for path in summaries:
+        try:
+            s = json.loads(Path(path).read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError) as exc:
+            raise InputError("summary", str(path), f"a readable drum-campaign summary.json ({exc})")
+        runs = {r["run"]: r for r in s.get("runs", [])}
+        if not runs:
+            raise InputError("summary", str(path), "a drum-campaign summary.json with runs")
+        for x in s["rows"]:
+            if x.get("source") != source:
+                continue
+            run = runs[x["run"]]
+            cont = x["phase_lag_continuum_rad"]
+            rows.append({
+                "run": x["run"], "summary": str(path), "L_mm": 1e3 * float(run["slab_length"]),
+                "seed": int(run.get("seed", _default_seed())),
+                "seed_recorded": "seed" in run,
+                "end_caps": bool(run.get("end_caps", False)),
+                "record_s": float(run["record_s"]), "f": float(x["f"]), "tau": float(x["tau"]),
+                "phase_lag_rad": float(x["phase_lag_rad"]), "ci_low": float(x["ci_low"]),
+                "ci_high": float(x["ci_high"]), "phase_lag_continuum_rad": float(cont),
+                "excess_rad": float(x["phase_lag_rad"] - cont),
+                "excess_ci_low": float(x["ci_low"] - cont), "excess_ci_high": float(x["ci_high"] - cont),
+                "cpu_min": float(x["cpu_min"]), "theta_deg": float(run["theta_deg"]),
+                "u_top": float(run["u_top"]), "h": float(run["h"]),
+                "omega": float(run["omega"]), "d": float(run["d"]),
+                "design": _design_key(run)})
+    return rows
+
+
+def _design_key(run: dict) -> str:
+    """The forcing (f and drum velocity amplitude per component, 4 significant digits) and the
+    drum (d, Omega): runs of one design are the ones compared."""
+    comps = run.get("forcing") or []
+    V = run.get("V_drum") or [None] * len(comps)
+    parts = [f"{c[1]:.4g}Hz@{v:.4g}" if v is not None else f"{c[1]:.4g}Hz" for c, v in zip(comps, V)]
+    return f"d={run['d']:.4g} omega={run['omega']:.5g} " + " ".join(parts)
+
+
+def one_design(rows) -> tuple[list[dict], list[dict]]:
+    """The rows of the most common design, and the runs left out (another design)."""
+    from collections import Counter
+    if not rows:
+        return rows, []
+    keep = Counter(r["design"] for r in rows).most_common(1)[0][0]
+    out = sorted({(r["run"], r["summary"], r["design"]) for r in rows if r["design"] != keep})
+    return ([r for r in rows if r["design"] == keep],
+            [{"run": a, "summary": b, "design": c, "reason": "another design"} for a, b, c in out])
+
+
+def _default_seed() -> int:
+    from harness.dem.spec import Numerics
+    return Numerics().seed
+
+
+def fit_inverse_length(L, y, half) -> dict:
+    """y = a + b / L by weighted least squares (σ = half / z95); the 95 % interval of a (z, or
+    Student's t on dof = n − 2 with the covariance scaled by χ²/dof where that exceeds 1)."""
+    from scipy import stats
+    L, y, half = (np.asarray(v, float) for v in (L, y, half))
+    sig = np.maximum(half / Z95, 1e-9)
+    X = np.column_stack([np.ones_like(L), 1.0 / L])
+    W = 1.0 / sig ** 2
+    A = X.T @ (W[:, None] * X)
+    beta = np.linalg.solve(A, X.T @ (W * y))
+    cov = np.linalg.inv(A)
+    res = y - X @ beta
+    chi2 = float(np.sum(W * res ** 2))
+    dof = len(y) - 2
+    # the runs' own intervals are known sigmas (z); scatter beyond them (chi2/dof > 1, the
+    # Birge ratio) rescales the covariance, which is then estimated from dof points (Student t)
+    inflated = dof > 0 and chi2 / dof > 1.0
+    cov = cov * (chi2 / dof if inflated else 1.0)
+    t = float(stats.t.ppf(0.975, dof)) if inflated else Z95
+    se_a, se_b = math.sqrt(cov[0, 0]), math.sqrt(cov[1, 1])
+    p = float(stats.chi2.sf(chi2, dof)) if dof > 0 else None
+    Lmax = float(L.max())
+    corr = abs(beta[1]) / Lmax
+    i = int(np.argmax(L))
+    return {"a": float(beta[0]), "b": float(beta[1]), "se_a": se_a, "se_b": se_b,
+            "ci_low": float(beta[0] - t * se_a), "ci_high": float(beta[0] + t * se_a),
+            "chi2": chi2, "dof": dof, "chi2_red": chi2 / dof if dof > 0 else None, "p_value": p,
+            "n": int(len(y)), "L_max_mm": Lmax, "correction_at_L_max": corr,
+            "converged": bool(corr <= Z95 * se_b / Lmax and corr <= half[i])}
+
+
+def extrapolate(rows) -> list[dict]:
+    """Per forced frequency: δφ∞ and the excess∞ over the periodic runs (:func:`fit_inverse_length`)."""
+    out = []
+    per = [r for r in rows if not r["end_caps"]]
+    for f in sorted({r["f"] for r in per}):
+        rs = [r for r in per if r["f"] == f]
+        if len({r["L_mm"] for r in rs}) < 2:
+            continue
+        L = [r["L_mm"] for r in rs]
+        half = [0.5 * (r["ci_high"] - r["ci_low"]) for r in rs]
+        ph = fit_inverse_length(L, [r["phase_lag_rad"] for r in rs], half)
+        ex = fit_inverse_length(L, [r["excess_rad"] for r in rs], half)
+        # tau at L -> infinity: the flow state barely moves with L; the mean over the runs
+        tau = float(np.mean([r["tau"] for r in rs]))
+        out.append({"f": f, "tau": tau, "phase_lag_rad": ph["a"], "ci_low": ph["ci_low"],
+                    "ci_high": ph["ci_high"], "excess_rad": ex["a"], "excess_ci_low": ex["ci_low"],
+                    "excess_ci_high": ex["ci_high"], "model": MODEL,
+                    "converged": bool(ph["converged"] and ex["converged"]),
+                    "fit_phase_lag": ph, "fit_excess": ex,
+                    "L_mm": sorted(set(L)), "n_runs": len(rs)})
+    return out
+
+
+def seed_spread(rows) -> list[dict]:
+    """Pairs of realizations at one (L, record, end caps): z per frequency."""
+    out = []
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["L_mm"], round(r["record_s"], 1), r["end_caps"], r["f"]), []).append(r)
+    for (L, rec, caps, f), rs in sorted(groups.items()):
+        for i in range(len(rs)):
+            for j in range(i + 1, len(rs)):
+                a, b = rs[i], rs[j]
+                sa = 0.5 * (a["ci_high"] - a["ci_low"]) / Z95
+                sb = 0.5 * (b["ci_high"] - b["ci_low"]) / Z95
+                out.append({"L_mm": L, "record_s": rec, "end_caps": caps, "f": f,
+                            "tau": 0.5 * (a["tau"] + b["tau"]),
+                            "runs": [a["run"], b["run"]], "seeds": [a["seed"], b["seed"]],
+                            "summaries": [a["summary"], b["summary"]],
+                            "phase_lag_rad": [a["phase_lag_rad"], b["phase_lag_rad"]],
+                            "half_width_rad": [Z95 * sa, Z95 * sb],
+                            "theta_deg": [a["theta_deg"], b["theta_deg"]], "h": [a["h"], b["h"]],
+                            "u_top": [a["u_top"], b["u_top"]], "cpu_min": [a["cpu_min"], b["cpu_min"]],
+                            "difference_rad": a["phase_lag_rad"] - b["phase_lag_rad"],
+                            "z": (a["phase_lag_rad"] - b["phase_lag_rad"]) / math.hypot(sa, sb)})
+    return out
+
+
+def drum_length(summaries, out_dir) -> dict:
+    """summary.json, summary.md and the figure of the slab-length study under ``out_dir``."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows, left_out = one_design(collect_rows(summaries))
+    if not rows:
+        raise InputError("summary", ", ".join(map(str, summaries)), "summaries with top-layer rows")
+    ext = extrapolate(rows)
+    pairs = seed_spread(rows)
+    zs = np.array([p["z"] for p in pairs])
+    s = {"rows": rows, "extrapolated": ext, "seed_pairs": pairs, "design": rows[0]["design"],
+         "left_out": left_out,
+         "seed_coverage": {"pairs": len(pairs),
+                           "outside_95": int(np.sum(np.abs(zs) > Z95)) if len(zs) else 0,
+                           "rms_z": float(np.sqrt(np.mean(zs ** 2))) if len(zs) else None},
+         "source": CONTRACT_SOURCE, "summaries": [str(p) for p in summaries],
+         "caveats": ["the continuum of each run uses the calibrated material's law at the run's "
+                     "own theta, h, u_top (camera estimator) and forcing; its law band is not in "
+                     "the excess interval", "seed: the spec default where a run's summary did "
+                     "not record it (seed_recorded false)",
+                     "runs of one seed but other decks (round-off) count as realizations"]}
+    write_json(out_dir / "summary.json", s)
+    _markdown(out_dir / "summary.md", s)
+    s["figures"] = {"length": str(plot(out_dir / "dphi_vs_length.png", s))}
+    return s
+
+
+def _markdown(path: Path, s: dict) -> None:
+    lines = ["# δφ against the slab length (top layer, 95 % intervals)\n",
+             "| f [Hz] | τ | L [mm] | seed | record [s] | caps | δφ | continuum | excess | CPU-min |",
+             "|---:|---:|---:|---:|---:|---|---|---:|---|---:|"]
+    for r in sorted(s["rows"], key=lambda r: (r["f"], r["L_mm"], r["seed"], r["record_s"])):
+        h = 0.5 * (r["ci_high"] - r["ci_low"])
+        lines.append(f"| {r['f']:g} | {r['tau']:.3f} | {r['L_mm']:g} | {r['seed']} | "
+                     f"{r['record_s']:.1f} | {'yes' if r['end_caps'] else 'no'} | "
+                     f"{r['phase_lag_rad']:.3f} ± {h:.3f} | {r['phase_lag_continuum_rad']:.3f} | "
+                     f"{r['excess_rad']:+.3f} ± {h:.3f} | {r['cpu_min']:.1f} |")
+    lines += ["", f"Model: {MODEL}.", "",
+              "| f [Hz] | τ | δφ∞ [95 %] | excess∞ [95 %] | χ²/dof (p) | b [rad mm] | converged |",
+              "|---:|---:|---|---|---|---:|---|"]
+    for e in s["extrapolated"]:
+        fp = e["fit_phase_lag"]
+        chi = "-" if fp["chi2_red"] is None else f"{fp['chi2_red']:.2f} ({fp['p_value']:.2f})"
+        lines.append(f"| {e['f']:g} | {e['tau']:.3f} | {e['phase_lag_rad']:.3f} "
+                     f"[{e['ci_low']:.3f}, {e['ci_high']:.3f}] | {e['excess_rad']:+.3f} "
+                     f"[{e['excess_ci_low']:+.3f}, {e['excess_ci_high']:+.3f}] | {chi} | "
+                     f"{fp['b']:+.3f} ± {fp['se_b']:.3f} | {'yes' if e['converged'] else 'no'} |")
+    c = s["seed_coverage"]
+    lines += ["", f"Realizations: {c['pairs']} pairs, {c['outside_95']} outside their combined "
+                  f"95 % interval, rms z {c['rms_z'] if c['rms_z'] is None else round(c['rms_z'], 2)}.",
+              "", "| L [mm] | record [s] | f [Hz] | runs (seeds) | δφ | difference | z | θ [°] "
+                  "| h [mm] | u_top [m/s] | CPU-min |", "|---:|---:|---:|---|---|---:|---:|---|---|---|---|"]
+    for p in s["seed_pairs"]:
+        lines.append(f"| {p['L_mm']:g} | {p['record_s']:.1f} | {p['f']:g} | "
+                     f"{_label(p, 0)} ({p['seeds'][0]}), {_label(p, 1)} ({p['seeds'][1]}) | "
+                     f"{p['phase_lag_rad'][0]:.3f} ± {p['half_width_rad'][0]:.3f}, "
+                     f"{p['phase_lag_rad'][1]:.3f} ± {p['half_width_rad'][1]:.3f} | "
+                     f"{p['difference_rad']:+.3f} | {p['z']:+.2f} | "
+                     f"{p['theta_deg'][0]:.2f}, {p['theta_deg'][1]:.2f} | "
+                     f"{1e3 * p['h'][0]:.2f}, {1e3 * p['h'][1]:.2f} | "
+                     f"{p['u_top'][0]:.4f}, {p['u_top'][1]:.4f} | "
+                     f"{p['cpu_min'][0]:.1f}, {p['cpu_min'][1]:.1f} |")
+    atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def _label(pair: dict, i: int) -> str:
+    """summary folder / run: runs of two campaigns may share a name."""
+    return f"{Path(pair['summaries'][i]).parent.name}/{pair['runs'][i]}"
+
+
+def plot(path: Path, s: dict) -> Path:
+    from harness.analysis.drum_figures import _note, _plt
+    plt = _plt()
+    fs = sorted({r["f"] for r in s["rows"]})
+    ncol = 3
+    nrow = math.ceil(len(fs) / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.4 * nrow), squeeze=False)
+    ext = {e["f"]: e for e in s["extrapolated"]}
+    for ax, f in zip(axes.flat, fs):
+        rs = [r for r in s["rows"] if r["f"] == f]
+        for caps, mk, col in ((False, "o", "tab:blue"), (True, "s", "tab:red")):
+            q = [r for r in rs if r["end_caps"] == caps]
+            if not q:
+                continue
+            # realizations at one L side by side (a small offset in 1/L, by order)
+            seen: dict = {}
+            x = []
+            for r in q:
+                k = seen.setdefault(r["L_mm"], 0)
+                seen[r["L_mm"]] = k + 1
+                x.append(1.0 / r["L_mm"] * (1.0 + 0.03 * k))
+            x = np.array(x)
+            y = np.array([r["excess_rad"] for r in q])
+            e = np.array([[r["excess_rad"] - r["excess_ci_low"], r["excess_ci_high"] - r["excess_rad"]]
+                          for r in q]).T
+            ax.errorbar(x, y, yerr=e, fmt=mk, color=col, ms=4, capsize=2,
+                        label="end caps" if caps else "periodic slab")
+        if f in ext:
+            fe = ext[f]["fit_excess"]
+            xx = np.linspace(0.0, 1.05 / min(r["L_mm"] for r in rs), 50)
+            ax.plot(xx, fe["a"] + fe["b"] * xx, color="k", lw=0.8, label="a + b / L")
+            ax.errorbar([0.0], [fe["a"]], yerr=[[fe["a"] - fe["ci_low"]], [fe["ci_high"] - fe["a"]]],
+                        fmt="D", color="k", ms=4, capsize=2, label="L → ∞")
+        ax.axhline(0.0, color="0.6", lw=0.6)
+        ax.set_xlim(-0.004, 1.2 / min(r["L_mm"] for r in rs))
+        ax.set_title(f"f = {f:g} Hz, τ ≈ {np.mean([r['tau'] for r in rs]):.2f}", fontsize=9)
+        ax.set_xlabel("1 / L [1/mm]")
+        ax.set_ylabel("δφ − δφ_continuum [rad]")
+        ax.tick_params(labelsize=8)
+    for ax in list(axes.flat)[len(fs):]:
+        ax.axis("off")
+    axes.flat[0].legend(fontsize=7, loc="best")
+    fig.suptitle("drum, 2 mm calibrated grains, 0.18 Hz: excess lag over the finite-amplitude "
+                 "μ(I) layer (law glass-2mm-cal, each run's own θ, h, u_top) against 1/L",
+                 fontsize=9)
+    _note(fig)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    save_png(fig, path)
+    return path
