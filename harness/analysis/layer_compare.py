@@ -712,7 +712,9 @@ def compare_layer_runs(runs, out, *, baseline: str | None = None, skip: float = 
     rows = [{k: x[k] for k in ROW_KEYS} | {kk: v for kk, v in x.items() if kk not in ROW_KEYS}
             for r in results for x in r["rows"]]
     summary = {"report": str(out), "figures": paths, "rows": rows, "independence": indep,
-               "speed_vs_error": speed_vs_error(results), "runs": results}
+               "speed_vs_error": speed_vs_error(results), "runs": results,
+               # the law the continuum used (None: the defaults of continuum.params)
+               "material": None if material is None else str(material)}
     write_json(out / "summary.json", summary)
     atomic_write_text(out / "summary.md", markdown(summary))
     return summary
