@@ -1,5 +1,5 @@
 """The coarse-graining on a real LIGGGHTS run: dem_inputs/examples/tiny-layer-steady.toml
-(229 grains of 4 mm, 24 deg, contact snapshots) through the run store, then
+(229 grains of 4 mm, 25 deg, contact snapshots) through the run store, then
 ``drumrheo profiles`` and ``drumrheo rheology`` as a user runs them.
 
 The self-checks are identities of the coarse-graining (mass; sigma_zz = the weight above;
@@ -59,15 +59,17 @@ def test_profiles_cli_self_checks(steady_run, tmp_path):
               "I_bulk", "phi_bulk", "steady"):
         assert k in s, k
     assert s["mass_balance_err"] <= 0.01
-    assert s["tan_theta"] == pytest.approx(math.tan(math.radians(24.0)), rel=1e-6)
+    assert s["tan_theta"] == pytest.approx(math.tan(math.radians(25.0)), rel=1e-6)
     assert s["steady"] is True, s["steady_test"]["decision"]
     rows = [x for x in lines[:-1] if s["bulk"][0] <= x["z"] <= s["bulk"][1]]
     assert len(rows) > 20
     dev = np.array([(x["sigma_zz"] - x["weight_zz"]) for x in rows])
     err = np.array([x["sigma_zz_err"] for x in rows])
-    # the weight above within 3 block errors everywhere in the bulk, and within 8 %
+    # the weight above within 3 block errors everywhere in the bulk, and within 10 % (four
+    # realizations of this 8 d layer at 25 deg, measured: 7.4-8.9 % where steady, 11.9 % in
+    # the one the steady test flags; at 24 deg it stops in 5 of 6, the old fixture's luck)
     assert np.all(np.abs(dev) <= 3 * err), (dev / err).round(2)
-    assert s["weight_balance_err"] <= 0.08
+    assert s["weight_balance_err"] <= 0.10
     rel = s["stress_ratio_bulk"] / s["tan_theta"] - 1
     assert abs(rel) <= 3 * s["stress_ratio_bulk_err"] / s["tan_theta"] and abs(rel) <= 0.10
     assert 0.5 < s["phi_bulk"] < 0.64 and 0.05 < s["I_bulk"] < 2.0
@@ -93,7 +95,7 @@ def test_rheology_cli_writes_the_material_and_the_json_contract(steady_run, tmp_
     I = 0.5 * (j["I_range"][0] + j["I_range"][1])
     law = t["law"]
     assert float(mu_of_I(I, law["mu_s"], law["mu_2"], law["I0"])) == pytest.approx(
-        math.tan(math.radians(24.0)), rel=0.10)
+        math.tan(math.radians(25.0)), rel=0.10)
     assert t["provenance"]["runs"][0]["spec_digest"]
 
 
