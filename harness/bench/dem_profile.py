@@ -255,11 +255,40 @@ VARIANTS = {
          "${rot_period}", "")),
         "the 120-gon becomes a smooth cylinder; the axial forcing would have to move to the "
         "drum's frame (cost measured without it)"),
+    "Hooke springs at the Hertz stiffness of a 0.5 % d overlap": (("drum", "layer"), {}, (
+        ("pair_style      gran", "@hooke"),),
+        "another contact law: linear springs (the classic mu(I) studies' model)"),
     "base excluded from the neighbour list": (("layer",), {}, (
         ("neigh_modify    delay 0", "neigh_modify    delay 0 exclude type 3 3"),),
         "none for the motion (the frozen base's own forces are unused); base-base contacts "
         "leave the contact dumps"),
 }
+
+
+def expand_edits(spec, edits) -> tuple:
+    """The variant's edits with the spec-dependent ones (``"@hooke"``) written out."""
+    out = tuple(e for e in edits if e[-1] != "@hooke")
+    return out + (hooke_edits(spec) if len(out) < len(edits) else ())
+
+
+def hooke_edits(spec, overlap_d: float = 0.005):
+    """Deck edits for ``hooke/stiffness`` springs equal to the Hertz contact's tangent stiffness
+    k_n = 2 E* sqrt(R* delta) at delta = ``overlap_d`` d (grain-grain: E* = E / (2 (1 - nu^2)),
+    R* = d / 4), k_t = 2/7 k_n, and the damping of the spec's restitution for a linear spring
+    (gamma_n = -2 ln e sqrt(k_n / m*) / sqrt(pi^2 + ln^2 e) per unit effective mass)."""
+    import math
+    g = spec.grains
+    d = g.d_max
+    Es = g.youngs_modulus / (2.0 * (1.0 - g.poisson ** 2))
+    kn = 2.0 * Es * math.sqrt(0.25 * d * overlap_d * d)
+    m = g.density * math.pi * d ** 3 / 6.0
+    ln_e = math.log(g.restitution)
+    gn = -2.0 * ln_e * math.sqrt(kn / (0.5 * m)) / math.sqrt(math.pi ** 2 + ln_e ** 2)
+    vals = {"kn": kn, "kt": 2.0 / 7.0 * kn, "gamman": gn, "gammat": 0.5 * gn}
+    props = "".join(f"fix mh_{k} all property/global {k} peratomtypepair 3 "
+                    + " ".join([repr(v)] * 9) + "\n" for k, v in vals.items())
+    return (("pair_style      gran", props + "pair_style      gran"),
+            ("re", r"^variable contact string .*$", "variable contact string hooke/stiffness"))
 
 
 def _variant_spec(spec, changes: dict):
@@ -331,6 +360,7 @@ def run_case(info: dict, dst: Path, engine, spec_changes=None, edits=(), count_c
                                 info["n0"], run_dir=dst)
     inp = Path(rdk.input).resolve()
     extra = {}
+    edits = expand_edits(spec, edits)
     if any("${omega_R}" in str(e[-1]) for e in edits):
         extra["omega_R"] = spec.scene.omega * spec.scene.radius
     inp.write_text(_edit(inp.read_text(), edits, extra))

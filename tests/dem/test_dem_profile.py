@@ -144,10 +144,10 @@ def test_every_variant_edit_applies_to_the_current_deck(tmp_path, scene):
     for name, (scenes, ch, edits, physics) in dp.VARIANTS.items():
         if scene not in scenes:
             continue
-        out = dp._edit(text, edits, {"omega_R": 1.0})
+        out = dp._edit(text, dp.expand_edits(spec, edits), {"omega_R": 1.0})
         assert out != text or not edits, name
         assert physics
-        for e in edits:
+        for e in dp.expand_edits(spec, edits):
             if e[0] == "re":
                 assert e[2] in out
             elif e[0].startswith("@"):
@@ -155,3 +155,22 @@ def test_every_variant_edit_applies_to_the_current_deck(tmp_path, scene):
     # the lookup formulas the variant restores: every slot, every number a variable
     for name, f in dp.LOOKUP_FORMULAS.items():
         assert "v_A8" in f and "v_p1" in f and "step-v_n0" in f, name
+
+
+def test_hooke_springs_match_the_hertz_tangent_stiffness_and_restitution():
+    import math
+    spec = load_spec(EX / "drum-dphi-fig2.toml")
+    ed = dict((e[0], e[1]) for e in dp.hooke_edits(spec) if e[0] != "re")
+    props = ed["pair_style      gran"]
+    kn = float(props.split("kn peratomtypepair 3 ")[1].split()[0])
+    g = spec.grains
+    # Hertz: F = 4/3 E* sqrt(R*) delta^1.5, dF/ddelta = 2 E* sqrt(R* delta)
+    Es, Rs, delta = g.youngs_modulus / (2 * (1 - g.poisson ** 2)), g.d_max / 4, 0.005 * g.d_max
+    F = lambda x: 4 / 3 * Es * math.sqrt(Rs) * x ** 1.5            # noqa: E731
+    assert kn == pytest.approx((F(delta * 1.001) - F(delta * 0.999)) / (0.002 * delta), rel=1e-5)
+    # a linear spring-dashpot with this gamma_n rebounds with the spec's restitution
+    m = 0.5 * g.density * math.pi * g.d_max ** 3 / 6
+    gn = float(props.split("gamman peratomtypepair 3 ")[1].split()[0])
+    w0 = math.sqrt(kn / m)
+    zeta = gn / (2 * w0)
+    assert math.exp(-math.pi * zeta / math.sqrt(1 - zeta ** 2)) == pytest.approx(g.restitution, rel=1e-9)
