@@ -510,30 +510,34 @@ def plot(path: Path, s: dict) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     scenes = s["scenes"]
-    fig, axes = plt.subplots(1, 1 + len(scenes), figsize=(4.2 * (1 + len(scenes)), 4.0))
+    heights = [2.6] + [0.32 * len(r["variants"]) + 0.9 for r in scenes]
+    fig, axes = plt.subplots(len(heights), 1, figsize=(8.5, sum(heights)),
+                             gridspec_kw={"height_ratios": heights}, constrained_layout=True)
     ax = axes[0]
-    labels = ["chute"] + [r["scene"] for r in scenes]
+    labels = ["chute reference"] + [r["scene"] for r in scenes]
     gs = [s["reference_chute"]["grain_steps_per_s"] / 1e6] + [r["grain_steps_per_s"] / 1e6
                                                               for r in scenes]
     pc = [s["reference_chute"]["us_per_contact_step"]] + [r["us_per_contact_step"]
                                                          for r in scenes]
     x = np.arange(len(labels))
-    ax.bar(x - 0.2, gs, 0.4, label="M grain-steps / s", color="tab:blue")
+    ax.bar(x - 0.2, gs, 0.4, color="tab:blue")
     ax2 = ax.twinx()
-    ax2.bar(x + 0.2, pc, 0.4, label="us / contact-step", color="tab:orange")
+    ax2.bar(x + 0.2, pc, 0.4, color="tab:orange")
     ax.set_xticks(x, labels)
     ax.set_ylabel("M grain-steps / s", color="tab:blue")
-    ax2.set_ylabel("us per contact-step", color="tab:orange")
-    ax.set_title("LIGGGHTS, one rank")
+    ax2.set_ylabel("µs per contact-step", color="tab:orange")
+    ax.set_title("LIGGGHTS, one rank: speed (blue) and cost per contact (orange)", fontsize=10)
     for ax, r in zip(axes[1:], scenes):
         v = r["variants"]
         y = np.arange(len(v))
         ax.barh(y, [q["speedup"] for q in v],
                 color=["tab:green" if q["physics"].startswith("none") else "tab:gray" for q in v])
+        for yy, q in zip(y, v):
+            ax.text(q["speedup"] + 0.01, yy, f"{q['speedup']:.2f}", va="center", fontsize=7)
         ax.axvline(1.0, color="k", lw=0.8)
+        ax.set_xlim(0.0, 1.3)
         ax.set_yticks(y, [q["name"] for q in v], fontsize=8)
-        ax.set_xlabel("speed-up over the deck as it is")
-        ax.set_title(f"{r['scene']}: one feature changed (green: physics unchanged)",
-                     fontsize=9)
-    fig.tight_layout()
+        ax.set_xlabel("speed-up over the deck as it is (median of interleaved pairs)")
+        ax.set_title(f"{r['scene']}: one feature changed (green: same physics, grey: another "
+                     f"model)", fontsize=9)
     save_png(fig, path)
