@@ -198,6 +198,8 @@ def drum_length(summaries, out_dir) -> dict:
     write_json(out_dir / "summary.json", s)
     _markdown(out_dir / "summary.md", s)
     s["figures"] = {"length": str(plot(out_dir / "dphi_vs_length.png", s))}
+    if pairs:
+        s["figures"]["seeds"] = str(plot_seeds(out_dir / "seed_coverage.png", s))
     return s
 
 
@@ -237,6 +239,31 @@ def _markdown(path: Path, s: dict) -> None:
                      f"{p['u_top'][0]:.4f}, {p['u_top'][1]:.4f} | "
                      f"{p['cpu_min'][0]:.1f}, {p['cpu_min'][1]:.1f} |")
     atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def plot_seeds(path: Path, s: dict) -> Path:
+    """z of every pair of realizations against tau, with the band a 95 % interval promises."""
+    from harness.analysis.drum_figures import _plt
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7.5, 4.6), constrained_layout=True)
+    groups = sorted({(p["L_mm"], p["record_s"]) for p in s["seed_pairs"]})
+    for (L, rec), mk in zip(groups, "osD^v<>"):
+        q = [p for p in s["seed_pairs"] if (p["L_mm"], p["record_s"]) == (L, rec)]
+        ax.plot([p["tau"] for p in q], [p["z"] for p in q], mk, ms=5, ls="none",
+                label=f"L = {L:g} mm, {rec:g} s ({len(q) // max(len({p['f'] for p in q}), 1)} pair"
+                      f"{'s' if len(q) > len({p['f'] for p in q}) else ''})")
+    ax.axhspan(-Z95, Z95, color="0.9", zorder=0, label="|z| < 1.96 (95 % of pairs if the "
+                                                         "intervals see all noise)")
+    ax.axhline(0.0, color="0.5", lw=0.6)
+    ax.set_xlim(0.0, 1.1 * max(p["tau"] for p in s["seed_pairs"]))
+    ax.set_xlabel("τ = t_η f (u_top measured: no φ)")
+    ax.set_ylabel("z = (δφ₁ − δφ₂) / √(σ₁² + σ₂²)")
+    c = s["seed_coverage"]
+    ax.set_title(f"drum realizations of one design (top layer): {c['outside_95']} of {c['pairs']} "
+                 f"pairs beyond 95 %, rms z {c['rms_z']:.2f}", fontsize=9)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
+    save_png(fig, path)
+    return path
 
 
 def _label(pair: dict, i: int) -> str:
