@@ -62,6 +62,10 @@ class DrumSeries:
     d: float                     # mean grain diameter [m]
     base_check: float            # max |stored drum displacement - law - const| [m]
     meta: dict = field(default_factory=dict)
+    ux_bed: np.ndarray | None = None     # (K,) mean u_x of the bed (BED_DEPTH_D below the line,
+    n_bed: np.ndarray | None = None      # WALL_GAP_D clear of the wall): the solid-body part
+    ux_wall: np.ndarray | None = None    # (K,) mean u_x of the wall layer (within WALL_GAP_D of
+    n_wall: np.ndarray | None = None     # the wall, BED_DEPTH_D below the line)
 
 
 def drum_series(run_dir, top_depth: float = 1.0, progress: bool = True,
@@ -88,7 +92,8 @@ def drum_series(run_dir, top_depth: float = 1.0, progress: bool = True,
     got = read_series_cache(cache, key, K) if cache is not None else None
     how = "read" if got is not None else ("written" if cache is not None else "none")
     if got is None:
-        got = top_layer_means(res, K, top_depth, progress, x_window=xw, drum_x=disp)
+        got = top_layer_means(res, K, top_depth, progress, x_window=xw, drum_x=disp,
+                              radius=scene.get("radius"))
         if cache is not None:
             write_series_cache(cache, key, got)
     dev = disp - law.displacement(t)
@@ -96,18 +101,20 @@ def drum_series(run_dir, top_depth: float = 1.0, progress: bool = True,
     return DrumSeries(t, got["ux"], got["us"], got["nt"], got["th"], law, float(got["d"]),
                       base_check, {"run_dir": str(run_dir), "top_depth_d": top_depth,
                                    "n_dumps": int(K), "cache": how,
-                                   "x_window_m": None if xw is None else list(xw)})
+                                   "x_window_m": None if xw is None else list(xw)},
+                      got["ux_bed"], got["n_bed"], got["ux_wall"], got["n_wall"])
 
 
 def top_layer_means(res, K: int, top_depth: float, progress: bool, x_window=None,
-                    drum_x=None) -> dict:
+                    drum_x=None, radius=None) -> dict:
     """Per dump: mean u_x and downhill speed of the top layer, its grain count and the
     surface's inclination (NaN where no grain is in it); ``d`` the first dump's mean
     diameter. The slow part of :func:`drum_series` (every dump of results.h5).
-    ``x_window`` (lo, hi) [m]: only grains with lo <= x - drum_x[k] <= hi (the drum's frame)."""
+    ``x_window`` (lo, hi) [m]: only grains with lo <= x - drum_x[k] <= hi (the drum's frame).
+    With the drum's ``radius``: also the bed's and the wall layer's mean u_x and counts."""
     from harness.analysis.layer_phase import dump_range
     from harness.tracks.flowstate import fit_surface
-    ux, us, nt, th = (np.full(K, np.nan) for _ in range(4))
+    ux, us, nt, th, uxb, nb, uxw, nw = (np.full(K, np.nan) for _ in range(8))
     d_mean = float("nan")
     from harness.dem.store import iter_dumps
     # positions, velocities and radii only, the file opened once (Results.dumps)
@@ -119,22 +126,36 @@ def top_layer_means(res, K: int, top_depth: float, progress: bool, x_window=None
         s = fit_surface(pos, r)
         central = (pos[:, 1] >= s.y_lo) & (pos[:, 1] <= s.y_hi)
         top = central & (s.depth(pos) - r <= top_depth * d_mean)
+        inx = np.ones(len(pos), bool)
         if x_window is not None:
             xr = pos[:, 0] - (float(drum_x[k]) if drum_x is not None else 0.0)
-            top &= (xr >= x_window[0]) & (xr <= x_window[1])
+            inx = (xr >= x_window[0]) & (xr <= x_window[1])
+            top &= inx
+        if radius:
+            deep = inx & (s.depth(pos) > BED_DEPTH_D * d_mean)
+            gap = float(radius) - np.hypot(pos[:, 1], pos[:, 2]) - r
+            bed, wall = deep & (gap > WALL_GAP_D * d_mean), deep & (gap <= WALL_GAP_D * d_mean)
+            if bed.any():
+                uxb[k], nb[k] = vel[bed, 0].mean(), bed.sum()
+            if wall.any():
+                uxw[k], nw[k] = vel[wall, 0].mean(), wall.sum()
         if not top.any():
             continue
         ux[k] = vel[top, 0].mean()
         us[k] = (vel[top] @ np.asarray(s.downhill)).mean()
         nt[k], th[k] = top.sum(), s.theta
-    return {"ux": ux, "us": us, "nt": nt, "th": th, "d": d_mean}
+    return {"ux": ux, "us": us, "nt": nt, "th": th, "ux_bed": uxb, "n_bed": nb, "ux_wall": uxw,
+            "n_wall": nw, "d": d_mean}
 
 
 # a closed drum's top layer: its central half along the axis (fractions of L, drum frame)
 CAPPED_WINDOW = (0.25, 0.75)
+# the bed (solid-body rotation under the flowing layer, ~8 d thick here) and the wall layer
+BED_DEPTH_D = 10.0               # grains this many d below the surface line
+WALL_GAP_D = 1.0                 # wall layer: within this many d of the wall (centre - R + r)
 # the cache of top_layer_means: bump when the extraction changes what it computes
-SERIES_CACHE_VERSION = 1
-_SERIES = ("ux", "us", "nt", "th", "d")
+SERIES_CACHE_VERSION = 2
+_SERIES = ("ux", "us", "nt", "th", "ux_bed", "n_bed", "ux_wall", "n_wall", "d")
 
 
 def series_key(run_dir, top_depth: float, x_window=None) -> dict:
@@ -221,6 +242,30 @@ def top_layer_window_rows(series: DrumSeries, i0: int, i1: int, n_boot: int, see
 
 
 # --- the camera route --------------------------------------------------------------------------
+def bed_and_wall_rows(series: DrumSeries, i0: int, i1: int, n_boot: int, seed: int = 0) -> dict:
+    """The drum's response under its flowing layer, on samples i0:i1: ``bed`` and ``wall``
+    (their mean u_x against the drum's law: does the solid-body part follow the drum, or slip?)
+    and ``top_vs_bed`` (the top layer against the bed's own fitted motion: the lag the flowing
+    layer adds to the bed it rides on). Empty where the series has no bed (an old cache)."""
+    from harness.analysis.layer_phase import BaseLaw, fit_response
+    out: dict = {}
+    t = series.t[i0:i1]
+    for name, u in (("bed", series.ux_bed), ("wall", series.ux_wall)):
+        if u is None or not np.isfinite(u[i0:i1]).sum() >= 16:
+            continue
+        out[name] = [dict(r, source=name) for r in
+                     fit_response(t, u[i0:i1], series.law, n_boot=n_boot, seed=seed)]
+    if "bed" in out:
+        f = np.asarray(series.law.f)
+        V = np.array([r["V_grains"] for r in out["bed"]])
+        bed_law = BaseLaw(tuple(V / (2 * math.pi * f)), tuple(series.law.f),
+                          tuple(r["phi_grains"] for r in out["bed"]))
+        out["top_vs_bed"] = [dict(r, source="top_vs_bed") for r in
+                             fit_response(t, series.ux_top[i0:i1], bed_law, n_boot=n_boot,
+                                          seed=seed)]
+    return out
+
+
 def camera_tracks(run_dir, tracks_path: Path, progress: bool = True):
     """Camera tracks of the whole record (cached in ``tracks_path``; remade if results.h5 is
     newer): a camera at the dump rate, or at 500 fps if the dumps are finer."""
@@ -370,6 +415,16 @@ def drum_run(run_dir, out_dir: Path, *, material=None, windows=(2.096,), n_boot:
         x.update({kk: v for kk, v in r.items() if kk not in x and not isinstance(v, (list, dict))})
         rows.append(x)
     main = [x for x in rows if x["source"] == CONTRACT_SOURCE]
+    _, f0, f1 = record_windows(series.t.size, dt_s, (), f_min=min(law.f), skip=skip)[0]
+    under = bed_and_wall_rows(series, f0, f1, n_boot)
+    for x in main:
+        k = list(law.f).index(x["f"])
+        for src, key in (("bed", "bed"), ("wall", "wall"), ("top_vs_bed", "top_vs_bed")):
+            if under.get(src):
+                r = under[src][k]
+                x[f"phase_lag_{key}_rad"] = r["phase_lag_rad"]
+                x[f"ci_low_{key}"], x[f"ci_high_{key}"] = r["ci_low"], r["ci_high"]
+                x[f"amplitude_ratio_{key}"] = r["amplitude_ratio"]
     err = np.array([max((x["ci_high"] - x["ci_low"]) / (2 * 1.96), 1e-6) for x in main])
     fit = fit_mu([x["f"] for x in main], [x["phase_lag_rad"] for x in main], err, u_top, theta)
     for x in rows:
@@ -388,7 +443,8 @@ def drum_run(run_dir, out_dir: Path, *, material=None, windows=(2.096,), n_boot:
             "V_drum": law.V.tolist(), "record_s": series.t.size * dt_s,
             "n_top_mean": float(np.nanmean(series.n_top)), "n_tracks": int(tr.n_tracks),
             "base_check_m": series.base_check, "top_depth_d": top_depth,
-            "mu_fit": fit, "cost": cost, "continuum": cont, "rows": rows, "windows": study}
+            "mu_fit": fit, "cost": cost, "continuum": cont, "rows": rows, "windows": study,
+            "under_the_layer": under}
 
 
 def _cpu_min(cost: dict, L: float) -> float:

@@ -67,6 +67,17 @@ def collect_rows(summaries, source: str = CONTRACT_SOURCE) -> list[dict]:
                 "u_top": float(run["u_top"]), "h": float(run["h"]),
                 "omega": float(run["omega"]), "d": float(run["d"]),
                 "design": _design_key(run)})
+            if "phase_lag_bed_rad" in x:       # runs analysed with the bed (drum_campaign)
+                tb = x["phase_lag_top_vs_bed_rad"]
+                rows[-1].update({
+                    "phase_lag_bed_rad": x["phase_lag_bed_rad"],
+                    "bed_ci_low": x["ci_low_bed"], "bed_ci_high": x["ci_high_bed"],
+                    "amplitude_ratio_bed": x["amplitude_ratio_bed"],
+                    "phase_lag_wall_rad": x.get("phase_lag_wall_rad"),
+                    "phase_lag_top_vs_bed_rad": tb,
+                    "excess_vs_bed_rad": tb - cont,
+                    "excess_vs_bed_ci_low": x["ci_low_top_vs_bed"] - cont,
+                    "excess_vs_bed_ci_high": x["ci_high_top_vs_bed"] - cont})
     return rows
 
 
@@ -223,6 +234,23 @@ def _markdown(path: Path, s: dict) -> None:
                      f"[{e['ci_low']:.3f}, {e['ci_high']:.3f}] | {e['excess_rad']:+.3f} "
                      f"[{e['excess_ci_low']:+.3f}, {e['excess_ci_high']:+.3f}] | {chi} | "
                      f"{fp['b']:+.3f} ± {fp['se_b']:.3f} | {'yes' if e['converged'] else 'no'} |")
+    bed = [r for r in s["rows"] if "phase_lag_bed_rad" in r]
+    if bed:
+        lines += ["", "Under the layer (runs analysed with the bed): the bed's lag behind the drum "
+                      "(grains ≥ 10 d below the surface, ≥ 1 d from the wall), the wall layer's, and "
+                      "the excess of the top layer measured against its own bed's motion:", "",
+                  "| f [Hz] | L [mm] | seed | record [s] | bed lag | bed ratio | wall lag "
+                  "| excess vs drum | excess vs bed |", "|---:|---:|---:|---:|---|---:|---:|---|---|"]
+        for r in sorted(bed, key=lambda r: (r["f"], r["L_mm"], r["seed"])):
+            hb = 0.5 * (r["bed_ci_high"] - r["bed_ci_low"])
+            he = 0.5 * (r["excess_vs_bed_ci_high"] - r["excess_vs_bed_ci_low"])
+            h = 0.5 * (r["ci_high"] - r["ci_low"])
+            wl = r.get("phase_lag_wall_rad")
+            lines.append(f"| {r['f']:g} | {r['L_mm']:g} | {r['seed']} | {r['record_s']:.1f} | "
+                         f"{r['phase_lag_bed_rad']:+.4f} ± {hb:.4f} | "
+                         f"{r['amplitude_ratio_bed']:.4f} | "
+                         f"{'-' if wl is None else f'{wl:+.4f}'} | "
+                         f"{r['excess_rad']:+.3f} ± {h:.3f} | {r['excess_vs_bed_rad']:+.3f} ± {he:.3f} |")
     c = s["seed_coverage"]
     lines += ["", f"Realizations: {c['pairs']} pairs, {c['outside_95']} outside their combined "
                   f"95 % interval, rms z {c['rms_z'] if c['rms_z'] is None else round(c['rms_z'], 2)}.",
