@@ -185,8 +185,29 @@ def seed_spread(rows) -> list[dict]:
     return out
 
 
-def drum_length(summaries, out_dir) -> dict:
-    """summary.json, summary.md and the figure of the slab-length study under ``out_dir``."""
+def layer_rows(path, source: str = "top_layer") -> list[dict]:
+    """The excess δφ − δφ_continuum per (run, component) of a layer ``compare`` summary."""
+    try:
+        s = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InputError("--layer", str(path), f"a readable layer compare summary.json ({exc})")
+    out = []
+    for x in s.get("rows", []):
+        if x.get("source") != source or x.get("phase_lag_continuum_rad") is None:
+            continue
+        c = x["phase_lag_continuum_rad"]
+        out.append({"run": x["run"], "f": x["f"], "tau": x["tau"],
+                    "excess_rad": x["phase_lag_rad"] - c, "excess_ci_low": x["ci_low"] - c,
+                    "excess_ci_high": x["ci_high"] - c, "material": s.get("material")})
+    if not out:
+        raise InputError("--layer", str(path), "a layer compare summary.json with top-layer rows")
+    return out
+
+
+def drum_length(summaries, out_dir, layer=None) -> dict:
+    """summary.json, summary.md and the figure of the slab-length study under ``out_dir``;
+    ``layer``: a layer ``compare`` summary (the same grains) whose excess is set beside the
+    drum's limit per τ."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     rows, left_out = one_design(collect_rows(summaries))
@@ -196,6 +217,7 @@ def drum_length(summaries, out_dir) -> dict:
     pairs = seed_spread(rows)
     zs = np.array([p["z"] for p in pairs])
     s = {"rows": rows, "extrapolated": ext, "seed_pairs": pairs, "design": rows[0]["design"],
+         "layer_same_grains": layer_rows(layer) if layer is not None else [],
          "left_out": left_out,
          "seed_coverage": {"pairs": len(pairs),
                            "outside_95": int(np.sum(np.abs(zs) > Z95)) if len(zs) else 0,
@@ -211,7 +233,45 @@ def drum_length(summaries, out_dir) -> dict:
     s["figures"] = {"length": str(plot(out_dir / "dphi_vs_length.png", s))}
     if pairs:
         s["figures"]["seeds"] = str(plot_seeds(out_dir / "seed_coverage.png", s))
+    if s["layer_same_grains"]:
+        s["figures"]["verdict"] = str(plot_verdict(out_dir / "verdict.png", s))
     return s
+
+
+def plot_verdict(path: Path, s: dict) -> Path:
+    """Excess over μ(I) against τ: the drum at each L, its limit L → ∞, the same-grain layer."""
+    from harness.analysis.drum_figures import _note, _plt
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8.0, 4.8))
+    Ls = sorted({r["L_mm"] for r in s["rows"] if not r["end_caps"]})
+    cmap = plt.get_cmap("Blues")
+    for i, L in enumerate(Ls):
+        q = [r for r in s["rows"] if r["L_mm"] == L and not r["end_caps"]]
+        ax.errorbar([r["tau"] * (1 + 0.01 * i) for r in q], [r["excess_rad"] for r in q],
+                    yerr=[[r["excess_rad"] - r["excess_ci_low"] for r in q],
+                          [r["excess_ci_high"] - r["excess_rad"] for r in q]],
+                    fmt="o", ms=3, lw=0.8, capsize=1.5, color=cmap(0.35 + 0.6 * i / max(len(Ls) - 1, 1)),
+                    label=f"drum, L = {L:g} mm")
+    e = s["extrapolated"]
+    ax.errorbar([x["tau"] for x in e], [x["excess_rad"] for x in e],
+                yerr=[[x["excess_rad"] - x["excess_ci_low"] for x in e],
+                      [x["excess_ci_high"] - x["excess_rad"] for x in e]],
+                fmt="D", ms=5, color="k", capsize=2, label="drum, L → ∞ (a + b/L)")
+    lay = s["layer_same_grains"]
+    ax.errorbar([x["tau"] for x in lay], [x["excess_rad"] for x in lay],
+                yerr=[[x["excess_rad"] - x["excess_ci_low"] for x in lay],
+                      [x["excess_ci_high"] - x["excess_rad"] for x in lay]],
+                fmt="s", ms=5, color="tab:red", capsize=2, label="inclined layer, same grains")
+    ax.axhline(0.0, color="0.5", lw=0.7)
+    ax.set_xlabel("τ = t_η f")
+    ax.set_ylabel("δφ_DEM − δφ_μ(I) [rad] (95 %)")
+    ax.set_title("excess lag over the finite-amplitude μ(I) layer (law glass-2mm-cal, each run's "
+                 "own state and forcing; top layer)", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left")
+    _note(fig)
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    save_png(fig, path)
+    return path
 
 
 def _markdown(path: Path, s: dict) -> None:
@@ -234,6 +294,16 @@ def _markdown(path: Path, s: dict) -> None:
                      f"[{e['ci_low']:.3f}, {e['ci_high']:.3f}] | {e['excess_rad']:+.3f} "
                      f"[{e['excess_ci_low']:+.3f}, {e['excess_ci_high']:+.3f}] | {chi} | "
                      f"{fp['b']:+.3f} ± {fp['se_b']:.3f} | {'yes' if e['converged'] else 'no'} |")
+    if s["layer_same_grains"]:
+        lines += ["", f"The layer of the same grains ({s['layer_same_grains'][0]['material']}), "
+                      "DEM − continuum per component beside the drum's limit:", "",
+                  "| source | τ | excess [95 %] |", "|---|---:|---|"]
+        pts = [("drum, L → ∞", e["tau"], e["excess_rad"], e["excess_ci_low"], e["excess_ci_high"])
+               for e in s["extrapolated"]]
+        pts += [(f"layer {x['run']}", x["tau"], x["excess_rad"], x["excess_ci_low"],
+                 x["excess_ci_high"]) for x in s["layer_same_grains"]]
+        for name, tau, e, lo, hi in sorted(pts, key=lambda p: p[1]):
+            lines.append(f"| {name} | {tau:.3f} | {e:+.3f} [{lo:+.3f}, {hi:+.3f}] |")
     bed = [r for r in s["rows"] if "phase_lag_bed_rad" in r]
     if bed:
         lines += ["", "Under the layer (runs analysed with the bed): the bed's lag behind the drum "

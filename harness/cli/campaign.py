@@ -40,6 +40,9 @@ def register(subparsers, bench_subparsers) -> None:
     q.add_argument("summaries", nargs="+", type=Path, metavar="SUMMARY.json",
                    help="drum-campaign summary.json files of one drum, grain and design")
     q.add_argument("--out", required=True, type=Path, metavar="DIR", help="summary folder")
+    q.add_argument("--layer", type=Path, default=None, metavar="SUMMARY.json",
+                   help="a layer compare summary of the same grains: its excess beside the "
+                        "drum's limit per tau")
     q.add_argument("--json", action="store_true", help="one JSON object per extrapolated row")
     q.set_defaults(func=cmd_drum_length)
 
@@ -88,7 +91,9 @@ def cmd_drum_length(args) -> int:
     for f in args.summaries:
         if not Path(f).is_file():
             raise InputError("SUMMARY.json", str(f), "an existing drum-campaign summary.json")
-    s = drum_length(args.summaries, args.out)
+    if args.layer is not None and not Path(args.layer).is_file():
+        raise InputError("--layer", str(args.layer), "an existing layer compare summary.json")
+    s = drum_length(args.summaries, args.out, layer=args.layer)
     if args.json:
         from harness.cli import emit_json
         for e in s["extrapolated"]:

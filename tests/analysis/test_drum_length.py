@@ -102,3 +102,20 @@ def test_a_summary_without_runs_is_refused(tmp_path):
     from continuum.errors import InputError
     with pytest.raises(InputError):
         dl.drum_length([p], tmp_path / "out")
+
+
+def test_the_same_grain_layer_is_set_beside_the_limit(tmp_path):
+    paths = [_summary(tmp_path, "a", 0.008, None, 8.2, (0.40, 0.50), (0.30, 0.40)),
+             _summary(tmp_path, "b", 0.016, None, 8.2, (0.45, 0.55), (0.30, 0.40))]
+    lay = tmp_path / "layer.json"
+    lay.write_text(json.dumps({"material": "m.toml", "rows": [
+        {"run": "x", "source": "top_layer", "f": 1.0, "tau": 0.2, "phase_lag_rad": 0.5,
+         "ci_low": 0.47, "ci_high": 0.53, "phase_lag_continuum_rad": 0.52},
+        {"run": "x", "source": "camera", "f": 1.0, "tau": 0.2, "phase_lag_rad": 0.9,
+         "ci_low": 0.8, "ci_high": 1.0, "phase_lag_continuum_rad": 0.52}]}))
+    s = dl.drum_length(paths, tmp_path / "out", layer=lay)
+    assert len(s["layer_same_grains"]) == 1
+    x = s["layer_same_grains"][0]
+    assert x["excess_rad"] == pytest.approx(-0.02) and x["excess_ci_high"] == pytest.approx(0.01)
+    assert (tmp_path / "out" / "verdict.png").stat().st_size > 10_000
+    assert "same grains (m.toml)" in (tmp_path / "out" / "summary.md").read_text()
