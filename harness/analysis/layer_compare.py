@@ -80,10 +80,22 @@ def continuum_at_forcing(run_dir, law, u_top: float, theta: float, h: float, d: 
     layer = mat.layer(math.degrees(theta), h, d=d)
     claw = ContinuumLaw(tuple(BaseOscillation(f=float(f), displacement=float(A), phase=float(p))
                               for A, f, p in zip(law.A, law.f, law.phi)))
-    r = solve_law(layer, claw, solver=solver, u_top=u_top, profiles=profiles)
+    from continuum.periodic import ConvergenceError
+    fallback = None
+    try:
+        r = solve_law(layer, claw, solver=solver, u_top=u_top, profiles=profiles)
+    except ConvergenceError as exc:
+        if solver != "periodic":
+            raise
+        # a long common period with many harmonics: BDF time stepping over whole periods
+        # instead (the drum campaign's solver; the two agree to 1e-5 rad where both converge)
+        fallback = f"harmonic balance not converged ({exc}); time stepping used"
+        solver = "response"
+        r = solve_law(layer, claw, solver=solver, u_top=u_top, profiles=profiles)
     out["phase_lag_rad"] = [c["phase_lag_rad"] for c in r["components"]]
     out["amplitude_ratio"] = [c["amplitude_ratio"] for c in r["components"]]
     out["finite_amplitude"] = {"solver": solver, "material": getattr(mat, "name", ""),
+                               "fallback": fallback,
                                "material_file": str(getattr(mat, "path", "")),
                                "mu_s": layer.mu_s, "mu_2": layer.mu_2, "i0": layer.i0,
                                "law": {k: v for k, v in r["law"].items() if not isinstance(v, list)},
