@@ -277,6 +277,25 @@ def readme_block(s: dict) -> str:
                       + " rad against "
                       + ", ".join(f"{r['excess_rad']:+.3f}" for r in bed if r["f"] == hi["f"])
                       + " against the drum."]
+    caps = [r for r in s["rows"] if r["end_caps"]]
+    if caps:
+        lines += ["", "Closed drums (end caps; top layer of the central half) beside the periodic "
+                      "slab of the same length (the first periodic run listed at that L):", "",
+                  "| L [mm] | f [Hz] | τ | excess, closed | excess, periodic | z |",
+                  "|---:|---:|---:|---|---|---:|"]
+        for c in sorted(caps, key=lambda r: (r["L_mm"], r["f"])):
+            p = next((x for x in s["rows"] if not x["end_caps"] and x["L_mm"] == c["L_mm"]
+                      and x["f"] == c["f"]), None)
+            hc = 0.5 * (c["ci_high"] - c["ci_low"])
+            if p is None:
+                lines.append(f"| {c['L_mm']:g} | {c['f']:g} | {c['tau']:.3f} | "
+                             f"{c['excess_rad']:+.3f} ± {hc:.3f} | - | - |")
+                continue
+            hp = 0.5 * (p["ci_high"] - p["ci_low"])
+            z = Z95 * (c["phase_lag_rad"] - p["phase_lag_rad"]) / math.hypot(hc, hp)
+            lines.append(f"| {c['L_mm']:g} | {c['f']:g} | {c['tau']:.3f} | "
+                         f"{c['excess_rad']:+.3f} ± {hc:.3f} | {p['excess_rad']:+.3f} ± {hp:.3f} | "
+                         f"{z:+.2f} |")
     lines += ["", BLOCK_END]
     return "\n".join(lines)
 

@@ -119,3 +119,14 @@ def test_the_same_grain_layer_is_set_beside_the_limit(tmp_path):
     assert x["excess_rad"] == pytest.approx(-0.02) and x["excess_ci_high"] == pytest.approx(0.01)
     assert (tmp_path / "out" / "verdict.png").stat().st_size > 10_000
     assert "same grains (m.toml)" in (tmp_path / "out" / "summary.md").read_text()
+
+
+def test_a_closed_drum_is_set_beside_the_periodic_slab_in_the_block(tmp_path):
+    paths = [_summary(tmp_path, "a", 0.008, None, 8.2, (0.40, 0.50), (0.30, 0.40)),
+             _summary(tmp_path, "b", 0.032, None, 8.2, (0.45, 0.55), (0.30, 0.40)),
+             _summary(tmp_path, "c", 0.032, None, 8.2, (0.49, 0.55), (0.30, 0.40), caps=True)]
+    s = dl.drum_length(paths, tmp_path / "out")
+    block = dl.readme_block(s)
+    # 2 Hz: closed 0.49 against periodic 0.45, both +-0.02: z = 1.96 * 0.04 / (sqrt 2 * 0.02)
+    assert f"| 32 | 2 | 0.144 | +0.190 ± 0.020 | +0.150 ± 0.020 | {1.96 * 0.04 / (2 ** 0.5 * 0.02):+.2f} |" in block
+    assert all(not e["n_runs"] == 3 for e in s["extrapolated"])     # the closed run is not fitted
