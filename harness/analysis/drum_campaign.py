@@ -343,7 +343,8 @@ def _spec(run_dir) -> dict:
         return {}
 
 
-def _default_seed() -> int:
+def default_seed() -> int:
+    """The spec's default seed (runs whose spec names none)."""
     from harness.dem.spec import Numerics
     return Numerics().seed
 
@@ -437,7 +438,7 @@ def drum_run(run_dir, out_dir: Path, *, material=None, windows=(2.096,), n_boot:
             "u_top_dem": flow.get("u_top_dem"), "u_top_top_layer": main[0]["u_top_top_layer"] if main else None,
             "t_eta": t_eta, "omega": omega, "omega_hz": omega / (2 * math.pi),
             "slab_length": float(scene.get("length", float("nan"))),
-            "seed": int(spec.get("numerics", {}).get("seed", _default_seed())),
+            "seed": int(spec.get("numerics", {}).get("seed", default_seed())),
             "end_caps": bool(scene.get("end_caps", False)),
             "n_components": len(law.f), "forcing": [list(x) for x in zip(law.A, law.f, law.phi)],
             "V_drum": law.V.tolist(), "record_s": series.t.size * dt_s,

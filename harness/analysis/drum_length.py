@@ -31,6 +31,7 @@ import numpy as np
 
 from continuum.errors import InputError
 from continuum.io import atomic_write_text, save_png, write_json
+from harness.analysis.drum_campaign import default_seed
 
 MODEL = "phase_lag(L) = phase_lag_inf + b / L (weighted least squares, 1/L finite-size term)"
 Z95 = 1.959963984540054
@@ -55,7 +56,7 @@ def collect_rows(summaries, source: str = CONTRACT_SOURCE) -> list[dict]:
             cont = x["phase_lag_continuum_rad"]
             rows.append({
                 "run": x["run"], "summary": str(path), "L_mm": 1e3 * float(run["slab_length"]),
-                "seed": int(run.get("seed", _default_seed())),
+                "seed": int(run.get("seed", default_seed())),
                 "seed_recorded": "seed" in run,
                 "end_caps": bool(run.get("end_caps", False)),
                 "record_s": float(run["record_s"]), "f": float(x["f"]), "tau": float(x["tau"]),
@@ -99,11 +100,6 @@ def one_design(rows) -> tuple[list[dict], list[dict]]:
     out = sorted({(r["run"], r["summary"], r["design"]) for r in rows if r["design"] != keep})
     return ([r for r in rows if r["design"] == keep],
             [{"run": a, "summary": b, "design": c, "reason": "another design"} for a, b, c in out])
-
-
-def _default_seed() -> int:
-    from harness.dem.spec import Numerics
-    return Numerics().seed
 
 
 def fit_inverse_length(L, y, half) -> dict:

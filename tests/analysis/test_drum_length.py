@@ -17,9 +17,13 @@ def test_exact_points_give_the_model_back():
     r = dl.fit_inverse_length(L, y, np.full(4, 0.03))
     assert r["a"] == pytest.approx(0.3, abs=1e-12) and r["b"] == pytest.approx(0.8, abs=1e-10)
     assert r["chi2"] == pytest.approx(0.0, abs=1e-18)
-    # the correction left at 64 mm (0.0125) is inside that point's half-width but b is far from 0
+    # the correction left at 64 mm (0.0125) is inside that point's half-width, but b = 0.8 is
+    # 4.4 standard errors from 0 (se_b 0.183): not converged
     assert r["correction_at_L_max"] == pytest.approx(0.8 / 64)
-    assert r["converged"] is False or r["se_b"] * dl.Z95 >= 0.8
+    assert r["se_b"] == pytest.approx(0.1827, rel=1e-3)
+    assert r["converged"] is False
+    flat = dl.fit_inverse_length(L, np.full(4, 0.3), np.full(4, 0.03))
+    assert flat["converged"] is True and abs(flat["b"]) < 1e-12
 
 
 def test_interval_covers_the_limit_in_95_percent_of_simulated_campaigns():
