@@ -134,3 +134,15 @@ def test_a_closed_drum_is_set_beside_the_periodic_slab_in_the_block(tmp_path):
     # 2 Hz: closed 0.49 against periodic 0.45, both +-0.02: z = 1.96 * 0.04 / (sqrt 2 * 0.02)
     assert f"| 32 | 2 | 0.144 | +0.190 ± 0.020 | +0.150 ± 0.020 | {1.96 * 0.04 / (2 ** 0.5 * 0.02):+.2f} |" in block
     assert all(not e["n_runs"] == 3 for e in s["extrapolated"])     # the closed run is not fitted
+
+
+def test_cli_refuses_a_missing_summary_in_one_line(tmp_path):
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, "-m", "harness.cli", "drum-length",
+                          str(tmp_path / "none.json"), "--out", str(tmp_path / "o")],
+                         capture_output=True, text=True)
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "SUMMARY.json" in lines[0] and "none.json" in lines[0]
+    assert not (tmp_path / "o").exists()
