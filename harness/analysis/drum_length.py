@@ -177,7 +177,52 @@ def seed_spread(rows) -> list[dict]:
                             "theta_deg": [a["theta_deg"], b["theta_deg"]], "h": [a["h"], b["h"]],
                             "u_top": [a["u_top"], b["u_top"]], "cpu_min": [a["cpu_min"], b["cpu_min"]],
                             "difference_rad": a["phase_lag_rad"] - b["phase_lag_rad"],
-                            "z": (a["phase_lag_rad"] - b["phase_lag_rad"]) / math.hypot(sa, sb)})
+                            "z": (a["phase_lag_rad"] - b["phase_lag_rad"]) / math.hypot(sa, sb),
+                            # each against its own continuum: a small difference of flow state
+                            # between the realizations is not counted as noise
+                            "z_excess": (a["excess_rad"] - b["excess_rad"]) / math.hypot(sa, sb)})
+    return out
+
+
+def apply_ensemble(rows, pairs, key: str = "z_excess") -> dict:
+    """The ensemble term (``harness.analysis.ensemble``) from the realization pairs, applied to
+    every row of the same frequency: ``ci_low``/``ci_high`` and the excess interval widened by
+    the frequency's factor (the run's own kept as ``*_run``). Returns the factors and the
+    leave-one-out coverage."""
+    from harness.analysis.ensemble import ensemble_factors, leave_one_out, widen
+    zp = [{"f": p["f"], "z": p[key]} for p in pairs]
+    fac = ensemble_factors(zp) if zp else {}
+    for r in rows:
+        k = fac.get(r["f"], {}).get("factor", 1.0)
+        if "ci_low" in r:                    # (layer rows carry the excess only)
+            r.setdefault("ci_low_run", r["ci_low"])
+            r.setdefault("ci_high_run", r["ci_high"])
+            r["ci_low"], r["ci_high"] = widen(r["phase_lag_rad"], r["ci_low_run"],
+                                              r["ci_high_run"], k)
+        r.setdefault("excess_ci_low_run", r["excess_ci_low"])
+        r.setdefault("excess_ci_high_run", r["excess_ci_high"])
+        r["excess_ci_low"], r["excess_ci_high"] = widen(r["excess_rad"], r["excess_ci_low_run"],
+                                                        r["excess_ci_high_run"], k)
+        r["ensemble_factor"] = k
+    return {"z": key, "factors": [{"f": f, **v} for f, v in fac.items()],
+            "leave_one_out": leave_one_out(zp) if zp else {"n_pairs": 0}}
+
+
+def layer_pairs(rows) -> list[dict]:
+    """Pairs of layer realizations of one angle (other seeds) per component: z of the excess."""
+    out = []
+    groups: dict = {}
+    for r in rows:
+        if r.get("theta_deg") is not None:
+            groups.setdefault((round(r["theta_deg"], 2), r["f"]), []).append(r)
+    for (th, f), rs in sorted(groups.items()):
+        for i in range(len(rs)):
+            for j in range(i + 1, len(rs)):
+                a, b = rs[i], rs[j]
+                sa = 0.5 * (a["excess_ci_high"] - a["excess_ci_low"]) / Z95
+                sb = 0.5 * (b["excess_ci_high"] - b["excess_ci_low"]) / Z95
+                out.append({"theta_deg": th, "f": f, "runs": [a["run"], b["run"]],
+                            "z_excess": (a["excess_rad"] - b["excess_rad"]) / math.hypot(sa, sb)})
     return out
 
 
@@ -194,7 +239,8 @@ def layer_rows(path, source: str = "top_layer") -> list[dict]:
         c = x["phase_lag_continuum_rad"]
         out.append({"run": x["run"], "f": x["f"], "tau": x["tau"],
                     "excess_rad": x["phase_lag_rad"] - c, "excess_ci_low": x["ci_low"] - c,
-                    "excess_ci_high": x["ci_high"] - c, "material": s.get("material")})
+                    "excess_ci_high": x["ci_high"] - c, "material": s.get("material"),
+                    "theta_deg": x.get("theta_deg")})
     if not out:
         raise InputError("--layer", str(path), "a layer compare summary.json with top-layer rows")
     return out
@@ -209,12 +255,16 @@ def drum_length(summaries, out_dir, layer=None) -> dict:
     rows, left_out = one_design(collect_rows(summaries))
     if not rows:
         raise InputError("summary", ", ".join(map(str, summaries)), "summaries with top-layer rows")
-    ext = extrapolate(rows)
-    pairs = seed_spread(rows)
+    pairs = seed_spread(rows)                # on the runs' own intervals
+    ens = apply_ensemble(rows, pairs)
+    ext = extrapolate(rows)                  # on the widened ones
+    lay = layer_rows(layer) if layer is not None else []
+    lay_pairs = layer_pairs(lay)
+    lay_ens = apply_ensemble(lay, lay_pairs) if lay_pairs else None
     zs = np.array([p["z"] for p in pairs])
     s = {"rows": rows, "extrapolated": ext, "seed_pairs": pairs, "design": rows[0]["design"],
-         "layer_same_grains": layer_rows(layer) if layer is not None else [],
-         "left_out": left_out,
+         "layer_same_grains": lay, "layer_pairs": lay_pairs, "layer_ensemble": lay_ens,
+         "left_out": left_out, "ensemble": ens,
          "seed_coverage": {"pairs": len(pairs),
                            "outside_95": int(np.sum(np.abs(zs) > Z95)) if len(zs) else 0,
                            "rms_z": float(np.sqrt(np.mean(zs ** 2))) if len(zs) else None},
@@ -261,10 +311,11 @@ def readme_block(s: dict) -> str:
         lines += ["", f"Realizations of one (L, record): {c['pairs']} pairs (frequency by "
                       f"frequency), {c['outside_95']} beyond their combined 95 % interval, rms z "
                       f"{c['rms_z']:.2f}."]
-    bed = [r for r in s["rows"] if "phase_lag_bed_rad" in r]
+    lines += ensemble_lines(s)
+    bed = [r for r in s["rows"] if "phase_lag_bed_rad" in r and not r["end_caps"]]
     if bed:
         hi = max(bed, key=lambda r: r["f"])
-        lines += ["", f"Under the layer ({len({(r['summary'], r['run']) for r in bed})} runs "
+        lines += ["", f"Under the layer ({len({(r['summary'], r['run']) for r in bed})} periodic runs "
                       f"analysed with the bed): the bed lags the drum by "
                       f"{min(r['phase_lag_bed_rad'] for r in bed):+.4f} to "
                       f"{max(r['phase_lag_bed_rad'] for r in bed):+.4f} rad; at "
@@ -276,35 +327,72 @@ def readme_block(s: dict) -> str:
     caps = [r for r in s["rows"] if r["end_caps"]]
     if caps:
         lines += ["", "Closed drums (end caps; top layer of the central half) beside the periodic "
-                      "slab of the same length (the first periodic run listed at that L):", "",
-                  "| L [mm] | f [Hz] | τ | excess, closed | excess, periodic | z |",
-                  "|---:|---:|---:|---|---|---:|"]
+                      "slab of the same length (the first periodic run listed at that L); z of the "
+                      "excess (each against its own continuum: the flow states differ):", "",
+                  "| L [mm] | f [Hz] | τ | θ closed, periodic [°] | u_top closed, periodic [m/s] "
+                  "| excess, closed | excess, periodic | z |",
+                  "|---:|---:|---:|---|---|---|---|---:|"]
         for c in sorted(caps, key=lambda r: (r["L_mm"], r["f"])):
             p = next((x for x in s["rows"] if not x["end_caps"] and x["L_mm"] == c["L_mm"]
                       and x["f"] == c["f"]), None)
             hc = 0.5 * (c["ci_high"] - c["ci_low"])
             if p is None:
                 lines.append(f"| {c['L_mm']:g} | {c['f']:g} | {c['tau']:.3f} | "
+                             f"{c['theta_deg']:.2f}, - | {c['u_top']:.3f}, - | "
                              f"{c['excess_rad']:+.3f} ± {hc:.3f} | - | - |")
                 continue
             hp = 0.5 * (p["ci_high"] - p["ci_low"])
-            z = Z95 * (c["phase_lag_rad"] - p["phase_lag_rad"]) / math.hypot(hc, hp)
+            z = Z95 * (c["excess_rad"] - p["excess_rad"]) / math.hypot(hc, hp)
             lines.append(f"| {c['L_mm']:g} | {c['f']:g} | {c['tau']:.3f} | "
+                         f"{c['theta_deg']:.2f}, {p['theta_deg']:.2f} | "
+                         f"{c['u_top']:.3f}, {p['u_top']:.3f} | "
                          f"{c['excess_rad']:+.3f} ± {hc:.3f} | {p['excess_rad']:+.3f} ± {hp:.3f} | "
                          f"{z:+.2f} |")
     lines += ["", BLOCK_END]
     return "\n".join(lines)
 
 
+def ensemble_lines(s: dict) -> list[str]:
+    """The ensemble term in words: factors per frequency and the leave-one-out coverage."""
+    out = []
+    ens = s.get("ensemble") or {}
+    if ens.get("factors"):
+        lo = ens["leave_one_out"]
+        wid = [x for x in ens["factors"] if x["factor"] > 1.0]
+        out += ["", "Ensemble term (pairs of realizations, each run against its own continuum; "
+                    "`harness.analysis.ensemble`): intervals widened by the Birge factor "
+                    + (", ".join(f"{x['factor']:.2f} at {x['f']:g} Hz (χ² {x['chi2']:.1f} on "
+                                 f"{x['n_pairs']}, p {x['p_value']:.3f})" for x in wid)
+                       if wid else "(none above 1)")
+                    + "; 1 elsewhere. Left out of its own factor, "
+                    f"{lo['outside_95_before']} → {lo['outside_95_after']} of {lo['n_pairs']} "
+                    f"pairs beyond 95 %, rms z {lo['rms_z_before']:.2f} → {lo['rms_z_after']:.2f}."]
+    le = s.get("layer_ensemble")
+    if le and le.get("factors"):
+        x = le["factors"][0]
+        lo = le["leave_one_out"]
+        out += ["", f"The same-grain layer's two seeds ({x['n_pairs']} components): Birge "
+                    f"factor {x['k']:.2f} ({x['scope']}, χ² {x['chi2']:.1f}, p {x['p_value']:.4f}); "
+                    f"its intervals are widened by {x['factor']:.2f} in the verdict (left out: "
+                    f"{lo['outside_95_before']} → {lo['outside_95_after']} of {lo['n_pairs']} "
+                    "beyond 95 %)."]
+    return out
+
+
 def write_readme_block(readme: Path, s: dict) -> None:
+    replace_block(readme, readme_block(s), BLOCK_START, BLOCK_END, heading="Where it stands")
+
+
+def replace_block(readme: Path, block: str, start: str, end: str, heading: str = "Generated") -> None:
+    """Put ``block`` between the markers ``start`` and ``end`` of a README (appended under
+    ``heading`` where the markers are not there yet)."""
     text = Path(readme).read_text(encoding="utf-8")
-    block = readme_block(s)
-    if BLOCK_START in text and BLOCK_END in text:
-        a = text.index(BLOCK_START)
-        b = text.index(BLOCK_END) + len(BLOCK_END)
+    if start in text and end in text:
+        a = text.index(start)
+        b = text.index(end) + len(end)
         text = text[:a] + block + text[b:]
     else:
-        text = text.rstrip("\n") + "\n\n## Where it stands\n\n" + block + "\n"
+        text = text.rstrip("\n") + f"\n\n## {heading}\n\n" + block + "\n"
     atomic_write_text(readme, text)
 
 
@@ -391,6 +479,7 @@ def _markdown(path: Path, s: dict) -> None:
                          f"{r['amplitude_ratio_bed']:.4f} | "
                          f"{'-' if wl is None else f'{wl:+.4f}'} | "
                          f"{r['excess_rad']:+.3f} ± {h:.3f} | {r['excess_vs_bed_rad']:+.3f} ± {he:.3f} |")
+    lines += ensemble_lines(s)
     c = s["seed_coverage"]
     lines += ["", f"Realizations: {c['pairs']} pairs, {c['outside_95']} outside their combined "
                   f"95 % interval, rms z {c['rms_z'] if c['rms_z'] is None else round(c['rms_z'], 2)}.",
@@ -415,11 +504,15 @@ def plot_seeds(path: Path, s: dict) -> Path:
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7.5, 4.6), constrained_layout=True)
     groups = sorted({(p["L_mm"], p["record_s"]) for p in s["seed_pairs"]})
+    fac = {x["f"]: x["factor"] for x in (s.get("ensemble") or {}).get("factors", [])}
     for (L, rec), mk in zip(groups, "osD^v<>"):
         q = [p for p in s["seed_pairs"] if (p["L_mm"], p["record_s"]) == (L, rec)]
-        ax.plot([p["tau"] for p in q], [p["z"] for p in q], mk, ms=5, ls="none",
-                label=f"L = {L:g} mm, {rec:g} s ({len(q) // max(len({p['f'] for p in q}), 1)} pair"
-                      f"{'s' if len(q) > len({p['f'] for p in q}) else ''})")
+        line, = ax.plot([p["tau"] for p in q], [p["z"] for p in q], mk, ms=5, ls="none",
+                        label=f"L = {L:g} mm, {rec:g} s ({len(q) // max(len({p['f'] for p in q}), 1)} pair"
+                              f"{'s' if len(q) > len({p['f'] for p in q}) else ''})")
+        if fac:
+            ax.plot([1.02 * p["tau"] for p in q], [p["z_excess"] / fac.get(p["f"], 1.0) for p in q],
+                    mk, ms=5, ls="none", mfc="none", color=line.get_color())
     ax.axhspan(-Z95, Z95, color="0.9", zorder=0, label="|z| < 1.96 (95 % of pairs if the "
                                                          "intervals see all noise)")
     ax.axhline(0.0, color="0.5", lw=0.6)
@@ -427,8 +520,13 @@ def plot_seeds(path: Path, s: dict) -> Path:
     ax.set_xlabel("τ = t_η f (u_top measured: no φ)")
     ax.set_ylabel("z = (δφ₁ − δφ₂) / √(σ₁² + σ₂²)")
     c = s["seed_coverage"]
-    ax.set_title(f"drum realizations of one design (top layer): {c['outside_95']} of {c['pairs']} "
-                 f"pairs beyond 95 %, rms z {c['rms_z']:.2f}", fontsize=9)
+    title = (f"drum realizations of one design (top layer): {c['outside_95']} of {c['pairs']} "
+             f"pairs beyond 95 %, rms z {c['rms_z']:.2f} (filled: δφ, run intervals)")
+    if fac:
+        lo = s["ensemble"]["leave_one_out"]
+        title += (f"\nopen: excess z / the frequency's ensemble factor; each pair left out of "
+                  f"its own factor: {lo['outside_95_after']} beyond, rms z {lo['rms_z_after']:.2f}")
+    ax.set_title(title, fontsize=9)
     ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
     save_png(fig, path)
     return path

@@ -132,7 +132,8 @@ def test_a_closed_drum_is_set_beside_the_periodic_slab_in_the_block(tmp_path):
     s = dl.drum_length(paths, tmp_path / "out")
     block = dl.readme_block(s)
     # 2 Hz: closed 0.49 against periodic 0.45, both +-0.02: z = 1.96 * 0.04 / (sqrt 2 * 0.02)
-    assert f"| 32 | 2 | 0.144 | +0.190 ± 0.020 | +0.150 ± 0.020 | {1.96 * 0.04 / (2 ** 0.5 * 0.02):+.2f} |" in block
+    assert (f"| 32 | 2 | 0.144 | 22.80, 22.80 | 0.180, 0.180 | +0.190 ± 0.020 | +0.150 ± 0.020 | "
+            f"{1.96 * 0.04 / (2 ** 0.5 * 0.02):+.2f} |") in block
     assert all(not e["n_runs"] == 3 for e in s["extrapolated"])     # the closed run is not fitted
 
 
@@ -146,3 +147,27 @@ def test_cli_refuses_a_missing_summary_in_one_line(tmp_path):
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "SUMMARY.json" in lines[0] and "none.json" in lines[0]
     assert not (tmp_path / "o").exists()
+
+
+def test_realization_pairs_widen_every_row_of_their_frequency(tmp_path):
+    """Two seeds at 16 mm whose excess differs by 0.10 and 0.02 rad at 2 and 3 Hz with
+    half-widths 0.02: z = d / (sqrt 2 * 0.02 / 1.96); one pair per frequency, so the factor is
+    pooled, k = sqrt((z1^2 + z2^2) / 2), and every row's interval is k times wider."""
+    paths = [_summary(tmp_path, "a", 0.008, None, 8.2, (0.40, 0.50), (0.30, 0.40)),
+             _summary(tmp_path, "b", 0.016, 15485863, 8.2, (0.45, 0.55), (0.30, 0.40)),
+             _summary(tmp_path, "c", 0.016, 32452843, 8.2, (0.55, 0.57), (0.30, 0.40))]
+    s = dl.drum_length(paths, tmp_path / "out")
+    sig = 0.02 / dl.Z95
+    z = np.array([0.10, 0.02]) / (math.sqrt(2) * sig)
+    k = math.sqrt(np.mean(z ** 2))
+    fac = {x["f"]: x for x in s["ensemble"]["factors"]}
+    assert fac[2.0]["scope"] == "pooled" and fac[2.0]["factor"] == pytest.approx(k)
+    for r in s["rows"]:
+        assert r["ci_high_run"] - r["ci_low_run"] == pytest.approx(0.04)
+        assert r["ci_high"] - r["ci_low"] == pytest.approx(0.04 * k)
+        assert r["excess_ci_high"] - r["excess_ci_low"] == pytest.approx(0.04 * k)
+    # the limit is fitted on the widened intervals: exact points, se scales with k
+    plain = dl.fit_inverse_length([8.0, 16.0, 16.0], [0.1, 0.15, 0.25], [0.02 * k] * 3)
+    e2 = next(e for e in s["extrapolated"] if e["f"] == 2.0)
+    assert e2["fit_excess"]["se_a"] == pytest.approx(plain["se_a"])
+    assert "Ensemble term" in dl.readme_block(s)
