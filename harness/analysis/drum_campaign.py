@@ -105,6 +105,30 @@ def drum_series(run_dir, top_depth: float = 1.0, progress: bool = True,
                       got["ux_bed"], got["n_bed"], got["ux_wall"], got["n_wall"])
 
 
+def drum_regions(pos, r, d_mean: float, top_depth: float, x_window=None, drum_x: float = 0.0,
+                 radius=None):
+    """The one rule for where a grain of a drum dump is: (surface, top, bed, wall). ``top``: its
+    top within ``top_depth`` d of the fitted surface line, over the line's central chord, inside
+    ``x_window`` (drum frame) if given; with the drum's ``radius``: ``bed`` (more than
+    BED_DEPTH_D d below the line, more than WALL_GAP_D d clear of the wall) and ``wall`` (the
+    rest of that depth); None without it."""
+    from harness.tracks.flowstate import fit_surface
+    s = fit_surface(pos, r)
+    central = (pos[:, 1] >= s.y_lo) & (pos[:, 1] <= s.y_hi)
+    top = central & (s.depth(pos) - r <= top_depth * d_mean)
+    inx = np.ones(len(pos), bool)
+    if x_window is not None:
+        xr = pos[:, 0] - drum_x
+        inx = (xr >= x_window[0]) & (xr <= x_window[1])
+        top &= inx
+    bed = wall = None
+    if radius:
+        deep = inx & (s.depth(pos) > BED_DEPTH_D * d_mean)
+        gap = float(radius) - np.hypot(pos[:, 1], pos[:, 2]) - r
+        bed, wall = deep & (gap > WALL_GAP_D * d_mean), deep & (gap <= WALL_GAP_D * d_mean)
+    return s, top, bed, wall
+
+
 def top_layer_means(res, K: int, top_depth: float, progress: bool, x_window=None,
                     drum_x=None, radius=None) -> dict:
     """Per dump: mean u_x and downhill speed of the top layer, its grain count and the
@@ -113,7 +137,6 @@ def top_layer_means(res, K: int, top_depth: float, progress: bool, x_window=None
     ``x_window`` (lo, hi) [m]: only grains with lo <= x - drum_x[k] <= hi (the drum's frame).
     With the drum's ``radius``: also the bed's and the wall layer's mean u_x and counts."""
     from harness.analysis.layer_phase import dump_range
-    from harness.tracks.flowstate import fit_surface
     ux, us, nt, th, uxb, nb, uxw, nw = (np.full(K, np.nan) for _ in range(8))
     d_mean = float("nan")
     from harness.dem.store import iter_dumps
@@ -123,18 +146,9 @@ def top_layer_means(res, K: int, top_depth: float, progress: bool, x_window=None
         pos, vel, r = dmp["pos"], dmp["vel"], dmp["radius"]
         if k == 0:
             d_mean = 2.0 * float(np.mean(r))
-        s = fit_surface(pos, r)
-        central = (pos[:, 1] >= s.y_lo) & (pos[:, 1] <= s.y_hi)
-        top = central & (s.depth(pos) - r <= top_depth * d_mean)
-        inx = np.ones(len(pos), bool)
-        if x_window is not None:
-            xr = pos[:, 0] - (float(drum_x[k]) if drum_x is not None else 0.0)
-            inx = (xr >= x_window[0]) & (xr <= x_window[1])
-            top &= inx
+        s, top, bed, wall = drum_regions(pos, r, d_mean, top_depth, x_window,
+                                         float(drum_x[k]) if drum_x is not None else 0.0, radius)
         if radius:
-            deep = inx & (s.depth(pos) > BED_DEPTH_D * d_mean)
-            gap = float(radius) - np.hypot(pos[:, 1], pos[:, 2]) - r
-            bed, wall = deep & (gap > WALL_GAP_D * d_mean), deep & (gap <= WALL_GAP_D * d_mean)
             if bed.any():
                 uxb[k], nb[k] = vel[bed, 0].mean(), bed.sum()
             if wall.any():

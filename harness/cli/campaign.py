@@ -5,6 +5,9 @@ harness.analysis.drum_campaign.
     drumrheo drum-campaign RUN_DIR... --out DIR [--material FILE] [--calibration FILE]
                           [--window S ...] [--n-boot N] [--tracks-dir DIR] [--json]
     drumrheo drum-length SUMMARY.json... --out DIR [--json]   (harness.analysis.drum_length)
+    drumrheo axial-modes RUN_DIR... --out DIR [--length-summary FILE] [--stride N] [--json]
+                                                              (harness.analysis.axial_modes)
+    drumrheo antithetic RUN_PLUS RUN_MINUS --out DIR [--json]  (harness.analysis.antithetic)
 """
 from __future__ import annotations
 
@@ -45,6 +48,30 @@ def register(subparsers, bench_subparsers) -> None:
                         "drum's limit per tau")
     q.add_argument("--json", action="store_true", help="one JSON object per extrapolated row")
     q.set_defaults(func=cmd_drum_length)
+
+    a = subparsers.add_parser("axial-modes", help="drum runs -> the top layer's axial velocity "
+                                                  "modes, collective noise and passage times")
+    a.add_argument("runs", nargs="+", metavar="RUN_DIR", help="finished drum runs")
+    a.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
+    a.add_argument("--length-summary", type=Path, default=None, metavar="FILE",
+                   help="a drum-length summary.json: the bed's and the wall's lag against L")
+    a.add_argument("--stride", type=int, default=10, help="every N-th dump (default 10)")
+    a.add_argument("--json", action="store_true", help="one JSON object per run")
+    a.set_defaults(func=cmd_axial_modes)
+
+    b = subparsers.add_parser("antithetic", help="an antithetic forcing pair of drum runs -> "
+                                                 "delta_phi of the half-difference, its gain")
+    b.add_argument("run_plus", metavar="RUN_PLUS", help="finished drum run")
+    b.add_argument("run_minus", metavar="RUN_MINUS",
+                   help="the same spec with the forcing reversed (phases + pi), same state")
+    b.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
+    b.add_argument("--n-boot", type=int, default=400)
+    b.add_argument("--skip", type=float, default=0.2,
+                   help="seconds of each record not analysed (the switch-on), default 0.2")
+    b.add_argument("--tracks-dir", type=Path, default=None,
+                   help="where the cached top-layer series go (default OUT/tracks)")
+    b.add_argument("--json", action="store_true", help="one JSON object per frequency")
+    b.set_defaults(func=cmd_antithetic)
 
 
 def cmd_drum_campaign(args) -> int:
@@ -105,4 +132,62 @@ def cmd_drum_length(args) -> int:
               f"[{e['ci_low']:.3f}, {e['ci_high']:.3f}] excess_inf={e['excess_rad']:+.3f} "
               f"[{e['excess_ci_low']:+.3f}, {e['excess_ci_high']:+.3f}] "
               f"converged={'yes' if e['converged'] else 'no'}")
+    return 0
+
+
+def cmd_axial_modes(args) -> int:
+    from continuum.errors import InputError, check_range
+    from harness.analysis.axial_modes import axial_modes
+    check_range("--stride", args.stride, 1, 10 ** 6, lo_open=False)
+    for r in args.runs:
+        if not (Path(r) / "status.json").is_file():
+            raise InputError("RUN_DIR", str(r), "a run folder (with status.json)")
+    if args.length_summary is not None and not Path(args.length_summary).is_file():
+        raise InputError("--length-summary", str(args.length_summary),
+                         "an existing drum-length summary.json")
+    s = axial_modes(args.runs, args.out, length_summary=args.length_summary,
+                    stride=args.stride, progress=not args.json)
+    if args.json:
+        from harness.cli import emit_json
+        for r in s["runs"]:
+            emit_json({k: v for k, v in r.items() if k != "passage_hist"})
+        return 0
+    print(f"axial modes: {Path(args.out) / 'axial_modes.json'}")
+    for r in s["runs"]:
+        lo = "" if "S_k" not in r else (f" S(k) at lambda = L: {r['S_k'][0]:.2f}, at "
+                                        f"{r['wavelength_mm'][-1]:.1f} mm: {r['S_k'][-1]:.2f}")
+        s0 = "-" if r["S0"] is None else f"{r['S0']:.2f}"
+        pm = "-" if r["passage_median_s"] is None else f"{r['passage_median_s']:.2f} s"
+        print(f"{r['run']:>40} L={r['L_mm']:g} mm collective rms {1e3 * r['collective_rms_m_s']:.2f}"
+              f" mm/s S0={s0} passage median {pm}{lo}")
+    print(f"  figure: {s['figure']}")
+    return 0
+
+
+def cmd_antithetic(args) -> int:
+    from continuum.errors import InputError, check_range
+    from harness.analysis.antithetic import antithetic
+    check_range("--skip", args.skip, 0, 1e4, lo_open=False, unit="s")
+    check_range("--n-boot", args.n_boot, 10, 10 ** 6, lo_open=False)
+    for name, r in (("RUN_PLUS", args.run_plus), ("RUN_MINUS", args.run_minus)):
+        if not (Path(r) / "status.json").is_file():
+            raise InputError(name, str(r), "a run folder (with status.json)")
+    s = antithetic(args.run_plus, args.run_minus, args.out, skip=args.skip, n_boot=args.n_boot,
+                   tracks_dir=args.tracks_dir, progress=not args.json)
+    if args.json:
+        from harness.cli import emit_json
+        for r in s["rows"]:
+            emit_json(r)
+        return 0
+    st = s["start"]
+    print(f"antithetic pair: {Path(args.out) / 'antithetic.json'}; record start identical: "
+          f"{st.get('same_grains') and st.get('max_dpos_m') == 0.0} (max |dx| {st.get('max_dpos_m')})")
+    print(f"  residual correlation over the record {s['rho_record']:+.3f}; variance of the "
+          f"half-difference / single {s['variance_ratio_pair_to_single']:.3f} (0.5 if independent)")
+    for r in s["rows"]:
+        print(f"  f={r['f']:g} Hz dphi+={r['phase_lag_plus_rad']:.3f}+-{r['half_plus_rad']:.3f} "
+              f"dphi-={r['phase_lag_minus_rad']:.3f}+-{r['half_minus_rad']:.3f} "
+              f"pair={r['phase_lag_rad']:.3f}+-{r['half_pair_rad']:.3f} "
+              f"gain at equal CPU {r['gain_equal_cpu']:.2f}")
+    print(f"  figure: {s['figure']}")
     return 0

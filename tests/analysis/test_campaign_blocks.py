@@ -16,3 +16,12 @@ def test_drum_length_readme_block_is_its_summary():
     text = (d / "README.md").read_text(encoding="utf-8")
     a, b = text.index(dl.BLOCK_START), text.index(dl.BLOCK_END) + len(dl.BLOCK_END)
     assert text[a:b] == dl.readme_block(s)
+
+
+def test_axial_modes_readme_block_is_its_json():
+    from harness.analysis import axial_modes as am
+    d = CAMPAIGNS / "drum-length"
+    s = json.loads((d / "axial_modes.json").read_text(encoding="utf-8"))
+    text = (d / "README.md").read_text(encoding="utf-8")
+    a, b = text.index(am.BLOCK_START), text.index(am.BLOCK_END) + len(am.BLOCK_END)
+    assert text[a:b] == am.readme_block(s)
