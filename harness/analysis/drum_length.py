@@ -400,7 +400,7 @@ def plot_verdict(path: Path, s: dict) -> Path:
     """Excess over μ(I) against τ: the drum at each L, its limit L → ∞, the same-grain layer."""
     from harness.analysis.drum_figures import _note, _plt
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(8.0, 4.8))
+    fig, ax = plt.subplots(figsize=(10.0, 4.8))
     Ls = sorted({r["L_mm"] for r in s["rows"] if not r["end_caps"]})
     cmap = plt.get_cmap("Blues")
     for i, L in enumerate(Ls):
@@ -409,7 +409,7 @@ def plot_verdict(path: Path, s: dict) -> Path:
                     yerr=[[r["excess_rad"] - r["excess_ci_low"] for r in q],
                           [r["excess_ci_high"] - r["excess_rad"] for r in q]],
                     fmt="o", ms=3, lw=0.8, capsize=1.5, color=cmap(0.35 + 0.6 * i / max(len(Ls) - 1, 1)),
-                    label=f"drum, L = {L:g} mm")
+                    label=f"drum, periodic L = {L:g} mm")
     e = s["extrapolated"]
     ax.errorbar([x["tau"] for x in e], [x["excess_rad"] for x in e],
                 yerr=[[x["excess_rad"] - x["excess_ci_low"] for x in e],
@@ -419,13 +419,14 @@ def plot_verdict(path: Path, s: dict) -> Path:
     ax.errorbar([x["tau"] for x in lay], [x["excess_rad"] for x in lay],
                 yerr=[[x["excess_rad"] - x["excess_ci_low"] for x in lay],
                       [x["excess_ci_high"] - x["excess_rad"] for x in lay]],
-                fmt="s", ms=5, color="tab:red", capsize=2, label="inclined layer, same grains")
+                fmt="s", ms=5, color="tab:red", capsize=2,
+                label="inclined layer, same grains\n(intervals × its ensemble factor)")
     ax.axhline(0.0, color="0.5", lw=0.7)
     ax.set_xlabel("τ = t_η f")
     ax.set_ylabel("δφ_DEM − δφ_μ(I) [rad] (95 %)")
     ax.set_title("excess lag over the finite-amplitude μ(I) layer (law glass-2mm-cal, each run's "
                  "own state and forcing; top layer)", fontsize=9)
-    ax.legend(fontsize=7, loc="upper left")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     _note(fig)
     fig.tight_layout(rect=(0, 0.08, 1, 1))
     save_png(fig, path)
