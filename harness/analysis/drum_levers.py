@@ -63,6 +63,38 @@ def lever_points(summaries: dict, source: str = "top_layer", omega=None, d=None)
     return points
 
 
+def pair_point(path, label: str = "antithetic") -> dict:
+    """An antithetic pair (``drumrheo antithetic``'s antithetic.json) as one lever point: the
+    two runs' CPU together against the pair's half-widths."""
+    try:
+        s = json.loads(Path(path).read_text(encoding="utf-8"))
+        rows = sorted(s["rows"], key=lambda r: r["f"])
+        hw = [float(r["half_pair_rad"]) for r in rows]
+        cpu = float(sum(s["cpu_min"]))
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise InputError("--pair", str(path), f"an antithetic.json of drumrheo antithetic ({exc})")
+    worst = max(h if math.isfinite(h) else math.inf for h in hw)
+    return {"summary": label, "run": Path(s["run_plus"]).name + " ± pair", "window": "full",
+            "full": True, "slab_length": float(s["slab_length"]), "record_s": float(s["record_s"]),
+            "V_max": float(s["V_max"]), "n_components": len(rows), "cpu_min": cpu,
+            "f": [float(r["f"]) for r in rows], "half_width_rad": hw, "max_half_width_rad": worst,
+            "n_reach": sum(1 for h in hw if h <= TARGET_RAD), "n_f": len(hw),
+            "reaches": worst <= TARGET_RAD, "antithetic": True}
+
+
+def frontier(points) -> list[dict]:
+    """The measured frontier: the points no other point beats in both CPU and the largest
+    half-width (sorted by CPU)."""
+    pts = sorted((p for p in points if math.isfinite(p["max_half_width_rad"])),
+                 key=lambda p: (p["cpu_min"], p["max_half_width_rad"]))
+    out, best = [], math.inf
+    for p in pts:
+        if p["max_half_width_rad"] < best:
+            out.append(p)
+            best = p["max_half_width_rad"]
+    return out
+
+
 def _marker(V: float) -> str:
     """The drum velocity amplitude's marker: 12.5, 25, 35 and 50-60 mm/s."""
     return "v" if V < 0.02 else ("o" if V < 0.03 else ("s" if V < 0.04 else "D"))
@@ -102,6 +134,13 @@ def plot_levers(points, png, title: str = "") -> Path:
         a.set_yscale("log")
         a.set_ylim(0.015, 0.6)          # windows of a part of a period are off the top
         a.grid(alpha=0.3, which="both")
+    fr = frontier(points)
+    a1.step([p["cpu_min"] for p in fr], [p["max_half_width_rad"] for p in fr], where="post",
+            color="k", lw=0.8, alpha=0.6, label="measured frontier")
+    for p in points:
+        if p.get("antithetic"):
+            a1.plot(p["cpu_min"], p["max_half_width_rad"], "*", ms=14, color="tab:red",
+                    mec="k", label="antithetic pair (both runs' CPU)")
     a1.axvline(BUDGET_CPU_MIN, color="grey", ls=":", lw=1)
     a1.axvline(0.5 * BUDGET_CPU_MIN, color="grey", ls=":", lw=0.6)
     a1.set_xscale("log")
@@ -111,7 +150,7 @@ def plot_levers(points, png, title: str = "") -> Path:
         ax.set_minor_formatter(plain)
     a1.xaxis.set_major_formatter(plain)
     a1.xaxis.set_minor_formatter(NullFormatter())
-    a1.set_xticks([5, 10, 15, 20, 30, 50, 100, 150])
+    a1.set_xticks([5, 10, 15, 20, 30, 50, 100, 150, 300])
     a1.set_xlabel("CPU-minutes per curve (preparation + record)")
     a1.set_ylabel("largest 95 % half-width over the curve's frequencies [rad]")
     a1.set_title("every window (small) and whole record (large); colour: slab length",
@@ -153,11 +192,40 @@ def cheapest(points) -> dict | None:
     return min(ok, key=lambda p: p["cpu_min"]) if ok else None
 
 
-def write_levers(summaries: dict, out_dir, *, omega=None, d=None, stem: str = "levers_all") -> dict:
-    """``stem``.png, .md and .json in ``out_dir`` from the summaries' window studies."""
+def ensemble_factors(path) -> dict:
+    """{f: factor} of a drum-length summary's ensemble term."""
+    try:
+        s = json.loads(Path(path).read_text(encoding="utf-8"))
+        return {float(x["f"]): float(x["factor"]) for x in s["ensemble"]["factors"]}
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise InputError("--ensemble", str(path), f"a drum-length summary.json with an ensemble "
+                                                   f"term ({exc})")
+
+
+def apply_factors(points, factors: dict) -> None:
+    """Each point's half-widths times the ensemble factor of their frequency (the run's own
+    kept as ``half_width_run_rad``); the reach counts and the largest half-width redone."""
+    for p in points:
+        p["half_width_run_rad"] = list(p["half_width_rad"])
+        k = [next((v for f, v in factors.items() if abs(f - x) < 1e-6), 1.0) for x in p["f"]]
+        p["half_width_rad"] = [h * a for h, a in zip(p["half_width_rad"], k)]
+        p["ensemble_factor"] = k
+        p["max_half_width_rad"] = max(h if math.isfinite(h) else math.inf for h in p["half_width_rad"])
+        p["n_reach"] = sum(1 for h in p["half_width_rad"] if h <= TARGET_RAD)
+        p["reaches"] = p["max_half_width_rad"] <= TARGET_RAD
+
+
+def write_levers(summaries: dict, out_dir, *, omega=None, d=None, stem: str = "levers_all",
+                 pairs=(), ensemble=None) -> dict:
+    """``stem``.png, .md and .json in ``out_dir`` from the summaries' window studies (and the
+    antithetic pairs' antithetic.json files, ``pairs``); with ``ensemble`` (a drum-length
+    summary) every half-width is widened by its frequency's ensemble factor."""
     out = Path(out_dir)
+    pts = lever_points(summaries, omega=omega, d=d) + [pair_point(p) for p in pairs]
+    factors = ensemble_factors(ensemble) if ensemble is not None else {}
+    if factors:
+        apply_factors(pts, factors)
     out.mkdir(parents=True, exist_ok=True)
-    pts = lever_points(summaries, omega=omega, d=d)
     png = plot_levers(pts, out / f"{stem}.png")
     best = cheapest(pts)
     full = [p for p in pts if p["full"]]
@@ -166,6 +234,12 @@ def write_levers(summaries: dict, out_dir, *, omega=None, d=None, stem: str = "l
            "cheapest_reaching": best,
            "best_within_budget": min((p for p in pts if p["cpu_min"] <= BUDGET_CPU_MIN),
                                      key=lambda p: p["max_half_width_rad"], default=None),
+           "frontier": [{k: p[k] for k in ("summary", "run", "window", "slab_length",
+                                            "record_s", "cpu_min", "max_half_width_rad")}
+                        for p in frontier(pts)],
+           "pairs": [str(p) for p in pairs],
+           "ensemble": None if ensemble is None else str(ensemble),
+           "ensemble_factors": [{"f": f, "factor": v} for f, v in sorted(factors.items())],
            "n_points": len(pts), "n_full": len(full), "points": pts}
     write_json(out / f"{stem}.json", doc)
     atomic_write_text(out / f"{stem}.md", markdown_table(pts))

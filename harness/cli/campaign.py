@@ -8,6 +8,8 @@ harness.analysis.drum_campaign.
     drumrheo axial-modes RUN_DIR... --out DIR [--length-summary FILE] [--stride N] [--json]
                                                               (harness.analysis.axial_modes)
     drumrheo antithetic RUN_PLUS RUN_MINUS --out DIR [--json]  (harness.analysis.antithetic)
+    drumrheo drum-levers LABEL=SUMMARY.json... --out DIR [--pair ANTITHETIC.json ...]
+                         [--omega W] [--d D] [--stem NAME]      (harness.analysis.drum_levers)
 """
 from __future__ import annotations
 
@@ -72,6 +74,20 @@ def register(subparsers, bench_subparsers) -> None:
                    help="where the cached top-layer series go (default OUT/tracks)")
     b.add_argument("--json", action="store_true", help="one JSON object per frequency")
     b.set_defaults(func=cmd_antithetic)
+
+    v = subparsers.add_parser("drum-levers", help="drum-campaign summaries -> every precision "
+                                                  "lever: CPU-minutes against half-width")
+    v.add_argument("summaries", nargs="+", metavar="LABEL=SUMMARY.json",
+                   help="drum-campaign summaries, each named by a label")
+    v.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
+    v.add_argument("--pair", type=Path, nargs="*", default=[], metavar="ANTITHETIC.json",
+                   help="antithetic pairs (drumrheo antithetic) as points")
+    v.add_argument("--omega", type=float, default=None, help="keep runs of this Omega [rad/s]")
+    v.add_argument("--d", type=float, default=None, help="keep runs of this grain size [m]")
+    v.add_argument("--stem", default="levers_all", help="file stem (default levers_all)")
+    v.add_argument("--ensemble", type=Path, default=None, metavar="SUMMARY.json",
+                   help="a drum-length summary: half-widths times its ensemble factors")
+    v.set_defaults(func=cmd_drum_levers)
 
 
 def cmd_drum_campaign(args) -> int:
@@ -190,4 +206,29 @@ def cmd_antithetic(args) -> int:
               f"pair={r['phase_lag_rad']:.3f}+-{r['half_pair_rad']:.3f} "
               f"gain at equal CPU {r['gain_equal_cpu']:.2f}")
     print(f"  figure: {s['figure']}")
+    return 0
+
+
+def cmd_drum_levers(args) -> int:
+    from continuum.errors import InputError
+    from harness.analysis.drum_levers import write_levers
+    summaries = {}
+    for item in args.summaries:
+        label, sep, path = item.partition("=")
+        if not sep or not label or not Path(path).is_file():
+            raise InputError("LABEL=SUMMARY.json", item, "a label, '=', an existing summary.json")
+        summaries[label] = path
+    for p in args.pair:
+        if not Path(p).is_file():
+            raise InputError("--pair", str(p), "an existing antithetic.json")
+    if args.ensemble is not None and not Path(args.ensemble).is_file():
+        raise InputError("--ensemble", str(args.ensemble), "an existing drum-length summary.json")
+    out = write_levers(summaries, args.out, omega=args.omega, d=args.d, stem=args.stem,
+                       pairs=args.pair, ensemble=args.ensemble)
+    doc = out["doc"]
+    print(f"levers: {out['md']}; {doc['n_points']} points, {doc['n_full']} whole records")
+    for p in doc["frontier"]:
+        print(f"  frontier: {p['summary']}/{p['run']} {p['window']} {1e3 * p['slab_length']:.0f} mm "
+              f"{p['cpu_min']:.1f} CPU-min largest half-width {p['max_half_width_rad']:.3f}")
+    print(f"  figure: {out['png']}")
     return 0

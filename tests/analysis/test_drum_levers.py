@@ -75,3 +75,42 @@ def test_bad_input_named(tmp_path, summaries):
         lever_points({"bad": bad})
     with pytest.raises(InputError, match="at least one"):
         lever_points(summaries, omega=9.0)
+
+
+def test_frontier_pair_point_and_ensemble_factors_through_the_command(summaries, tmp_path):
+    """The frontier keeps the points nothing beats in both CPU and half-width; an antithetic
+    pair enters with both runs' CPU; the ensemble factors multiply the half-widths of their
+    frequency (here 2.0 at 1 Hz: neither r16 nor r32 reaches any more)."""
+    from harness.analysis.drum_levers import frontier
+    from harness.cli import main
+    pair = tmp_path / "antithetic.json"
+    pair.write_text(json.dumps({"run_plus": "runs/x/p", "slab_length": 0.016, "record_s": 8.0,
+                                "V_max": 0.025, "cpu_min": [17.0, 17.5],
+                                "rows": [{"f": f, "half_pair_rad": h}
+                                         for f, h in zip(F, [0.02, 0.02, 0.02])]}))
+    ens = tmp_path / "length.json"
+    ens.write_text(json.dumps({"ensemble": {"factors": [{"f": 1.0, "factor": 2.0},
+                                                        {"f": 2.0, "factor": 1.0}]}}))
+    out = tmp_path / "lev"
+    argv = ["drum-levers", f"a={summaries['a']}", f"b={summaries['b']}", "--out", str(out),
+            "--omega", "1.13097", "--pair", str(pair), "--ensemble", str(ens)]
+    assert main(argv) == 0
+    doc = json.loads((out / "levers_all.json").read_text())
+    by = {(p["run"], p["window"]): p for p in doc["points"]}
+    assert by[("r16", "full")]["half_width_rad"] == pytest.approx([0.029, 0.050, 0.030])
+    assert not by[("r16", "full")]["reaches"] and not by[("r32", "full")]["reaches"]
+    assert by[("r32", "full")]["half_width_run_rad"] == pytest.approx([0.02, 0.018, 0.015])
+    pp = by[("p ± pair", "full")]
+    assert pp["cpu_min"] == pytest.approx(34.5) and pp["max_half_width_rad"] == pytest.approx(0.04)
+    fr = [(p["run"], p["window"]) for p in doc["frontier"]]
+    # by CPU: r8 half (11, 0.12), r8 full (18, 0.08), the pair (34.5, 0.04), r32 (110, 0.036)
+    assert fr == [("r8", "half_1"), ("r8", "full"), ("p ± pair", "full"), ("r32", "full")]
+    assert [p["run"] for p in frontier(doc["points"])] == [r for r, _ in fr]
+
+
+def test_command_refuses_a_label_without_a_file(tmp_path, capsys):
+    from harness.cli import main
+    assert main(["drum-levers", "a", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "LABEL=SUMMARY.json" in err[0]
+    assert not (tmp_path / "o").exists()
