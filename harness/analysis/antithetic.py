@@ -51,6 +51,23 @@ def first_dump_difference(run_plus, run_minus) -> dict:
     return out
 
 
+def separation(run_plus, run_minus, t_max: float = 1.0, every: int = 5) -> list[dict]:
+    """rms in-plane (y, z) distance between the same grain in the two runs against time over
+    the record's first ``t_max`` s: the forcing is axial, so the in-plane coordinates part
+    only because the trajectories do (their chaos), not because the forcing differs."""
+    from harness.analysis.drum_campaign import _load
+    from harness.dem.store import iter_dumps
+    rp, rm = _load(run_plus), _load(run_minus)
+    t = np.asarray(rp.time, float) - float(rp.time[0])
+    idx = [k for k in range(0, t.size, every) if t[k] <= t_max]
+    out = []
+    for k, a, b in zip(idx, iter_dumps(rp, idx, ("id", "pos")), iter_dumps(rm, idx, ("id", "pos"))):
+        oa, ob = np.argsort(a["id"]), np.argsort(b["id"])
+        dyz = a["pos"][oa][:, 1:] - b["pos"][ob][:, 1:]
+        out.append({"t_s": float(t[k]), "rms_m": float(np.sqrt(np.mean(np.sum(dyz ** 2, axis=1))))})
+    return out
+
+
 def window_correlation(t, a, b, window: float) -> list[dict]:
     """Pearson correlation of a and b in consecutive windows of ``window`` s."""
     out = []
@@ -92,6 +109,13 @@ def antithetic(run_plus, run_minus, out_dir, *, skip: float = 0.2, n_boot: int =
             or np.max(np.abs(np.cos(np.asarray(lp.phi) - np.asarray(lm.phi)) + 1.0)) > 1e-6):
         raise InputError("RUN_MINUS", str(run_minus),
                          "the reversed forcing of RUN_PLUS (same f and A, phases + pi)")
+    # how fast the two trajectories separate: the residuals' correlation in 0.05 s windows over
+    # the record's first second, the switch-on included (the fits below skip it)
+    okf = np.isfinite(sp.ux_top) & np.isfinite(sm.ux_top)
+    tf, upf, umf = sp.t[okf], sp.ux_top[okf], sm.ux_top[okf]
+    rf_p, rf_m = residual(tf, upf, lp), residual(tf, umf, lm)
+    first = tf <= tf[0] + 1.0
+    rho_start = window_correlation(tf[first], rf_p[first], rf_m[first], 0.05)
     i0 = int(np.searchsorted(sp.t, sp.t[0] + skip))
     t = sp.t[i0:]
     up, um = sp.ux_top[i0:], sm.ux_top[i0:]
@@ -102,9 +126,10 @@ def antithetic(run_plus, run_minus, out_dir, *, skip: float = 0.2, n_boot: int =
     scene = dict(_load(run_plus).scene or {})
     s = {"run_plus": str(run_plus), "run_minus": str(run_minus), "skip_s": skip,
          "record_s": float(t[-1] - t[0]), "start": first_dump_difference(run_plus, run_minus),
-         "slab_length": float(scene.get("slab_length", float("nan"))),
+         "slab_length": float(scene.get("slab_length", float("nan"))), "d": float(sp.d),
          "V_max": float(max(np.asarray(lp.V))),
          "cpu_min": [run_cost(r)["cpu_s"] / 60.0 for r in (run_plus, run_minus)],
+         "rho_start": rho_start, "separation": separation(run_plus, run_minus),
          **pair_analysis(t, up, um, lp, lm, n_boot=n_boot, window=window)}
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(out_dir / "antithetic.json", s)
@@ -143,13 +168,28 @@ def pair_analysis(t, up, um, lp, lm, *, n_boot: int = 400, window: float = 0.25,
 def plot(path: Path, s: dict) -> Path:
     from harness.analysis.drum_figures import _plt
     plt = _plt()
-    fig, ax = plt.subplots(1, 3, figsize=(13, 4.2))
+    fig, ax = plt.subplots(1, 3, figsize=(14, 4.4))
+    from harness.analysis.drum_figures import plain_log
     a = ax[0]
+    r0 = [x for x in s.get("rho_start", []) if x["rho"] is not None]
+    a.plot([x["t_s"] for x in r0], [x["rho"] for x in r0], "s-", ms=3, color="tab:orange",
+           label="0.05 s windows, from the record start")
     r = [x for x in s["rho_windows"] if x["rho"] is not None]
-    a.plot([x["t_s"] for x in r], [x["rho"] for x in r], "o-", ms=3)
+    a.plot([x["t_s"] for x in r], [x["rho"] for x in r], "o-", ms=3, color="tab:blue",
+           label=f"{s['window_s']:g} s windows, after the {s['skip_s']:g} s skipped")
     a.axhline(0.0, color="0.5", lw=0.6)
     a.set_xscale("log")
-    a.set_xlabel(f"time since the record start [s] (windows of {s['window_s']:g} s)")
+    plain_log(a, "x", (0.03, 0.1, 0.3, 1, 3, 8))
+    a.set_ylim(-1.05, 1.05)
+    a.legend(fontsize=7, loc="lower left")
+    a.set_xlabel("time since the record start [s]")
+    sep = [x for x in s.get("separation", []) if x["t_s"] > 0 and x["rms_m"] > 0]
+    if sep:
+        b = a.twinx()
+        b.plot([x["t_s"] for x in sep], [x["rms_m"] / s["d"] for x in sep], "-", color="k",
+               lw=1.0)
+        b.set_yscale("log")
+        b.set_ylabel("grain separation in-plane, rms [d] (black)", fontsize=8)
     a.set_ylabel("corr(n₊, n₋) of the top-layer residuals")
     a.set_title("(a) how long the pair's noises stay together", fontsize=9)
     a = ax[1]
@@ -161,6 +201,7 @@ def plot(path: Path, s: dict) -> Path:
         a.errorbar(f * dx, [x[key] for x in rows], yerr=[x[half] for x in rows], fmt=mk, ms=4,
                    capsize=2, label=lab)
     a.set_xscale("log")
+    plain_log(a, "x", (0.5, 1, 2, 4))
     a.set_xlabel("f [Hz]")
     a.set_ylabel("δφ [rad] (95 %)")
     a.set_title("(b) δφ of each run and of the pair (top layer)", fontsize=9)
@@ -169,6 +210,8 @@ def plot(path: Path, s: dict) -> Path:
     a.plot(f, [x["gain_equal_cpu"] for x in rows], "D-", ms=4)
     a.axhline(1.0, color="0.5", lw=0.7, ls="--")
     a.set_xscale("log")
+    plain_log(a, "x", (0.5, 1, 2, 4))
+    a.set_ylim(0.5, 1.5)
     a.set_xlabel("f [Hz]")
     a.set_ylabel("half-width: two independent runs / the pair")
     a.set_title("(c) gain at equal CPU (> 1: the pair wins)", fontsize=9)

@@ -238,18 +238,8 @@ def readme_block(s: dict) -> str:
     return "\n".join(lines)
 
 
-def _plain_log(a, axis: str, ticks) -> None:
-    """A log axis with plain numbers at ``ticks`` (no 2x10^0 labels)."""
-    from matplotlib.ticker import FixedLocator, NullFormatter, NullLocator
-    ax = a.xaxis if axis == "x" else a.yaxis
-    ax.set_major_locator(FixedLocator(list(ticks)))
-    ax.set_major_formatter(lambda v, _: f"{v:g}")
-    ax.set_minor_locator(NullLocator())
-    ax.set_minor_formatter(NullFormatter())
-
-
 def plot(path: Path, s: dict) -> Path:
-    from harness.analysis.drum_figures import _plt
+    from harness.analysis.drum_figures import _plt, plain_log
     plt = _plt()
     fig, ax = plt.subplots(2, 2, figsize=(11, 8.2))
     per = [r for r in s["runs"] if "S_k" in r]
@@ -263,8 +253,8 @@ def plot(path: Path, s: dict) -> Path:
     a.axhline(1.0, color="0.5", lw=0.7, ls="--")
     a.set_xscale("log")
     a.set_yscale("log")
-    _plain_log(a, "x", (2, 4, 8, 16, 32, 64))
-    _plain_log(a, "y", (0.7, 0.8, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0))
+    plain_log(a, "x", (2, 4, 8, 16, 32, 64))
+    plain_log(a, "y", (0.7, 0.8, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0))
     a.set_xlabel("axial wavelength L / n [mm]")
     a.set_ylabel("S(k) = <|Σ δu_x e^{-ikx}|²> / (N <δu_x²>)")
     a.set_title("(a) top layer's axial velocity: modes of each slab", fontsize=9)
@@ -281,8 +271,8 @@ def plot(path: Path, s: dict) -> Path:
         a.legend(fontsize=7, loc="upper right")
     a.set_xscale("log")
     a.set_yscale("log")
-    _plain_log(a, "x", (8, 16, 32, 64))
-    _plain_log(a, "y", (1.0, 1.5, 2.0, 3.0, 4.0, 5.0))
+    plain_log(a, "x", (8, 16, 32, 64))
+    plain_log(a, "y", (1.0, 1.5, 2.0, 3.0, 4.0, 5.0))
     a.set_xlabel("L [mm] (squares: closed drum, its whole length)")
     a.set_ylabel("top-layer mean u_x less its forced part, rms [mm/s]")
     a.set_title("(b) the collective (k = 0) noise of the top layer", fontsize=9)
@@ -304,7 +294,7 @@ def plot(path: Path, s: dict) -> Path:
                    "x", ms=5, color=c)
     a.axhline(0.0, color="0.5", lw=0.6)
     a.set_xscale("log")
-    _plain_log(a, "x", (8, 16, 32, 64))
+    plain_log(a, "x", (8, 16, 32, 64))
     a.set_xlabel("L [mm]")
     a.set_ylabel("lag behind the drum [rad] (95 %)")
     a.set_title("(c) the bed (o; squares: closed drum, central half; ≥ 10 d deep)\nand the "

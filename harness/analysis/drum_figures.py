@@ -27,6 +27,16 @@ def _plt():
     return plt
 
 
+def plain_log(a, axis: str, ticks) -> None:
+    """A log axis with plain numbers at ``ticks`` (no 2x10^0 labels)."""
+    from matplotlib.ticker import FixedLocator, NullFormatter, NullLocator
+    ax = a.xaxis if axis == "x" else a.yaxis
+    ax.set_major_locator(FixedLocator(list(ticks)))
+    ax.set_major_formatter(lambda v, _: f"{v:g}")
+    ax.set_minor_locator(NullLocator())
+    ax.set_minor_formatter(NullFormatter())
+
+
 def _err(xs):
     e = np.array([[x["phase_lag_rad"] - x["ci_low"], x["ci_high"] - x["phase_lag_rad"]] for x in xs]).T
     return np.maximum(np.nan_to_num(e), 0.0)

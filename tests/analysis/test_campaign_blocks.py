@@ -25,3 +25,12 @@ def test_axial_modes_readme_block_is_its_json():
     text = (d / "README.md").read_text(encoding="utf-8")
     a, b = text.index(am.BLOCK_START), text.index(am.BLOCK_END) + len(am.BLOCK_END)
     assert text[a:b] == am.readme_block(s)
+
+
+def test_levers_readme_block_is_its_json():
+    from harness.analysis import drum_levers as lv
+    d = CAMPAIGNS / "drum-dphi"
+    doc = json.loads((d / "levers_all.json").read_text(encoding="utf-8"))
+    text = (d / "README.md").read_text(encoding="utf-8")
+    a, b = text.index(lv.BLOCK_START), text.index(lv.BLOCK_END) + len(lv.BLOCK_END)
+    assert text[a:b] == lv.readme_block(doc)
