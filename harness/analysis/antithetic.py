@@ -34,13 +34,13 @@ from continuum.io import save_png, write_json
 
 def first_dump_difference(run_plus, run_minus) -> dict:
     """Max |position difference| of the grains (matched by id) at the record's first dump."""
-    from harness.analysis.drum_campaign import _load
     from harness.dem.store import iter_dumps
+    from harness.run import Run
     out = {}
     dumps = []
     for run in (run_plus, run_minus):
         # results.h5 holds the record's dumps only: dump 0 is the record's start
-        d = next(iter(iter_dumps(_load(run), [0], ("id", "pos", "vel"))))
+        d = next(iter(iter_dumps(Run(run).results, [0], ("id", "pos", "vel"))))
         o = np.argsort(d["id"])
         dumps.append((d["id"][o], d["pos"][o], d["vel"][o], float(d["time"])))
     (i1, p1, v1, t1), (i2, p2, v2, t2) = dumps
@@ -55,9 +55,9 @@ def separation(run_plus, run_minus, t_max: float = 1.0, every: int = 5) -> list[
     """rms in-plane (y, z) distance between the same grain in the two runs against time over
     the record's first ``t_max`` s: the forcing is axial, so the in-plane coordinates part
     only because the trajectories do (their chaos), not because the forcing differs."""
-    from harness.analysis.drum_campaign import _load
     from harness.dem.store import iter_dumps
-    rp, rm = _load(run_plus), _load(run_minus)
+    from harness.run import Run
+    rp, rm = Run(run_plus).results, Run(run_minus).results
     t = np.asarray(rp.time, float) - float(rp.time[0])
     idx = [k for k in range(0, t.size, every) if t[k] <= t_max]
     out = []
@@ -121,14 +121,13 @@ def antithetic(run_plus, run_minus, out_dir, *, skip: float = 0.2, n_boot: int =
     up, um = sp.ux_top[i0:], sm.ux_top[i0:]
     ok = np.isfinite(up) & np.isfinite(um)
     t, up, um = t[ok], up[ok], um[ok]
-    from harness.analysis.drum_campaign import _load
-    from harness.analysis.layer_compare import run_cost
-    scene = dict(_load(run_plus).scene or {})
+    from harness.run import Run
+    scene = Run(run_plus).scene
     s = {"run_plus": str(run_plus), "run_minus": str(run_minus), "skip_s": skip,
          "record_s": float(t[-1] - t[0]), "start": first_dump_difference(run_plus, run_minus),
          "slab_length": float(scene.get("slab_length", float("nan"))), "d": float(sp.d),
          "V_max": float(max(np.asarray(lp.V))),
-         "cpu_min": [run_cost(r)["cpu_s"] / 60.0 for r in (run_plus, run_minus)],
+         "cpu_min": [Run(r).cpu_min for r in (run_plus, run_minus)],
          "rho_start": rho_start, "separation": separation(run_plus, run_minus),
          **pair_analysis(t, up, um, lp, lm, n_boot=n_boot, window=window)}
     out_dir.mkdir(parents=True, exist_ok=True)

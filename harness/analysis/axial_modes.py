@@ -66,11 +66,12 @@ def run_modes(run_dir, stride: int = 10, top_depth: float = 1.0,
               flow_depth_d: float = FLOW_DEPTH_D, n_bins: int = 4, n_boot: int = 200,
               progress: bool = True) -> dict:
     """The axial modes, collective mode and passage times of one finished drum run."""
-    from harness.analysis.drum_campaign import _load, drum_regions
+    from harness.analysis.drum_campaign import drum_regions
+    from harness.run import Run
     from harness.analysis.layer_phase import record_clock
     from harness.analysis.phase import fit_linear
     from harness.dem.store import iter_dumps
-    res = _load(run_dir)
+    res = Run(run_dir).results
     scene = dict(res.scene or {})
     if str(res.attrs.get("scene", scene.get("kind", ""))) == "layer":
         raise InputError("RUN_DIR", str(run_dir), "a drum run (scene kind 'drum')")

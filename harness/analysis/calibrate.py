@@ -93,13 +93,13 @@ def _cpu_min(status: dict) -> float:
 def evaluate(spec, runs_dir, nprocs: int = 1, progress: bool = False, stride: int = 5):
     """Run ``spec`` (or read it back from the run store) and measure its dynamic angle."""
     from harness.dem.runner import run_spec, default_name
-    from harness.dem.store import load_results
+    from harness.run import Run
     from harness.tracks.flowstate import dynamic_angle
     st = run_spec(spec, runs_dir, nprocs=nprocs, progress=progress)
     name = st.get("name") or default_name(spec, spec.digest())
     if st.get("state") != "done":
         raise ComputationFailed(f"calibration run {name} {st.get('state')}: {st.get('error')}")
-    res = load_results(Path(runs_dir) / name)
+    res = Run(Path(runs_dir) / name).results
     th, se, n = dynamic_angle(res, stride=stride)
     return Evaluation(float("nan"), name, spec.digest(), math.degrees(th), math.degrees(se), n,
                       _cpu_min(st))

@@ -340,8 +340,8 @@ def compute_layer_profiles(run_dir, kernel=None, dz: float | None = None,
     blocks of at least 2 tau_int of the layer's mean velocity, 4 to 10 of them). The bulk
     is ``bulk_base`` d above the base to ``bulk_surface`` d below the surface."""
     from tqdm import tqdm
-    from harness.dem.store import load_results
-    r = load_results(run_dir)
+    from harness.run import Run
+    r = Run(run_dir).results
     sc = r.scene
     if sc.get("kind") != "layer":
         raise InputError("RUN_DIR", str(run_dir), "a layer run (scene kind 'layer')")

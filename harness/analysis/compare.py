@@ -17,7 +17,6 @@ curve), ``mu_vs_tan_theta.png`` and ``phase_<run>.png`` per run.
 """
 from __future__ import annotations
 
-import json
 import math
 import sys
 from pathlib import Path
@@ -155,14 +154,8 @@ def _deg(x) -> str:
 def spinup_state(run_dir) -> dict:
     """What the run's own steady-flow detection decided (markers the deck prints, kept in
     status.json): steady or not, chunks used, the last relative change of the mean KE."""
-    try:
-        m = json.loads((Path(run_dir) / "status.json").read_text()).get("markers", {})
-    except (OSError, ValueError):
-        return {}
-    if "spinup_result.steady" not in m:
-        return {}
-    return {"steady": bool(int(m["spinup_result.steady"])), "chunks": int(m.get("spinup_result.chunks", 0)),
-            "last_rel_change": float(m.get("spinup.rel_change", float("nan")))}
+    from harness.run import Run
+    return Run(run_dir).spinup
 
 
 # --- figures ---------------------------------------------------------------------------------

@@ -234,11 +234,11 @@ def drum_blocks(results, blocks: int = 4) -> dict:
 def surface_phase(run_dir, fps: float | None = None, n_boot: int = 200, seed: int = 0) -> list:
     """delta_phi per forcing frequency of the camera-visible grains (the unchanged chain)."""
     from harness.analysis import phase
-    from harness.dem.store import load_results
+    from harness.run import Run
     from continuum.params import tau_from_u_top
     from harness.tracks import from_dem
     from harness.tracks.camera import Camera
-    res = load_results(run_dir)
+    res = Run(run_dir).results
     t = np.asarray(res.time, float)
     dt_dump = float(np.median(np.diff(t)))
     fps = fps or 1.0 / dt_dump
@@ -319,9 +319,9 @@ def crosscheck(runs_a, runs_b, names=("liggghts", "lammps"), blocks: int = 4,
     move ~2 d per frame at the campaign's 100 dumps/s, too far for the linker, so the
     layer's delta_phi is taken from the dumps, :func:`surface_lag_dem` over the whole record
     and :func:`top_layer_lags` after ``skip`` s)."""
-    from harness.dem.store import load_results
-    ra = [load_results(p) for p in runs_a]
-    rb = [load_results(p) for p in runs_b]
+    from harness.run import Run
+    ra = [Run(p).results for p in runs_a]
+    rb = [Run(p).results for p in runs_b]
     scene = str(ra[0].attrs.get("scene", ra[0].scene.get("kind")))
     out: dict = {"scene": scene, "engines": list(names), "blocks_per_run": blocks,
                  "runs": {names[0]: [str(p) for p in runs_a], names[1]: [str(p) for p in runs_b]},

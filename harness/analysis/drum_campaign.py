@@ -216,12 +216,8 @@ def write_series_cache(path, key: dict, got: dict) -> Path:
 
 
 def _load(run_dir):
-    from harness.dem.store import load_results
-    try:
-        return load_results(run_dir)
-    except FileNotFoundError as exc:
-        raise InputError("RUN_DIR", str(run_dir), "a finished run folder with results.h5",
-                         str(exc)) from None
+    from harness.run import Run
+    return Run(run_dir).results
 
 
 # --- record windows ------------------------------------------------------------------------------
@@ -351,16 +347,11 @@ def camera_interval_rows(tr, law, n_boot: int, seed: int = 0) -> list[dict]:
 
 # --- one run ---------------------------------------------------------------------------------------
 def _spec(run_dir) -> dict:
-    try:
-        return tomllib.loads((Path(run_dir) / "spec.toml").read_text())
-    except (OSError, tomllib.TOMLDecodeError):
-        return {}
+    from harness.run import Run
+    return Run(run_dir).spec
 
 
-def default_seed() -> int:
-    """The spec's default seed (runs whose spec names none)."""
-    from harness.dem.spec import Numerics
-    return Numerics().seed
+from harness.run import default_seed  # noqa: E402,F401 (the one definition, re-exported)
 
 
 def drum_run(run_dir, out_dir: Path, *, material=None, windows=(2.096,), n_boot: int = 400,

@@ -108,7 +108,7 @@ def profiles(results, *, material=None, skip: float = 0.0, stations=None, half_w
     from harness.analysis.coarse import Gaussian
     from harness.analysis.layer_phase import BaseLaw, fit_response
     from harness.tracks.flowstate import chord_coords
-    from harness.tracks.from_dem import phase_reference_time
+    from harness.run import phase_reference_time
     sc, R, L, rho_p = _geometry(results)
     law = BaseLaw.from_table(sc.get("forcing", []))
     idx = _record_index(results, skip, 1)
@@ -286,9 +286,9 @@ def drum_report(run_dir, out_dir, *, u_top=None, material=None, progress: bool =
     ``drum_profiles_<run>.png`` in ``out_dir`` and their numbers (figure keys
     ``cross_section``, ``drum_profiles``)."""
     from harness.analysis import drum_flow as DF
-    from harness.dem.store import load_results
+    from harness.run import Run
     run_dir, out_dir = Path(run_dir), Path(out_dir)
-    res = load_results(run_dir)
+    res = Run(run_dir).results
     cs = DF.cross_section(res, stride=stride, progress=progress)
     pr = profiles(res, material=material, u_top=u_top, progress=progress)
     figs = {"cross_section": str(DF.plot_cross_section(cs, out_dir / f"cross_section_{run_dir.name}.png",

@@ -24,7 +24,6 @@ from __future__ import annotations
 import json
 import math
 import sys
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -38,18 +37,15 @@ INDEPENDENCE_KEYS = ("change", "phase_lag_rad", "ci_low", "ci_high", "baseline_p
 
 
 def is_layer_run(run_dir) -> bool:
-    p = Path(run_dir) / "spec.toml"
-    try:
-        return tomllib.loads(p.read_text()).get("scene", {}).get("kind") == "layer"
-    except (OSError, tomllib.TOMLDecodeError):
-        return False
+    from harness.run import Run
+    return Run(run_dir).spec.get("scene", {}).get("kind") == "layer"
 
 
 # --- cost ---------------------------------------------------------------------------------------
 def run_cost(run_dir) -> dict:
     """Engine CPU seconds of a run, preparation and record apart (``store.run_cpu``)."""
-    from harness.dem.store import RunDir, run_cpu
-    return run_cpu(RunDir(run_dir).status())
+    from harness.run import Run
+    return Run(run_dir).cost
 
 
 # --- the continuum at the run's forcing -----------------------------------------------------------
@@ -161,11 +157,11 @@ def _wider(r):
 def camera_rows(run_dir, series, idx, out_tracks: Path, n_boot: int, progress: bool) -> list[dict]:
     """The camera-visible grains over the same window, through the video analysis."""
     from harness.analysis.phase import analyse
-    from harness.dem.store import load_results
+    from harness.run import Run
     from harness.tracks import format as T
     from harness.tracks.camera import Camera
     from harness.tracks.from_dem import dem_to_tracks, periods
-    res = load_results(run_dir)
+    res = Run(run_dir).results
     dtd = float(np.median(np.diff(res.time)))
     cam = Camera(fps=1.0 / dtd, duration=len(idx) * dtd, start=float(res.time[idx[0]]),
                  image_width=None, image_height=None).resolve(*periods(res))
@@ -362,10 +358,8 @@ def flow_steady_test(series, idx) -> dict:
 
 
 def _spec(run_dir) -> dict:
-    try:
-        return tomllib.loads((Path(run_dir) / "spec.toml").read_text())
-    except (OSError, tomllib.TOMLDecodeError):
-        return {}
+    from harness.run import Run
+    return Run(run_dir).spec
 
 
 def _flat(d: dict, prefix="") -> dict:

@@ -337,7 +337,7 @@ class LayerSeries:
 def record_clock(res):
     """(law, t, t_ref): the run's base law (results.h5 /scene forcing), its dump times on that
     law's clock and the phase reference t0 the run logged. One place for the series readers."""
-    from harness.tracks.from_dem import phase_reference_time
+    from harness.run import phase_reference_time
     scene = dict(res.scene or {})
     t_ref = phase_reference_time(res.attrs)
     return BaseLaw.from_table(scene.get("forcing", [])), np.asarray(res.time, float) - t_ref, t_ref
@@ -353,13 +353,9 @@ def dump_range(n: int, progress: bool, desc: str):
 
 def layer_series(run_dir, top_depth: float = 1.0, progress: bool = True) -> LayerSeries:
     """Top-layer means of every dump of a finished layer run (see module docstring)."""
-    from harness.dem.store import load_results
+    from harness.run import Run
     from harness.tracks.flowstate import layer_surface
-    try:
-        res = load_results(run_dir)
-    except FileNotFoundError as exc:
-        raise InputError("RUN_DIR", str(run_dir), "a finished run folder with results.h5",
-                         str(exc)) from None
+    res = Run(run_dir).results
     scene = dict(res.scene or {})
     if str(res.attrs.get("scene", scene.get("kind", ""))) != "layer":
         raise InputError("RUN_DIR", str(run_dir), "an inclined-layer run (scene kind 'layer')")
@@ -421,9 +417,9 @@ def profile_series(run_dir, width: float | None = None, dz: float | None = None,
     """u_x(z) of every dump by the coarse-graining of ``harness.analysis.coarse`` (Gaussian
     kernel of ``width``, default d/2, on a grid of ``dz``, default d/4)."""
     from harness.analysis import coarse
-    from harness.dem.store import load_results
+    from harness.run import Run
     from harness.tracks.flowstate import layer_surface
-    res = load_results(run_dir)
+    res = Run(run_dir).results
     scene = dict(res.scene or {})
     theta = float(scene["theta"])
     area = float(scene["lx"]) * float(scene["ly"])

@@ -345,15 +345,15 @@ def plot_law(law: dict, profs: list, path, title: str = "") -> Path:
 def run_cost(run_dir) -> dict:
     """What a run cost: engine wall and CPU time (status.json segments; CPU is what the
     runner's reaped engine processes used), steps and grains (results.h5)."""
-    from harness.dem.store import RunDir, load_results, run_cpu
-    p = Path(run_dir)
-    st = RunDir(p).status()
-    cost = run_cpu(st)
-    r = load_results(p)
+    from harness.run import Run
+    run = Run(run_dir)
+    st = run.status
+    cost = run.cost
+    r = run.results
     n = int((r.dump(0)["type"] != coarse.BASE_TYPE).sum()) if len(r) else 0   # mobile
     last = int(r.thermo["step"][-1]) if "step" in r.thermo and len(r.thermo["step"]) else 0
     dt = float(r.attrs.get("dt", 0.0))
-    return {"run_dir": str(p), "wall_s": float(st.get("wall_time_s") or 0.0),
+    return {"run_dir": str(run.path), "wall_s": float(st.get("wall_time_s") or 0.0),
             "cpu_s": cost["cpu_s"] if math.isfinite(cost["cpu_s"]) else None,
             "cpu_s_estimated_steps": cost["steps_estimated"],
             "steps": last, "simulated_s": last * dt, "grains": n,

@@ -105,7 +105,8 @@ def run_bench(out, steps: int = 3000, repeats: int = 5, say=print) -> dict:
 def _prepare(spec, steps, out: Path, say):
     """Run the bench spec once up to its record checkpoint (cached by digest)."""
     from harness.dem.runner import run_spec
-    from harness.dem.store import RunDir, load_results
+    from harness.dem.store import RunDir
+    from harness.run import Run
     say(f"bench dem: preparing {spec.name} (cached in {out / 'prep'}) ...")
     t0 = time.monotonic()
     st = run_spec(spec, out / "prep", name=f"slab-{spec.digest()[:8]}", progress=False)
@@ -114,7 +115,7 @@ def _prepare(spec, steps, out: Path, say):
     prep = out / "prep" / f"slab-{spec.digest()[:8]}"
     n0 = int(st["markers"]["oscillation_start_step"])
     ck = next(p for s, p in RunDir(prep).checkpoints() if s == n0 and "record" in p.name)
-    res = load_results(prep)
+    res = Run(prep).results
     natoms = int(len(res.dump(0)["id"]))
     law_err = float(abs(res.drum_measured - res.drum_displacement).max())
     say(f"  prepared in {time.monotonic() - t0:.0f} s: {natoms} grains, record {steps} steps")

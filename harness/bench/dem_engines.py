@@ -31,7 +31,8 @@ ENGINES = ("liggghts", "lammps")
 def _prepare(engine: str, spec, out: Path, progress: bool) -> dict:
     from harness.dem import lammps
     from harness.dem.runner import run_spec
-    from harness.dem.store import RunDir, load_results
+    from harness.dem.store import RunDir
+    from harness.run import Run
     name = f"slab-{lammps.engine_digest(spec, engine)[:8]}"
     st = run_spec(spec, out / f"prep-{engine}", name=name, progress=progress,
                   renderer=lammps.renderer_for(engine), engine=lammps.find_engine(engine))
@@ -40,7 +41,7 @@ def _prepare(engine: str, spec, out: Path, progress: bool) -> dict:
     prep = out / f"prep-{engine}" / name
     n0 = int(st["markers"]["oscillation_start_step"])
     ck = next(p for s, p in RunDir(prep).checkpoints() if s == n0 and "record" in p.name)
-    natoms = int(len(load_results(prep).dump(0)["id"]))
+    natoms = int(len(Run(prep).results.dump(0)["id"]))
     return {"prep": prep, "n0": n0, "checkpoint": ck, "grains": natoms,
             "engine_version": st.get("engine_version")}
 

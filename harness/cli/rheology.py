@@ -74,8 +74,8 @@ def _profiles(run: Path, args):
     for opt, v in (("--bulk-base", args.bulk_base), ("--bulk-surface", args.bulk_surface)):
         if not (math.isfinite(v) and v >= 0):
             raise InputError(opt, v, "a distance >= 0 [grain diameters]")
-    from harness.dem.store import load_results
-    d = float(max(load_results(run).scene.get("grains", {}).get("diameters", [0.002])))
+    from harness.run import Run
+    d = float(max(Run(run).scene.get("grains", {}).get("diameters", [0.002])))
     kern = coarse.make_kernel(args.kernel, args.width * d)
     p = coarse.compute_layer_profiles(run, kern, n_blocks=args.blocks, skip=args.skip,
                                       progress=not getattr(args, "json", False),
@@ -228,10 +228,10 @@ def _stiffness_series(sums: list, variants: list, vs: dict) -> list:
     """Each angle where variants differ from the fitted run in Young's modulus alone: the
     series I_bulk(E) (harness.analysis.rheology.stiffness_series)."""
     from harness.analysis import rheology
-    from harness.dem.store import load_results
+    from harness.run import Run
 
     def grains(run):
-        return load_results(Path(run)).scene.get("grains", {})
+        return Run(run).scene.get("grains", {})
 
     def angle(s):
         return round(s["theta_deg"], 3)

@@ -22,32 +22,10 @@ from continuum.errors import InputError
 from harness.dem.spec import scene_requires_forcing
 from harness.tracks.camera import Camera, camera_axes, observe
 from harness.tracks import flowstate
+from harness.run import FLOW_STATE_FILE, Run, phase_reference_time  # noqa: F401 (re-exported)
 from harness.tracks import format as T
 
 _PERIOD_KEYS = ("slab_length", "length", "lx", "length_x", "period_x", "box_x")
-
-
-def phase_reference_time(attrs: dict) -> float:
-    """Sim time [s] that is t = 0 of the oscillation law, from results attrs."""
-    pr = attrs.get("phase_reference", {})
-    if isinstance(pr, str):
-        import json
-        try:
-            pr = json.loads(pr)
-        except ValueError:
-            pr = {}
-    if not isinstance(pr, dict):
-        return 0.0
-    for k in ("t0", "t_ref", "t_ref_s", "sim_time"):
-        v = pr.get(k)
-        if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
-            return float(v)
-    dt = pr.get("dt")
-    for k in ("osc_start_step", "step"):          # the record-start step n0: t0 = n0 dt
-        n0 = pr.get(k)
-        if isinstance(n0, int) and not isinstance(n0, bool) and isinstance(dt, (int, float)):
-            return n0 * float(dt)
-    return 0.0
 
 
 def period_x(scene: dict) -> float | None:
@@ -248,9 +226,6 @@ def _window_px(surf, hw: float, frame, cam: Camera) -> list:
     return [float(min(v)), float(max(v))]
 
 
-FLOW_STATE_FILE = "flow_state.json"
-
-
 def write_flow_state(run_dir, tr: T.Tracks):
     """``RUN_DIR/flow_state.json`` (atomic): the flow state the camera's record measured, as
     ``continuum --run RUN_DIR`` reads it first (continuum/dem_input.py): theta [rad], h [m],
@@ -279,12 +254,7 @@ def run_to_tracks(run_dir, camera: Camera | None = None, out=None,
     """results.h5 of ``run_dir`` -> Tracks through ``camera`` (default ``Camera()``; an image
     size left as None is fitted to a periodic box), written to ``out`` when given; the flow
     state to ``run_dir/flow_state.json`` (:func:`write_flow_state`)."""
-    from harness.dem.store import load_results
-    try:
-        res = load_results(run_dir)
-    except FileNotFoundError as exc:
-        raise InputError("RUN_DIR", str(run_dir), "a finished run folder with results.h5",
-                         str(exc)) from None
+    res = Run(run_dir).results
     cam = (camera or Camera(image_width=None, image_height=None)).resolve(*periods(res))
     tr = dem_to_tracks(res, cam, run_path=str(run_dir), progress=progress)
     if out is not None:

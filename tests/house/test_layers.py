@@ -3,7 +3,7 @@
 Every import of every module (top level and inside functions, absolute and relative) is read
 with ``ast``. Layers, lowest first; a module may import its own layer and those below:
 
-    continuum  <  harness.dem  <  harness.tracks  <  harness.analysis  <  harness.video
+    continuum  <  harness.dem  <  harness.run  <  harness.tracks  <  harness.analysis  <  harness.video
                <  harness.bench  <  harness.cli
 
 ``continuum`` never imports ``harness``.
@@ -14,7 +14,8 @@ import ast
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
-LAYERS = ["continuum", "harness.dem", "harness.tracks", "harness.analysis", "harness.video",
+LAYERS = ["continuum", "harness.dem", "harness.run", "harness.tracks", "harness.analysis",
+          "harness.video",
           "harness.bench", "harness.cli"]
 
 
@@ -119,3 +120,21 @@ def test_public_api_resolves():
     import harness
     for name in harness.__all__:
         assert getattr(harness, name) is not None
+
+
+def test_nothing_but_the_run_reader_and_the_store_opens_spec_or_status():
+    """harness.run (and the store it sits on, harness.dem) is the one reader of spec.toml and
+    status.json: no other module reads or opens a path built from those names."""
+    names = {"spec.toml", "status.json"}
+    bad = []
+    for p in sorted((REPO / "harness").rglob("*.py")):
+        mod = module_name(p)
+        if mod == "harness.run" or mod.startswith("harness.dem"):
+            continue
+        for node in ast.walk(ast.parse(p.read_text(), str(p))):
+            if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+                    and node.func.attr in ("read_text", "read_bytes", "open")):
+                lits = {n.value for n in ast.walk(node.func.value) if isinstance(n, ast.Constant)}
+                if lits & names:
+                    bad.append(f"{mod}:{node.lineno}")
+    assert not bad, f"read spec.toml/status.json outside harness.run: {bad}"
