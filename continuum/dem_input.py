@@ -6,8 +6,12 @@ continuum's base law) -> a :class:`continuum.params.BaseLaw` (the spec's ``sched
 record used when the frequencies are incommensurate); ``[scene]`` of kind "layer": theta [rad],
 depth = h [m]; ``[grains]``: d = the volume-fraction-weighted mean of ``diameters``.
 
-``law_from_run(run_dir) -> DemInput``: the run's ``spec.toml`` as above, plus the MEASURED flow
-state (theta, h, u_top, d), read from the first of
+``law_from_run(run_dir) -> DemInput``: the run's forcing and its MEASURED flow state (theta, h,
+u_top, d). A run the harness has analysed carries both in one file, ``RUN_DIR/flow_state.json``
+(written by ``drumrheo tracks``/``compare``: ``forcing`` = [[A m, f Hz, phase rad], ...],
+``scene``, ``name``, ``record_s`` beside the flow state): the continuum then reads nothing else.
+Runs analysed before that file held the forcing fall back to the run's ``spec.toml`` as above
+and their status.json (a finished run only). The flow state is read from the first of
 
 1. ``RUN_DIR/flow_state.json``: {"theta": rad, "h": m, "u_top": m/s, "d": m} (``u_top_dem`` is
    accepted for ``u_top``, ``theta_deg`` for ``theta``: harness FlowState.to_dict() as it is);
@@ -163,10 +167,53 @@ def run_flow_state(run_dir) -> dict:
                      "(theta, h, u_top, d)", "none found")
 
 
+def _law_from_flow_file(rd: Path) -> DemInput | None:
+    """The forcing and flow state of ``RUN_DIR/flow_state.json`` when it holds the forcing."""
+    j = rd / "flow_state.json"
+    if not j.is_file():
+        return None
+    try:
+        doc = json.loads(j.read_text())
+    except json.JSONDecodeError as exc:
+        raise InputError("flow_state", str(j), "a JSON object", str(exc)) from None
+    forcing = doc.get("forcing") if isinstance(doc, dict) else None
+    if not forcing:
+        return None
+    comps = []
+    for i, c in enumerate(forcing):
+        if not (isinstance(c, list) and len(c) == 3):
+            raise InputError(f"{j}: forcing[{i}]", c, "[amplitude m, frequency Hz, phase rad]")
+        A = _num(c[0], f"{j}: forcing[{i}][0] (amplitude)", 0.0, 0.05, lo_open=False, unit="m")
+        if A == 0.0:                     # zero slots of a fixed-size table carry nothing
+            continue
+        f = _num(c[1], f"{j}: forcing[{i}][1] (frequency)", 0.0, 1000.0, unit="Hz")
+        ph = _num(c[2], f"{j}: forcing[{i}][2] (phase)", -100.0, 100.0, lo_open=False, unit="rad")
+        comps.append(BaseOscillation(f, displacement=A, phase=ph))
+    if not comps:
+        raise InputError(f"{j}: forcing", forcing, "at least one sinusoid of amplitude > 0")
+    record = doc.get("record_s")
+    try:
+        law = BaseLaw(tuple(comps))
+    except InputError:
+        if record is None:
+            raise
+        law = BaseLaw(tuple(comps), record=_num(record, f"{j}: record_s", 0.0, 1e6, unit="s"))
+    meas = _flow_dict(doc, str(j))
+    kind = str(doc.get("scene") or "drum")
+    return DemInput(law, str(doc.get("name", rd.name)), kind,
+                    meas["theta_deg"] if kind == "layer" else None,
+                    meas["h"] if kind == "layer" else None, meas["d"],
+                    None if record is None else float(record), measured=meas,
+                    source={"run": str(rd), "flow_state": str(j)})
+
+
 def law_from_run(run_dir) -> DemInput:
     rd = Path(run_dir)
     if not rd.is_dir():
         raise InputError("RUN_DIR", str(rd), "an existing run folder")
+    got = _law_from_flow_file(rd)
+    if got is not None:
+        return got
     st = rd / "status.json"
     if st.is_file():
         try:

@@ -31,7 +31,7 @@ import numpy as np
 
 from continuum.errors import InputError
 from continuum.io import atomic_write_text, save_png, write_json
-from harness.analysis.drum_campaign import default_seed
+from harness.run import default_seed
 
 MODEL = "phase_lag(L) = phase_lag_inf + b / L (weighted least squares, 1/L finite-size term)"
 Z95 = 1.959963984540054

@@ -239,7 +239,12 @@ def write_flow_state(run_dir, tr: T.Tracks):
     doc = {**flow, "u_top": flow.get("u_top_dem"),   # theta, h, d are flowstate's names
            "record": {"t0": tr.t0, "fps": tr.fps, "n_frames": int(len(tr.drum)),
                       "first_dump": src.get("first_dump"),
-                      "dump_stride": src.get("dump_stride")}}
+                      "dump_stride": src.get("dump_stride")},
+           # what the continuum needs besides the flow state (continuum/dem_input.py reads
+           # this file, not the spec): the forcing as run, [A m, f Hz, phase rad] per sinusoid
+           "scene": src.get("scene") or None, "name": Path(run_dir).name,
+           "forcing": [[float(a) for a in c] for c in src.get("forcing", [])],
+           "record_s": float(len(tr.drum) / tr.fps)}
     path = Path(run_dir) / FLOW_STATE_FILE
     try:
         return write_json(path, doc)

@@ -214,3 +214,24 @@ def test_cli_steady_material_bands(tmp_path):
     lo, hi = d["u_top_band"]
     assert lo < d["u_top"] < hi
     assert d["t_eta_band"][0] < d["t_eta"] < d["t_eta_band"][1]
+
+
+def test_run_with_the_forcing_in_its_flow_state_file_needs_nothing_else(tmp_path):
+    """flow_state.json as the harness writes it (forcing [[A, f, phase]], zero slots left in):
+    no spec.toml, no status.json, and the law is the file's; a malformed sinusoid is named."""
+    rd = tmp_path / "run"
+    rd.mkdir()
+    doc = {"theta": math.radians(24.0), "h": 0.016, "u_top": 0.18, "d": 0.002, "scene": "drum",
+           "name": "hand", "record_s": 8.0,
+           "forcing": [[0.004, 0.5, 0.0], [0.0, 0.0, 0.0], [0.0013, 3.0, 2.0]]}
+    (rd / "flow_state.json").write_text(json.dumps(doc))
+    di = law_from_run(rd)
+    assert [c.f for c in di.law.components] == [0.5, 3.0]
+    assert [c.displacement for c in di.law.components] == [0.004, 0.0013]
+    assert [c.phase for c in di.law.components] == [0.0, 2.0]
+    assert di.measured["u_top"] == 0.18 and di.measured["theta_deg"] == pytest.approx(24.0)
+    assert di.source == {"run": str(rd), "flow_state": str(rd / "flow_state.json")}
+    doc["forcing"][0] = [0.004, -1.0, 0.0]
+    (rd / "flow_state.json").write_text(json.dumps(doc))
+    with pytest.raises(InputError, match="frequency"):
+        law_from_run(rd)
