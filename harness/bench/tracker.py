@@ -14,7 +14,7 @@ trackpy.locate frame by frame, no multiprocessing). Speed: frames/s as the media
 ``repeats`` repeats over ``timing_frames`` frames, each repeat timing both back to back; the
 ratio is the median of the repeats' ratios (wall clock, and thread CPU time beside it).
 Accuracy: the full movie through detection -> stripe drum tracking -> linking (trackpy.link +
-drift predictor) -> harness.analysis.phase, scored by harness.video.score against the truth,
+drift predictor) -> harness.measure.phase, scored by harness.video.score against the truth,
 with the Cramer-Rao bound of the optics (harness.video.crlb) beside the RMS.
 """
 from __future__ import annotations

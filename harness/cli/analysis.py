@@ -1,6 +1,6 @@
 """CLI: ``drumrheo compare`` (DEM runs against the continuum) and ``drumrheo demo`` (the whole
 chain on the embedded default case). Parsing and printing only: the work is in
-harness.analysis.compare and harness.analysis.demo."""
+harness.report.compare and harness.report.demo."""
 from __future__ import annotations
 
 import math
@@ -44,10 +44,10 @@ def register(subparsers, bench_subparsers) -> None:
 
 
 def cmd_compare(args) -> int:
-    from harness.analysis.compare import run_compare
+    from harness.report.compare import run_compare
     from harness.cli.tracks import camera_from_args
     out = args.out or str(Path("runs") / f"report-{Path(args.runs[0]).name}")
-    from harness.analysis.layer_compare import is_layer_run
+    from harness.report.layer_compare import is_layer_run
     if all(is_layer_run(r) for r in args.runs):
         from continuum.errors import check_range
         check_range("--skip", args.skip, 0, 1e4, lo_open=False, unit="s")
@@ -91,7 +91,7 @@ def cmd_compare(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    from harness.analysis.demo import run_demo
+    from harness.report.demo import run_demo
     d = run_demo(spec=args.spec, runs_dir=args.runs_dir, nprocs=args.np)
     if d["state"] != "done":
         print(f"drumrheo demo: the run failed: {d.get('error')}; see {d['run_dir']}/status.json",

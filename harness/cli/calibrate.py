@@ -1,6 +1,6 @@
 """CLI: ``drumrheo calibrate SPEC`` (one grain/wall parameter of a drum spec fitted to a target
 dynamic angle; each evaluation a run in the run store). Parsing and printing only: the work
-is in harness.analysis.calibrate.
+is in harness.rheology.calibrate.
 
     drumrheo calibrate SPEC --param grains.friction --target-deg 23 --tol-deg 0.5
                       --bracket LO HI --out CAL.toml [--spec-out SPEC.toml] [--np N] [--json]
@@ -37,7 +37,7 @@ def register(subparsers, bench_subparsers) -> None:
 def cmd_calibrate(args) -> int:
     from continuum.errors import InputError, check_range
     from continuum.io import atomic_write_text
-    from harness.analysis.calibrate import calibrate, calibrated_spec
+    from harness.rheology.calibrate import calibrate, calibrated_spec
     from harness.dem.spec import load_spec
     if not args.spec.is_file():
         raise InputError("SPEC", str(args.spec), "an existing spec TOML file")

@@ -1,15 +1,15 @@
 """CLI: ``drumrheo drum-campaign RUN_DIR... --out DIR`` (finished drum runs -> the campaign's
 summary.json, summary.md and figures). Parsing and printing only: the work is in
-harness.analysis.drum_campaign.
+harness.campaign.drum.
 
     drumrheo drum-campaign RUN_DIR... --out DIR [--material FILE] [--calibration FILE]
                           [--window S ...] [--n-boot N] [--tracks-dir DIR] [--json]
-    drumrheo drum-length SUMMARY.json... --out DIR [--json]   (harness.analysis.drum_length)
+    drumrheo drum-length SUMMARY.json... --out DIR [--json]   (harness.campaign.length)
     drumrheo axial-modes RUN_DIR... --out DIR [--length-summary FILE] [--stride N] [--json]
-                                                              (harness.analysis.axial_modes)
-    drumrheo antithetic RUN_PLUS RUN_MINUS --out DIR [--json]  (harness.analysis.antithetic)
+                                                              (harness.campaign.axial_modes)
+    drumrheo antithetic RUN_PLUS RUN_MINUS --out DIR [--json]  (harness.campaign.antithetic)
     drumrheo drum-levers LABEL=SUMMARY.json... --out DIR [--pair ANTITHETIC.json ...]
-                         [--omega W] [--d D] [--stem NAME]      (harness.analysis.drum_levers)
+                         [--omega W] [--d D] [--stem NAME]      (harness.campaign.levers)
 """
 from __future__ import annotations
 
@@ -92,7 +92,7 @@ def register(subparsers, bench_subparsers) -> None:
 
 def cmd_drum_campaign(args) -> int:
     from continuum.errors import InputError
-    from harness.analysis.drum_campaign import drum_campaign
+    from harness.campaign.drum import drum_campaign
     for opt, f in (("--material", args.material), ("--calibration", args.calibration)):
         if f is not None and not Path(f).is_file():
             raise InputError(opt, str(f), "an existing TOML file")
@@ -130,7 +130,7 @@ def cmd_drum_campaign(args) -> int:
 
 def cmd_drum_length(args) -> int:
     from continuum.errors import InputError
-    from harness.analysis.drum_length import drum_length
+    from harness.campaign.length import drum_length
     for f in args.summaries:
         if not Path(f).is_file():
             raise InputError("SUMMARY.json", str(f), "an existing drum-campaign summary.json")
@@ -153,7 +153,7 @@ def cmd_drum_length(args) -> int:
 
 def cmd_axial_modes(args) -> int:
     from continuum.errors import InputError, check_range
-    from harness.analysis.axial_modes import axial_modes
+    from harness.campaign.axial_modes import axial_modes
     check_range("--stride", args.stride, 1, 10 ** 6, lo_open=False)
     for r in args.runs:
         if not (Path(r) / "status.json").is_file():
@@ -182,7 +182,7 @@ def cmd_axial_modes(args) -> int:
 
 def cmd_antithetic(args) -> int:
     from continuum.errors import InputError, check_range
-    from harness.analysis.antithetic import antithetic
+    from harness.campaign.antithetic import antithetic
     check_range("--skip", args.skip, 0, 1e4, lo_open=False, unit="s")
     check_range("--n-boot", args.n_boot, 10, 10 ** 6, lo_open=False)
     for name, r in (("RUN_PLUS", args.run_plus), ("RUN_MINUS", args.run_minus)):
@@ -211,7 +211,7 @@ def cmd_antithetic(args) -> int:
 
 def cmd_drum_levers(args) -> int:
     from continuum.errors import InputError
-    from harness.analysis.drum_levers import write_levers
+    from harness.campaign.levers import write_levers
     summaries = {}
     for item in args.summaries:
         label, sep, path = item.partition("=")

@@ -237,7 +237,7 @@ def _print_plan(swp, opts, args) -> int:
 
 def cmd_crosscheck(args) -> int:
     from continuum.errors import InputError
-    from harness.analysis import crosscheck as xc
+    from harness.report import crosscheck as xc
     from harness.dem.store import RunDir
     if args.blocks < 2:
         raise InputError("--blocks", args.blocks, "an integer >= 2")

@@ -1,7 +1,7 @@
 """CLI: ``drumrheo profiles`` (coarse-grained depth profiles of a layer run, with their
 self-checks) and ``drumrheo rheology`` (the DEM material's mu(I) from steady runs -> a
-material TOML). Parsing and printing only: the work is in harness.analysis.coarse and
-harness.analysis.rheology.
+material TOML). Parsing and printing only: the work is in harness.measure.coarse and
+harness.rheology.fit.
 
     drumrheo profiles RUN_DIR [--json] [--plot PNG] [--kernel gaussian|lucy] [--width W_d]
     drumrheo rheology RUN_DIR... --out MATERIAL.toml [--json] [--plot PNG] [--summary JSON]
@@ -64,7 +64,7 @@ def register(subparsers, bench_subparsers) -> None:
 
 def _profiles(run: Path, args):
     from continuum.errors import InputError
-    from harness.analysis import coarse
+    from harness.measure import coarse
     if not (run / "results.h5").is_file() and not str(run).endswith(".h5"):
         raise InputError("RUN_DIR", str(run), "a finished run folder (with results.h5)")
     if args.width <= 0:
@@ -89,7 +89,7 @@ def _profiles(run: Path, args):
 
 
 def cmd_profiles(args) -> int:
-    from harness.analysis import coarse
+    from harness.measure import coarse
     from harness.cli import emit_json
     prof = _profiles(args.run, args)
     s = coarse.summary(prof)
@@ -122,7 +122,8 @@ def _print_summary(s: dict) -> None:
 
 
 def cmd_rheology(args) -> int:
-    from harness.analysis import coarse, rheology
+    from harness.measure import coarse
+    from harness.rheology import fit as rheology
     from harness.cli import emit_json
     from continuum.errors import InputError
     from continuum.io import write_json
@@ -226,8 +227,8 @@ def cmd_rheology(args) -> int:
 
 def _stiffness_series(sums: list, variants: list, vs: dict) -> list:
     """Each angle where variants differ from the fitted run in Young's modulus alone: the
-    series I_bulk(E) (harness.analysis.rheology.stiffness_series)."""
-    from harness.analysis import rheology
+    series I_bulk(E) (harness.rheology.fit.stiffness_series)."""
+    from harness.rheology import fit as rheology
     from harness.run import Run
 
     def grains(run):

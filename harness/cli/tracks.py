@@ -1,5 +1,5 @@
 """CLI: ``drumrheo tracks`` (DEM -> tracks) and ``drumrheo phase`` (phase lags of a tracks file).
-Parsing and printing only: the work is in harness.tracks.from_dem and harness.analysis.phase."""
+Parsing and printing only: the work is in harness.tracks.from_dem and harness.measure.phase."""
 from __future__ import annotations
 
 
@@ -93,7 +93,7 @@ def cmd_tracks(args) -> int:
 
 def cmd_phase(args) -> int:
     from harness.tracks import format as T
-    from harness.analysis.phase import phase_table, plot_phase
+    from harness.measure.phase import phase_table, plot_phase
     tr = T.read_tracks(args.tracks)
     rows = phase_table(tr, n_boot=args.n_boot, ci=args.ci, seed=args.seed, n_freq=args.n_freq,
                        f_hint=args.freq, theta_deg=args.theta, mu=args.mu)

@@ -1,6 +1,6 @@
 """Flow state of the surface layer: one definition each of theta, h and u_top, used by the DEM
 route (``dem_flow_state``, ``from_dem``), the camera/video route (``u_top_from_tracks``) and what
-``harness.analysis.compare`` passes to the continuum (t_eta and tau: ``continuum.params``).
+``harness.report.compare`` passes to the continuum (t_eta and tau: ``continuum.params``).
 
 Frame of the drum cross-section (y, z), gravity -z: the **surface line** is the mean over frames
 of the line z = a + b y fitted to the top of the highest grain in bins of 2 d along y over the

@@ -14,7 +14,7 @@ Definitions (used in ``drumrheo bench tracker`` and the tests):
   locking; for N samples a locking-free estimator gives about 1 + 2 sqrt(10/N)
   (~1.02 for 3e5 samples); a centroid that snaps to pixel centres gives >> 1;
 * δφ: the drum phase from ``tracks.drum`` and the grain phase from the linked tracks through
-  ``harness.analysis.phase`` (the same code path as for DEM tracks: ``drum_fit``, ``velocities``,
+  ``harness.measure.phase`` (the same code path as for DEM tracks: ``drum_fit``, ``velocities``,
   ``fit_grains``, ``wrap_lag``) in ``n_bins`` bands of y (downhill position, i.e. local layer
   depth, since the rendered lag depends on it); the true lag of a band is the phase of the
   amplitude-weighted mean phasor of the rendered local lag over the true observations in it.
@@ -118,8 +118,8 @@ def common_rms(scores: dict) -> dict:
 
 
 def _fit_lag(tracks, sel):
-    """δφ of the features ``sel`` (boolean mask) with harness.analysis.phase (drum: whole track)."""
-    from harness.analysis import phase
+    """δφ of the features ``sel`` (boolean mask) with harness.measure.phase (drum: whole track)."""
+    from harness.measure import phase
     comps_d, _, _ = phase.drum_fit(tracks, n_freq=1)
     freqs = [comps_d[0].f]
     vs = phase.velocities(tracks.features[sel], tracks.fps, tracks.t0)

@@ -91,7 +91,7 @@ def test_grains_stay_between_the_moving_caps(tmp_path):
         assert (spec.slab_length - x - r).min() > -0.05 * 2 * r.max()
     assert n == deck.n_grains(spec) and n <= 500
     # the analysis takes a closed drum's top layer from its central half, in the drum's frame
-    from harness.analysis import drum_campaign as dc
+    from harness.campaign import drum as dc
     s = dc.drum_series(tmp_path / "capped", progress=False)
     assert s.meta["x_window_m"] == pytest.approx([0.25 * spec.slab_length, 0.75 * spec.slab_length])
     full = dc.top_layer_means(res, len(s.t), 1.0, False)

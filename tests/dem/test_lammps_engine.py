@@ -245,7 +245,7 @@ def test_tracks_and_phase_run_unchanged_on_a_lammps_run(drum):
     """results.h5 of a LAMMPS run through the unchanged chain: virtual camera -> tracks ->
     phase. The drum's own fit must give back the law's frequency and phase (the camera sees
     /drum/displacement), the grains' lag a finite interval."""
-    from harness.analysis import phase
+    from harness.measure import phase
     from harness.tracks import from_dem
     from harness.tracks.camera import Camera
     r = drum["results"]
@@ -272,7 +272,7 @@ def test_crosscheck_top_layer_route_on_a_real_layer(layer):
     switch-on): a run against itself differs by exactly 0 with a finite, positive interval at
     every forcing frequency (the two sides are the same analysis of the same data), and a
     record too short after ``skip`` is refused with its reason, not fitted."""
-    from harness.analysis import crosscheck as xc
+    from harness.report import crosscheck as xc
     rd = layer["run_dir"]
     out = xc.top_layer_lags(rd, rd, skip=0.1)
     freqs = [c.frequency for c in layer["spec"].forcing.components]

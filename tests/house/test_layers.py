@@ -3,7 +3,8 @@
 Every import of every module (top level and inside functions, absolute and relative) is read
 with ``ast``. Layers, lowest first; a module may import its own layer and those below:
 
-    continuum  <  harness.dem  <  harness.run  <  harness.tracks  <  harness.analysis  <  harness.video
+    continuum  <  harness.dem  <  harness.run  <  harness.tracks  <  harness.measure
+               <  harness.rheology  <  harness.report  <  harness.campaign  <  harness.video
                <  harness.bench  <  harness.cli
 
 ``continuum`` never imports ``harness``.
@@ -14,8 +15,8 @@ import ast
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
-LAYERS = ["continuum", "harness.dem", "harness.run", "harness.tracks", "harness.analysis",
-          "harness.video",
+LAYERS = ["continuum", "harness.dem", "harness.run", "harness.tracks", "harness.measure",
+          "harness.rheology", "harness.report", "harness.campaign", "harness.video",
           "harness.bench", "harness.cli"]
 
 
@@ -109,9 +110,9 @@ def test_no_import_cycles():
 
 def test_the_checker_sees_a_violation(tmp_path):
     """The reader resolves function-level and relative imports (so the test above can fail)."""
-    deps = imports_of(REPO / "harness" / "analysis" / "compare.py")
+    deps = imports_of(REPO / "harness" / "report" / "compare.py")
     assert "harness.tracks.from_dem" in deps and "continuum.io" in deps
-    assert layer("harness.cli.tracks") > layer("harness.analysis.compare")
+    assert layer("harness.cli.tracks") > layer("harness.report.compare")
     deps_c = imports_of(REPO / "continuum" / "response.py")
     assert "continuum.bdf" in deps_c and "continuum.params" in deps_c
 

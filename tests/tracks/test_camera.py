@@ -148,7 +148,7 @@ class _Packing:
 
 def test_dem_tracks_from_hand_built_packing(tmp_path):
     from harness.tracks import from_dem as dem_tracks
-    from harness.analysis import phase
+    from harness.measure import phase
     from harness.tracks import format as T
     pk = _Packing()
     cam = C.Camera(view="normal", fps=250.0, duration=0.5, mm_per_px=0.05, image_width=150,
@@ -227,7 +227,7 @@ class _Layer:
 
 def test_layer_tracks_vertical_and_normal_views_agree():
     from harness.tracks import from_dem as dem_tracks
-    from harness.analysis import phase
+    from harness.measure import phase
     lay = _Layer()
     cam = C.Camera(view="normal", fps=250.0, duration=0.24, mm_per_px=0.05, image_width=140,
                    image_height=200)

@@ -142,7 +142,7 @@ def test_hand_built_drum_flow_u_top_h_theta_by_both_routes():
     assert fs.u_top_dem == pytest.approx(u_cam, rel=0.01)
     assert fs.h - delta == pytest.approx(H, abs=1e-4)       # its own 20 frames, from_dem 10
     # the whole image (no window) sees slower grains away from the chord middle
-    from harness.analysis.phase import velocities
+    from harness.measure.phase import velocities
     u_all = F.u_top_from_velocities(velocities(tr.features, tr.fps, tr.t0), tr.meta)
     assert u_all < 0.95 * truth
 

@@ -32,7 +32,7 @@ def tiny_run(tmp_path_factory, repo_dir):
 
 def test_tracks_from_tiny_dem_run(tiny_run, tmp_path):
     from harness.tracks import from_dem as dem_tracks
-    from harness.analysis import phase
+    from harness.measure import phase
     from harness.tracks.camera import Camera
     from harness.dem.store import load_results
     spec, run_dir = tiny_run
