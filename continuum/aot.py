@@ -8,7 +8,7 @@ plain CPython extension (``continuum/_aot_kernels*.so``) loads in < 1 ms and nee
 
 ``python -m continuum.aot_build`` (``make`` runs it after installing; needs a C compiler) builds
 ``continuum/_aot_kernels`` from the harmonic balance's ``periodic._step_k`` / ``periodic._merit_k``,
-the complex tridiagonal solve ``discretize._tri_c``, and the time stepping's ``bdf._period_k`` /
+the complex tridiagonal solve ``discretize.tri_c``, and the time stepping's ``bdf._period_k`` /
 ``bdf._start_k`` (the very kernels the JIT uses, with explicit types) and records a digest of their source files. ``load()`` returns the module only
 if that digest matches the current files: after an edit of either file the stale extension is ignored
 and the JIT kernels (numba cache) are used until ``python -m continuum.aot_build`` runs again.
@@ -50,25 +50,25 @@ def source_digest() -> str:
     return h.hexdigest()[:16]
 
 
-def _digest_file(pkg_dir: Path) -> Path:
+def digest_file(pkg_dir: Path) -> Path:
     return pkg_dir / f"{MODULE}.digest"
 
 
-_CACHE: dict = {}
+CACHE: dict = {}
 
 
 def load():
     """The AOT module if built from the current kernel source, else None (JIT kernels are used)."""
-    if "mod" in _CACHE:
-        return _CACHE["mod"]
+    if "mod" in CACHE:
+        return CACHE["mod"]
     mod = None
     if os.environ.get("DRUMRHEO_NO_AOT", "") not in ("1", "true", "yes"):
         pkg = Path(__file__).resolve().parent
-        df = _digest_file(pkg)
+        df = digest_file(pkg)
         try:
             if df.is_file() and df.read_text().strip() == source_digest():
                 mod = importlib.import_module(f"{__package__}.{MODULE}")
         except ImportError:
             mod = None
-    _CACHE["mod"] = mod
+    CACHE["mod"] = mod
     return mod

@@ -5,8 +5,8 @@ import os
 import sys
 from pathlib import Path
 
-from .aot import MODULE, SIG_MERIT, SIG_PERIOD, SIG_START, SIG_STEP, SIG_TRI, _CACHE, \
-    _digest_file, load, source_digest
+from .aot import MODULE, SIG_MERIT, SIG_PERIOD, SIG_START, SIG_STEP, SIG_TRI, CACHE, \
+    digest_file, load, source_digest
 
 
 def build(out_dir: str | os.PathLike | None = None, verbose: bool = True) -> Path:
@@ -21,13 +21,13 @@ def build(out_dir: str | os.PathLike | None = None, verbose: bool = True) -> Pat
     cc.verbose = bool(verbose)
     cc.export("step_k", SIG_STEP)(P._step_k.py_func)
     cc.export("merit_k", SIG_MERIT)(P._merit_k.py_func)
-    cc.export("tri_c", SIG_TRI)(D._tri_c.py_func)
+    cc.export("tri_c", SIG_TRI)(D.tri_c.py_func)
     cc.export("period_k", SIG_PERIOD)(B._period_k.py_func)
     cc.export("start_k", SIG_START)(B._start_k.py_func)
     cc.compile()
-    tmp = _digest_file(pkg).with_suffix(".digest.tmp")
+    tmp = digest_file(pkg).with_suffix(".digest.tmp")
     tmp.write_text(source_digest() + "\n")
-    os.replace(tmp, _digest_file(pkg))
+    os.replace(tmp, digest_file(pkg))
     return pkg
 
 
@@ -41,7 +41,7 @@ def main() -> int:
         print(f"drumrheo: AOT build of the harmonic-balance kernels failed ({exc}); the numba JIT "
               f"kernels (cached) are used instead", file=sys.stderr)
         return 1
-    _CACHE.clear()
+    CACHE.clear()
     ok = load() is not None
     print(f"built {pkg / MODULE} in {time.perf_counter() - t0:.1f} s (digest {source_digest()}, "
           f"loadable: {ok})", file=sys.stderr)

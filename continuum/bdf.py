@@ -339,7 +339,7 @@ def _period_np(hist, nhist, max_order, t0, dt, M, bom, bamp, bph, grid, co, tol,
 
 
 # ---- start -------------------------------------------------------------------------------------
-_tri_c = D._tri_c
+tri_c = D.tri_c
 
 
 @nb.njit(cache=True)
@@ -370,7 +370,7 @@ def _start_k(vy0, sig, B, Mq, sf, ds, vol, ms, dm, q, eps2, rounds, mean_flow):
         for i in range(n):
             tl[i] = -lo[i, 1, 1]; td[i] = sig - di[i, 1, 1]; tu[i] = -up[i, 1, 1]
             tr[i] = db[i, 1] * B
-        X = _tri_c(tl, td, tu, tr)
+        X = tri_c(tl, td, tu, tr)
         if (not mean_flow) or rnd == nr:
             break
         ry = np.zeros(n, dtype=np.complex128)
@@ -384,7 +384,7 @@ def _start_k(vy0, sig, B, Mq, sf, ds, vol, ms, dm, q, eps2, rounds, mean_flow):
                 ry[i] += R[i, 0]
         for i in range(n):
             ry[i] /= Mq
-        dv = _tri_c(yl, yd, yu, ry)
+        dv = tri_c(yl, yd, yu, ry)
         for i in range(n):
             vy[i] -= dv[i].real
     return vy, X
@@ -487,7 +487,7 @@ def _smallest_eig_spd_tridiag(d, off, iters=60):
     dd = np.ascontiguousarray(d, dtype=complex)
     x = np.ones(n, complex) / math.sqrt(n)
     lam = 0.0
-    from .periodic import _kernels as _pk
+    from .periodic import periodic_kernels as _pk
     tri = _pk()[2]
     for _ in range(iters):
         y = tri(lo, dd, up, x)

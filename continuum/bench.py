@@ -29,7 +29,7 @@ import time
 
 import numpy as np
 
-from .io import atomic_write_text, save_png, write_json
+from .tools.io import atomic_write_text, save_png, write_json
 
 TAUS = np.geomspace(0.02, 2.0, 10)
 REF = dict(theta_deg=23.0, mu_s=0.38, mu_2=0.60)
@@ -228,9 +228,9 @@ def grid_error_table(taus=None, amps=None, n_cells=120, n_ref=1600, log=print) -
     harmonic balance (no time error) on the default base-refined grid, reference layer.
     ``python -c "from continuum.bench import grid_error_table; grid_error_table()"`` (~2 min)."""
     from . import periodic as P
-    from .resolution import _ERR_A, _ERR_TAU
-    taus = _ERR_TAU if taus is None else taus
-    amps = [1e-3 if a == 0 else a for a in _ERR_A] if amps is None else amps
+    from .resolution import ERR_A, ERR_TAU
+    taus = ERR_TAU if taus is None else taus
+    amps = [1e-3 if a == 0 else a for a in ERR_A] if amps is None else amps
     rows = []
     for a in amps:
         nt = 8 if a < 0.05 else (16 if a <= 0.3 else 32)
@@ -414,9 +414,8 @@ def finite_errors(table, quick=False, log=print):
 
 
 def _plot(rows, path):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .tools.figures import pyplot
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 5.5))
     groups = {}
     for r in rows:
@@ -453,7 +452,7 @@ def run_bench(quick=False, out_dir=os.path.join("runs", "bench", "continuum"), w
     secs = set(SECTIONS if sections is None else sections)
     bad = secs - set(SECTIONS)
     if bad:
-        from .errors import InputError
+        from .tools.errors import InputError
         raise InputError("sections", sorted(bad), ", ".join(SECTIONS))
     os.makedirs(out_dir, exist_ok=True)
     t_start = time.perf_counter()

@@ -10,14 +10,14 @@ import math
 import sys
 
 from .cli_args import add_layer_args, emit as _emit, layer_from_args, material_from_args
-from .io import save_png
+from .tools.io import save_png
 
 
 # ---- continuum linear -----------------------------------------------------------------------
 def _cmd_linear(args) -> int:
     import numpy as np
     from . import linear
-    from .errors import InputError
+    from .tools.errors import InputError
     taus = args.tau
     for t in taus:
         if not (math.isfinite(t) and t >= 0):
@@ -44,9 +44,8 @@ def _cmd_linear(args) -> int:
 
 def _plot_linear(path: str, taus) -> None:
     import numpy as np
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .tools.figures import pyplot
+    plt = pyplot()
     from . import linear
     t = np.logspace(-3, 1.5, 400)
     fig, ax = plt.subplots(1, 3, figsize=(13, 4))
@@ -87,7 +86,7 @@ def _cmd_steady(args) -> int:
 def steady_bands(layer, mat, n_samples: int = 200) -> dict:
     """95 % bands of the steady state's I*, u_top, t_eta, C over laws sampled from the material's
     uncertainty (samples without steady flow at this theta are dropped and counted)."""
-    from .errors import InputError
+    from .tools.errors import InputError
     from .material import band
     vals = {"i_star": [], "u_top": [], "t_eta": [], "C": []}
     dropped = 0

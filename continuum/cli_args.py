@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from .io import to_json
+from .tools.io import to_json
 from .params import G
 
 
@@ -42,7 +42,7 @@ def add_layer_args(p: argparse.ArgumentParser, theta_default: float | None = 23.
 def layer_from_args(args, base: dict | None = None):
     """LayerParams from the command line; ``base`` (from a spec or run: theta, h, d) fills what the
     command line leaves unset, the material file the law, and LAYER_DEFAULTS the rest."""
-    from .errors import InputError
+    from .tools.errors import InputError
     from .params import LayerParams
     vals = dict(LAYER_DEFAULTS)
     vals["theta"] = getattr(args, "_theta_default", 23.0)

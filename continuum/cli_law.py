@@ -34,7 +34,7 @@ def uses_law(args) -> bool:
 
 
 def _emit(obj) -> None:
-    from .io import to_json
+    from .tools.io import to_json
     print(to_json(obj), flush=True)
 
 
@@ -43,7 +43,7 @@ def run_law_command(args, solver: str) -> int:
     from .bdf import SolverError
     from .cli_args import layer_from_args, material_from_args
     from .dem_input import law_from_run, law_from_spec
-    from .errors import InputError, check_range
+    from .tools.errors import InputError, check_range
     from .params import BaseLaw
     from .periodic import ConvergenceError
     from .superposed import scaled_law, solve_law, with_band
@@ -130,12 +130,11 @@ def run_law_command(args, solver: str) -> int:
 
 def plot_law(path, res, layer, name) -> None:
     """delta_phi per component (with the band and the closed form) and the depth profiles."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .tools.figures import pyplot
+    plt = pyplot()
     import numpy as np
     from . import linear
-    from .io import save_png
+    from .tools.io import save_png
     comps = res["components"]
     fig, ax = plt.subplots(1, 3, figsize=(14, 4.5))
     f = np.array([c["f"] for c in comps])

@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .io import save_png, to_json
+from .tools.io import save_png, to_json
 
 
 def _cells(text: str):
@@ -69,7 +69,7 @@ def _cmd_response(args) -> int:
     import warnings
 
     from .cli_args import layer_from_args
-    from .errors import InputError, check_range
+    from .tools.errors import InputError, check_range
     from .params import BaseOscillation
 
     from .cli_law import run_law_command, uses_law
@@ -96,8 +96,8 @@ def _cmd_response(args) -> int:
             raise InputError("amplitude", kw, "> 0", "zero amplitude: the phase lag is undefined")
     if not (isinstance(args.max_periods, int) and 2 <= args.max_periods <= 10 ** 6):
         raise InputError("max_periods", args.max_periods, "2 <= max_periods <= 1e6")
-    from .response import _check_solver_args, solve_response
-    _check_solver_args(args.cells, args.steps_per_period, args.method, args.backend, args.epsilon, 4 / 3)
+    from .response import check_solver_args, solve_response
+    check_solver_args(args.cells, args.steps_per_period, args.method, args.backend, args.epsilon, 4 / 3)
     for fo in forcings:                                  # frequency range before any work
         t = float(layer.tau(fo.f))
         if not (1e-4 <= t <= 100):
@@ -154,7 +154,7 @@ def _cmd_response(args) -> int:
 
 def _band(layers, fo, args, mat, dropped) -> dict:
     from .bdf import SolverError
-    from .errors import InputError
+    from .tools.errors import InputError
     from .material import band
     from .response import solve_response
     lags, amps, failed = [], [], 0
@@ -191,9 +191,8 @@ def _print_table(layer, results) -> None:
 
 
 def _plot(path, results) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .tools.figures import pyplot
+    plt = pyplot()
     import numpy as np
     from . import linear
     fig, ax = plt.subplots(1, 2, figsize=(10, 4.5), sharey=True)

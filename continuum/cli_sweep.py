@@ -9,9 +9,10 @@ import os
 
 import numpy as np
 
-from .errors import InputError
+from .tools.errors import InputError
 
 from .cli_args import emit as _emit
+from .params import G
 
 DEFAULT_OUT = os.path.join("runs", "continuum", "sweep")
 CASES = {"linear": "small amplitude (a -> 0)", "0.1": "A = 0.1 u_top",
@@ -49,7 +50,7 @@ def _dask_handle(args):
     if kind == "local":
         return None
     from . import param_sweep as S
-    from .cluster import dask_client
+    from .tools.cluster import dask_client
     return dask_client(args.scheduler, n_workers=args.workers,
                        cluster="slurm" if kind == "slurm" else "local",
                        partition=args.partition, account=args.account,
@@ -141,7 +142,7 @@ def _cmd_collapse(args) -> int:
 
 def _cmd_fit(args) -> int:
     import numpy as np
-    from .errors import InputError
+    from .tools.errors import InputError
     from .fit import fit_mu
     if args.csv:
         f, dphi, err = read_fit_csv(args.csv)
@@ -171,7 +172,7 @@ def _cmd_fit(args) -> int:
 def _cmd_periodic(args) -> int:
     from .cli_args import layer_from_args
     from .cli_law import run_law_command, uses_law
-    from .errors import InputError
+    from .tools.errors import InputError
     from .params import BaseOscillation
     from .periodic import periodic_response
     if args.nt != "auto":                       # one clear line, before any work
@@ -206,7 +207,7 @@ def _cmd_periodic(args) -> int:
 
 def _cmd_bench(args) -> int:
     from .bench import SECTIONS, run_bench
-    from .errors import InputError
+    from .tools.errors import InputError
     if not (isinstance(args.workers, int) and 1 <= args.workers <= 64):       # before any work
         raise InputError("workers", args.workers, "an integer 1 <= workers <= 64")
     secs = [x.strip() for x in args.sections.split(",")] if args.sections else None
@@ -302,7 +303,7 @@ def register(subparsers, bench_subparsers=None) -> None:
     p.add_argument("--csv", default=None, help="CSV with columns f, dphi, dphi_err (instead)")
     p.add_argument("--u-top", type=float, required=True, help="surface speed u_top [m/s]")
     p.add_argument("--theta", type=float, required=True, help="inclination [deg]")
-    p.add_argument("--g", type=float, default=9.81)
+    p.add_argument("--g", type=float, default=G)
     p.add_argument("--model", choices=("linear", "closed_form"), default="linear")
     p.add_argument("--rel-cut", type=float, default=0.03,
                    help="linear regime: tau where the closed form departs rel-cut from linear (0.03)")

@@ -12,7 +12,8 @@ import math
 
 import numpy as np
 
-from .io import save_png
+from .tools.io import save_png
+from .params import G
 
 
 def collapse_stats(table, columns, tau_lo=0.01, tau_hi=3.0) -> dict:
@@ -33,9 +34,8 @@ def collapse_stats(table, columns, tau_lo=0.01, tau_hi=3.0) -> dict:
 
 def plot_collapse(cases, path: str, phi: float, title_extra: str = "") -> str:
     """cases: list of (label, table, columns). Writes a PNG atomically; returns the path."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .tools.figures import pyplot
+    plt = pyplot()
     from .linear import phase_lag, linear_regime_slope
     n = len(cases)
     fig, axs = plt.subplots(2, n, figsize=(5.2 * n, 8.2), squeeze=False,
@@ -79,11 +79,10 @@ def plot_collapse(cases, path: str, phi: float, title_extra: str = "") -> str:
     return path
 
 
-def plot_fit(f, dphi, dphi_err, result, u_top, theta_deg, path, phi=None, g=9.81) -> str:
+def plot_fit(f, dphi, dphi_err, result, u_top, theta_deg, path, phi=None, g=G) -> str:
     """Data, fitted linear law / closed form, and the used points (PNG, atomic)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .tools.figures import pyplot
+    plt = pyplot()
     from .linear import phase_lag
     f = np.asarray(f, float)
     fig, ax = plt.subplots(figsize=(6, 4.5))

@@ -31,10 +31,10 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import InputError, check_range
+from .tools.errors import InputError, check_range
 from .params import MAX_COMPONENTS, BaseLaw, BaseOscillation
 
-G_SPEC = 9.81
+from .params import G as G_SPEC  # noqa: E402 (the one g)
 
 
 @dataclass(frozen=True)

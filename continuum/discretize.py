@@ -52,7 +52,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
+from .tools.errors import InputError
 
 __all__ = ["Grid", "Coeffs", "residual", "jacobian", "residual_nb", "jacobian_nb", "face_flux",
            "bagnold_discrete", "steady_state", "linear_operator", "block_solve", "block_solve_nb",
@@ -474,7 +474,7 @@ def block_solve_nb(lo, di, up, rhs):
 
 
 @_nb.njit(cache=True, fastmath=False)
-def _tri_c(lo, di, up, rhs):
+def tri_c(lo, di, up, rhs):
     """Scalar tridiagonal solve (complex): row i = lo[i] x[i-1] + di[i] x[i] + up[i] x[i+1]."""
     n = di.shape[0]
     c = np.empty(n, dtype=np.complex128)

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InputError, check_range
+from .tools.errors import InputError, check_range
 from .params import G
 
 

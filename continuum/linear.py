@@ -68,7 +68,7 @@ def _log_0f1_b(xi: np.ndarray) -> np.ndarray:
 def _xi(tau, s=1.0):
     tau = np.asarray(tau, dtype=float)
     if np.any(tau < 0) or not np.all(np.isfinite(tau)):
-        from .errors import InputError
+        from .tools.errors import InputError
         raise InputError("tau", tau.tolist() if tau.ndim else float(tau), "finite tau >= 0")
     k = np.sqrt(2j * np.pi * tau)
     return 4.0 / 3.0 * k * np.asarray(s, dtype=float) ** 0.75

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, check_range
+from .tools.errors import InputError, check_range
 
 LAW_KEYS = ("mu_s", "mu_2", "I0", "phi")
 BAND_SAMPLES = 40          # default number of laws solved for a prediction band
@@ -105,7 +105,7 @@ def sample_layers(material: Material, layer, n: int | None = None) -> tuple[list
     """LayerParams of ``layer``'s theta, h, d, g for laws sampled from ``material`` (module
     docstring); samples without steady flow at this theta (outside atan mu_s < theta < atan mu_2) are
     dropped and counted: returns (layers, dropped)."""
-    from .errors import InputError as _IE
+    from .tools.errors import InputError as _IE
     out, dropped = [], 0
     for s in material.samples(BAND_SAMPLES if n is None else int(n)):
         try:

@@ -40,7 +40,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InputError
+from .tools.errors import InputError
+from .params import G
 
 DEFAULT_GRID = {
     "d": [1e-3, 2e-3, 3e-3],
@@ -102,7 +103,7 @@ def amplitude_ratio(amp, layer, f):
 
 def plan_sweep(grid: dict | None = None, freq_mode: str = "physical", n_freq: int = N_FREQ,
                f_range=F_PHYSICAL, tau_window=TAU_WINDOW, amplitude="linear", i0=0.279,
-               rho_p=2500.0, phi=0.6, g=9.81) -> SweepPlan:
+               rho_p=2500.0, phi=0.6, g=G) -> SweepPlan:
     from .params import LayerParams
     grid = {**DEFAULT_GRID, **(grid or {})}
     if freq_mode not in ("physical", "tau"):
@@ -295,7 +296,7 @@ def run_sweep(plan: SweepPlan, n_cells: int | str = "auto", nt: int | str = 8, w
     """Solve every curve of the plan. Returns {'table': (rows, COLUMNS) array, 'wall_s', ...}.
 
     ``executor``: any ``concurrent.futures.Executor`` (e.g. a Dask client's
-    ``get_executor()``, see continuum.cluster) instead of the local process pool; chunks
+    ``get_executor()``, see continuum.tools.cluster) instead of the local process pool; chunks
     already on disk (``out_dir``) are not solved again, so a killed sweep resumes."""
     from concurrent.futures import ProcessPoolExecutor
     from tqdm import tqdm

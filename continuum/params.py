@@ -27,7 +27,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .errors import InputError, check_range
+from .tools.errors import InputError, check_range
 
 G = 9.81          # m/s^2: the one value of gravity every layer (and every DEM deck) uses
 

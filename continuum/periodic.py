@@ -29,7 +29,7 @@ import numpy as np
 
 import numba
 
-from .errors import InputError, check_range
+from .tools.errors import InputError, check_range
 
 GRADING = 4.0 / 3.0
 
@@ -123,7 +123,7 @@ def linear_periodic(grid: Grid, tau: float) -> complex | np.ndarray:
     lo[1:] = -c[:-1]
     rhs = np.zeros(n, dtype=complex)
     rhs[-1] = c[-1] * 1.0                        # U_N = 1
-    u = _kernels()[2](lo, np.ascontiguousarray(diag, dtype=complex), off, rhs)
+    u = periodic_kernels()[2](lo, np.ascontiguousarray(diag, dtype=complex), off, rhs)
     return np.concatenate([u, [1.0 + 0j]])
 
 
@@ -405,15 +405,15 @@ def _merit_k(v, vb, D, hf, sf, vol, mu_s, mu_2, tan_t, q, eps, ax):
     return mx / ax + my
 
 
-def _kernels():
+def periodic_kernels():
     """(step, merit, tridiagonal solve): the ahead-of-time build of _step_k/_merit_k when it matches the current
     source (continuum.aot: no numba set-up on a fresh process's first call), else the JIT ones."""
     k = _KERNELS.get("k")
     if k is None:
         from . import aot
         mod = aot.load()
-        from .discretize import _tri_c
-        k = (mod.step_k, mod.merit_k, mod.tri_c) if mod is not None else (_step_k, _merit_k, _tri_c)
+        from .discretize import tri_c
+        k = (mod.step_k, mod.merit_k, mod.tri_c) if mod is not None else (_step_k, _merit_k, tri_c)
         _KERNELS["k"] = k
     return k
 
@@ -423,7 +423,7 @@ _KERNELS: dict = {}
 
 def _newton_step_nb(v, vb, D, grid, mu_s, mu_2, tan_t, q, eps):
     c = np.ascontiguousarray
-    return _kernels()[0](c(v, dtype=float), c(vb, dtype=float), c(D, dtype=float), c(grid.hf),
+    return periodic_kernels()[0](c(v, dtype=float), c(vb, dtype=float), c(D, dtype=float), c(grid.hf),
                          c(grid.sf), c(grid.vol), float(mu_s), float(mu_2), float(tan_t), float(q),
                          float(eps))
 
@@ -509,7 +509,7 @@ def _newton(v, vb, D, grid, law, a, rtol, max_iter, step_fn):
     def merit(w):
         if step_fn is _newton_step_nb:
             c = np.ascontiguousarray
-            return float(_kernels()[1](c(w, dtype=float), c(vb, dtype=float), c(D, dtype=float),
+            return float(periodic_kernels()[1](c(w, dtype=float), c(vb, dtype=float), c(D, dtype=float),
                                        c(grid.hf), c(grid.sf), c(grid.vol), float(mu_s), float(mu_2),
                                        float(tan_t), float(q), float(eps), float(ax)))
         R, _ = _residual_np(w, vb, D, grid, mu_s, mu_2, tan_t, q, eps)

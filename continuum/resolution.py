@@ -17,8 +17,8 @@ DEFAULT_STEPS = 50
 # same scheme on 1600 cells (harmonic balance, Nt 8-32: no time error), reference layer; rows a,
 # columns tau. Made monotone in tau and a (running max) so that it is an envelope; reproduced by
 # ``continuum.bench.grid_error_table`` (SOLVER.md "Default grid").
-_ERR_TAU = (0.2, 0.5, 1.0, 2.0, 3.0, 5.0, 11.2)
-_ERR_A = (0.0, 0.1, 0.5, 1.0)
+ERR_TAU = (0.2, 0.5, 1.0, 2.0, 3.0, 5.0, 11.2)
+ERR_A = (0.0, 0.1, 0.5, 1.0)
 _ERR120 = ((2.26e-5, 3.32e-5, 3.08e-5, 4.14e-5, 1.92e-4, 6.60e-4, 3.15e-3),
            (2.26e-5, 3.21e-5, 2.61e-5, 5.67e-5, 2.14e-4, 6.90e-4, 3.20e-3),
            (2.27e-5, 1.78e-5, 3.08e-5, 1.88e-4, 3.81e-4, 8.99e-4, 3.64e-3),
@@ -32,12 +32,12 @@ def _err120(tau: float, a: float) -> float:
     max over both; extrapolated as tau^2 above tau = 11.2 and held above a = 1 (measured rows end
     there: the error beyond a = 1 is not covered)."""
     tab = np.maximum.accumulate(np.maximum.accumulate(np.asarray(_ERR120), axis=1), axis=0)
-    lt = np.log(np.asarray(_ERR_TAU))
-    x = math.log(min(max(tau, _ERR_TAU[0]), _ERR_TAU[-1]))
+    lt = np.log(np.asarray(ERR_TAU))
+    x = math.log(min(max(tau, ERR_TAU[0]), ERR_TAU[-1]))
     rows = [math.exp(np.interp(x, lt, np.log(r))) for r in tab]
-    e = float(np.interp(min(max(a, 0.0), _ERR_A[-1]), _ERR_A, rows))
-    if tau > _ERR_TAU[-1]:
-        e *= (tau / _ERR_TAU[-1]) ** 2
+    e = float(np.interp(min(max(a, 0.0), ERR_A[-1]), ERR_A, rows))
+    if tau > ERR_TAU[-1]:
+        e *= (tau / ERR_TAU[-1]) ** 2
     return e
 
 

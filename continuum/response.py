@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .errors import InputError, check_range
+from .tools.errors import InputError, check_range
 from .params import BaseOscillation, LayerParams
 
 METHODS = {"bdf2": 2, "bdf3": 3, "bdf4": 4}
@@ -69,7 +69,7 @@ class Response:
         return d
 
 
-def _check_solver_args(cells, steps_per_period, method, backend, eps_phys, grading, grid_base=0.0):
+def check_solver_args(cells, steps_per_period, method, backend, eps_phys, grading, grid_base=0.0):
     if cells != "auto":
         if not (isinstance(cells, (int, np.integer)) and 8 <= int(cells) <= 20000):
             raise InputError("cells", cells, "'auto' or an integer 8 <= cells <= 20000")
@@ -108,7 +108,7 @@ def solve_response(layer: LayerParams, forcing: BaseOscillation, *, cells="auto"
         raise InputError("layer", type(layer).__name__, "a continuum.params.LayerParams")
     if not isinstance(forcing, BaseOscillation):
         raise InputError("forcing", type(forcing).__name__, "a continuum.params.BaseOscillation")
-    _check_solver_args(cells, steps_per_period, method, backend, eps_phys, grading, grid_base)
+    check_solver_args(cells, steps_per_period, method, backend, eps_phys, grading, grid_base)
     V = forcing.velocity_amplitude(layer)
     a = V / layer.u_top
     if not a > 0:

@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from .errors import InputError
+from .tools.errors import InputError
 from .params import BaseLaw, LayerParams, t_eta_from_u_top
 
 SOLVERS = ("response", "periodic")
@@ -82,11 +82,11 @@ def solve_law(layer: LayerParams, law: BaseLaw, *, solver: str = "response", u_t
     """Periodic state of ``layer`` under ``law`` (see module docstring)."""
     from . import discretize as D
     from . import linear
-    from .response import BASE_REFINE, METHODS, _check_solver_args
+    from .response import BASE_REFINE, METHODS, check_solver_args
     if solver not in SOLVERS:
         raise InputError("solver", solver, " | ".join(SOLVERS))
     gb = BASE_REFINE if grid_base is None else float(grid_base)
-    _check_solver_args(cells, steps_per_period, method, backend, 0.0, 4.0 / 3.0, gb)
+    check_solver_args(cells, steps_per_period, method, backend, 0.0, 4.0 / 3.0, gb)
     sc = scaled_law(layer, law, u_top)
     n_auto, m_auto = default_cells_steps(sc)
     n = n_auto if cells == "auto" else int(cells)

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 
 
 FLOW_STATE_FILE = "flow_state.json"

@@ -31,7 +31,7 @@ import statistics
 import time
 from pathlib import Path
 
-from continuum.io import save_png, write_json
+from continuum.tools.io import save_png, write_json
 
 BENCH_SPEC = {
     "name": "bench-drum-slab",
@@ -216,9 +216,8 @@ def _markdown(path: Path, s: dict) -> None:
 
 
 def _plot(path: Path, s: dict) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from continuum.tools.figures import pyplot
+    plt = pyplot()
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.6))
     r = s["rows"]
     a1.bar([str(x["ranks"]) for x in r], [x["particle_steps_per_s"] / 1e6 for x in r],

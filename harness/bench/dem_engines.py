@@ -23,7 +23,7 @@ import statistics
 import time
 from pathlib import Path
 
-from continuum.io import atomic_write_text, json_safe, save_png
+from continuum.tools.io import atomic_write_text, json_safe, save_png
 
 ENGINES = ("liggghts", "lammps")
 
@@ -69,7 +69,7 @@ def run_bench_engines(out, steps: int = 3000, repeats: int = 5, ranks=(1, 2), sa
 
     ``slab``: the slab length [m] (default: bench dem's 12 mm, ~6,750 grains; 0.004 is
     demo-drum's 4 mm slab, ~2,250 grains, for a machine too busy for the large one)."""
-    from continuum.errors import InputError
+    from continuum.tools.errors import InputError
     from harness.bench.dem import bench_spec
     from harness.dem import lammps
     ranks = [int(n) for n in ranks]
@@ -79,7 +79,7 @@ def run_bench_engines(out, steps: int = 3000, repeats: int = 5, ranks=(1, 2), sa
     out.mkdir(parents=True, exist_ok=True)
     spec, steps = bench_spec(int(steps))
     if slab is not None:
-        from continuum.errors import check_range
+        from continuum.tools.errors import check_range
         spec = spec.replace(**{"scene.length": check_range("--slab-mm", slab * 1e3, 2.0,
                                                            100.0, unit="mm") * 1e-3})
     infos, engines = {}, {}
@@ -155,9 +155,8 @@ def _markdown(path: Path, s: dict) -> None:
 
 
 def _plot(path: Path, s: dict) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from continuum.tools.figures import pyplot
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 3.6))
     w = 0.38
     xs = range(len(s["rows"]))

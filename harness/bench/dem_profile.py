@@ -33,7 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
-from continuum.io import atomic_write_text, json_safe, save_png, write_json
+from continuum.tools.io import atomic_write_text, json_safe, save_png, write_json
+from continuum.params import G
 
 REPO = Path(__file__).resolve().parents[2]
 SECTIONS = ("Pair", "Neigh", "Comm", "Output", "Modify", "Other")
@@ -98,7 +99,7 @@ def timed_figures(blocks: list[LoopBlock]) -> dict:
 
 
 # --- the chute reference ------------------------------------------------------------------
-def chute_header(d: float = 0.002, rho: float = 2500.0, g: float = 9.81, theta_deg: float = 26.0,
+def chute_header(d: float = 0.002, rho: float = 2500.0, g: float = G, theta_deg: float = 26.0,
                  cells=(14, 7, 11), settle: int = 60000, steps: int = 2000, phase: int = 0,
                  restart: str = "chute.restart") -> dict:
     """in.chute's LJ settings (d = m = g = 1) in SI units for grains of diameter ``d``."""
@@ -506,9 +507,8 @@ def write_markdown(path: Path, s: dict) -> None:
 
 
 def plot(path: Path, s: dict) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from continuum.tools.figures import pyplot
+    plt = pyplot()
     scenes = s["scenes"]
     heights = [2.6] + [0.32 * len(r["variants"]) + 0.9 for r in scenes]
     fig, axes = plt.subplots(len(heights), 1, figsize=(8.5, sum(heights)),

@@ -22,7 +22,7 @@ import tempfile
 from pathlib import Path
 from typing import Callable
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 
 DEFAULT_BENCH = Path("runs/bench/dem/bench_dem.json")
 

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from continuum.io import save_png
+from continuum.tools.io import save_png
 
 DEFAULTS = dict(diameter=11, minmass=500.0, search_range=8.0, memory=3, n_bins=4)
 JSON_KEYS = ("fps_drumrheo", "fps_trackpy", "rms_px_drumrheo", "rms_px_trackpy",
@@ -219,7 +219,7 @@ def run(n_frames=1048, repeats=5, timing_frames=60, out_dir="runs/bench/tracker"
     """Both optics, side by side: the default (Gaussian) movie's figures at the top level
     (the original keys) plus ``crlb_px``, and the same figures for each other optics under
     ``out["optics"][name]``."""
-    from continuum.errors import InputError
+    from continuum.tools.errors import InputError
     for name in optics:
         if name not in OPTICS:
             raise InputError("optics", name, " or ".join(OPTICS))
@@ -295,10 +295,9 @@ def tables(out, extra) -> str:
 
 
 def write_report(out, extra, res, out_dir, others=None):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from continuum.io import atomic_write_text, to_json
+    from continuum.tools.figures import pyplot
+    plt = pyplot()
+    from continuum.tools.io import atomic_write_text, to_json
     d = Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
     atomic_write_text(d / "report.json", to_json(dict(out, extra=extra), indent=1))

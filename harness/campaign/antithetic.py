@@ -28,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from continuum.errors import InputError
-from continuum.io import save_png, write_json
+from continuum.tools.errors import InputError
+from continuum.tools.io import save_png, write_json
 
 
 def first_dump_difference(run_plus, run_minus) -> dict:
@@ -87,10 +87,10 @@ def window_correlation(t, a, b, window: float) -> list[dict]:
 
 def residual(t, u, law) -> np.ndarray:
     """u less its least-squares fit at the law's frequencies and their second-order combinations."""
-    from harness.measure.top_layer import _design, second_order
+    from harness.measure.top_layer import design_matrix, second_order
     T = float(t[-1] - t[0]) + float(np.median(np.diff(t)))
     fs = list(law.f) + second_order(list(law.f), 0.45 / float(np.median(np.diff(t))), 0.75 / T)
-    X = _design(t, fs)
+    X = design_matrix(t, fs)
     return u - X @ np.linalg.lstsq(X, u, rcond=None)[0]
 
 
@@ -165,10 +165,10 @@ def pair_analysis(t, up, um, lp, lm, *, n_boot: int = 400, window: float = 0.25,
 
 
 def plot(path: Path, s: dict) -> Path:
-    from harness.campaign.drum_figures import _plt
-    plt = _plt()
+    from continuum.tools.figures import pyplot
+    plt = pyplot()
     fig, ax = plt.subplots(1, 3, figsize=(14, 4.4))
-    from harness.campaign.drum_figures import plain_log
+    from continuum.tools.figures import plain_log
     a = ax[0]
     r0 = [x for x in s.get("rho_start", []) if x["rho"] is not None]
     a.plot([x["t_s"] for x in r0], [x["rho"] for x in r0], "s-", ms=3, color="tab:orange",

@@ -30,8 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from continuum.errors import InputError
-from continuum.io import save_png, write_json
+from continuum.tools.errors import InputError
+from continuum.tools.io import save_png, write_json
 
 FLOW_DEPTH_D = 4.0
 
@@ -240,8 +240,8 @@ def readme_block(s: dict) -> str:
 
 
 def plot(path: Path, s: dict) -> Path:
-    from harness.campaign.drum_figures import _plt, plain_log
-    plt = _plt()
+    from continuum.tools.figures import plain_log, pyplot
+    plt = pyplot()
     fig, ax = plt.subplots(2, 2, figsize=(11, 8.2))
     per = [r for r in s["runs"] if "S_k" in r]
     cmap = plt.get_cmap("viridis")

@@ -39,8 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
-from continuum.errors import InputError
-from continuum.io import atomic_write_text, write_json
+from continuum.tools.errors import InputError
+from continuum.tools.io import atomic_write_text, write_json
 
 ROW_KEYS = ("run", "source", "f", "tau", "d", "omega", "phase_lag_rad", "ci_low", "ci_high",
             "phase_lag_continuum_rad", "cpu_min")
@@ -204,11 +204,11 @@ def read_series_cache(path, key: dict, K: int):
 
 
 def write_series_cache(path, key: dict, got: dict) -> Path:
-    """The means and their key as one .npz, written atomically (continuum.io): a killed
+    """The means and their key as one .npz, written atomically (continuum.tools.io): a killed
     write leaves the old file or none, never a partial one that looks complete."""
     import io
     import json
-    from continuum.io import atomic_write_bytes
+    from continuum.tools.io import atomic_write_bytes
     buf = io.BytesIO()
     np.savez(buf, key=np.array(json.dumps(key, sort_keys=True)),
              **{n: np.asarray(got[n], float) for n in _SERIES})

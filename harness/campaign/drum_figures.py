@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from continuum.io import save_png
+from continuum.tools.figures import note, plain_log, pyplot  # noqa: F401 (plain_log re-exported)
+from continuum.tools.io import save_png
 
 PHI_NOTE = ("τ = t_η f, t_η = 3 u_top/(2 μ g cosθ), u_top measured (camera tracks): τ does not "
             "involve the solid fraction φ. Error bars: 95 % interval that sees the collective "
@@ -20,39 +21,21 @@ PHI_NOTE = ("τ = t_η f, t_η = 3 u_top/(2 μ g cosθ), u_top measured (camera 
             "over time; camera: also the bootstrap over tracks).")
 
 
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
-def plain_log(a, axis: str, ticks) -> None:
-    """A log axis with plain numbers at ``ticks`` (no 2x10^0 labels)."""
-    from matplotlib.ticker import FixedLocator, NullFormatter, NullLocator
-    ax = a.xaxis if axis == "x" else a.yaxis
-    ax.set_major_locator(FixedLocator(list(ticks)))
-    ax.set_major_formatter(lambda v, _: f"{v:g}")
-    ax.set_minor_locator(NullLocator())
-    ax.set_minor_formatter(NullFormatter())
-
-
 def _err(xs):
     e = np.array([[x["phase_lag_rad"] - x["ci_low"], x["ci_high"] - x["phase_lag_rad"]] for x in xs]).T
     return np.maximum(np.nan_to_num(e), 0.0)
 
 
-def _note(fig, text=PHI_NOTE):
-    import textwrap
-    width = int(fig.get_figwidth() * 19)           # characters of 6.5 pt per line
-    fig.text(0.01, 0.005, "\n".join(textwrap.wrap(text, width)), fontsize=6.5, va="bottom")
+def phi_note(fig, text=PHI_NOTE):
+    """The note every drum figure carries: what tau is (no phi) and what the error bars see."""
+    note(fig, text)
 
 
 def fig2(results, out: Path) -> str:
     """delta_phi against f, one panel per grain size d, one colour per rotation rate."""
     from continuum import linear
     from continuum.params import tau_from_u_top
-    plt = _plt()
+    plt = pyplot()
     ds = sorted({round(r["d"] * 1e3, 3) for r in results})
     oms = sorted({round(r["omega_hz"], 3) for r in results})
     fig, axs = plt.subplots(1, len(ds), figsize=(6.5 * len(ds), 5.2), squeeze=False)
@@ -83,7 +66,7 @@ def fig2(results, out: Path) -> str:
         ax.axhline(0, color="0.6", lw=0.5)
         ax.legend(fontsize=6, loc="upper left")
     fig.suptitle("Fig. 2 in DEM: phase lag of the surface grains against the drum", fontsize=10)
-    _note(fig)
+    phi_note(fig)
     fig.tight_layout(rect=(0, 0.1, 1, 1))
     return str(save_png(fig, out / "fig2_dphi_vs_f.png"))
 
@@ -91,7 +74,7 @@ def fig2(results, out: Path) -> str:
 def fig3(results, out: Path) -> str:
     """Collapse: delta_phi against tau with the run's fitted mu (filled) and tan theta (open)."""
     from continuum import linear
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 5.5))
     taus = [x["tau"] for r in results for x in r["rows"]]
     taus += [x["tau_fit"] for r in results for x in r["rows"] if x.get("tau_fit") is not None]
@@ -112,13 +95,13 @@ def fig3(results, out: Path) -> str:
     ax.set_ylabel("δφ [rad] (95 %, top layer)")
     ax.set_title("Fig. 3 in DEM: collapse against t_η/t_f", fontsize=10)
     ax.legend(fontsize=6.5, loc="upper left")
-    _note(fig)
+    phi_note(fig)
     fig.tight_layout(rect=(0, 0.1, 1, 1))
     return str(save_png(fig, out / "fig3_collapse.png"))
 
 
 def mu_figure(results, out: Path, paper=(0.45, 0.54)) -> str:
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 4.5))
     tt = np.array([r["tan_theta"] for r in results])
     mu = np.array([r["mu_fit"].get("mu", np.nan) for r in results], float)
@@ -141,7 +124,7 @@ def mu_figure(results, out: Path, paper=(0.45, 0.54)) -> str:
 
 
 def cost_figure(cvc, out: Path) -> str:
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 5.2))
     fs = sorted({x["f"] for x in cvc["table"]})
     for src, mk in (("top_layer", "o"), ("camera", "s")):

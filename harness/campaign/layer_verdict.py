@@ -12,8 +12,8 @@ import json
 import math
 from pathlib import Path
 
-from continuum.errors import InputError
-from continuum.io import atomic_write_text, save_png, write_json
+from continuum.tools.errors import InputError
+from continuum.tools.io import atomic_write_text, save_png, write_json
 
 _MARKERS = {25: "o", 26: "^", 27: "s"}
 
@@ -74,9 +74,8 @@ def _styled(points: list[dict]):
 def plot_merged(points: list[dict], png, law: str, target: float = 0.03) -> Path:
     """Two panels against τ: DEM − continuum with its 95 % interval, and the half-width with
     the target; colour = campaign, marker = angle."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from continuum.tools.figures import pyplot
+    plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(13, 5))
     for p, c, mk, lab in _styled(points):
         ax[0].errorbar(p["tau"], p["dem_minus_continuum_rad"],
@@ -104,9 +103,8 @@ def plot_merged(points: list[dict], png, law: str, target: float = 0.03) -> Path
 def plot_speed(points: list[dict], png, target: float = 0.03) -> Path:
     """CPU-minutes of each run (preparation + record) against each component's half-width,
     colour = campaign (a design), τ written beside each point: the designs side by side."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from continuum.tools.figures import pyplot
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 5.5))
     for p, c, mk, lab in _styled([p for p in points if p.get("cpu_min") is not None]):
         ax.plot(p["cpu_min"], p["half_width_rad"], mk, color=c, label=lab)

@@ -29,8 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from continuum.errors import InputError
-from continuum.io import atomic_write_text, save_png, write_json
+from continuum.tools.errors import InputError
+from continuum.tools.io import atomic_write_text, save_png, write_json
 from harness.run import default_seed
 
 MODEL = "phase_lag(L) = phase_lag_inf + b / L (weighted least squares, 1/L finite-size term)"
@@ -398,8 +398,9 @@ def replace_block(readme: Path, block: str, start: str, end: str, heading: str =
 
 def plot_verdict(path: Path, s: dict) -> Path:
     """Excess over μ(I) against τ: the drum at each L, its limit L → ∞, the same-grain layer."""
-    from harness.campaign.drum_figures import _note, _plt
-    plt = _plt()
+    from continuum.tools.figures import pyplot
+    from harness.campaign.drum_figures import phi_note
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(10.0, 4.8))
     Ls = sorted({r["L_mm"] for r in s["rows"] if not r["end_caps"]})
     cmap = plt.get_cmap("Blues")
@@ -427,7 +428,7 @@ def plot_verdict(path: Path, s: dict) -> Path:
     ax.set_title("excess lag over the finite-amplitude μ(I) layer (law glass-2mm-cal, each run's "
                  "own state and forcing; top layer)", fontsize=9)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    _note(fig)
+    phi_note(fig)
     fig.tight_layout(rect=(0, 0.08, 1, 1))
     save_png(fig, path)
     return path
@@ -501,8 +502,8 @@ def _markdown(path: Path, s: dict) -> None:
 
 def plot_seeds(path: Path, s: dict) -> Path:
     """z of every pair of realizations against tau, with the band a 95 % interval promises."""
-    from harness.campaign.drum_figures import _plt
-    plt = _plt()
+    from continuum.tools.figures import pyplot
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 4.6), constrained_layout=True)
     groups = sorted({(p["L_mm"], p["record_s"]) for p in s["seed_pairs"]})
     fac = {x["f"]: x["factor"] for x in (s.get("ensemble") or {}).get("factors", [])}
@@ -539,8 +540,9 @@ def _label(pair: dict, i: int) -> str:
 
 
 def plot(path: Path, s: dict) -> Path:
-    from harness.campaign.drum_figures import _note, _plt
-    plt = _plt()
+    from continuum.tools.figures import pyplot
+    from harness.campaign.drum_figures import phi_note
+    plt = pyplot()
     fs = sorted({r["f"] for r in s["rows"]})
     ncol = 3
     nrow = math.ceil(len(fs) / ncol)
@@ -583,7 +585,7 @@ def plot(path: Path, s: dict) -> Path:
     fig.suptitle("drum, 2 mm calibrated grains, 0.18 Hz: excess lag over the finite-amplitude "
                  "μ(I) layer (law glass-2mm-cal, each run's own θ, h, u_top) against 1/L",
                  fontsize=9)
-    _note(fig)
+    phi_note(fig)
     fig.tight_layout(rect=(0, 0.07, 1, 1))
     save_png(fig, path)
     return path

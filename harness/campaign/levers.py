@@ -15,8 +15,8 @@ import json
 import math
 from pathlib import Path
 
-from continuum.errors import InputError
-from continuum.io import atomic_write_text, save_png, write_json
+from continuum.tools.errors import InputError
+from continuum.tools.io import atomic_write_text, save_png, write_json
 
 TARGET_RAD = 0.03
 BUDGET_CPU_MIN = 30.0
@@ -110,8 +110,8 @@ def plot_levers(points, png, title: str = "") -> Path:
     window small, the whole records large; colour = slab length). Right: the whole records'
     half-width per frequency."""
     from matplotlib.ticker import FuncFormatter, NullFormatter
-    from harness.campaign.drum_figures import _plt
-    plt = _plt()
+    from continuum.tools.figures import pyplot
+    plt = pyplot()
     lengths = sorted({round(p["slab_length"], 6) for p in points})
     cmap = plt.get_cmap("viridis")
     col = {L: cmap(i / max(len(lengths) - 1, 1)) for i, L in enumerate(lengths)}

@@ -12,7 +12,7 @@ import importlib
 import os
 import sys
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from continuum.cli_args import emit as emit_json   # noqa: F401  (one JSON printer; re-exported)
 
 # Order = order in --help. Modules are imported lazily-but-eagerly here; keep their
@@ -96,7 +96,7 @@ _BAD_PATH_ERRNOS = {2, 13, 17, 20, 21, 30, 36, 40}   # ENOENT EACCES EEXIST ENOT
 
 def describe_error(exc: BaseException) -> tuple[int, str]:
     """(exit code, one line) for an exception that reached the CLI."""
-    from continuum.errors import ComputationFailed, one_line
+    from continuum.tools.errors import ComputationFailed, one_line
     if isinstance(exc, InputError):
         return 2, one_line(str(exc))
     if isinstance(exc, ComputationFailed):

@@ -49,10 +49,10 @@ def cmd_compare(args) -> int:
     out = args.out or str(Path("runs") / f"report-{Path(args.runs[0]).name}")
     from harness.report.layer_compare import is_layer_run
     if all(is_layer_run(r) for r in args.runs):
-        from continuum.errors import check_range
+        from continuum.tools.errors import check_range
         check_range("--skip", args.skip, 0, 1e4, lo_open=False, unit="s")
         if args.material is not None and not Path(args.material).is_file():
-            from continuum.errors import InputError
+            from continuum.tools.errors import InputError
             raise InputError("--material", args.material, "an existing material TOML file")
         s = run_compare(args.runs, out, n_boot=args.n_boot, progress=not args.json,
                         baseline=args.baseline, skip=args.skip, with_camera=not args.no_camera,

@@ -35,8 +35,8 @@ def register(subparsers, bench_subparsers) -> None:
 
 
 def cmd_calibrate(args) -> int:
-    from continuum.errors import InputError, check_range
-    from continuum.io import atomic_write_text
+    from continuum.tools.errors import InputError, check_range
+    from continuum.tools.io import atomic_write_text
     from harness.rheology.calibrate import calibrate, calibrated_spec
     from harness.dem.spec import load_spec
     if not args.spec.is_file():

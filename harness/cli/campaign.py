@@ -91,12 +91,12 @@ def register(subparsers, bench_subparsers) -> None:
 
 
 def cmd_drum_campaign(args) -> int:
-    from continuum.errors import InputError
+    from continuum.tools.errors import InputError
     from harness.campaign.drum import drum_campaign
     for opt, f in (("--material", args.material), ("--calibration", args.calibration)):
         if f is not None and not Path(f).is_file():
             raise InputError(opt, str(f), "an existing TOML file")
-    from continuum.errors import check_range
+    from continuum.tools.errors import check_range
     check_range("--skip", args.skip, 0, 1e4, lo_open=False, unit="s")
     material = None
     if args.material is not None:
@@ -129,7 +129,7 @@ def cmd_drum_campaign(args) -> int:
 
 
 def cmd_drum_length(args) -> int:
-    from continuum.errors import InputError
+    from continuum.tools.errors import InputError
     from harness.campaign.length import drum_length
     for f in args.summaries:
         if not Path(f).is_file():
@@ -152,7 +152,7 @@ def cmd_drum_length(args) -> int:
 
 
 def cmd_axial_modes(args) -> int:
-    from continuum.errors import InputError, check_range
+    from continuum.tools.errors import InputError, check_range
     from harness.campaign.axial_modes import axial_modes
     check_range("--stride", args.stride, 1, 10 ** 6, lo_open=False)
     for r in args.runs:
@@ -181,7 +181,7 @@ def cmd_axial_modes(args) -> int:
 
 
 def cmd_antithetic(args) -> int:
-    from continuum.errors import InputError, check_range
+    from continuum.tools.errors import InputError, check_range
     from harness.campaign.antithetic import antithetic
     check_range("--skip", args.skip, 0, 1e4, lo_open=False, unit="s")
     check_range("--n-boot", args.n_boot, 10, 10 ** 6, lo_open=False)
@@ -210,7 +210,7 @@ def cmd_antithetic(args) -> int:
 
 
 def cmd_drum_levers(args) -> int:
-    from continuum.errors import InputError
+    from continuum.tools.errors import InputError
     from harness.campaign.levers import write_levers
     summaries = {}
     for item in args.summaries:

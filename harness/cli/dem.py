@@ -174,7 +174,7 @@ def _summary(runs_dir: Path, st: dict) -> dict:
 
 
 def cmd_sweep(args) -> int:
-    from continuum.errors import InputError
+    from continuum.tools.errors import InputError
     from harness.cli import emit_json
     from harness.dem import executors as exmod
     from harness.dem import sweep as sw
@@ -236,7 +236,7 @@ def _print_plan(swp, opts, args) -> int:
 
 
 def cmd_crosscheck(args) -> int:
-    from continuum.errors import InputError
+    from continuum.tools.errors import InputError
     from harness.report import crosscheck as xc
     from harness.dem.store import RunDir
     if args.blocks < 2:
@@ -273,7 +273,7 @@ def cmd_bench(args) -> int:
     say = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     if getattr(args, "profile", False):
         if args.engine != "liggghts":
-            from continuum.errors import InputError
+            from continuum.tools.errors import InputError
             raise InputError("--engine", args.engine, "liggghts with --profile")
         from harness.bench.dem_profile import run_profile
         s = run_profile(args.out, steps=args.steps, repeats=args.repeats, say=say)

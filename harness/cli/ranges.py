@@ -13,7 +13,7 @@ import math
 import os
 from dataclasses import dataclass
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 
 
 @dataclass(frozen=True)

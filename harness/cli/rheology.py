@@ -63,7 +63,7 @@ def register(subparsers, bench_subparsers) -> None:
 
 
 def _profiles(run: Path, args):
-    from continuum.errors import InputError
+    from continuum.tools.errors import InputError
     from harness.measure import coarse
     if not (run / "results.h5").is_file() and not str(run).endswith(".h5"):
         raise InputError("RUN_DIR", str(run), "a finished run folder (with results.h5)")
@@ -125,8 +125,8 @@ def cmd_rheology(args) -> int:
     from harness.measure import coarse
     from harness.rheology import fit as rheology
     from harness.cli import emit_json
-    from continuum.errors import InputError
-    from continuum.io import write_json
+    from continuum.tools.errors import InputError
+    from continuum.tools.io import write_json
     profs, sums, left = [], [], []
     for run in args.runs:
         p = _profiles(run, args)

@@ -53,7 +53,7 @@ def register(subparsers, bench_subparsers):
 
 
 def cmd_track(args):
-    from continuum.errors import InputError
+    from continuum.tools.errors import InputError
     from harness.video.pipeline import track_video
     try:
         drift = tuple(float(v) for v in args.drift.split(","))
@@ -79,7 +79,7 @@ def cmd_track(args):
 
 
 def cmd_bench(args):
-    from continuum.errors import InputError
+    from continuum.tools.errors import InputError
     from harness.bench.tracker import run, tables, OPTICS_KEYS, OPTICS
     if args.frames < 20:
         raise InputError("frames", args.frames, ">= 20")

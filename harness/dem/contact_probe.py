@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from harness.dem import lammps as lmpmod
+from continuum.params import G
 
 PROBES = ("pair", "wall", "roll", "oblique")
 
@@ -212,7 +213,7 @@ def run_probe(engine: str, mat: Material, probe: str, v: float = 0.5,
         dt = ref["t_c"] / steps_per_contact
         steps = int(3 * steps_per_contact)
     else:
-        ref = hertz_reference(mat, math.sqrt(2 * 9.81 * mat.diameter), wall=True)
+        ref = hertz_reference(mat, math.sqrt(2 * G * mat.diameter), wall=True)
         dt = ref["t_c"] / 50.0
         steps = int(duration / dt)
     eng = lmpmod.find_engine(engine)
@@ -230,11 +231,11 @@ def run_probe(engine: str, mat: Material, probe: str, v: float = 0.5,
     if probe == "roll":
         # sliding (v' = -mu g, r w' = (mu - mu_r) g / 0.4) ends when v = r w, at
         # v0 / (g (mu + (mu - mu_r) / 0.4)); fit the rolling phase 10 ms after it
-        t_slip = v / (9.81 * (mat.friction + (mat.friction - mat.rolling) / 0.4))
+        t_slip = v / (G * (mat.friction + (mat.friction - mat.rolling) / 0.4))
         keep = t > t_slip + 0.01
         slope = np.polyfit(t[keep], vx[keep], 1)[0]
         return {"decel": float(-slope), "v0": float(vx[0]), "v_end": float(vx[-1]),
-                "dt": dt, "closed_form": 5.0 / 7.0 * mat.rolling * 9.81}
+                "dt": dt, "closed_form": 5.0 / 7.0 * mat.rolling * G}
     contact = s < (2 * r if probe == "pair" else r)
     idx = np.flatnonzero(contact)
     if len(idx) == 0 or idx[-1] == len(s) - 1:

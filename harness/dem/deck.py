@@ -25,13 +25,13 @@ import re
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
-from continuum.errors import InputError
-from continuum.io import atomic_write_text
+from continuum.tools.errors import InputError
+from continuum.tools.io import atomic_write_text
 from continuum.params import G
 from harness.dem import mesh as meshmod
 from harness.dem import oscillation
 from harness.dem import rayleigh as ts
-from harness.dem.spec import MAX_COMPONENTS, SEED_MAX, Spec, _is_prime
+from harness.dem.spec import MAX_COMPONENTS, SEED_MAX, Spec, is_prime
 
 TEMPLATES = Path(__file__).resolve().parents[2] / "dem_inputs" / "templates"
 HEADER_MARK = "# ---- end of variable header ----"
@@ -66,7 +66,7 @@ def _next_prime(n: int) -> int:
     """The next prime after n, wrapping to the first one above 10000 past 2**31 - 1 (the
     engine's seeds are C ints: a derived seed must not overflow)."""
     n += 1
-    while not _is_prime(n):
+    while not is_prime(n):
         n += 1
     return n if n <= SEED_MAX else _next_prime(10000)
 

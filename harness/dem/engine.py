@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 
 BANNER_RE = re.compile(r"LIGGGHTS \(Version ([^)]*)\)")
 MPI_ENV = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",

@@ -41,8 +41,8 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Protocol
 
-from continuum.errors import InputError
-from continuum.io import atomic_write_text
+from continuum.tools.errors import InputError
+from continuum.tools.io import atomic_write_text
 from harness.dem.store import RunDir
 
 KINDS = ("local", "dask", "slurm")
@@ -261,7 +261,7 @@ class DaskExecutor:
     kind = "dask"
 
     def __init__(self, opts: ExecutorOptions, log_dir: str | Path | None = None):
-        from continuum.cluster import dask_client
+        from continuum.tools.cluster import dask_client
         self.opts = opts
         self.handle = dask_client(opts.scheduler, n_workers=opts.jobs, cluster=opts.dask_cluster,
                                   cores=opts.cores, memory=opts.memory,
@@ -328,7 +328,7 @@ class SlurmExecutor:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.log: list[dict] = []                     # submissions and requeues, in order
-        from continuum.cluster import check_slurm
+        from continuum.tools.cluster import check_slurm
         check_slurm()                                 # sbatch, squeue, a live slurmctld
         self._check_directives()
         self.dir.mkdir(parents=True, exist_ok=True)

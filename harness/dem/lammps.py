@@ -34,7 +34,7 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from harness.dem import deck as deckmod
 from harness.dem import mesh as meshmod
 from harness.dem.engine import MPI_ENV, Engine

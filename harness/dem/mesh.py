@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from continuum.io import atomic_write_text
+from continuum.tools.io import atomic_write_text
 
 
 def _fmt(v: float) -> str:

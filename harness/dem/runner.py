@@ -25,11 +25,11 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
-from continuum.errors import ComputationFailed, InputError, one_line
+from continuum.tools.errors import ComputationFailed, InputError, one_line
 from harness.dem import dump as dumpmod
 from harness.dem import oscillation
 from harness.dem.engine import Engine, engine_errors, parse_version, stop_stale_engine
-from continuum.io import atomic_write_text
+from continuum.tools.io import atomic_write_text
 from harness.dem.store import (ResultsWriter, RunDir, check_name, drumrheo_commit,
                                is_run_folder, log_tail, now_iso)
 

@@ -2,7 +2,7 @@
 
 A ``Spec`` is read from TOML (``Spec.from_toml``), written back (``spec.to_toml()``, which
 round-trips exactly) and has a stable ``digest()`` (sha256 of the canonical TOML). Every field
-is validated on construction: bad input raises ``continuum.errors.InputError(field, value,
+is validated on construction: bad input raises ``continuum.tools.errors.InputError(field, value,
 valid)`` with a dotted field name, before any engine starts. SI units throughout
 (m, s, kg, Pa, rad); ``omega`` is in rad/s (0.18 Hz = 1.131 rad/s).
 
@@ -20,7 +20,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, ClassVar
 
-from continuum.errors import InputError, check_range
+from continuum.tools.errors import InputError, check_range
 
 from continuum.params import G  # noqa: E402  (the one g)
 E_MIN_LIGGGHTS = 5e6            # Pa: LIGGGHTS refuses a smaller Young's modulus in SI units
@@ -37,7 +37,7 @@ TANGENTIAL_MODELS = ("history",)
 SEED_MAX = 2**31 - 1             # LIGGGHTS reads seeds as C ints
 
 
-def _is_prime(n: int) -> bool:
+def is_prime(n: int) -> bool:
     """Deterministic Miller-Rabin (exact for n < 3.3e24; the bases cover every int64): a
     trial division up to sqrt(n) hung for a seed near 2**61."""
     if n < 2:
@@ -310,7 +310,7 @@ class Numerics:
             if getattr(self, n) not in allowed:
                 raise InputError(f"{p}.{n}", getattr(self, n), " | ".join(allowed))
         if (not isinstance(self.seed, int) or isinstance(self.seed, bool)
-                or not 10000 < self.seed <= SEED_MAX or not _is_prime(self.seed)):
+                or not 10000 < self.seed <= SEED_MAX or not is_prime(self.seed)):
             raise InputError(f"{p}.seed", self.seed,
                              f"a prime number with 10000 < seed <= {SEED_MAX} (LIGGGHTS: a C int)")
 

@@ -24,11 +24,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator
 
-from continuum.io import atomic_write_text
+from continuum.tools.io import atomic_write_text
 
 import numpy as np
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 
 STATES = ("pending", "running", "done", "failed")
 RESULTS = "results.h5"
@@ -96,7 +96,7 @@ def is_run_folder(path: Path) -> bool:
     except (OSError, ValueError):
         pass
     import re
-    # a kill -9 inside an atomic write leaves its hidden temp file (continuum.io: .NAME.tmpPID)
+    # a kill -9 inside an atomic write leaves its hidden temp file (continuum.tools.io: .NAME.tmpPID)
     entries = {e.name for e in path.iterdir()
                if not re.fullmatch(r"\..+\.tmp\d+(\.\w+)?|\.drumrheo-probe-.*", e.name)}
     return entries <= RUN_ENTRIES and "status.json" not in entries

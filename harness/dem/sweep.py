@@ -35,8 +35,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from continuum.errors import InputError
-from continuum.io import atomic_write_text
+from continuum.tools.errors import InputError
+from continuum.tools.io import atomic_write_text
 # the executors live beside the sweep; re-exported here (harness.dem.sweep.LocalExecutor)
 from harness.dem.executors import (Executor, LocalExecutor, RunTask,  # noqa: F401
                                    executor_options)

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 from scipy.special import ndtr
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from continuum.params import G
 
 BASE_TYPE = 3        # the decks' frozen base grains / wall type
@@ -549,10 +549,9 @@ def profile_rows(prof: LayerProfiles, every: int = 1) -> list[dict]:
 
 
 def plot_profiles(prof: LayerProfiles, path, title: str = "") -> Path:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from continuum.io import save_png
+    from continuum.tools.figures import pyplot
+    plt = pyplot()
+    from continuum.tools.io import save_png
     m, e = prof.mean_fields(), prof.errors()
     s = summary(prof)
     d = prof.d
@@ -605,10 +604,9 @@ def plot_profiles(prof: LayerProfiles, path, title: str = "") -> Path:
 def plot_overview(profs: list, path, title: str = "") -> Path:
     """All runs' depth profiles in one figure: phi, u_y, and the two stress self-checks
     (sigma_zz / weight above - 1, and sigma_y zeta / sigma_zz / tan theta - 1), bulk marked."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from continuum.io import save_png
+    from continuum.tools.figures import pyplot
+    plt = pyplot()
+    from continuum.tools.io import save_png
     fig, ax = plt.subplots(1, 4, figsize=(15, 4.8), sharey=True)
     cmap = plt.get_cmap("viridis")
     for i, p in enumerate(profs):

@@ -34,7 +34,7 @@ from dataclasses import dataclass, asdict, field
 
 import numpy as np
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 
 TWO_PI = 2.0 * math.pi
 
@@ -71,7 +71,7 @@ class Component:
     se_phi: float = float("nan")
 
 
-def _design(t, freqs, const=True):
+def design_matrix(t, freqs, const=True):
     cols = []
     for f in freqs:
         w = TWO_PI * f * t
@@ -122,7 +122,7 @@ def fit_linear(t, y, freqs, weights=None, const=True):
     t = np.asarray(t, float)
     y = np.asarray(y, float)
     w = np.ones_like(y) if weights is None else np.asarray(weights, float)
-    X = _design(t, freqs, const)
+    X = design_matrix(t, freqs, const)
     sw = np.sqrt(w)
     Xw, yw = X * sw[:, None], y * sw
     beta, *_ = np.linalg.lstsq(Xw, yw, rcond=None)
@@ -140,7 +140,7 @@ def fit_linear(t, y, freqs, weights=None, const=True):
 
 
 def _vp_residual(fs, t, x):
-    X = _design(t, fs)
+    X = design_matrix(t, fs)
     beta, *_ = np.linalg.lstsq(X, x, rcond=None)
     return x - X @ beta
 
@@ -205,7 +205,7 @@ def fit_sinusoids(t, x, n=None, f_hint=None, rel=0.1):
         freqs = _detect(t, x, n, rel, T)          # refined as they are found
     if not freqs:
         raise InputError("drum track", "flat", "an oscillating drum position")
-    X = _design(t, freqs)
+    X = design_matrix(t, freqs)
     beta, *_ = np.linalg.lstsq(X, x, rcond=None)
     nf = len(freqs)
 
@@ -374,7 +374,7 @@ def bootstrap_phases(vs: VelocitySet, freqs, rng, n_boot: int, chunk: int = 100,
     out = np.full((n_boot, len(freqs)), np.nan)
     if n_boot <= 0:
         return out
-    X = _design(vs.t, freqs)                                  # (K, p)
+    X = design_matrix(vs.t, freqs)                                  # (K, p)
     St, Nt = vs.S.T.tocsr(), vs.N.T.tocsr()                   # (K, P)
     starts = range(0, n_boot, chunk)
     if progress:
@@ -507,7 +507,7 @@ def phase_table(tracks, *, n_boot: int = 300, ci: float = 0.95, seed: int = 0, n
                 f_hint=None, theta_deg: float | None = None, mu: float | None = None) -> list[dict]:
     """Phase results of a Tracks as JSON-ready dicts (contract keys first) with the flow state:
     theta (given, else the tracks' own), mu (given, else tan theta), t_eta and tau."""
-    from continuum.errors import check_range
+    from continuum.tools.errors import check_range
     from continuum.params import t_eta_from_u_top, tau_from_u_top
     res = analyse(tracks, n_boot=n_boot, ci=ci, seed=seed, n_freq=n_freq, f_hint=f_hint,
                   progress=False)
@@ -537,10 +537,9 @@ def phase_table(tracks, *, n_boot: int = 300, ci: float = 0.95, seed: int = 0, n
 
 def plot_phase(tracks, rows, png):
     """Drum displacement and ensemble-mean grain u_x, each with its fitted sinusoids."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from continuum.io import save_png
+    from continuum.tools.figures import pyplot
+    plt = pyplot()
+    from continuum.tools.io import save_png
     tr = tracks
     t = tr.frame_time(tr.drum["frame"].to_numpy())
     xd = tr.drum["x_drum"].to_numpy()

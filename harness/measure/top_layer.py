@@ -42,7 +42,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from harness.measure.phase import probe_frequencies, wrap_lag, wrap_pi
 
 TWO_PI = 2.0 * math.pi
@@ -104,7 +104,7 @@ def second_order(freqs, f_max: float, tol: float) -> list[float]:
 
 
 # --- the fit ----------------------------------------------------------------------------------
-def _design(t, freqs):
+def design_matrix(t, freqs):
     cols = []
     for f in freqs:
         w = TWO_PI * f * t
@@ -217,7 +217,7 @@ def fit_response(t, u, law: BaseLaw, *, n_boot: int = 400, block: int | None = N
         raise InputError("forcing.frequency", max(law.f), f"< Nyquist {fnyq:g} Hz of the dumps")
     forced = list(law.f)
     nuis = second_order(forced, fmax, 0.75 / T)
-    X = _design(t, forced + nuis)
+    X = design_matrix(t, forced + nuis)
     pinv = np.linalg.pinv(X)
     beta = pinv @ u
     model = X @ beta
@@ -228,7 +228,7 @@ def fit_response(t, u, law: BaseLaw, *, n_boot: int = 400, block: int | None = N
     probes = [p for p in probes if all(abs(p - q) > 0.75 / T for q in nuis)]
     local = [float("nan")] * len(forced)
     if probes:
-        Xp = _design(t, forced + nuis + probes)
+        Xp = design_matrix(t, forced + nuis + probes)
         bp = np.linalg.lstsq(Xp, u, rcond=None)[0]
         k0 = 2 * (len(forced) + len(nuis))
         cp = bp[k0:k0 + 2 * len(probes)]

@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from continuum.errors import InputError
-from continuum.io import atomic_write_text, save_png, write_json
+from continuum.tools.errors import InputError
+from continuum.tools.io import atomic_write_text, save_png, write_json
 
 # --- the comparison of one run -------------------------------------------------------------
 PHI_CONTINUUM = 0.6   # solid fraction of the Bagnold reference (continuum.params.LayerParams.phi)
@@ -173,9 +173,8 @@ def _phi_note(results) -> str:
 
 
 def figures(results: list[dict], out: Path) -> dict:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from continuum.tools.figures import pyplot
+    plt = pyplot()
     from continuum import linear
     paths = {}
     # delta_phi(f)

@@ -395,10 +395,9 @@ def crosscheck(runs_a, runs_b, names=("liggghts", "lammps"), blocks: int = 4,
 
 def figure(res: dict, path) -> Path:
     """Profiles with their 95 % bands (layer) and delta_phi per frequency, both engines."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from continuum.io import save_png
+    from continuum.tools.figures import pyplot
+    plt = pyplot()
+    from continuum.tools.io import save_png
     names = res["engines"]
     q = res["quantities"]
     pref = "dphi_dem_" if any(k.startswith("dphi_dem_") for k in q) else "dphi_"
@@ -453,7 +452,7 @@ def figure(res: dict, path) -> Path:
 def write_report(res: dict, out_dir, name: str) -> dict:
     """summary JSON (NaN -> null) and the PNG into ``out_dir`` (atomic)."""
     import json
-    from continuum.io import atomic_write_text, json_safe
+    from continuum.tools.io import atomic_write_text, json_safe
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     png = figure(res, out_dir / f"{name}.png")

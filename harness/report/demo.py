@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 
 REPO = Path(__file__).resolve().parents[2]
 

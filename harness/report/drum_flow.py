@@ -36,15 +36,15 @@ from pathlib import Path
 
 import numpy as np
 
-from continuum.errors import InputError
-from continuum.io import save_png
+from continuum.tools.errors import InputError
+from continuum.tools.io import save_png
 
 PHI_BULK_MIN = 0.4          # solid fraction of the "deep bulk" used for Omega
 REL_SBR = 0.1               # departure from solid-body rotation drawn at 10 % of u_top
 
 
 # --- reading the record -----------------------------------------------------------------
-def _record_index(results, skip: float, stride: int) -> np.ndarray:
+def record_index(results, skip: float, stride: int) -> np.ndarray:
     t = np.asarray(results.time, float)
     idx = np.arange(t.size)[t - t[0] >= skip - 1e-12][::max(int(stride), 1)]
     if idx.size < 4:
@@ -53,13 +53,13 @@ def _record_index(results, skip: float, stride: int) -> np.ndarray:
     return idx
 
 
-def _dumps(results, idx):
+def sampled_dumps(results, idx):
     """Dumps ``idx`` (pos, vel, radius, time), the file opened once for a real run."""
     from harness.dem.store import iter_dumps
     return iter_dumps(results, idx, ("pos", "vel", "radius"))
 
 
-def _geometry(results):
+def drum_geometry(results):
     sc = dict(results.scene or {})
     if "radius" not in sc:
         raise InputError("results scene.radius", "missing", "a drum run (scene kind 'drum')")
@@ -74,7 +74,7 @@ def record_surface(results, idx, n_fit: int = 40):
     """The mean surface line of up to ``n_fit`` dumps spread over the used record."""
     from harness.tracks.flowstate import mean_surface
     pick = idx[np.unique(np.linspace(0, idx.size - 1, min(n_fit, idx.size)).astype(int))]
-    frames = list(_dumps(results, pick))
+    frames = list(sampled_dumps(results, pick))
     surf, sd = mean_surface(frames, axis=True)
     return surf, sd, 2.0 * float(np.mean(frames[0]["radius"]))
 
@@ -86,8 +86,8 @@ def cross_section(results, *, skip: float = 0.0, stride: int = 2, cell: float | 
     docstring). Arrays are (ny, nz) on the grid ``y``, ``z``."""
     from harness.measure.coarse import Gaussian
     from harness.tracks.flowstate import chord_coords
-    sc, R, L, rho_p = _geometry(results)
-    idx = _record_index(results, skip, stride)
+    sc, R, L, rho_p = drum_geometry(results)
+    idx = record_index(results, skip, stride)
     surf, theta_sd, d = record_surface(results, idx)
     kern = Gaussian(width or 0.5 * d)
     h_cell = cell or 0.5 * d
@@ -96,7 +96,7 @@ def cross_section(results, *, skip: float = 0.0, stride: int = 2, cell: float | 
     rho = np.zeros((ny, ny))
     vol = np.zeros((ny, ny))
     mom = np.zeros((3, ny, ny))
-    it = _dumps(results, idx)
+    it = sampled_dumps(results, idx)
     if progress:
         from tqdm import tqdm
         it = tqdm(it, total=idx.size, desc="cross-section", unit="dump", file=sys.stderr)
@@ -177,9 +177,8 @@ def _first_zero_along_normal(u_dh, phi, g, surf, s_val, d) -> float:
 
 
 def plot_cross_section(cs: dict, png, title: str = "") -> Path:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from continuum.tools.figures import pyplot
+    plt = pyplot()
     y, z = cs["y"] * 1e3, cs["z"] * 1e3
     show = cs["phi"] > 0.05
     sp = np.where(show, cs["speed"], np.nan)

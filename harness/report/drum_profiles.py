@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from continuum.errors import InputError
-from continuum.io import save_png
-from harness.report.drum_flow import _dumps, _geometry, _record_index, record_surface
+from continuum.tools.errors import InputError
+from continuum.tools.io import save_png
+from harness.report.drum_flow import sampled_dumps, drum_geometry, record_index, record_surface
 
 N_GRID_FIT = 41            # grid points per axis of the (H, U) phase-profile search
 
@@ -109,9 +109,9 @@ def profiles(results, *, material=None, skip: float = 0.0, stations=None, half_w
     from harness.measure.top_layer import BaseLaw, fit_response
     from harness.tracks.flowstate import chord_coords
     from harness.run import phase_reference_time
-    sc, R, L, rho_p = _geometry(results)
+    sc, R, L, rho_p = drum_geometry(results)
     law = BaseLaw.from_table(sc.get("forcing", []))
-    idx = _record_index(results, skip, 1)
+    idx = record_index(results, skip, 1)
     surf, theta_sd, d = record_surface(results, idx)
     st = [0.0, -0.25 * R, 0.25 * R] if stations is None else [float(x) for x in stations]
     hw = 0.125 * R if half_width is None else float(half_width)
@@ -122,7 +122,7 @@ def profiles(results, *, material=None, skip: float = 0.0, stations=None, half_w
     rho_m, p_dh, vol_m = np.zeros((S, G)), np.zeros((S, G)), np.zeros((S, G))
     e = np.asarray(surf.downhill)
     t = np.asarray(results.time, float)[idx] - phase_reference_time(results.attrs)
-    it = _dumps(results, idx)
+    it = sampled_dumps(results, idx)
     if progress:
         from tqdm import tqdm
         it = tqdm(it, total=K, desc="drum profiles", unit="dump", file=sys.stderr)
@@ -215,9 +215,8 @@ def summary(pr: dict) -> dict:
 
 
 def plot_profiles(pr: dict, png, title: str = "") -> Path:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from continuum.tools.figures import pyplot
+    plt = pyplot()
     d = pr["d"]
     nf = len(pr["law"]["f"])
     fig, ax = plt.subplots(1, 1 + 2 * nf, figsize=(4.2 * (1 + 2 * nf), 5.2), sharey=True)

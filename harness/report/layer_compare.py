@@ -28,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from continuum.errors import InputError
-from continuum.io import atomic_write_text, save_png, write_json
+from continuum.tools.errors import InputError
+from continuum.tools.io import atomic_write_text, save_png, write_json
 
 ROW_KEYS = ("run", "f", "tau", "a", "source", "phase_lag_rad", "ci_low", "ci_high",
             "phase_lag_continuum_rad", "cpu_min")
@@ -260,9 +260,8 @@ def depth_profiles(run_dir, series, idx, cont: dict, progress: bool) -> tuple[li
 
 
 def plot_profiles(rows, series, cont, png):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from continuum.tools.figures import pyplot
+    plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(11, 5), sharey=True)
     for j, f in enumerate(series.law.f):
         xs = [r for r in rows if r["f"] == f]
@@ -512,9 +511,8 @@ def add_campaign(summary_path, part_path, name: str) -> dict:
 
 # --- figures ----------------------------------------------------------------------------------
 def plot_series(series, idx, rows, png):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from continuum.tools.figures import pyplot
+    plt = pyplot()
     t = series.t[idx]
     fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     ax[0].plot(t, series.law.velocity(t), "-", color="C0", lw=1, label="base u_D (the law)")
@@ -535,9 +533,8 @@ def plot_series(series, idx, rows, png):
 
 
 def figures(results: list[dict], out: Path, indep: list[dict]) -> dict:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from continuum.tools.figures import pyplot
+    plt = pyplot()
     from continuum import linear
     paths = {}
     rows = [x for r in results for x in r["rows"]]

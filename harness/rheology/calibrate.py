@@ -28,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from continuum.errors import ComputationFailed, InputError
-from continuum.io import atomic_write_text
+from continuum.tools.errors import ComputationFailed, InputError
+from continuum.tools.io import atomic_write_text
 
 
 @dataclass

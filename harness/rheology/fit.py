@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from harness.measure import coarse
 
 GLASS_GDR_MIDI = {"mu_s": 0.38, "mu_2": 0.60, "I0": 0.279}   # the paper's glass-bead law
@@ -259,7 +259,7 @@ def material_document(law: dict, d: float, rho_p: float, name: str, provenance: 
 
 def write_material(path, doc: dict) -> Path:
     import tomli_w
-    from continuum.io import atomic_write_text
+    from continuum.tools.io import atomic_write_text
     return atomic_write_text(path, tomli_w.dumps(_finite(doc)))
 
 
@@ -294,10 +294,9 @@ def provenance(profs: list, command: str, extra: dict | None = None) -> dict:
 
 
 def plot_law(law: dict, profs: list, path, title: str = "") -> Path:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from continuum.io import save_png
+    from continuum.tools.figures import pyplot
+    plt = pyplot()
+    from continuum.tools.io import save_png
     pts = law["points"]
     I, mu, err, phi = (np.asarray(pts[k]) for k in ("I", "mu", "mu_err", "phi"))
     run = np.asarray(pts["run"]).astype(int)

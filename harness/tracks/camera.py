@@ -35,7 +35,7 @@ from dataclasses import dataclass, asdict, replace
 
 import numpy as np
 
-from continuum.errors import InputError, check_range
+from continuum.tools.errors import InputError, check_range
 
 VIEWS = ("vertical", "normal")
 

@@ -48,7 +48,7 @@ from dataclasses import dataclass, asdict
 
 import numpy as np
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 
 
 def downhill_scale(meta: dict) -> float:

@@ -26,8 +26,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from continuum.errors import InputError
-from continuum.io import atomic_path, to_json
+from continuum.tools.errors import InputError
+from continuum.tools.io import atomic_path, to_json
 
 FORMAT = "drumrheo-tracks"
 FORMAT_VERSION = 1
@@ -145,7 +145,7 @@ def normalise_drum(df) -> pd.DataFrame:
 
 
 def normalise_meta(meta: dict) -> dict:
-    from continuum.errors import check_range
+    from continuum.tools.errors import check_range
     m = dict(meta)
     for k in META_REQUIRED:
         if k not in m:

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from harness.dem.spec import scene_requires_forcing
 from harness.tracks.camera import Camera, camera_axes, observe
 from harness.tracks import flowstate
@@ -233,7 +233,7 @@ def write_flow_state(run_dir, tr: T.Tracks):
     The path, or None if the folder cannot be written (a read-only store: a warning, the
     tracks are still made; continuum then reads the tracks file's ``flow``)."""
     import warnings
-    from continuum.io import write_json
+    from continuum.tools.io import write_json
     flow = dict(tr.meta.get("flow") or {})
     src = tr.meta.get("source", {})
     doc = {**flow, "u_top": flow.get("u_top_dem"),   # theta, h, d are flowstate's names

@@ -118,7 +118,7 @@ def render_frame(shape, xs, ys, *, sigma=2.5, amps=150.0, background=40.0, gradi
     ``amps``); ``optics="bright_core"``: a glass bead, its centre ``amps`` above the
     background, a bright core inside a dark rim, parameters as ``BRIGHT_CORE`` (override by
     keyword; ``sigma`` unused). Values above 255 saturate in uint8 like a camera."""
-    from continuum.errors import InputError
+    from continuum.tools.errors import InputError
     if optics not in ("gaussian", "bright_core"):
         raise InputError("optics", optics, "'gaussian' or 'bright_core'")
     bad = set(bright_core) - set(BRIGHT_CORE)

@@ -44,7 +44,7 @@ import math
 
 import numpy as np
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from harness.video.kernels import NB as _NB, kernels as _kernels
 
 COLUMNS = ["y", "x", "mass", "size", "ecc", "signal", "raw_mass", "ep"]

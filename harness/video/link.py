@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from continuum.errors import InputError, check_range
+from continuum.tools.errors import InputError, check_range
 
 
 def link(features, search_range: float, memory: int = 0, drift=(0.0, 0.0),

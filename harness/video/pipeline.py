@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pandas as pd
 
-from continuum.errors import InputError, check_range
+from continuum.tools.errors import InputError, check_range
 
 
 def frame_range(text: str | None, n: int) -> tuple[int, int]:

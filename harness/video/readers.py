@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 
 LUMA = (0.2125, 0.7154, 0.0721)
 PHOTRON_EXT = {".cihx", ".cih", ".mraw"}

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 
 
 def parse_roi(text):

@@ -103,7 +103,7 @@ def test_roll_up_of_hand_built_summaries(tmp_path):
 def test_a_summary_without_runs_is_refused(tmp_path):
     p = tmp_path / "x.json"
     p.write_text(json.dumps({"rows": []}))
-    from continuum.errors import InputError
+    from continuum.tools.errors import InputError
     with pytest.raises(InputError):
         dl.drum_length([p], tmp_path / "out")
 

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from harness.campaign.levers import cheapest, lever_points, write_levers
 
 F = [0.5, 1.0, 2.0]

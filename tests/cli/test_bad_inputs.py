@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import bad_inputs as B
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from harness.cli import main
 
 
@@ -180,9 +180,9 @@ def test_any_run_name_stays_inside_the_runs_folder(name, tmp_path_factory):
 @settings(max_examples=200, deadline=None, derandomize=True)
 @given(seed=st.integers(min_value=0, max_value=2**64))
 def test_seed_primality_is_fast_and_exact(seed):
-    from harness.dem.spec import _is_prime
+    from harness.dem.spec import is_prime
     with _deadline(2):
-        p = _is_prime(seed)
+        p = is_prime(seed)
     if seed < 10**6:
         assert p == (seed > 1 and all(seed % k for k in range(2, int(seed**0.5) + 1)))
     elif p:                                       # Fermat witness for the claimed primes

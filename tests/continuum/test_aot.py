@@ -7,7 +7,7 @@ import pytest
 
 from continuum import aot
 from continuum import periodic as P
-from continuum.discretize import _tri_c
+from continuum.discretize import tri_c
 
 
 def _module():
@@ -36,16 +36,16 @@ def test_aot_kernels_equal_jit_and_numpy_twin():
     n = 20
     lo, di, up, rhs = (rng.standard_normal(n) + 1j * rng.standard_normal(n) for _ in range(4))
     di = di + 6.0
-    assert np.max(np.abs(mod.tri_c(lo, di, up, rhs) - _tri_c(lo, di, up, rhs))) < 1e-13
+    assert np.max(np.abs(mod.tri_c(lo, di, up, rhs) - tri_c(lo, di, up, rhs))) < 1e-13
     # and the solver uses them
     assert P._kernels()[0] is mod.step_k
 
 
 def test_stale_or_disabled_build_is_not_used(monkeypatch):
-    monkeypatch.setattr(aot, "_CACHE", {})
+    monkeypatch.setattr(aot, "CACHE", {})
     monkeypatch.setattr(aot, "source_digest", lambda: "0000000000000000")
     assert aot.load() is None
-    monkeypatch.setattr(aot, "_CACHE", {})
+    monkeypatch.setattr(aot, "CACHE", {})
     monkeypatch.setenv("DRUMRHEO_NO_AOT", "1")
     assert aot.load() is None
 

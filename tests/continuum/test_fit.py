@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from continuum import linear
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from continuum.fit import FitError, fit_mu
 
 MU = math.tan(math.radians(23.0))

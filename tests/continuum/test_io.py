@@ -4,7 +4,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from continuum.io import save_png
+from continuum.tools.io import save_png
 
 
 def test_save_png_is_atomic_and_closes_the_figure(tmp_path):
@@ -23,7 +23,7 @@ def test_json_safe_has_no_nan_and_keeps_numbers():
 
     import numpy as np
 
-    from continuum.io import json_safe, to_json
+    from continuum.tools.io import json_safe, to_json
     o = {"a": np.float64(1.5), "b": float("nan"), "c": np.array([1.0, np.inf, -2.0]),
          "d": (np.int32(3), np.bool_(True)), "e": Path("/x"), 4: None}
     s = to_json(o)                                   # allow_nan=False: raises on any NaN left
@@ -35,7 +35,7 @@ def test_json_safe_has_no_nan_and_keeps_numbers():
 
 
 def test_atomic_write_leaves_nothing_half_written(tmp_path):
-    from continuum.io import atomic_write_text
+    from continuum.tools.io import atomic_write_text
     p = tmp_path / "deep" / "x.txt"
     atomic_write_text(p, "one")
     atomic_write_text(p, "two")
@@ -48,7 +48,7 @@ def test_atomic_writes_from_two_threads_of_one_process_do_not_collide(tmp_path):
     temporary already renamed away (FileNotFoundError, seen in CI); now each thread has its
     own, so every write lands whole and the file is always one of the writes."""
     import threading
-    from continuum.io import atomic_write_text
+    from continuum.tools.io import atomic_write_text
     target = tmp_path / "sweep.json"
     texts = {f"writer {k}\n" * 200 for k in range(2)}
     errors = []

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from continuum import linear
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 
 TAUS = [1e-4, 1e-2, 0.1, 0.2, 0.5, 1.0, 1.93, 2.0, 3.0, 10.0, 30.0]
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from continuum.dem_input import law_from_run, law_from_spec, run_flow_state
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from continuum.material import band, load_material
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -10,7 +10,7 @@ import pytest
 
 from continuum import linear
 from continuum import param_sweep as S
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from continuum.params import LayerParams
 
 SMALL = {"d": [1e-3, 3e-3], "theta_deg": [20.0, 24.0], "h": [7e-3, 15e-3], "mu_s": [0.36, 0.39],

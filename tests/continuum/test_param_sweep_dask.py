@@ -24,7 +24,7 @@ SMALL = {"d": [1e-3, 3e-3], "theta_deg": [20.0, 24.0], "h": [7e-3, 15e-3], "mu_s
 
 @pytest.fixture(scope="module")
 def client():
-    from continuum.cluster import dask_client
+    from continuum.tools.cluster import dask_client
     try:
         h = dask_client(None, n_workers=2, cluster="local",
                         worker_setup=S._limit_blas_threads)

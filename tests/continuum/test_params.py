@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from continuum.params import BaseOscillation, LayerParams
 
 

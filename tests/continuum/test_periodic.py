@@ -14,7 +14,7 @@ import pytest
 
 from continuum import linear
 from continuum import periodic as P
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 
 REF = dict(theta_deg=23.0, mu_s=0.38, mu_2=0.60)
 

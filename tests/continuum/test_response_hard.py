@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from continuum import linear
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from continuum.params import BaseOscillation, LayerParams
 from continuum.response import solve_response
 from harness.cli import main

@@ -10,7 +10,7 @@ import pytest
 from continuum import discretize as D
 from continuum import linear
 from continuum.bdf import integrate_periodic, integrate_superposed
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from continuum.params import BaseLaw, BaseOscillation, LayerParams
 from continuum.periodic import make_grid, solve_periodic, solve_periodic_superposed
 from continuum.response import solve_response

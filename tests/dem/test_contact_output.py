@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from harness.dem import deck
 from harness.dem.spec import load_spec
 from harness.dem.sweep import load_sweep

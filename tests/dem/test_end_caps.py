@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from harness.dem import deck, mesh
 from harness.dem.spec import load_spec
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from harness.dem.engine import Engine, engine_errors, parse_version, stale_engine_alive
 from harness.dem.runner import run_spec
 from harness.dem.store import load_results

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from executor_cases import REPO, short_sweep
 from harness.dem.executors import ExecutorOptions, executor_options
 from harness.dem.sweep import load_sweep

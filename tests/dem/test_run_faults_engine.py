@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from harness.dem.engine import Engine
 from harness.dem.runner import Plan, fill_problem, health_problem, run_spec
 from harness.dem.spec import load_spec

@@ -95,7 +95,7 @@ def test_finished_run_is_not_redone(tmp_path):
     assert res.stat().st_mtime_ns == m0
     assert len(st["segments"]) == 1
     # another spec under the same name is refused, naming the field
-    from continuum.errors import InputError
+    from continuum.tools.errors import InputError
     with pytest.raises(InputError, match="name"):
         run_spec({"end_step": 1750}, tmp_path, name="a", renderer=rdr, progress=False)
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from harness.dem import rayleigh as ts
 from harness.dem.spec import Spec
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from harness.dem import dump
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from harness.dem.store import (ResultsWriter, RunDir, RunLocked, check_name, is_run_folder,
                                load_results)
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from harness.dem.store import RunDir, load_results
 from harness.dem.sweep import load_sweep, run_name, set_dotted
 

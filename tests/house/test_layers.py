@@ -111,7 +111,7 @@ def test_no_import_cycles():
 def test_the_checker_sees_a_violation(tmp_path):
     """The reader resolves function-level and relative imports (so the test above can fail)."""
     deps = imports_of(REPO / "harness" / "report" / "compare.py")
-    assert "harness.tracks.from_dem" in deps and "continuum.io" in deps
+    assert "harness.tracks.from_dem" in deps and "continuum.tools.io" in deps
     assert layer("harness.cli.tracks") > layer("harness.report.compare")
     deps_c = imports_of(REPO / "continuum" / "response.py")
     assert "continuum.bdf" in deps_c and "continuum.params" in deps_c
@@ -139,3 +139,33 @@ def test_nothing_but_the_run_reader_and_the_store_opens_spec_or_status():
                 if lits & names:
                     bad.append(f"{mod}:{node.lineno}")
     assert not bad, f"read spec.toml/status.json outside harness.run: {bad}"
+
+
+def test_no_module_imports_another_modules_private_names():
+    """``from X import _name`` across project modules is a hidden coupling: a name used
+    elsewhere is public and named so (dunder names and the compiled-kernel module aside)."""
+    bad = []
+    for p in sorted(p for pkg in ("harness", "continuum") for p in (REPO / pkg).rglob("*.py")):
+        for node in ast.walk(ast.parse(p.read_text(), str(p))):
+            if not isinstance(node, ast.ImportFrom):
+                continue
+            mod = node.module or ""
+            if not (node.level or mod.split(".")[0] in ("harness", "continuum")):
+                continue
+            if mod.endswith("_aot_kernels"):
+                continue
+            for a in node.names:
+                if a.name.startswith("_") and not a.name.startswith("__"):
+                    bad.append(f"{module_name(p)}:{node.lineno} imports {mod}.{a.name}")
+    assert not bad, "private names imported across modules:\n" + "\n".join(bad)
+
+
+def test_one_gravity():
+    """g is defined once (continuum.params.G); no other module writes 9.81 as a number."""
+    bad = []
+    for p in sorted(p for pkg in ("harness", "continuum") for p in (REPO / pkg).rglob("*.py")):
+        for node in ast.walk(ast.parse(p.read_text(), str(p))):
+            if isinstance(node, ast.Constant) and isinstance(node.value, float) \
+                    and abs(node.value - 9.81) < 1e-12 and module_name(p) != "continuum.params":
+                bad.append(f"{module_name(p)}:{node.lineno}")
+    assert not bad, f"9.81 written outside continuum.params: {bad}"

@@ -94,8 +94,8 @@ def test_coverage_with_collective_time_correlated_noise():
         # the drum demo's interval: grains resampled with replacement, the mean refitted
         idx = rng.integers(0, n_grain, size=(n_boot, n_grain))
         W = np.stack([np.bincount(i, minlength=n_grain) for i in idx], axis=1) / n_grain
-        from harness.measure.top_layer import _design, _lag_ratio
-        X = _design(T6, list(LAW.f) + second_order(LAW.f, 90.0, 0.75 / 6.0))
+        from harness.measure.top_layer import design_matrix, _lag_ratio
+        X = design_matrix(T6, list(LAW.f) + second_order(LAW.f, 90.0, 0.75 / 6.0))
         lag_g = _lag_ratio(np.linalg.pinv(X) @ (ug @ W), LAW)[0]            # (nf, n_boot)
         for k, r in enumerate(rows):
             g = r["phase_lag_rad"] + (lag_g[k] - r["phase_lag_rad"] + np.pi) % (2 * np.pi) - np.pi

@@ -113,7 +113,7 @@ def _grain_phase_floor(tracks, f, A_P, phi_P, sigma_u):
     U = A_P * 2 * np.pi * f * np.sinc(f / tracks.fps)
     psi = phi_P + np.pi / 2
     a, b = U * math.cos(psi), -U * math.sin(psi)
-    X = P._design(tk, [f])
+    X = P.design_matrix(tk, [f])
     C = sigma_u**2 * np.linalg.inv(X.T @ (X * nk[:, None]))
     g = np.array([b / U**2, -a / U**2, 0])
     gA = np.array([a / U, b / U, 0]) / (U / A_P)

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 
 from harness.report.layer_compare import (ROW_KEYS, add_campaign, independence, lag_at_tau,
                                             spec_change, write_matched_tau)

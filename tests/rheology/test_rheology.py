@@ -29,7 +29,7 @@ def test_fit_recovers_a_known_law_from_noisy_points():
 
 
 def test_fit_refuses_too_few_points():
-    from continuum.errors import InputError
+    from continuum.tools.errors import InputError
     with pytest.raises(InputError, match="points"):
         rheology.fit_mu_I([0.1, 0.2], [0.5, 0.55])
 

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from harness.run import FLOW_STATE_FILE, Run, default_seed, phase_reference_time
 
 

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from harness.tracks import camera as C
 
 R = 1e-3          # grain radius [m]; 0.05 mm/px -> 20 px radius

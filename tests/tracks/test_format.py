@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from harness.tracks import format as T
 
 

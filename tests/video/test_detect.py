@@ -141,7 +141,7 @@ def test_pixel_locking_bound(frames):
 
 
 def test_bad_parameters():
-    from continuum.errors import InputError
+    from continuum.tools.errors import InputError
     with pytest.raises(InputError, match="diameter"):
         detect.Locator(10)
     with pytest.raises(InputError, match="percentile"):
@@ -301,7 +301,7 @@ def test_centroid_offset_closed_form_and_default():
     L = detect.Locator(9)
     assert L.centroid_offset == 0.5 and detect.Locator(9, quantize=True).centroid_offset == 0
     assert L._offset(raw, bp, 51.0) == pytest.approx(0.1)              # 0.5 * 51 / 255
-    from continuum.errors import InputError
+    from continuum.tools.errors import InputError
     with pytest.raises(InputError, match="centroid_offset"):
         detect.Locator(9, centroid_offset=-1)
 

@@ -94,7 +94,7 @@ def test_gap_longer_than_allowed_is_reported(occluded):
 
 
 def test_stitch_bad_input():
-    from continuum.errors import InputError
+    from continuum.tools.errors import InputError
     df = pd.DataFrame(dict(frame=[0, 1], x=[0.0, 1.0], y=[0.0, 0.0], particle=[0, 0]))
     with pytest.raises(InputError, match="max_gap"):
         stitch(df, 0, 5.0)

@@ -9,7 +9,7 @@ import hashlib
 import numpy as np
 import pytest
 
-from continuum.errors import InputError
+from continuum.tools.errors import InputError
 from harness.video.readers import open_video, unpack12, LUMA
 from harness.video.score import match_frame
 
@@ -238,7 +238,7 @@ def test_mp4_two_decoders_agree_and_seek_exactly(tmp_path, shape, pix, opts):
 
 
 def test_pyav_bad_input(tmp_path):
-    from continuum.errors import InputError
+    from continuum.tools.errors import InputError
     from harness.video.readers import open_video
     bad = tmp_path / "x.mp4"
     bad.write_bytes(b"not a movie")
