@@ -1,0 +1,85 @@
+"""continuum.drum_axial against closed forms: the axisymmetric Bessel solution (uniform eta,
+rho_b, no base flow), its second-order convergence, invariance under a solid-body rotation,
+the quasi-static limit, Galerkin consistency of the assembled operators."""
+import math
+
+import numpy as np
+import pytest
+
+from continuum.drum_axial import (assemble, bessel_reference, half_disc_mesh, lag,
+                                  solve_axial)
+from continuum.tools.errors import InputError
+
+R, RHO, ETA, OMEGA = 0.05, 1500.0, 5.0, 2 * math.pi * 2.0    # penetration sqrt(2 eta/rho w) 23 mm
+
+
+def _err(n, u=None, grading=1.0):
+    m = half_disc_mesh(R, n, 4 * n, surface_grading=grading)
+    if u == "rotation":
+        c = m.centroids
+        u = np.column_stack([-1.13 * c[:, 1], 1.13 * c[:, 0]])
+    w = solve_axial(m, OMEGA, ETA, RHO, u=u)
+    ref = bessel_reference(np.hypot(*m.points.T), R, OMEGA, ETA, RHO)
+    return m, w, ref, float(np.max(np.abs(w - ref)))
+
+
+def test_mesh_covers_the_half_disc():
+    m = half_disc_mesh(R, 12, 48)
+    d = m.points[m.triangles[:, 1:]] - m.points[m.triangles[:, :1]]          # (T, 2, 2)
+    area = 0.5 * np.abs(d[:, 0, 0] * d[:, 1, 1] - d[:, 0, 1] * d[:, 1, 0])
+    # the inscribed polygon's area: n/2 R^2 sin(pi/n) over the half circle of n = 48 chords
+    assert area.sum() == pytest.approx(0.5 * 48 * R * R * math.sin(math.pi / 48), rel=1e-12)
+    assert np.all(m.points[:, 1] <= 1e-15) and np.allclose(np.hypot(*m.points[m.wall].T), R)
+    assert len(m.surface) == 2 * 12 + 1
+
+
+def test_against_the_bessel_closed_form_with_second_order_convergence():
+    errs = [_err(n)[3] for n in (8, 16, 32)]
+    assert errs[-1] < 1e-3                                    # |w| ~ 0.5 at the centre
+    orders = [math.log2(a / b) for a, b in zip(errs, errs[1:])]
+    assert all(1.7 < p < 2.3 for p in orders), orders
+
+
+def test_the_lag_at_the_centre_matches_the_closed_form():
+    m, w, ref, _ = _err(32)
+    i = int(np.argmin(np.hypot(*m.points.T)))
+    assert lag(w[i]) == pytest.approx(lag(ref[i]), abs=2e-3)
+    assert lag(ref[i]) > 1.0                                  # a strongly lagging centre here
+
+
+def test_solid_body_rotation_changes_nothing_for_an_axisymmetric_field():
+    e_plain = _err(32)[3]
+    e_rot = _err(32, u="rotation")[3]
+    assert e_rot == pytest.approx(e_plain, rel=0.02)
+
+
+def test_quasi_static_and_slip_limits():
+    m = half_disc_mesh(R, 10, 40)
+    w = solve_axial(m, 0.0, ETA, RHO, W=0.3 + 0.1j)
+    assert np.allclose(w, 0.3 + 0.1j, atol=1e-12)              # omega = 0: the grains follow
+    w = solve_axial(m, OMEGA, ETA, RHO, slip=0.5)
+    ref = 0.5 * bessel_reference(np.hypot(*m.points.T), R, OMEGA, ETA, RHO)
+    assert np.max(np.abs(w - ref)) < 0.5 * _err(10)[3] + 1e-12
+
+
+def test_operators_are_consistent():
+    """Stiffness annihilates constants, the mass integrates to rho_b |Omega|, and the advection
+    of a linear field by a constant u is rho_b u . grad f integrated."""
+    m = half_disc_mesh(R, 6, 24)
+    K, M, A = assemble(m, ETA, RHO, u=np.tile([0.2, -0.1], (len(m.triangles), 1)))
+    one = np.ones(len(m.points))
+    assert np.max(np.abs(K @ one)) < 1e-9
+    area = 0.5 * 24 * R * R * math.sin(math.pi / 24)
+    assert one @ M @ one == pytest.approx(RHO * area, rel=1e-12)
+    f = 3.0 * m.points[:, 0] + 2.0 * m.points[:, 1]
+    assert one @ A @ f == pytest.approx(RHO * area * (0.2 * 3.0 - 0.1 * 2.0), rel=1e-12)
+
+
+def test_bad_fields_are_named():
+    m = half_disc_mesh(R, 4, 16)
+    with pytest.raises(InputError, match="eta"):
+        solve_axial(m, OMEGA, np.full(len(m.triangles) - 1, ETA), RHO)
+    with pytest.raises(InputError, match="eta"):
+        solve_axial(m, OMEGA, -1.0, RHO)
+    with pytest.raises(InputError, match="mesh"):
+        half_disc_mesh(R, 1, 16)
