@@ -170,3 +170,124 @@ def bessel_reference(r, R: float, omega: float, eta: float, rho: float, W: compl
     from scipy.special import jv
     kappa = np.sqrt(-1j * omega * rho / eta)
     return W * jv(0, kappa * np.asarray(r)) / jv(0, kappa * R)
+
+
+# --- the drum's base state, from the one file the harness writes ---------------------------------
+BASE_FILE_KEYS = ("y", "z", "u_y", "u_z", "phi", "zeta", "e_downhill", "e_normal", "offset",
+                  "R", "d", "rho_p", "theta")
+
+
+@dataclass(frozen=True)
+class BaseState:
+    """The drum's steady cross-section on a grid (``drum_base.npz``, written by the harness
+    from a run's coarse-grained dumps): y, z [m] (drum axis at 0, gravity -z), the mean in-plane
+    velocity u_y, u_z [m/s] and solid fraction phi on (y, z), the depth zeta [m] below the
+    measured surface line, its downhill and upward unit vectors in (y, z), its distance
+    ``offset`` [m] above the axis, the drum radius R, the grain d, rho_p and the angle theta."""
+    y: np.ndarray
+    z: np.ndarray
+    u_y: np.ndarray
+    u_z: np.ndarray
+    phi: np.ndarray
+    zeta: np.ndarray
+    e_downhill: np.ndarray
+    e_normal: np.ndarray
+    offset: float
+    R: float
+    d: float
+    rho_p: float
+    theta: float
+
+    @classmethod
+    def load(cls, path) -> "BaseState":
+        from pathlib import Path
+        p = Path(path)
+        try:
+            f = np.load(p)
+        except (OSError, ValueError, EOFError) as exc:
+            raise InputError("base state", str(p), "a drum_base.npz the harness wrote", str(exc)) from None
+        missing = [k for k in BASE_FILE_KEYS if k not in f]
+        if missing:
+            raise InputError("base state", str(p), f"arrays {', '.join(BASE_FILE_KEYS)}",
+                             f"missing {', '.join(missing)}")
+        kw = {k: np.asarray(f[k], float) for k in BASE_FILE_KEYS}
+        for k in ("offset", "R", "d", "rho_p", "theta"):
+            kw[k] = float(kw[k])
+        return cls(**kw)
+
+    def shear_rate(self) -> np.ndarray:
+        """|gamma_dot| = sqrt(2 D:D) of the in-plane mean flow (centred differences)."""
+        h = float(self.y[1] - self.y[0])
+        uy, uz = np.nan_to_num(self.u_y), np.nan_to_num(self.u_z)
+        dyy, dyz = np.gradient(uy, h, axis=0), np.gradient(uy, h, axis=1)
+        dzy, dzz = np.gradient(uz, h, axis=0), np.gradient(uz, h, axis=1)
+        return np.sqrt(2.0 * (dyy ** 2 + dzz ** 2 + 0.5 * (dyz + dzy) ** 2))
+
+    def pressure(self, g: float) -> np.ndarray:
+        """The layer's lithostatic pressure phi rho_p g cos(theta) zeta below the surface line
+        (0 above it): the 1D layer's P, taken along the local normal."""
+        return np.where(self.zeta > 0, self.phi * self.rho_p * g * math.cos(self.theta) * self.zeta, 0.0)
+
+
+def local_viscosity(base: BaseState, mu_s: float, mu_2: float, I0: float, *, g: float | None = None,
+                    eta_max: float = 1e4, eta_min: float = 1e-2, phi_min: float = 0.05) -> np.ndarray:
+    """The ``local`` closure: eta = mu(I) P / |gamma_dot| of the base state, I = |gamma_dot| d /
+    sqrt(P / rho_p); capped at ``eta_max`` where the base barely shears (the bed: rigid to that
+    cap) and floored at ``eta_min`` where there is no material (phi < ``phi_min``, above the
+    surface) so that no empty cell acts as a lid."""
+    from .params import G
+    gd = base.shear_rate()
+    P = base.pressure(G if g is None else g)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        I = np.where(P > 0, gd * base.d / np.sqrt(np.maximum(P, 1e-300) / base.rho_p), 0.0)
+        mu = mu_s + (mu_2 - mu_s) * I / (I + I0)
+        eta = np.where(gd > 0, mu * P / gd, np.inf)
+    eta = np.minimum(np.where(np.isfinite(eta), eta, eta_max), eta_max)
+    eta = np.where(base.phi > phi_min, eta, eta_min)
+    return np.maximum(eta, eta_min)
+
+
+def fields_on_mesh(base: BaseState, mesh: Mesh, eta_grid: np.ndarray, phi_floor: float = 0.02):
+    """(eta, rho_b, u) per triangle of a half-disc mesh whose free surface z' = 0 is the
+    measured surface line (the mesh frame: y' downhill along it, z' up; the half-disc centred
+    ``offset`` below it, on the axis' foot: a surface 1-2 mm off the axis moves the wall by
+    as much at the chord's ends)."""
+    from scipy.interpolate import RegularGridInterpolator as RGI
+    c = mesh.centroids
+    lab = c[:, :1] * base.e_downhill[None, :] + (c[:, 1:2] + base.offset) * base.e_normal[None, :]
+
+    def at(F, fill):
+        return RGI((base.y, base.z), F, bounds_error=False, fill_value=fill)(lab)
+
+    eta = np.maximum(at(eta_grid, float(np.max(eta_grid))), float(np.min(eta_grid)))
+    phi = np.clip(at(base.phi, float(np.nanmax(base.phi))), phi_floor, 1.0)
+    uy, uz = at(np.nan_to_num(base.u_y), 0.0), at(np.nan_to_num(base.u_z), 0.0)
+    u = np.column_stack([uy * base.e_downhill[0] + uz * base.e_downhill[1],
+                         uy * base.e_normal[0] + uz * base.e_normal[1]])
+    return eta, phi * base.rho_p, u
+
+
+def top_layer_response(mesh: Mesh, w: np.ndarray, d: float, top_depth: float = 1.0,
+                       chord: float = 0.3) -> complex:
+    """Mean of w over the triangles within ``top_depth`` d of the surface over the central
+    chord |y'| <= ``chord`` R (the DEM analysis' top layer: central 60 % of the chord)."""
+    c = mesh.centroids
+    top = (c[:, 1] >= -top_depth * d) & (np.abs(c[:, 0]) <= chord * mesh.R)
+    if not top.any():
+        raise InputError("top layer", f"{top_depth} d", "a depth the mesh resolves")
+    return complex(np.mean(w[mesh.triangles[top]]))
+
+
+def drum_response(base: BaseState, freqs, eta_grid: np.ndarray, *, W: complex = 1.0,
+                  advection: bool = True, n_r: int = 40, n_theta: int = 240,
+                  grading: float = 2.0) -> list[dict]:
+    """The top layer's lag and amplitude ratio behind the drum per frequency [Hz]."""
+    mesh = half_disc_mesh(base.R, n_r, n_theta, surface_grading=grading)
+    eta, rho, u = fields_on_mesh(base, mesh, eta_grid)
+    out = []
+    for f in freqs:
+        w = solve_axial(mesh, 2.0 * math.pi * float(f), eta, rho, u=u if advection else None, W=W)
+        m = top_layer_response(mesh, w, base.d)
+        out.append({"f": float(f), "phase_lag_rad": float(lag(m, W)),
+                    "amplitude_ratio": float(abs(m / W))})
+    return out

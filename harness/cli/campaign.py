@@ -8,6 +8,8 @@ harness.campaign.drum.
     drumrheo axial-modes RUN_DIR... --out DIR [--length-summary FILE] [--stride N] [--json]
                                                               (harness.campaign.axial_modes)
     drumrheo antithetic RUN_PLUS RUN_MINUS --out DIR [--json]  (harness.campaign.antithetic)
+    drumrheo drum-continuum RUN_DIR --material FILE --summary SUMMARY.json --out DIR
+                                                 (harness.campaign.drum_continuum)
     drumrheo drum-levers LABEL=SUMMARY.json... --out DIR [--pair ANTITHETIC.json ...]
                          [--omega W] [--d D] [--stem NAME]      (harness.campaign.levers)
 """
@@ -74,6 +76,18 @@ def register(subparsers, bench_subparsers) -> None:
                    help="where the cached top-layer series go (default OUT/tracks)")
     b.add_argument("--json", action="store_true", help="one JSON object per frequency")
     b.set_defaults(func=cmd_antithetic)
+
+    c = subparsers.add_parser("drum-continuum", help="a drum run -> its own continuum (the axial "
+                                                     "response on the cross-section) beside the DEM")
+    c.add_argument("run", metavar="RUN_DIR", help="a finished drum run")
+    c.add_argument("--material", required=True, type=Path, metavar="FILE",
+                   help="the material TOML whose mu(I) is the local closure")
+    c.add_argument("--summary", required=True, type=Path, metavar="SUMMARY.json",
+                   help="the run's drum-campaign summary (its top-layer rows and 1D continuum)")
+    c.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
+    c.add_argument("--stride", type=int, default=20, help="every N-th dump for the base state")
+    c.add_argument("--json", action="store_true", help="one JSON object per frequency")
+    c.set_defaults(func=cmd_drum_continuum)
 
     v = subparsers.add_parser("drum-levers", help="drum-campaign summaries -> every precision "
                                                   "lever: CPU-minutes against half-width")
@@ -231,4 +245,31 @@ def cmd_drum_levers(args) -> int:
         print(f"  frontier: {p['summary']}/{p['run']} {p['window']} {1e3 * p['slab_length']:.0f} mm "
               f"{p['cpu_min']:.1f} CPU-min largest half-width {p['max_half_width_rad']:.3f}")
     print(f"  figure: {out['png']}")
+    return 0
+
+
+def cmd_drum_continuum(args) -> int:
+    from continuum.tools.errors import InputError, check_range
+    from harness.campaign.drum_continuum import drum_continuum
+    check_range("--stride", args.stride, 1, 10 ** 6, lo_open=False)
+    if not (Path(args.run) / "status.json").is_file():
+        raise InputError("RUN_DIR", str(args.run), "a run folder (with status.json)")
+    for opt, f in (("--material", args.material), ("--summary", args.summary)):
+        if not Path(f).is_file():
+            raise InputError(opt, str(f), "an existing file")
+    from continuum.material import load_material
+    load_material(args.material)                          # validated before any work
+    doc = drum_continuum(args.run, args.material, args.summary, args.out, stride=args.stride)
+    if args.json:
+        from harness.cli import emit_json
+        for r in doc["rows"]:
+            emit_json(r)
+        return 0
+    print(f"drum continuum ({doc['closure']}): {doc['figure']}")
+    for r in doc["rows"]:
+        print(f"  f={r['f']:g} Hz tau={r['tau']:.3f} DEM {r['phase_lag_dem_rad']:.3f} "
+              f"[{r['ci_low']:.3f}, {r['ci_high']:.3f}] 1D layer {r['phase_lag_layer_rad']:.3f} "
+              f"drum local {r['phase_lag_drum_local_rad']:.3f} (no advection "
+              f"{r['phase_lag_drum_local_no_advection_rad']:.3f}, cap/10 "
+              f"{r['phase_lag_drum_local_cap_low_rad']:.3f})")
     return 0

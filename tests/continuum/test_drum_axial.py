@@ -83,3 +83,55 @@ def test_bad_fields_are_named():
         solve_axial(m, OMEGA, -1.0, RHO)
     with pytest.raises(InputError, match="mesh"):
         half_disc_mesh(R, 1, 16)
+
+
+def _uniform_base(tmp_path, eta_like=False):
+    """A hand-made base state: a grid over the drum, phi 0.6 below the surface line z = 0 (the
+    axis on it), no flow; written with exactly the keys the harness writes."""
+    from continuum.drum_axial import BASE_FILE_KEYS
+    g = np.linspace(-R, R, 101)
+    Y, Z = np.meshgrid(g, g, indexing="ij")
+    arr = {"y": g, "z": g, "u_y": np.zeros_like(Y), "u_z": np.zeros_like(Y),
+           "phi": np.where(Z <= 0, 0.6, 0.0), "zeta": -Z, "e_downhill": np.array([1.0, 0.0]),
+           "e_normal": np.array([0.0, 1.0]), "offset": 0.0, "R": R, "d": 0.002, "rho_p": 2500.0,
+           "theta": 0.4}
+    assert set(arr) == set(BASE_FILE_KEYS)
+    p = tmp_path / "drum_base.npz"
+    np.savez(p, **arr)
+    return p
+
+
+def test_base_state_file_and_the_local_closure(tmp_path):
+    from continuum.drum_axial import BaseState, local_viscosity
+    base = BaseState.load(_uniform_base(tmp_path))
+    # a simple shear u_y = G z in the layer: |gamma_dot| = G; eta = mu(I) P / G by hand
+    Gs = 10.0
+    Y, Z = np.meshgrid(base.y, base.z, indexing="ij")
+    base = BaseState(**{**base.__dict__, "u_y": Gs * Z})
+    eta = local_viscosity(base, 0.3, 0.7, 0.6, g=9.81, eta_max=1e6)
+    i, j = 50, 30                                          # zeta = 0.02 m below the line
+    P = 0.6 * 2500.0 * 9.81 * math.cos(0.4) * base.zeta[i, j]
+    I = Gs * 0.002 / math.sqrt(P / 2500.0)
+    assert eta[i, j] == pytest.approx((0.3 + 0.4 * I / (I + 0.6)) * P / Gs, rel=1e-9)
+    assert np.all(eta[:, base.z > 0] == 1e-2)               # no material: the floor, not a lid
+    (tmp_path / "bad.npz").write_bytes(b"")
+    with pytest.raises(InputError, match="base state"):
+        BaseState.load(tmp_path / "bad.npz")
+    np.savez(tmp_path / "short.npz", y=base.y)
+    with pytest.raises(InputError, match="missing"):
+        BaseState.load(tmp_path / "short.npz")
+
+
+def test_drum_response_on_a_uniform_base_is_the_bessel_average(tmp_path):
+    """Uniform eta over the filled half: the top layer's mean response is the closed form's
+    mean over the same triangles."""
+    from continuum.drum_axial import BaseState, drum_response, top_layer_response
+    base = BaseState.load(_uniform_base(tmp_path))
+    eta = np.full((base.y.size, base.z.size), ETA)
+    got = drum_response(base, [2.0], eta, n_r=32, n_theta=128, grading=1.0)[0]
+    m = half_disc_mesh(R, 32, 128)
+    rho_b = 0.6 * 2500.0
+    ref = bessel_reference(np.hypot(*m.points.T), R, OMEGA, ETA, rho_b)
+    want = top_layer_response(m, ref, 0.002)
+    assert got["phase_lag_rad"] == pytest.approx(lag(want), abs=3e-3)
+    assert got["amplitude_ratio"] == pytest.approx(abs(want), rel=3e-3)
