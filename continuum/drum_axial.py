@@ -142,7 +142,6 @@ def assemble(mesh: Mesh, eta, rho, u=None):
 def solve_axial(mesh: Mesh, omega: float, eta, rho, u=None, W: complex = 1.0,
                 slip: float = 1.0) -> np.ndarray:
     """Nodal complex amplitudes w of the axial velocity for the drum's W e^{i omega t}."""
-    import scipy.sparse as sp
     from scipy.sparse.linalg import spsolve
     check_range("omega", omega, 0.0, 1e5, lo_open=False, unit="rad/s")
     check_range("slip", slip, 0.0, 1.0, lo_open=False)

@@ -15,7 +15,6 @@ CAMPAIGNS = Path(__file__).resolve().parents[2] / "dem_inputs" / "campaigns"
 def _solid_body_run(path):
     """A finished drum run of grains in solid-body rotation below a tilted line (the drum-flow
     tests' field, test_drum_flow._Drum), written through the store as a run is."""
-    import math
     from harness.dem.store import ResultsWriter, RunDir
     from test_drum_flow import _Drum, _lattice, _sbr
     forcing = [[0.002, 1.0, 0.0], [0.001, 3.0, 1.0]]
