@@ -152,7 +152,7 @@ print(json.dumps({"import_ms": 1e3 * (w1 - w0), "import_cpu_ms": 1e3 * (c1 - c0)
                   "warm_curve_ms": 1e3 * float(np.median(warm)),
                   "warm_curve_cpu_ms": 1e3 * float(np.median(warm_cpu)),
                   "max_err_rad": float(np.max(np.abs(np.asarray(lag) - linear.phase_lag(taus)))),
-                  "aot_used": P._kernels()[0] is not P._step_k, "numba_in_process": "numba" in sys.modules}))
+                  "aot_used": P.periodic_kernels()[0] is not P._step_k, "numba_in_process": "numba" in sys.modules}))
 """
 
 
@@ -162,7 +162,7 @@ _COLD_SCRIPT_TD = _COLD_SCRIPT.replace("from continuum import periodic as P", "f
         r = P.solve_periodic(23.0, 0.38, 0.60, float(tau), 1e-3, nt=8, grid=g, guess=guess)
         guess = r.v; lag.append(r.phase_lag_rad)
     return lag""", """    return [solve_response(L, BaseOscillation(L.freq(float(t)), ratio=1e-3)).phase_lag_rad for t in taus]""").replace(
-    '"aot_used": P._kernels()[0] is not P._step_k', '"aot_used": __import__("continuum.bdf").bdf._kernels()[0] is not __import__("continuum.bdf").bdf._period_k')
+    '"aot_used": P.periodic_kernels()[0] is not P._step_k', '"aot_used": __import__("continuum.bdf").bdf._kernels()[0] is not __import__("continuum.bdf").bdf._period_k')
 
 
 def cold_start(quick=False, log=print):

@@ -15,7 +15,7 @@ Even orders (2f, f_i +- f_j) cancel exactly in d.
 
 Reported per forced frequency: delta_phi of u_+ (against its law), of u_- (against its own,
 the reversed law), and of d (against the + law), each with the shared analysis's interval
-(``layer_phase.fit_response``: noise floor, band noise, moving-block bootstrap; these see the
+(``top_layer.fit_response``: noise floor, band noise, moving-block bootstrap; these see the
 noise that d has, whatever its correlation structure), and the gain at equal CPU
 g = (mean half-width of u_+ and u_-) / sqrt 2 / (half-width of d) (g > 1: the pair beats two
 independent runs). rho(t): the correlation of the two residuals (forced and second-order parts

@@ -1,6 +1,6 @@
 """Independent realizations of one state point: the spread one record's interval cannot see.
 
-A run's 95 % interval (``layer_phase.fit_response``: noise floor at unforced probes, the
+A run's 95 % interval (``top_layer.fit_response``: noise floor at unforced probes, the
 residual's band spectrum, a moving-block bootstrap over time) sees the noise inside its record.
 It cannot see what changes from one realization to the next over times longer than the record
 (a slow collective mode, a drift of the flow state), nor the error of its own noise estimate

@@ -288,7 +288,7 @@ def _engine_phase(per_run: list[list[dict]]) -> dict:
 
 def top_layer_lags(run_a, run_b, skip: float = 1.0) -> dict:
     """The layer's delta_phi and amplitude ratio per component through the oscillated
-    layer's own analysis (``layer_phase.top_layer_rows``: the switch-on's first ``skip`` s
+    layer's own analysis (``top_layer.top_layer_rows``: the switch-on's first ``skip`` s
     left out, 95 % intervals that see the collective noise), one run per engine, as
     ``agree`` entries keyed ``dphi_top_layer_<f>Hz`` / ``ratio_top_layer_<f>Hz``. Empty
     with a reason when the record after ``skip`` holds less than one period of the lowest

@@ -17,7 +17,7 @@ Cross-section (:func:`cross_section`, :func:`plot_cross_section`)
 Depth profiles (:func:`profiles`, :func:`plot_profiles`)
     At s = 0 and s = +-R/4 (boxes |s - s_k| <= R/8): coarse-grained in zeta (kernel d/2, grid
     d/4) per dump: the time-mean downhill velocity u_dh(zeta) and phi(zeta); u_x(zeta, t) fitted
-    per depth at the forced frequencies (``layer_phase.fit_response``: the same fit, noise-floor
+    per depth at the forced frequencies (``top_layer.fit_response``: the same fit, noise-floor
     and moving-block intervals as the inclined layer) -> amplitude ratio V/V_D and phase lag
     delta_phi = phi_D - phi_P (grains lagging the drum positive, wrapped to [-pi/2, 3 pi/2)).
     The layer model: free surface zeta_0 = the depth where phi reaches half its bulk value (the

@@ -6,7 +6,7 @@ u_dh(zeta), phi(zeta), the per-depth u_x amplitude ratio and phase lag per force
 the Bagnold and linear fits of u_dh, the material's Bagnold u_top, the linear continuum's
 oscillation profiles at the fitted (H, U) and the (H, U) fitted to the phase profile.
 :func:`plot_profiles` draws them (phase lags with the interval that sees the collective noise:
-``layer_phase.fit_response``'s wider of noise floor and moving-block bootstrap).
+``top_layer.fit_response``'s wider of noise floor and moving-block bootstrap).
 """
 from __future__ import annotations
 

@@ -38,7 +38,7 @@ def test_aot_kernels_equal_jit_and_numpy_twin():
     di = di + 6.0
     assert np.max(np.abs(mod.tri_c(lo, di, up, rhs) - tri_c(lo, di, up, rhs))) < 1e-13
     # and the solver uses them
-    assert P._kernels()[0] is mod.step_k
+    assert P.periodic_kernels()[0] is mod.step_k
 
 
 def test_stale_or_disabled_build_is_not_used(monkeypatch):
