@@ -63,7 +63,6 @@ def test_a_rigidly_rotating_drum_follows_its_wall(tmp_path):
 def test_the_committed_readme_block_is_its_json():
     from harness.campaign import drum_continuum as dc
     d = CAMPAIGNS / "drum-continuum"
-    doc = json.loads(next(d.glob("drum_continuum_*.json")).read_text(encoding="utf-8"))
     text = (d / "README.md").read_text(encoding="utf-8")
     a, b = text.index(dc.BLOCK_START), text.index(dc.BLOCK_END) + len(dc.BLOCK_END)
-    assert text[a:b] == dc.readme_block(doc)
+    assert text[a:b] == dc.readme_block(dc.collect(d))
