@@ -62,30 +62,15 @@ def register(subparsers, bench_subparsers) -> None:
     p.set_defaults(func=cmd_rheology)
 
 
+def _options(args):
+    from harness.rheology.material_fit import CoarseOptions
+    return CoarseOptions(args.kernel, args.width, args.blocks, args.skip, args.bulk_base,
+                         args.bulk_surface).check()
+
+
 def _profiles(run: Path, args):
-    from continuum.tools.errors import InputError
-    from harness.measure import coarse
-    if not (run / "results.h5").is_file() and not str(run).endswith(".h5"):
-        raise InputError("RUN_DIR", str(run), "a finished run folder (with results.h5)")
-    if args.width <= 0:
-        raise InputError("--width", args.width, "width > 0 [grain diameters]")
-    if args.blocks is not None and args.blocks < 3:
-        raise InputError("--blocks", args.blocks, "an integer >= 3")
-    for opt, v in (("--bulk-base", args.bulk_base), ("--bulk-surface", args.bulk_surface)):
-        if not (math.isfinite(v) and v >= 0):
-            raise InputError(opt, v, "a distance >= 0 [grain diameters]")
-    from harness.run import Run
-    d = float(max(Run(run).scene.get("grains", {}).get("diameters", [0.002])))
-    kern = coarse.make_kernel(args.kernel, args.width * d)
-    p = coarse.compute_layer_profiles(run, kern, n_blocks=args.blocks, skip=args.skip,
-                                      progress=not getattr(args, "json", False),
-                                      bulk_base=args.bulk_base, bulk_surface=args.bulk_surface)
-    if not coarse.bulk_mask(p).any():     # its surface is known only now
-        raise InputError("--bulk-base/--bulk-surface",
-                         f"{args.bulk_base:g} d / {args.bulk_surface:g} d",
-                         f"a bulk inside {run} (its surface is "
-                         f"{p.info['z_surface'] / p.d:.1f} d above the base)")
-    return p
+    from harness.rheology.material_fit import layer_profiles
+    return layer_profiles(run, _options(args), progress=not getattr(args, "json", False))
 
 
 def cmd_profiles(args) -> int:
@@ -122,78 +107,15 @@ def _print_summary(s: dict) -> None:
 
 
 def cmd_rheology(args) -> int:
-    from harness.measure import coarse
-    from harness.rheology import fit as rheology
     from harness.cli import emit_json
-    from continuum.tools.errors import InputError
-    from continuum.tools.io import write_json
-    profs, sums, left = [], [], []
-    for run in args.runs:
-        p = _profiles(run, args)
-        s = coarse.summary(p)
-        sums.append(s)
-        if s["steady"] or args.include_unsteady:
-            profs.append(p)
-        else:
-            left.append({"run_dir": str(run), "why": s["steady_test"]["decision"]})
-        if not args.json:
-            print(f"{run}: theta {s['theta_deg']:.2f} deg, I_bulk {s['I_bulk']:.4f}, mu "
-                  f"{s['stress_ratio_bulk']:.4f}: {s['steady_test']['decision']}",
-                  file=sys.stderr)
-    if not profs:
-        raise InputError("RUN_DIR", " ".join(map(str, args.runs)),
-                         "at least one run that passes the steady test (or --include-unsteady)")
-    law = rheology.fit_law(profs, n_boot=args.n_boot, progress=not args.json)
-    half = None
-    if all(p.n_blocks >= 4 for p in profs):     # what half the record would have given
-        half = rheology.fit_law(profs, n_boot=min(args.n_boot, 200),
-                                blocks=slice(0, profs[0].n_blocks // 2))
-    bag = [rheology.bagnold_check(p, law) for p in profs]
-    var = []
-    if args.variants:
-        by_theta = {round(s["theta_deg"], 3): s for s in sums}
-        vs = {}
-        for v in args.variants:
-            vs[str(v)] = coarse.summary(_profiles(v, args))
-        for name, s in vs.items():
-            ref = by_theta.get(round(s["theta_deg"], 3))
-            if ref is None:
-                raise InputError("--variants", name, "a run at the angle of a fitted run")
-            var += rheology.independence(ref, {name: s})
-    for r in var:
-        r["law_check"] = rheology.law_band_check(law, vs[r["variant"]])
-    stiff = _stiffness_series(sums, args.variants, vs if args.variants else {})
-    d, rho_p = profs[0].d, profs[0].rho_p
-    cmd = "drumrheo " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    extra = {"left_out_unsteady": left, "n_boot": law["n_boot"]}
-    doc = rheology.material_document(law, d, rho_p, args.name or args.out.stem,
-                                     rheology.provenance(profs, cmd, extra))
-    rheology.write_material(args.out, doc)
-    out = {"mu_s": law["mu_s"], "mu_2": law["mu_2"], "I0": law["I0"],
-           "mu_s_ci": law["mu_s_ci"], "mu_2_ci": law["mu_2_ci"], "I0_ci": law["I0_ci"],
-           "n_runs": law["n_runs"], "n_points": law["n_points"],
-           "phi": law["phi"], "phi_ci": law["phi_ci"], "phi_max": law["phi_max"],
-           "b": law["b"], "I_range": law["I_range"], "material": str(args.out),
-           "left_out_unsteady": [x["run_dir"] for x in left]}
-    if args.plot:
-        out["plot"] = str(rheology.plot_law(law, profs, args.plot,
-                                            title=f"{args.out.name}: {law['n_runs']} runs"))
-    if args.profiles_plot:
-        out["profiles_plot"] = str(coarse.plot_overview(profs, args.profiles_plot,
-                                                        title=f"{law['n_runs']} steady runs"))
-    if args.summary:
-        write_json(args.summary, {
-            "law": {k: v for k, v in law.items() if k not in ("points", "bootstrap")},
-            "law_half_record": ({k: v for k, v in half.items()
-                                 if k not in ("points", "bootstrap")} if half else None),
-            "runs": [{k: v for k, v in s.items() if k not in ("frame", "bulk_rule")}
-                     for s in sums],
-            "bagnold": bag, "independence": var, "stiffness_series": stiff,
-            "left_out_unsteady": left,
-            "record_length": rheology.record_length(profs),
-            "cost": [rheology.run_cost(r) for r in list(args.runs) + list(args.variants)],
-            "command": cmd})
-        out["summary"] = str(args.summary)
+    from harness.rheology.material_fit import fit_material
+    r = fit_material(args.runs, args.out, opts=_options(args), variants=args.variants,
+                     include_unsteady=args.include_unsteady, n_boot=args.n_boot, name=args.name,
+                     plot=args.plot, profiles_plot=args.profiles_plot, summary=args.summary,
+                     command="drumrheo " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+                     progress=not args.json,
+                     log=None if args.json else (lambda t: print(t, file=sys.stderr)))
+    out, law, bag, var, stiff = r["out"], r["law"], r["bagnold"], r["independence"], r["stiffness"]
     if args.json:
         emit_json(out)
     else:
@@ -223,40 +145,6 @@ def cmd_rheology(args) -> int:
                   + (f"; order {st['order_p']:.2f}, stiff limit {lim:.4f}" if lim else ""))
         print(f"material: {args.out}")
     return 0
-
-
-def _stiffness_series(sums: list, variants: list, vs: dict) -> list:
-    """Each angle where variants differ from the fitted run in Young's modulus alone: the
-    series I_bulk(E) (harness.rheology.fit.stiffness_series)."""
-    from harness.rheology import fit as rheology
-    from harness.run import Run
-
-    def grains(run):
-        return Run(run).scene.get("grains", {})
-
-    def angle(s):
-        return round(s["theta_deg"], 3)
-
-    g_var = {str(v): grains(v) for v in variants}         # each run's file read once
-    out = []
-    for ref in sums:
-        at = [v for v in variants if angle(vs[str(v)]) == angle(ref)]
-        if not at:
-            continue
-        g0 = grains(ref["run_dir"])
-        pts = [{"E": g0["youngs_modulus"], "I_bulk": ref["I_bulk"],
-                "I_bulk_err": ref["I_bulk_err"], "run_dir": ref["run_dir"]}]
-        for v in at:
-            s, g = vs[str(v)], g_var[str(v)]
-            same = all(g.get(k) == g0.get(k) for k in set(g) | set(g0)
-                       if k not in ("youngs_modulus", "softening"))
-            if same and g.get("youngs_modulus") != g0.get("youngs_modulus"):
-                pts.append({"E": g["youngs_modulus"], "I_bulk": s["I_bulk"],
-                            "I_bulk_err": s["I_bulk_err"], "run_dir": str(v)})
-        if len(pts) > 1:
-            out.append(dict(rheology.stiffness_series(pts), theta_deg=ref["theta_deg"],
-                            runs=[q["run_dir"] for q in sorted(pts, key=lambda q: q["E"])]))
-    return out
 
 
 def _ci(c) -> str:
