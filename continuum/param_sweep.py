@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .tools.errors import InputError
+from .tools.io import to_json
 from .params import G
 
 DEFAULT_GRID = {
@@ -376,7 +377,7 @@ def write_table(path: str, table: np.ndarray, meta: dict | None = None) -> None:
     """CSV of the sweep (atomic): a '# ' JSON header line with the settings, then the columns."""
     tmp = path + ".tmp"
     with open(tmp, "w") as fh:
-        fh.write("# " + json.dumps(meta or {}, default=str) + "\n")
+        fh.write("# " + to_json(meta or {}) + "\n")          # strict: no NaN in the header
         fh.write(",".join(COLUMNS) + "\n")
         np.savetxt(fh, table, delimiter=",", fmt="%.10g")
     os.replace(tmp, path)

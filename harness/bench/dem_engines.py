@@ -16,14 +16,13 @@ Writes ``<out>/bench_dem_engines.json``, ``BENCH_DEM_ENGINES.md``, ``bench_dem_e
 """
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import statistics
 import time
 from pathlib import Path
 
-from continuum.tools.io import atomic_write_text, json_safe, save_png
+from continuum.tools.io import atomic_write_text, json_safe, save_png, write_json
 
 ENGINES = ("liggghts", "lammps")
 
@@ -125,8 +124,7 @@ def run_bench_engines(out, steps: int = 3000, repeats: int = 5, ranks=(1, 2), sa
                "differences": "LIGGGHTS wall: 120-gon STL mesh, binary dumps; LAMMPS wall: "
                               "smooth cylinder region, %.17g text dumps",
                "rows": rows}
-    atomic_write_text(out / "bench_dem_engines.json",
-                      json.dumps(json_safe(summary), indent=2) + "\n")
+    write_json(out / "bench_dem_engines.json", summary)
     _markdown(out / "BENCH_DEM_ENGINES.md", summary)
     _plot(out / "bench_dem_engines.png", summary)
     return json_safe(summary)

@@ -42,7 +42,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from continuum.tools.errors import InputError
-from continuum.tools.io import atomic_write_text
+from continuum.tools.io import atomic_write_text, write_json
 from harness.dem.store import RunDir
 
 KINDS = ("local", "dask", "slurm")
@@ -378,7 +378,7 @@ class SlurmExecutor:
         for t in tasks:
             known[t.name] = {"argv": list(t.argv), "run_dir": str(t.run_dir),
                              "digest": getattr(t, "digest", None)}
-        atomic_write_text(tasks_file, json.dumps(known, indent=1) + "\n")
+        write_json(tasks_file, known, indent=1)
         new = []
         for i, t in enumerate(tasks):
             p = _Point(start + i, t, Future())
@@ -413,8 +413,7 @@ class SlurmExecutor:
 
     def _sbatch(self, pts: list[_Point]) -> None:
         sub = f"sub{int(time.time() * 1000)}-{len(self.log)}"
-        atomic_write_text(self.dir / f"{sub}.json",
-                          json.dumps([p.task.name for p in pts]) + "\n")
+        write_json(self.dir / f"{sub}.json", [p.task.name for p in pts], indent=None)
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(
             [str(Path(__file__).resolve().parents[2])]
             + [x for x in os.environ.get("PYTHONPATH", "").split(os.pathsep) if x])}
@@ -447,7 +446,7 @@ class SlurmExecutor:
                                                   "states": p.states} for p in self.points}}
 
     def _save_jobs(self) -> None:
-        atomic_write_text(self.dir / "jobs.json", json.dumps(self._jobs(), indent=1) + "\n")
+        write_json(self.dir / "jobs.json", self._jobs(), indent=1)
 
     def _adoptable(self) -> dict:
         """Points whose last recorded array task is still queued or running."""

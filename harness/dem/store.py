@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator
 
-from continuum.tools.io import atomic_write_text
+from continuum.tools.io import write_json
 
 import numpy as np
 
@@ -138,7 +138,7 @@ class RunDir:
         if st.get("state") not in STATES:
             raise ValueError(f"bad run state {st.get('state')!r}")
         st["updated_at"] = now_iso()
-        atomic_write_text(self.status_file, json.dumps(st, indent=2, default=str) + "\n")
+        write_json(self.status_file, st)          # the one writer: no NaN, unknown types as str
         return st
 
     def is_done(self, digest: str | None = None) -> bool:

@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from continuum.tools.errors import InputError
-from continuum.tools.io import atomic_write_text
+from continuum.tools.io import atomic_write_text, write_json
 # the executors live beside the sweep; re-exported here (harness.dem.sweep.LocalExecutor)
 from harness.dem.executors import (Executor, LocalExecutor, RunTask,  # noqa: F401
                                    executor_options)
@@ -221,9 +221,8 @@ def run_sweep(sweep: Sweep, runs_dir: str | Path = "runs", jobs: int = 1, nprocs
         rows.append(row)
 
     def save():
-        atomic_write_text(manifest, json.dumps(
-            {"sweep": sweep.name, "source": str(sweep.source), "updated_at": now_iso(),
-             "runs": rows}, indent=2) + "\n")
+        write_json(manifest, {"sweep": sweep.name, "source": str(sweep.source),
+                              "updated_at": now_iso(), "runs": rows})
     save()
     ex = executor or LocalExecutor(jobs)
     lock = threading.Lock()

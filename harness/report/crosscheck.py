@@ -452,14 +452,13 @@ def figure(res: dict, path) -> Path:
 def write_report(res: dict, out_dir, name: str) -> dict:
     """summary JSON (NaN -> null) and the PNG into ``out_dir`` (atomic)."""
     import json
-    from continuum.tools.io import atomic_write_text, json_safe
+    from continuum.tools.io import write_json
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     png = figure(res, out_dir / f"{name}.png")
     data = {k: v for k, v in res.items() if not k.startswith("_")}
     data["figure"] = png.name
-    atomic_write_text(out_dir / f"{name}.json",
-                      json.dumps(json_safe(data), indent=1, allow_nan=False) + "\n")
+    write_json(out_dir / f"{name}.json", data, indent=1)
     # summary.json: one small entry per report name (the campaign's headline figures)
     summ_path = out_dir / "summary.json"
     summ = json.loads(summ_path.read_text()) if summ_path.is_file() else {}
@@ -479,5 +478,5 @@ def write_report(res: dict, out_dir, name: str) -> dict:
             if "tau" in v:
                 entry["quantities"][k]["tau"] = v["tau"]
     summ[name] = entry
-    atomic_write_text(summ_path, json.dumps(json_safe(summ), indent=1, allow_nan=False) + "\n")
+    write_json(summ_path, summ, indent=1)
     return data

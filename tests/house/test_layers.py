@@ -169,3 +169,25 @@ def test_one_gravity():
                     and abs(node.value - 9.81) < 1e-12 and module_name(p) != "continuum.params":
                 bad.append(f"{module_name(p)}:{node.lineno}")
     assert not bad, f"9.81 written outside continuum.params: {bad}"
+
+
+def test_one_json_writer():
+    """JSON files are written by continuum.tools.io.write_json alone (atomic, NaN -> null):
+    no module passes json.dumps(...) to a text writer of its own."""
+    bad = []
+    for p in sorted(p for pkg in ("harness", "continuum") for p in (REPO / pkg).rglob("*.py")):
+        if module_name(p) == "continuum.tools.io":
+            continue
+        for node in ast.walk(ast.parse(p.read_text(), str(p))):
+            if not isinstance(node, ast.Call):
+                continue
+            f = node.func
+            name = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", "")
+            if name not in ("write_text", "atomic_write_text", "write"):
+                continue
+            for a in node.args:
+                for n in ast.walk(a):
+                    if (isinstance(n, ast.Call) and isinstance(n.func, ast.Attribute)
+                            and n.func.attr == "dumps" and getattr(n.func.value, "id", "") == "json"):
+                        bad.append(f"{module_name(p)}:{node.lineno}")
+    assert not bad, f"JSON written around the one writer: {bad}"
