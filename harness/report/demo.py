@@ -14,6 +14,10 @@ from pathlib import Path
 from continuum.tools.errors import InputError
 
 REPO = Path(__file__).resolve().parents[2]
+# the committed campaign the demo's points are set beside: the calibrated drum, 8 mm slab,
+# the Fig. 2 design, 8.2 s (dem_inputs/campaigns/drum-dphi/levers/, run 000)
+CAMPAIGN = REPO / "dem_inputs" / "campaigns" / "drum-dphi" / "levers" / "summary.json"
+CAMPAIGN_RUN = "000-omega1.13097"
 
 
 def find_demo_spec(spec=None) -> Path:
@@ -63,5 +67,66 @@ def run_demo(spec=None, runs_dir="runs", nprocs: int = 2) -> dict:
           "n_tracks": r.get("n_tracks"), "phi_continuum": r.get("phi_continuum"),
           "mu_fit": r["mu_fit"]["mu"], "tan_theta": r["tan_theta"],
           "wall_time_s": time.monotonic() - t0}
+    if CAMPAIGN.is_file():
+        js["beside_campaign"] = beside_campaign(js, out, CAMPAIGN, CAMPAIGN_RUN)
     return {"state": "done", "run_dir": str(run_dir), "report": str(out), "summary": s,
             "json": js}
+
+
+def beside_campaign(js: dict, out: Path, campaign: Path, run: str) -> dict:
+    """The demo's phase lags against tau beside the committed campaign's curve of the same
+    drum (camera rows of ``run`` in the drum-campaign summary ``campaign``): a figure
+    ``beside_campaign.png`` and a section appended to the report's summary.md. Returns the
+    figure path and, per demo point, the campaign's delta_phi interpolated at its tau."""
+    import json
+    import numpy as np
+    from continuum.tools.figures import pyplot
+    from continuum.tools.io import atomic_write_text, save_png
+    c = json.loads(Path(campaign).read_text(encoding="utf-8"))
+    rows = sorted((r for r in c.get("rows", []) if r.get("run") == run
+                   and r.get("source") == "camera"), key=lambda r: r["tau"])
+    if not rows:
+        return {"figure": None, "points": []}
+    ct = np.array([r["tau"] for r in rows])
+    cy = np.array([r["phase_lag_rad"] for r in rows])
+    pts = []
+    for p in js["phase_lags"]:
+        tau = p.get("tau_tan")
+        inside = tau is not None and ct[0] <= tau <= ct[-1]
+        pts.append({"f": p["f"], "tau": tau, "phase_lag_rad": p["phase_lag_rad"],
+                    "ci_noise_low": p.get("ci_noise_low"), "ci_noise_high": p.get("ci_noise_high"),
+                    "campaign_phase_lag_rad": float(np.interp(tau, ct, cy)) if inside else None})
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(7.5, 4.6))
+    ax.errorbar(ct, cy, yerr=[[r["phase_lag_rad"] - r["ci_low"] for r in rows],
+                              [r["ci_high"] - r["phase_lag_rad"] for r in rows]],
+                fmt="o-", color="0.4", capsize=2, label=f"committed campaign ({run}, 8.2 s, camera)")
+    ok = [p for p in pts if p["tau"] is not None]
+    ax.errorbar([p["tau"] for p in ok], [p["phase_lag_rad"] for p in ok],
+                yerr=[[p["phase_lag_rad"] - (p["ci_noise_low"] if p["ci_noise_low"] is not None
+                                              else p["phase_lag_rad"]) for p in ok],
+                      [(p["ci_noise_high"] if p["ci_noise_high"] is not None else p["phase_lag_rad"])
+                       - p["phase_lag_rad"] for p in ok]],
+                fmt="D", color="tab:red", ms=7, capsize=3, label="this machine's demo (2.1 s, noise floor)")
+    ax.set_xlabel("τ = t_η f (u_top measured, μ = tan θ: no φ)")
+    ax.set_ylabel("δφ [rad] (95 %)")
+    ax.set_title("the demo beside the committed drum campaign (calibrated grains, 8 mm slab)",
+                 fontsize=9)
+    ax.legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    png = save_png(fig, Path(out) / "beside_campaign.png")
+    md = Path(out) / "summary.md"
+    lines = ["", "## Beside the committed campaign", "",
+             f"The same calibrated drum in `{Path(campaign).parent.name}` ({run}), camera rows; "
+             "the campaign's δφ interpolated at this run's τ:", "",
+             "| f [Hz] | τ | δφ here [noise-floor 95 %] | campaign at this τ |", "|---:|---:|---|---:|"]
+    for p in pts:
+        camp = "outside its τ range" if p["campaign_phase_lag_rad"] is None else f"{p['campaign_phase_lag_rad']:.3f}"
+        lo = "-" if p["ci_noise_low"] is None else f"{p['ci_noise_low']:.3f}"
+        hi = "-" if p["ci_noise_high"] is None else f"{p['ci_noise_high']:.3f}"
+        tau = "-" if p["tau"] is None else f"{p['tau']:.3f}"
+        lines.append(f"| {p['f']:.3f} | {tau} | {p['phase_lag_rad']:.3f} [{lo}, {hi}] | {camp} |")
+    lines += ["", "![beside_campaign](beside_campaign.png)", ""]
+    if md.is_file():
+        atomic_write_text(md, md.read_text(encoding="utf-8") + "\n".join(lines))
+    return {"figure": str(png), "points": pts}
