@@ -140,12 +140,14 @@ def assemble(mesh: Mesh, eta, rho, u=None):
 
 
 def solve_axial(mesh: Mesh, omega: float, eta, rho, u=None, W: complex = 1.0,
-                slip: float = 1.0) -> np.ndarray:
-    """Nodal complex amplitudes w of the axial velocity for the drum's W e^{i omega t}."""
+                slip: float = 1.0, operators=None) -> np.ndarray:
+    """Nodal complex amplitudes w of the axial velocity for the drum's W e^{i omega t}.
+    ``operators``: (K, M, A) of :func:`assemble` for these fields, to solve several
+    frequencies on one assembly (eta, rho and u are then not read)."""
     from scipy.sparse.linalg import spsolve
     check_range("omega", omega, 0.0, 1e5, lo_open=False, unit="rad/s")
     check_range("slip", slip, 0.0, 1.0, lo_open=False)
-    K, M, A = assemble(mesh, eta, rho, u)
+    K, M, A = operators if operators is not None else assemble(mesh, eta, rho, u)
     S = (K + 1j * omega * M + A).tocsr().astype(complex)
     N = S.shape[0]
     d = np.zeros(N, bool)
@@ -279,13 +281,16 @@ def top_layer_response(mesh: Mesh, w: np.ndarray, d: float, top_depth: float = 1
 
 def drum_response(base: BaseState, freqs, eta_grid: np.ndarray, *, W: complex = 1.0,
                   advection: bool = True, n_r: int = 40, n_theta: int = 240,
-                  grading: float = 2.0) -> list[dict]:
-    """The top layer's lag and amplitude ratio behind the drum per frequency [Hz]."""
-    mesh = half_disc_mesh(base.R, n_r, n_theta, surface_grading=grading)
+                  grading: float = 2.0, mesh: Mesh | None = None) -> list[dict]:
+    """The top layer's lag and amplitude ratio behind the drum per frequency [Hz] (one mesh
+    and one assembly for all of them; ``mesh`` given: n_r, n_theta, grading unused)."""
+    if mesh is None:
+        mesh = half_disc_mesh(base.R, n_r, n_theta, surface_grading=grading)
     eta, rho, u = fields_on_mesh(base, mesh, eta_grid)
+    ops = assemble(mesh, eta, rho, u if advection else None)
     out = []
     for f in freqs:
-        w = solve_axial(mesh, 2.0 * math.pi * float(f), eta, rho, u=u if advection else None, W=W)
+        w = solve_axial(mesh, 2.0 * math.pi * float(f), eta, rho, W=W, operators=ops)
         m = top_layer_response(mesh, w, base.d)
         out.append({"f": float(f), "phase_lag_rad": float(lag(m, W)),
                     "amplitude_ratio": float(abs(m / W))})

@@ -346,14 +346,6 @@ def camera_interval_rows(tr, law, n_boot: int, seed: int = 0) -> list[dict]:
 
 
 # --- one run ---------------------------------------------------------------------------------------
-def _spec(run_dir) -> dict:
-    from harness.run import Run
-    return Run(run_dir).spec
-
-
-from harness.run import default_seed  # noqa: E402,F401 (the one definition, re-exported)
-
-
 def drum_run(run_dir, out_dir: Path, *, material=None, windows=(2.096,), n_boot: int = 400,
              top_depth: float = 1.0, tracks_dir=None, progress: bool = True,
              skip: float = 0.2) -> dict:
@@ -361,7 +353,7 @@ def drum_run(run_dir, out_dir: Path, *, material=None, windows=(2.096,), n_boot:
     study, the flow state, the continuum at its forcing, fitted mu, the cost."""
     from continuum.params import t_eta_from_u_top
     from harness.report.compare import fit_mu
-    from harness.report.layer_compare import continuum_at_forcing, run_cost
+    from harness.report.layer_compare import continuum_at_forcing
     from harness.tracks.flowstate import u_top_from_tracks
     run_dir = Path(run_dir)
     name = run_dir.name
@@ -375,9 +367,10 @@ def drum_run(run_dir, out_dir: Path, *, material=None, windows=(2.096,), n_boot:
     # phase.analyse and compare take it
     u_top = u_top_from_tracks(tr.features, tr.fps, tr.meta)
     law = series.law
-    cost = run_cost(run_dir)
-    spec = _spec(run_dir)
-    scene = spec.get("scene", {})
+    from harness.run import Run
+    run = Run(run_dir)
+    cost = run.cost
+    scene = run.spec.get("scene", {})
     omega = float(scene.get("omega", float("nan")))
     try:
         # BDF4 time stepping: 3 s for the six-component 12 s law; harmonic balance over that
@@ -443,7 +436,7 @@ def drum_run(run_dir, out_dir: Path, *, material=None, windows=(2.096,), n_boot:
             "u_top_dem": flow.get("u_top_dem"), "u_top_top_layer": main[0]["u_top_top_layer"] if main else None,
             "t_eta": t_eta, "omega": omega, "omega_hz": omega / (2 * math.pi),
             "slab_length": float(scene.get("length", float("nan"))),
-            "seed": int(spec.get("numerics", {}).get("seed", default_seed())),
+            "seed": run.seed,
             "end_caps": bool(scene.get("end_caps", False)),
             "n_components": len(law.f), "forcing": [list(x) for x in zip(law.A, law.f, law.phi)],
             "V_drum": law.V.tolist(), "record_s": series.t.size * dt_s,

@@ -25,7 +25,7 @@ ETA_MAX = 1e4          # Pa s: the bed's cap (rigid to that)
 
 def drum_continuum(run_dir, material, summary, out_dir, *, stride: int = 20,
                    skip: float = 0.2) -> dict:
-    from continuum.drum_axial import BaseState, drum_response, local_viscosity
+    from continuum.drum_axial import BaseState, drum_response, half_disc_mesh, local_viscosity
     from continuum.material import load_material
     from harness.report.drum_base import write_base_state
     from harness.run import Run
@@ -48,9 +48,11 @@ def drum_continuum(run_dir, material, summary, out_dir, *, stride: int = 20,
     freqs = sorted(float(c[1]) for c in run.forcing if float(c[0]) > 0)
     law = dict(mu_s=mat.mu_s, mu_2=mat.mu_2, I0=mat.I0)
     eta = local_viscosity(base, **law, eta_max=ETA_MAX)
-    main = drum_response(base, freqs, eta)
-    no_adv = drum_response(base, freqs, eta, advection=False)
-    cap = drum_response(base, freqs, local_viscosity(base, **law, eta_max=0.1 * ETA_MAX))
+    mesh = half_disc_mesh(base.R, 40, 240, surface_grading=2.0)   # one mesh for the variants
+    main = drum_response(base, freqs, eta, mesh=mesh)
+    no_adv = drum_response(base, freqs, eta, advection=False, mesh=mesh)
+    cap = drum_response(base, freqs, local_viscosity(base, **law, eta_max=0.1 * ETA_MAX),
+                        mesh=mesh)
     rows = []
     for a, b, c in zip(main, no_adv, cap):
         x = min(dem.items(), key=lambda kv: abs(kv[0] - a["f"]))[1]

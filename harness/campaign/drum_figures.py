@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from continuum.tools.figures import note, plain_log, pyplot  # noqa: F401 (plain_log re-exported)
+from continuum.tools.figures import note, pyplot
 from continuum.tools.io import save_png
 
 PHI_NOTE = ("τ = t_η f, t_η = 3 u_top/(2 μ g cosθ), u_top measured (camera tracks): τ does not "

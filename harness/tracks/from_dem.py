@@ -22,7 +22,7 @@ from continuum.tools.errors import InputError
 from harness.dem.spec import scene_requires_forcing
 from harness.tracks.camera import Camera, camera_axes, observe
 from harness.tracks import flowstate
-from harness.run import FLOW_STATE_FILE, Run, phase_reference_time  # noqa: F401 (re-exported)
+from harness.run import FLOW_STATE_FILE, Run, phase_reference_time
 from harness.tracks import format as T
 
 _PERIOD_KEYS = ("slab_length", "length", "lx", "length_x", "period_x", "box_x")

@@ -64,5 +64,5 @@ def test_right_intervals_are_left_alone():
     """Intervals that see all the noise: the factor stays near 1 and coverage stays 95 %."""
     lo = leave_one_out(_pairs(np.random.default_rng(3), 400, 3, 1.0))
     assert lo["outside_95_before"] / lo["n_pairs"] == pytest.approx(0.05, abs=0.015)
-    assert lo["outside_95_after"] <= lo["outside_95_before"]
+    assert lo["rms_z_after"] == pytest.approx(lo["rms_z_before"], rel=0.08)   # factors ~ 1
     assert lo["outside_95_after"] / lo["n_pairs"] > 0.01      # not widened into uselessness
