@@ -13,6 +13,7 @@ InputError message (harness.cli prints it).
 """
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -43,6 +44,36 @@ def register(subparsers, bench_subparsers) -> None:
     p.add_argument("run", type=Path, metavar="RUN_DIR", help="a run folder")
     p.add_argument("--json", action="store_true", help="print the status as JSON")
     p.set_defaults(func=cmd_repair)
+
+    p = subparsers.add_parser("soak", help="hold a sweep under random kills (engines, "
+                              "workers, the driver), let it finish, check it against an "
+                              "undisturbed sweep")
+    p.add_argument("sweep", type=Path, help="SWEEP.toml (tiny points)")
+    p.add_argument("--executor", choices=("local", "slurm"), default="local",
+                   help="local pool or a Slurm job array (default local)")
+    p.add_argument("--local-slurm", action="store_true",
+                   help="slurm: start a single-node Slurm in a temporary folder for the soak "
+                        "(root; harness.dem.localslurm)")
+    p.add_argument("--jobs", "-j", type=int, default=2, help="points side by side (default 2)")
+    p.add_argument("--minutes", type=float, default=10.0,
+                   help="length of the fault phase (default 10)")
+    p.add_argument("--every", type=float, nargs=2, default=(10.0, 30.0), metavar=("LO", "HI"),
+                   help="seconds between kills, uniform in [LO, HI] (default 10 30)")
+    p.add_argument("--max-kills", type=int, default=None,
+                   help="end the fault phase after this many kills (a short soak)")
+    p.add_argument("--kinds", default="engine,worker,driver",
+                   help="what may be killed, comma-separated (default engine,worker,driver)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the kill times and targets")
+    p.add_argument("--requeue", type=int, default=3,
+                   help="per driver: restarts of a point that ended not done (default 3)")
+    p.add_argument("--runs-dir", type=Path, default=Path("runs/soak"),
+                   help="the disturbed sweep's runs folder (default runs/soak)")
+    p.add_argument("--reference", type=Path, default=None,
+                   help="runs folder of the undisturbed sweep (default RUNS_DIR-ref; run "
+                        "there first if not done)")
+    p.add_argument("--out", type=Path, default=None, help="write the report (JSON) here")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(func=cmd_soak)
 
     p = subparsers.add_parser("sweep", help="run a grid of specs (SWEEP.toml), resumable")
     p.add_argument("sweep", type=Path, help="SWEEP.toml")
@@ -150,6 +181,47 @@ def cmd_repair(args) -> int:
         how = f" (repaired: {st['repaired_because']})" if st.get("repaired_because") else ""
         print(f"{args.run}: {st['state']}{how}" + (f"; {st['error']}" if st.get("error") else ""))
     return 0
+
+
+def cmd_soak(args) -> int:
+    import contextlib
+    import tempfile
+    from continuum.tools.io import write_json
+    from harness.cli import emit_json
+    from harness.dem import sweep as sw
+    from harness.dem.soak import SoakConfig, soak
+    cfg = SoakConfig(sweep=args.sweep, runs_dir=args.runs_dir, executor=args.executor,
+                     jobs=args.jobs, minutes=args.minutes, every=tuple(args.every),
+                     seed=args.seed, requeue=args.requeue, reference=args.reference,
+                     max_kills=args.max_kills,
+                     kinds=tuple(k.strip() for k in args.kinds.split(",") if k.strip()))
+    cfg.check()
+    sw.load_sweep(args.sweep)                    # every point's spec valid before anything runs
+    with contextlib.ExitStack() as stack:
+        if args.local_slurm:
+            from harness.dem.localslurm import LocalSlurm
+            ls = LocalSlurm(Path(stack.enter_context(tempfile.TemporaryDirectory(
+                prefix="drumrheo-slurm-"))))
+            ls.start()
+            stack.callback(ls.stop)
+            old = os.environ.get("SLURM_CONF")
+            os.environ["SLURM_CONF"] = str(ls.conf)
+            stack.callback(lambda: os.environ.__setitem__("SLURM_CONF", old) if old
+                           else os.environ.pop("SLURM_CONF", None))
+        rep = soak(cfg, progress=not args.json)
+    if args.out:
+        write_json(args.out, rep, indent=1)
+    if args.json:
+        emit_json(rep)
+    else:
+        c = rep["checks"]
+        print(f"soak {rep['sweep']} ({rep['executor']}): {rep['kills']} kills "
+              f"{rep['kills_by_kind']} over {rep['minutes_under_faults']} min, "
+              f"{rep['points']} points, {rep['driver_starts']} driver starts; "
+              + ", ".join(f"{k} {'yes' if v else 'NO'}" for k, v in c.items()))
+        for f in rep["failures"]:
+            print(f"  {f}", file=sys.stderr)
+    return 0 if rep["ok"] else 3
 
 
 def cmd_run(args) -> int:

@@ -86,6 +86,9 @@ RULES: dict[str, dict[str, Num | str]] = {
     "run": {"np": "cores"},
     "sweep": {"jobs": Num(1, 64, integer=True)},     # --np: cmd_sweep (local: <= cores)
     "demo": {"np": "cores"},
+    "soak": {"jobs": Num(1, 64, integer=True), "minutes": Num(0, 1440, lo_open=True),
+             "seed": SEED, "requeue": Num(0, 100, integer=True),
+             "every": Num(0, 3600, lo_open=True), "max_kills": Num(1, 100_000, integer=True)},
     "tracks": dict(_CAMERA),
     "compare": dict(_CAMERA, n_boot=BOOT),
     "drum-campaign": {"n_boot": BOOT, "window": POS, "top_depth": Num(0, 10, lo_open=True)},
@@ -116,6 +119,7 @@ RULES: dict[str, dict[str, Num | str]] = {
 # outputs: "file" (a file to write; its folder is made if needed) or "dir" (a folder)
 OUTPUTS: dict[str, dict[str, str]] = {
     "run": {"runs_dir": "dir"}, "sweep": {"runs_dir": "dir"}, "demo": {"runs_dir": "dir"},
+    "soak": {"runs_dir": "dir", "reference": "dir", "out": "file"},
     "deck": {"out": "dir"}, "tracks": {"out": "file", "csv": "dir"}, "phase": {"plot": "file"},
     "compare": {"out": "dir"}, "track": {"out": "file"},
     "drum-campaign": {"out": "dir", "tracks_dir": "dir"},

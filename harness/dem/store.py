@@ -514,6 +514,26 @@ def iter_dumps(results, idx, names=None) -> Iterator[dict]:
     return (results.dump(int(k)) for k in idx)
 
 
+def results_difference(a_dir: str | Path, b_dir: str | Path) -> str | None:
+    """None when two runs' results are bitwise equal (steps, offsets, the drum's motion, every
+    dump's id/type/pos/vel, every thermo column but the engine's CPU time), else the first
+    difference in words: what "a resumed run is the uninterrupted one" means."""
+    a, b = load_results(a_dir), load_results(b_dir)
+    for name in ("step", "offsets", "drum_displacement"):
+        if not np.array_equal(getattr(a, name), getattr(b, name)):
+            return f"{name} differ"
+    for k, (da, db) in enumerate(zip(a.frames(), b.frames())):
+        for key in ("id", "type", "pos", "vel"):
+            if not np.array_equal(da[key], db[key]):
+                return f"dump {k} (step {int(a.step[k])}) {key} differ"
+    if set(a.thermo) != set(b.thermo):
+        return f"thermo columns differ: {sorted(set(a.thermo) ^ set(b.thermo))}"
+    for col in a.thermo:
+        if col != "cpu" and not np.array_equal(a.thermo[col], b.thermo[col], equal_nan=True):
+            return f"thermo {col} differ"
+    return None
+
+
 def load_results(run_dir: str | Path) -> Results:
     """``Results`` of ``run_dir`` (a run folder or a results.h5 path); only finished runs.
 

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from harness.dem.spec import load_spec
-from harness.dem.store import RunDir, load_results
+from harness.dem.store import RunDir, results_difference
 
 pytestmark = pytest.mark.engine
 REPO = Path(__file__).resolve().parents[2]
@@ -36,20 +36,8 @@ def _spec(tmp: Path) -> Path:
     return p
 
 
-def _same(a_dir: Path, b_dir: Path) -> int:
-    a, b = load_results(a_dir), load_results(b_dir)
-    np.testing.assert_array_equal(a.step, b.step)
-    np.testing.assert_array_equal(a.offsets, b.offsets)
-    np.testing.assert_array_equal(a.drum_displacement, b.drum_displacement)
-    for k in range(len(a)):
-        da, db = a.dump(k), b.dump(k)
-        for key in ("id", "type", "pos", "vel"):
-            np.testing.assert_array_equal(da[key], db[key], err_msg=f"dump {k} {key}")
-    assert set(a.thermo) == set(b.thermo)
-    for col in a.thermo:
-        if col != "cpu":
-            np.testing.assert_array_equal(a.thermo[col], b.thermo[col], err_msg=col)
-    return len(a)
+def _same(a_dir: Path, b_dir: Path) -> None:
+    assert results_difference(a_dir, b_dir) is None, results_difference(a_dir, b_dir)
 
 
 def _kill_after(argv, seconds: float, cwd: Path, screen: Path | None = None,

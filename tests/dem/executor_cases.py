@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from harness.dem.soak import engine_of, engines_under, processes  # noqa: F401 (re-exported)
 from harness.dem.store import RunDir, load_results
 
 REPO = Path(__file__).resolve().parents[2]
@@ -119,48 +120,13 @@ def wait_half_way(root: Path, names, n_ck: int = 3, timeout: float = 300.0, excl
     return None
 
 
-def _procs():
-    for p in Path("/proc").iterdir():
-        if p.name.isdigit():
-            try:
-                cmd = (p / "cmdline").read_bytes().split(b"\0")
-                stat = (p / "stat").read_text()
-                ppid = int(stat.rsplit(")", 1)[1].split()[1])
-                yield int(p.name), ppid, [c.decode(errors="replace") for c in cmd if c]
-            except (OSError, ValueError, IndexError):
-                pass
-
-
 def driver_of(run_name: str) -> tuple[int, int] | None:
     """(pid, parent pid) of the ``drumrheo run ... --name run_name`` process."""
-    for pid, ppid, cmd in _procs():
+    for pid, ppid, cmd, _ in processes():
         if "harness.cli" in cmd and "run" in cmd and "--name" in cmd and \
                 cmd[cmd.index("--name") + 1] == run_name:
             return pid, ppid
     return None
-
-
-def engine_of(run_dir: Path) -> int | None:
-    for pid, _, cmd in _procs():
-        try:
-            cwd = os.path.realpath(os.readlink(f"/proc/{pid}/cwd"))
-        except OSError:
-            continue
-        if cwd == os.path.realpath(run_dir) and cmd and "liggghts" in cmd[0]:
-            return pid
-    return None
-
-
-def engines_under(root: Path) -> list[int]:
-    out = []
-    for pid, _, cmd in _procs():
-        try:
-            cwd = os.path.realpath(os.readlink(f"/proc/{pid}/cwd"))
-        except OSError:
-            continue
-        if cwd.startswith(os.path.realpath(root)) and cmd and "liggghts" in cmd[0]:
-            out.append(pid)
-    return out
 
 
 def assert_complete_once(root: Path, names) -> dict:

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from continuum.tools.errors import InputError
+from harness.dem.soak import engines_under
 from harness.dem.store import RunDir, load_results
 from harness.dem.sweep import load_sweep, run_name, set_dotted
 
@@ -75,20 +76,6 @@ def test_sweep_cli_bad_jobs_exit_2(tmp_path, capsys):
     assert "--jobs" in capsys.readouterr().err
 
 
-def _engines_under(root: Path) -> list[int]:
-    out = []
-    for p in Path("/proc").iterdir():
-        if p.name.isdigit():
-            try:
-                cwd = os.path.realpath(os.readlink(p / "cwd"))
-                if cwd.startswith(os.path.realpath(root)) and \
-                        b"liggghts" in (p / "cmdline").read_bytes():
-                    out.append(int(p.name))
-            except OSError:
-                pass
-    return out
-
-
 @pytest.mark.engine
 def test_kill9_sweep_then_again_nothing_redone_nothing_lost(tmp_path):
     sw = _sweep_file(tmp_path, '"scene.omega" = [2.5, 3.0, 3.5]')
@@ -110,7 +97,7 @@ def test_kill9_sweep_then_again_nothing_redone_nothing_lost(tmp_path):
     p.wait()
     assert killed is not None, "the sweep finished before it could be killed"
     time.sleep(0.3)
-    assert _engines_under(runs) == []                        # no orphaned engine
+    assert engines_under(runs) == []                        # no orphaned engine
     done_before = [n for n, s in killed.items() if s == "done"]
     stamp = {n: ((root / n / "results.h5").stat().st_mtime_ns,
                  RunDir(root / n).status()["finished_at"]) for n in done_before}
