@@ -23,7 +23,12 @@ shear perpendicular to the base shear sees the secant viscosity |tau| / |gamma_d
     mu(I) = mu_s + (mu_2 - mu_s) I / (I + I0), I_loc = I0 (mu - mu_s) / (mu_2 - mu) (the
     ``material`` form), or Henann & Kamrin's linear I_loc = (mu - mu_s) / b (the ``linear``
     form, with their glass-bead mu_s, b). As A -> 0, g -> g_loc: the local law inverted at the
-    measured stress ratio (tests/continuum/test_drum_closures.py).
+    measured stress ratio (tests/continuum/test_drum_closures.py). The material form is
+    inverted only up to ``mu_max``, the steepest layer its law was measured at
+    (:func:`mu_window_top`), and held there above it: in the top grain layer P -> 0 and the
+    DEM's |tau|/P scatters up to mu_2, where I_loc diverges; unclipped, 0.1 % of the
+    cross-section's area there carried 75-80 % of the fluidity's source and the lag moved by
+    0.01 rad, not monotonically, under refinement (DRUM_AXIAL.md).
 
 Every closure caps eta at ``eta_max`` where the base barely shears (the bed: rigid to that cap)
 and floors it at ``eta_min`` where there is no material (phi < ``phi_min``), as ``local``.
@@ -67,6 +72,7 @@ class Fluidity:
     mu_2: float | None = None
     I0: float | None = None
     b: float | None = None
+    mu_max: float | None = None     # the local law inverted up to this stress ratio, held beyond
 
     def __post_init__(self):
         check_range("A", self.A, 0.0, 100.0)
@@ -82,10 +88,15 @@ class Fluidity:
             check_range("b", self.b, 0.0, 100.0)
         else:
             raise InputError("fluidity form", self.form, "material | linear")
+        if self.mu_max is not None:
+            check_range("mu_max", self.mu_max, 0.0, 10.0)
 
     def I_loc(self, mu: np.ndarray) -> np.ndarray:
-        """The local law's inertial number at stress ratio mu (0 at mu <= mu_s)."""
+        """The local law's inertial number at stress ratio mu (0 at mu <= mu_s; at mu above
+        ``mu_max`` that of mu_max)."""
         mu = np.asarray(mu, float)
+        if self.mu_max is not None:
+            mu = np.minimum(mu, self.mu_max)
         x = np.maximum(mu - self.mu_s, 0.0)
         if self.form == "linear":
             return x / self.b
@@ -190,7 +201,15 @@ def fluidity_from(material=None, *, A: float | None = None, form: str = "materia
         raise InputError("--material", "missing", "a material file (the nonlocal closure's "
                          "local law), or --fluidity hk-glass")
     return Fluidity(A=HK_GLASS["A"] if A is None else A, mu_s=material.mu_s,
-                    mu_2=material.mu_2, I0=material.I0)
+                    mu_2=material.mu_2, I0=material.I0, mu_max=mu_window_top(material))
+
+
+def mu_window_top(material) -> float | None:
+    """The largest stress ratio the material's law was measured at: tan of its steepest steady
+    calibration layer (``[[provenance.runs]] theta_deg``); None if the file does not say."""
+    runs = (getattr(material, "provenance", None) or {}).get("runs") or []
+    th = [float(r["theta_deg"]) for r in runs if isinstance(r, dict) and "theta_deg" in r]
+    return math.tan(math.radians(max(th))) if th else None
 
 
 def closure_response(base: BaseState, law: str, freqs, *, material=None, fluidity=None,

@@ -62,13 +62,14 @@ def a_bracket(hs: dict, mu_s: float) -> tuple[float, float]:
     return 0.5 * (lo + hi), 0.5 * abs(hi - lo)
 
 
-def _lags(base, mesh, freqs, law: dict, A: float) -> dict:
-    """Every closure's top-layer lag per f on one base state for one law."""
+def _lags(base, mesh, freqs, law: dict, A: float, mu_max: float | None = None) -> dict:
+    """Every closure's top-layer lag per f on one base state for one law (``mu_max``: the
+    nonlocal closure inverts the law up to it, ``drum_closures.mu_window_top``)."""
     from types import SimpleNamespace
     from continuum.drum_closures import Fluidity, closure_response, fluidity_from
     # a law sample as the closures read a material
     m = SimpleNamespace(mu_s=law["mu_s"], mu_2=law["mu_2"], I0=law["I0"], name="sample")
-    fl = Fluidity(A=A, mu_s=m.mu_s, mu_2=m.mu_2, I0=m.I0)
+    fl = Fluidity(A=A, mu_s=m.mu_s, mu_2=m.mu_2, I0=m.I0, mu_max=mu_max)
     spec = {"local": dict(law="local", material=m, pressure="measured"),
             "local_lithostatic": dict(law="local", material=m, pressure="lithostatic"),
             "dem": dict(law="dem"),
@@ -109,10 +110,11 @@ def _finite_amplitude(run, base, mesh, law: dict) -> dict:
             "closure": "local (measured P)", "seconds": time.perf_counter() - t0}
 
 
-def _rigid_lags(base, mesh, freqs, mat, A: float, rigid_gd: float) -> dict:
+def _rigid_lags(base, mesh, freqs, mat, A: float, rigid_gd: float,
+                mu_max: float | None = None) -> dict:
     """local, dem and nonlocal with the explicit rigid bed below ``rigid_gd`` [1/s]."""
     from continuum.drum_closures import Fluidity, closure_response
-    fl = Fluidity(A=A, mu_s=mat.mu_s, mu_2=mat.mu_2, I0=mat.I0)
+    fl = Fluidity(A=A, mu_s=mat.mu_s, mu_2=mat.mu_2, I0=mat.I0, mu_max=mu_max)
     out = {}
     for name, kw in (("local", dict(material=mat)), ("dem", {}), ("nonlocal", dict(fluidity=fl))):
         r = closure_response(base, name, freqs, mesh=mesh, rigid_gd=rigid_gd, **kw)
@@ -125,6 +127,7 @@ def closures_of_run(run, base, mat, freqs, out_dir, *, skip: float, stride: int,
     """Lags of every closure (CLOSURES) with their intervals and the parts behind them."""
     import time
     from continuum.drum_axial import BaseState, half_disc_mesh
+    from continuum.drum_closures import mu_window_top
     from harness.report.drum_base import write_base_state
     from tqdm import tqdm
     t0 = time.perf_counter()
@@ -132,10 +135,13 @@ def closures_of_run(run, base, mat, freqs, out_dir, *, skip: float, stride: int,
     A, A_half = a_bracket(hs, mat.mu_s)
     mesh = half_disc_mesh(base.R, 40, 240, surface_grading=2.0)
     full_law = {"mu_s": mat.mu_s, "mu_2": mat.mu_2, "I0": mat.I0}
-    full = _lags(base, mesh, freqs, full_law, A)
-    sens = {str(rg): _rigid_lags(base, mesh, freqs, mat, A, rg) for rg in RIGID_SENSITIVITY}
+    mu_max = mu_window_top(mat)
+    full = _lags(base, mesh, freqs, full_law, A, mu_max)
+    sens = {str(rg): _rigid_lags(base, mesh, freqs, mat, A, rg, mu_max)
+            for rg in RIGID_SENSITIVITY}
     # the h_stop bracket: the fitted A's two ends
-    ends = [_lags(base, mesh, freqs, full_law, a)["nonlocal"] for a in (A - A_half, A + A_half)]
+    ends = [_lags(base, mesh, freqs, full_law, a, mu_max)["nonlocal"]
+            for a in (A - A_half, A + A_half)]
     # the base state's noise: consecutive parts of the record
     t = np.asarray(run.results.time, float)
     rec = float(t[-1] - t[0])
@@ -145,14 +151,14 @@ def closures_of_run(run, base, mat, freqs, out_dir, *, skip: float, stride: int,
     for k in tqdm(range(n_blocks), desc=f"base-state blocks {run.name}", disable=not progress):
         p = write_base_state(run.path, bdir / f".block{k}_{run.name}.npz", skip=float(edges[k]),
                              stride=stride, until=float(edges[k + 1]), t_eta=t_eta)
-        blocks.append(_lags(BaseState.load(p), mesh, freqs, full_law, A))
+        blocks.append(_lags(BaseState.load(p), mesh, freqs, full_law, A, mu_max))
         p.unlink()
     # the law's: joint bootstrap samples, A refitted to each mu_s
     laws, dropped = [], 0
     for lw in tqdm(mat.samples(n_law), desc=f"law samples {run.name}", disable=not progress):
         try:
             a_k, _ = a_bracket(hs, lw["mu_s"])
-            laws.append(_lags(base, mesh, freqs, lw, a_k))
+            laws.append(_lags(base, mesh, freqs, lw, a_k, mu_max))
         except InputError:                  # a sample's mu_s above tan theta_stop: no A
             dropped += 1
     try:
@@ -162,7 +168,8 @@ def closures_of_run(run, base, mat, freqs, out_dir, *, skip: float, stride: int,
     finite = _finite_amplitude(run, base, mesh, full_law)
     return {"freqs": list(freqs), "lags": full, "rigid_sensitivity": sens, "finite_amplitude": finite, "blocks": blocks, "law_samples": laws,
             "law_samples_dropped": dropped, "nonlocal_A_ends": ends, "A_fit": A,
-            "A_fit_half_width": A_half, "h_stop": hs, "n_blocks": n_blocks,
+            "A_fit_half_width": A_half, "nonlocal_mu_max": mu_max, "h_stop": hs,
+            "n_blocks": n_blocks,
             "record_edges_s": edges.tolist(), "mesh": {"n_r": 40, "n_theta": 240, "grading": 2.0,
                                                        "n_cells": int(len(mesh.triangles))},
             "seconds": time.perf_counter() - t0}

@@ -131,8 +131,9 @@ def _phase_maps(run, base, mat, freqs, out_dir, skip, closures, progress) -> dic
     if base.has_stress:
         laws["dem"] = {}
         if closures:
-            laws["nonlocal"] = dict(fluidity=Fluidity(A=closures["A_fit"], mu_s=mat.mu_s,
-                                                      mu_2=mat.mu_2, I0=mat.I0))
+            laws["nonlocal"] = dict(fluidity=Fluidity(
+                A=closures["A_fit"], mu_s=mat.mu_s, mu_2=mat.mu_2, I0=mat.I0,
+                mu_max=closures.get("nonlocal_mu_max")))
     models, compare = {}, {}
     for law, kw in laws.items():
         r = closure_response(base, law, list(m["f"]), mesh=mesh, maps=True, **kw)

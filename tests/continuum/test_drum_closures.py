@@ -140,3 +140,55 @@ def test_the_explicit_rigid_bed_holds_the_fluidity_at_zero_and_the_viscosity_at_
     nodes = np.unique(m.triangles[out["rigid"]])
     assert np.all(out["g"][nodes] == 0.0)
     assert np.all(out["eta"][out["rigid"]] == ETA_MAX)
+
+
+def test_the_local_law_is_inverted_only_up_to_mu_max():
+    """Above mu_max (the steepest layer the law was measured at) I_loc is held at its value
+    there; without it, mu -> mu_2 diverges (held at 1e-3 (mu_2 - mu_s) from it)."""
+    fl = Fluidity(A=0.5, mu_s=0.30, mu_2=0.69, I0=0.64, mu_max=0.45)
+    mu = np.array([0.2, 0.4, 0.45, 0.6, 0.69, 5.0])
+    I_exp = 0.64 * (np.minimum(mu, 0.45) - 0.30).clip(0) / (0.69 - np.minimum(mu, 0.45))
+    np.testing.assert_allclose(fl.I_loc(mu), I_exp, rtol=1e-14)
+    free = Fluidity(A=0.5, mu_s=0.30, mu_2=0.69, I0=0.64)
+    assert free.I_loc(np.array([0.69]))[0] == pytest.approx(0.64 * 0.39 / (1e-3 * 0.39))
+
+
+def test_mu_max_is_the_steepest_calibration_layer_of_the_material():
+    from pathlib import Path
+    from continuum.drum_closures import fluidity_from, mu_window_top
+    from continuum.material import load_material
+    m = load_material(Path(__file__).resolve().parents[2] / "dem_inputs" / "materials"
+                      / "glass-2mm-cal.toml")
+    th = max(r["theta_deg"] for r in m.provenance["runs"])
+    assert mu_window_top(m) == pytest.approx(math.tan(math.radians(th)), rel=1e-12)
+    assert 23.9 < th < 24.1                    # the calibration's steepest steady layer
+    assert fluidity_from(m).mu_max == mu_window_top(m)
+    assert mu_window_top(type("M", (), {"provenance": {}})()) is None
+
+
+@pytest.mark.slow
+def test_every_closure_converges_under_refinement_on_a_real_drum_base_state():
+    """The committed 32 mm stress run's base state (DEM stress from its contact snapshots):
+    the top layer's lag at 0.5, 2 and 4.375 Hz on 20, 40, 80 and 160 rings. Between the two
+    finest meshes every closure moves by <= 1e-3 rad, and local and nonlocal converge at
+    about second order (successive differences fall >= 3x)."""
+    from pathlib import Path
+    from continuum.drum_closures import closure_response, fluidity_from
+    from continuum.material import load_material
+    repo = Path(__file__).resolve().parents[2]
+    base = BaseState.load(repo / "dem_inputs" / "campaigns" / "drum-continuum"
+                          / "drum_base_002-omega1.13097-length0.032-contact_rate12.5.npz")
+    mat = load_material(repo / "dem_inputs" / "materials" / "glass-2mm-cal.toml")
+    fl = fluidity_from(mat, A=1.686)
+    kw = {"local": dict(material=mat), "dem": {}, "nonlocal": dict(fluidity=fl)}
+    lags = {}
+    for law, k in kw.items():
+        lags[law] = np.array([[x["phase_lag_rad"] for x in closure_response(
+            base, law, [0.5, 2.0, 4.375], mesh=half_disc_mesh(base.R, n, 6 * n,
+                                                                surface_grading=2.0),
+            **k)["rows"]] for n in (20, 40, 80, 160)])
+    for law, L in lags.items():
+        d = np.abs(np.diff(L, axis=0))          # (3, n_f): successive changes
+        assert d[-1].max() <= 1e-3, (law, L)
+        if law != "dem":
+            assert np.all(d[0] >= 3 * d[1]), (law, L)
