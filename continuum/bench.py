@@ -226,7 +226,7 @@ FINITE_AMPS = (0.1, 0.5, 1.0)
 def grid_error_table(taus=None, amps=None, n_cells=120, n_ref=1600, log=print) -> list[dict]:
     """The measurement behind response._ERR120: |delta_phi(n_cells) - delta_phi(n_ref)| of the
     harmonic balance (no time error) on the default base-refined grid, reference layer.
-    ``python -c "from continuum.bench import grid_error_table; grid_error_table()"`` (~2 min)."""
+    ``drumrheo bench continuum --sections grid_error`` (~2 min)."""
     from . import periodic as P
     from .resolution import ERR_A, ERR_TAU
     taus = ERR_TAU if taus is None else taus
@@ -442,14 +442,16 @@ def _plot(rows, path):
     save_png(fig, path)
 
 
-SECTIONS = ("work_precision", "cold_start", "finite_defaults", "finite_curve", "sweeps", "drum")
+SECTIONS = ("work_precision", "cold_start", "finite_defaults", "finite_curve", "sweeps", "drum",
+            "grid_error", "cross_talk")
+DEFAULT_SECTIONS = SECTIONS[:6]   # grid_error (~2 min) and cross_talk: the docs' tables, on demand
 
 
 def run_bench(quick=False, out_dir=os.path.join("runs", "bench", "continuum"), workers=2, verbose=True,
               sections=None):
     import sys
     log = (lambda s: print(s, file=sys.stderr, flush=True)) if verbose or True else (lambda s: None)
-    secs = set(SECTIONS if sections is None else sections)
+    secs = set(DEFAULT_SECTIONS if sections is None else sections)
     bad = secs - set(SECTIONS)
     if bad:
         from .tools.errors import InputError
@@ -480,6 +482,14 @@ def run_bench(quick=False, out_dir=os.path.join("runs", "bench", "continuum"), w
         from .bench_drum import drum_curve
         log("drum cross-section (six-frequency linear curve):")
         dr = drum_curve(quick=quick, log=log)
+    ge = ct = []
+    if "grid_error" in secs:
+        log("120-cell error of the default grid against 1600 cells (harmonic balance):")
+        ge = grid_error_table(log=log)
+    if "cross_talk" in secs:
+        from .superposed import cross_talk
+        log("cross-talk of two superposed components (harmonic balance):")
+        ct = cross_talk()
     summary = {}
     d40 = [r for r in dr if r["mesh"] == "40x240"]
     if d40:
@@ -512,7 +522,8 @@ def run_bench(quick=False, out_dir=os.path.join("runs", "bench", "continuum"), w
             summary[key] = max(errs)
     report = {"summary": summary, "quick": quick, "sections": sorted(secs), "work_precision": wp,
               "cold_start": cs, "finite_defaults": fd, "finite_curve": fc, "sweeps": sw,
-              "finite_vs_time_stepping": fe, "drum": dr, "chosen_curve_config": chosen,
+              "finite_vs_time_stepping": fe, "drum": dr, "grid_error": ge, "cross_talk": ct,
+              "chosen_curve_config": chosen,
               "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
                           "load_average": list(os.getloadavg()),
                           "note": "shared with other helpers' jobs while measured"},
@@ -615,5 +626,15 @@ def _markdown(rep) -> str:
         for r in rep["drum"]:
             L.append(f"| {r['mesh']} | {r['n_cells']} | {r['closure']} | {1e3 * r['curve_s']:.1f} | "
                      f"{r['max_diff_from_finer_rad']:.1e} (vs {r['reference_mesh']}) |")
+    if rep.get("grid_error"):
+        L += ["", "## 120-cell error of the default grid (harmonic balance, against 1600 cells)", "",
+              "| a | tau | error [rad] |", "|---|---|---|"]
+        L += [f"| {r['a']:g} | {r['tau']:g} | {r['err_rad']:+.2e} |" for r in rep["grid_error"]]
+    if rep.get("cross_talk"):
+        keys = [k for k in rep["cross_talk"][0] if not isinstance(rep["cross_talk"][0][k], (list, dict))]
+        L += ["", "## Cross-talk of superposed components (harmonic balance)", "",
+              "| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+        L += ["| " + " | ".join(f"{r[k]:.3g}" if isinstance(r[k], float) else str(r[k])
+                                for k in keys) + " |" for r in rep["cross_talk"]]
     L += ["", f"Bench wall time: {rep['bench_wall_s']:.0f} s.", ""]
     return "\n".join(L)

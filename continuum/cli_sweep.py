@@ -336,6 +336,7 @@ def register(subparsers, bench_subparsers=None) -> None:
         b.add_argument("--workers", type=int, default=2)
         b.add_argument("--sections", default=None,
                        help="comma list of work_precision, cold_start, finite_defaults, finite_curve, "
-                            "sweeps, drum (default: all)")
+                            "sweeps, drum (default: these), grid_error, cross_talk (the solver "
+                            "docs' tables)")
         b.add_argument("--out", default=os.path.join("runs", "bench", "continuum"))
         b.set_defaults(func=_cmd_bench)

@@ -59,6 +59,21 @@ def phase_reference_time(attrs: dict) -> float:
 
 
 
+def component_index(rows, by: tuple[str, ...] = ("run",)) -> list[int]:
+    """The forcing component's index ``k`` of each summary row: the row's own ``"k"`` (its
+    index in the run's forcing table) or, in summaries written before rows carried it, the rank
+    of its frequency among the distinct frequencies of the rows with the same ``by`` keys
+    (every forcing table of the project lists its components by increasing f). Rows of one
+    run from two documents are joined on (run, k), never on rounded frequencies."""
+    freqs: dict = {}
+    for r in rows:
+        if "k" not in r:
+            freqs.setdefault(tuple(r.get(b) for b in by), set()).add(float(r["f"]))
+    rank = {key: {f: i for i, f in enumerate(sorted(fs))} for key, fs in freqs.items()}
+    return [int(r["k"]) if "k" in r else rank[tuple(r.get(b) for b in by)][float(r["f"])]
+            for r in rows]
+
+
 def default_seed() -> int:
     """The spec's default seed (runs whose spec names none)."""
     from harness.dem.spec import Numerics

@@ -15,6 +15,7 @@ from pathlib import Path
 from continuum.tools.errors import InputError
 from continuum.tools.interval import Interval
 from continuum.tools.io import atomic_write_text, save_png, write_json
+from harness.run import component_index
 
 _MARKERS = {25: "o", 26: "^", 27: "s"}
 
@@ -39,9 +40,10 @@ def merged_points(summary_path, campaigns, law_updates: dict | None = None,
         upd = {}
         if name in law_updates:
             u = json.loads(Path(law_updates[name]).read_text())
-            upd = {(x["run"], round(x["f"], 9)): x["phase_lag_continuum_rad"] for x in u["rows"]}
-        for r in rows:
-            cont = upd.get((r["run"], round(r["f"], 9)), r["phase_lag_continuum_rad"])
+            upd = {(x["run"], k): x["phase_lag_continuum_rad"]
+                   for x, k in zip(u["rows"], component_index(u["rows"]))}
+        for r, k in zip(rows, component_index(rows)):
+            cont = upd.get((r["run"], k), r["phase_lag_continuum_rad"])
             if cont is None:
                 raise InputError("phase_lag_continuum_rad", None, f"a continuum value for "
                                  f"{name}/{r['run']} at {r['f']:g} Hz (compare --material)")

@@ -31,7 +31,7 @@ import numpy as np
 
 from continuum.tools.errors import InputError
 from continuum.tools.io import atomic_write_text, save_png, write_json
-from harness.run import default_seed
+from harness.run import component_index, default_seed
 
 MODEL = "phase_lag(L) = phase_lag_inf + b / L (weighted least squares, 1/L finite-size term)"
 Z95 = 1.959963984540054
@@ -160,9 +160,10 @@ def seed_spread(rows) -> list[dict]:
     """Pairs of realizations at one (L, record, end caps): z per frequency."""
     out = []
     groups: dict = {}
-    for r in rows:
-        groups.setdefault((r["L_mm"], round(r["record_s"], 1), r["end_caps"], r["f"]), []).append(r)
-    for (L, rec, caps, f), rs in sorted(groups.items()):
+    for r, k in zip(rows, component_index(rows)):
+        groups.setdefault((r["L_mm"], round(r["record_s"], 1), r["end_caps"], k), []).append(r)
+    for (L, rec, caps, _), rs in sorted(groups.items()):
+        f = rs[0]["f"]
         for i in range(len(rs)):
             for j in range(i + 1, len(rs)):
                 a, b = rs[i], rs[j]
@@ -212,10 +213,11 @@ def layer_pairs(rows) -> list[dict]:
     """Pairs of layer realizations of one angle (other seeds) per component: z of the excess."""
     out = []
     groups: dict = {}
-    for r in rows:
+    for r, k in zip(rows, component_index(rows)):
         if r.get("theta_deg") is not None:
-            groups.setdefault((round(r["theta_deg"], 2), r["f"]), []).append(r)
-    for (th, f), rs in sorted(groups.items()):
+            groups.setdefault((round(r["theta_deg"], 2), k), []).append(r)
+    for (th, _), rs in sorted(groups.items()):
+        f = rs[0]["f"]
         for i in range(len(rs)):
             for j in range(i + 1, len(rs)):
                 a, b = rs[i], rs[j]

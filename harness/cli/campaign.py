@@ -12,6 +12,12 @@ harness.campaign.drum.
                                                  (harness.campaign.drum_continuum)
     drumrheo drum-levers LABEL=SUMMARY.json... --out DIR [--pair ANTITHETIC.json ...]
                          [--omega W] [--d D] [--stem NAME]      (harness.campaign.levers)
+    drumrheo layer-campaign add SUMMARY --part PART --name NAME        (the layer campaigns'
+    drumrheo layer-campaign verdict SUMMARY --campaigns NAME... --law LAW --out DIR
+                            [--law-update NAME=FILE ...]          roll-ups: harness.report.
+    drumrheo layer-campaign law-update SUMMARY --material FILE --out FILE   layer_compare,
+    drumrheo layer-campaign matched-tau SUMMARY --baseline RUN [--campaign NAME]  .campaign.
+                                                                   layer_verdict)
 """
 from __future__ import annotations
 
@@ -41,6 +47,41 @@ def register(subparsers, bench_subparsers) -> None:
                         "(default OUT/tracks)")
     p.add_argument("--json", action="store_true", help="one JSON object per row, then a summary object")
     p.set_defaults(func=cmd_drum_campaign)
+
+    lc = subparsers.add_parser("layer-campaign", help="the layer campaigns' roll-ups from "
+                               "committed summaries: merge a part, the merged verdict, the "
+                               "continuum under another law, the matched-tau shifts")
+    lsub = lc.add_subparsers(dest="layer_action", metavar="ACTION")
+    lsub.required = True
+    x = lsub.add_parser("add", help="merge a compare summary into the campaign's summary.json")
+    x.add_argument("summary", type=Path, metavar="SUMMARY.json")
+    x.add_argument("--part", type=Path, required=True, metavar="PART.json",
+                   help="the part's compare summary.json")
+    x.add_argument("--name", required=True, help="the campaign name its rows are tagged with")
+    x.add_argument("--json", action="store_true")
+    x.set_defaults(func=cmd_layer_campaign)
+    x = lsub.add_parser("verdict", help="verdict_all.{png,md,json} across campaigns, one law")
+    x.add_argument("summary", type=Path, metavar="SUMMARY.json")
+    x.add_argument("--campaigns", nargs="+", required=True, metavar="NAME")
+    x.add_argument("--law", required=True, help="the law's name, as the figures state it")
+    x.add_argument("--law-update", nargs="*", default=[], metavar="NAME=FILE",
+                   help="a campaign's continuum from a law-update JSON")
+    x.add_argument("--out", type=Path, required=True, metavar="DIR")
+    x.add_argument("--json", action="store_true")
+    x.set_defaults(func=cmd_layer_campaign)
+    x = lsub.add_parser("law-update", help="a summary's continuum under another material file")
+    x.add_argument("summary", type=Path, metavar="SUMMARY.json")
+    x.add_argument("--material", type=Path, required=True, metavar="FILE")
+    x.add_argument("--out", type=Path, required=True, metavar="FILE.json")
+    x.add_argument("--json", action="store_true")
+    x.set_defaults(func=cmd_layer_campaign)
+    x = lsub.add_parser("matched-tau", help="the independence entries' shifts at one tau")
+    x.add_argument("summary", type=Path, metavar="SUMMARY.json")
+    x.add_argument("--baseline", required=True, metavar="RUN")
+    x.add_argument("--campaign", default=None, metavar="NAME",
+                   help="in a merged summary: the campaign whose rows hold the baseline")
+    x.add_argument("--json", action="store_true")
+    x.set_defaults(func=cmd_layer_campaign)
 
     q = subparsers.add_parser("drum-length", help="drum-campaign summaries -> delta_phi against "
                                                   "the slab length, its limit L -> inf, seeds")
@@ -276,4 +317,40 @@ def cmd_drum_continuum(args) -> int:
               f"drum local {r['phase_lag_drum_local_rad']:.3f} (no advection "
               f"{r['phase_lag_drum_local_no_advection_rad']:.3f}, cap/10 "
               f"{r['phase_lag_drum_local_cap_low_rad']:.3f})")
+    return 0
+
+
+def cmd_layer_campaign(args) -> int:
+    from continuum.tools.errors import InputError
+    from harness.cli import emit_json
+    from harness.report import layer_compare as lc
+    if not args.summary.is_file():
+        raise InputError("SUMMARY.json", str(args.summary), "a layer campaign's summary.json")
+    act = args.layer_action
+    if act == "add":
+        doc = lc.add_campaign(args.summary, args.part, args.name)
+        out = {"summary": str(args.summary), "campaign": args.name,
+               "rows": sum(1 for r in doc["rows"] if r.get("campaign") == args.name)}
+    elif act == "verdict":
+        from harness.campaign.layer_verdict import write_merged_verdict
+        ups = {}
+        for item in args.law_update:
+            name, sep, f = item.partition("=")
+            if not sep or not name or not f:
+                raise InputError("--law-update", item, "NAME=FILE")
+            ups[name] = f
+        v = write_merged_verdict(args.summary, args.campaigns, args.out, law=args.law,
+                                 law_updates=ups)
+        out = {"out": str(args.out), "points": len(v.get("points", [])),
+               "tau_reaching_target": v.get("tau_reaching_target")}
+    elif act == "law-update":
+        doc = lc.write_law_update(args.summary, args.material, args.out)
+        out = {"out": str(args.out), "rows": len(doc["rows"])}
+    else:
+        ind = lc.write_matched_tau(args.summary, args.baseline, campaign=args.campaign)
+        out = {"summary": str(args.summary), "independence": len(ind)}
+    if args.json:
+        emit_json(out)
+    else:
+        print(", ".join(f"{k} {v}" for k, v in out.items()))
     return 0

@@ -57,7 +57,7 @@ def register(subparsers, bench_subparsers) -> None:
     p.add_argument("--jobs", "-j", type=int, default=2, help="points side by side (default 2)")
     p.add_argument("--minutes", type=float, default=10.0,
                    help="length of the fault phase (default 10)")
-    p.add_argument("--every", type=float, nargs=2, default=(10.0, 30.0), metavar=("LO", "HI"),
+    p.add_argument("--every", type=float, nargs=2, default=[10.0, 30.0], metavar=("LO", "HI"),
                    help="seconds between kills, uniform in [LO, HI] (default 10 30)")
     p.add_argument("--max-kills", type=int, default=None,
                    help="end the fault phase after this many kills (a short soak)")

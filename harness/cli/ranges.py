@@ -120,6 +120,7 @@ RULES: dict[str, dict[str, Num | str]] = {
 OUTPUTS: dict[str, dict[str, str]] = {
     "run": {"runs_dir": "dir"}, "sweep": {"runs_dir": "dir"}, "demo": {"runs_dir": "dir"},
     "soak": {"runs_dir": "dir", "reference": "dir", "out": "file"},
+    "layer-campaign verdict": {"out": "dir"}, "layer-campaign law-update": {"out": "file"},
     "deck": {"out": "dir"}, "tracks": {"out": "file", "csv": "dir"}, "phase": {"plot": "file"},
     "compare": {"out": "dir"}, "track": {"out": "file"},
     "drum-campaign": {"out": "dir", "tracks_dir": "dir"},
@@ -157,7 +158,7 @@ def check_output(opt: str, path, kind: str) -> None:
 
 def command_of(args) -> str:
     parts = [getattr(args, "command", None)]
-    for sub in ("continuum_command", "target"):
+    for sub in ("continuum_command", "target", "layer_action"):
         if getattr(args, sub, None):
             parts.append(getattr(args, sub))
     return " ".join(p for p in parts if p)

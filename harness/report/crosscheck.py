@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from continuum.params import G
+from harness.run import component_index
 
 
 # ----------------------------------------------------------------------------- statistics
@@ -265,24 +266,24 @@ def surface_phase(run_dir, fps: float | None = None, n_boot: int = 200, seed: in
 
 # ----------------------------------------------------------------------------- comparison
 def _engine_phase(per_run: list[list[dict]]) -> dict:
-    """Seeds of one engine -> {f: {mean, half_width, tau}} (bootstrap and seed scatter)."""
+    """Seeds of one engine -> {k: {f, mean, half_width, tau}} per forcing component k
+    (``harness.run.component_index``; bootstrap and seed scatter)."""
+    by_k: dict = {}
+    for rows in per_run:
+        for r, k in zip(rows, component_index(rows, by=())):
+            by_k.setdefault(k, []).append(r)
     out = {}
-    freqs = sorted({round(r["f"], 6) for rows in per_run for r in rows})
-    for f in freqs:
-        vals, hws, taus = [], [], []
-        for rows in per_run:
-            r = min(rows, key=lambda x: abs(x["f"] - f))
-            if abs(r["f"] - f) > 1e-3 * f:
-                continue
-            vals.append(r["phase_lag_rad"])
-            hws.append(0.5 * (r["ci_high"] - r["ci_low"]))
-            taus.append(r["tau"])
+    for k in sorted(by_k):
+        rs = by_k[k]
+        vals = [r["phase_lag_rad"] for r in rs]
+        hws = [0.5 * (r["ci_high"] - r["ci_low"]) for r in rs]
+        taus = [r["tau"] for r in rs]
         n = len(vals)
         boot = math.sqrt(sum(h * h for h in hws)) / n
         seedsc = mean_ci(vals)["half_width"] if n > 1 else 0.0
-        out[f] = {"mean": float(np.mean(vals)), "half_width": math.hypot(boot, seedsc),
-                  "n": n, "tau": float(np.mean(taus)) if all(x is not None for x in taus)
-                  else None}
+        out[k] = {"f": float(rs[0]["f"]), "mean": float(np.mean(vals)),
+                  "half_width": math.hypot(boot, seedsc), "n": n,
+                  "tau": float(np.mean(taus)) if all(x is not None for x in taus) else None}
     return out
 
 
@@ -383,9 +384,10 @@ def crosscheck(runs_a, runs_b, names=("liggghts", "lammps"), blocks: int = 4,
         rows_b = [surface_phase(p) for p in runs_b]
         out["surface_phase_per_run"] = {names[0]: rows_a, names[1]: rows_b}
         pa, pb = _engine_phase(rows_a), _engine_phase(rows_b)
-        for f in pa:
-            if f in pb:
-                q[f"dphi_{f:g}Hz"] = dict(agree(pa[f], pb[f]), tau=(pa[f]["tau"], pb[f]["tau"]))
+        for k in pa:
+            if k in pb:
+                q[f"dphi_{round(pa[k]['f'], 6):g}Hz"] = dict(agree(pa[k], pb[k]),
+                                                            tau=(pa[k]["tau"], pb[k]["tau"]))
     out["all_agree"] = all(v.get("agree") in (True, None) for k, v in q.items()
                            if k != "profile") and (
         "profile" not in q or q["profile"]["n_agree"] == q["profile"]["n_bins"])

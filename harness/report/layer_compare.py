@@ -30,6 +30,7 @@ import numpy as np
 
 from continuum.tools.errors import InputError
 from continuum.tools.io import atomic_write_text, save_png, write_json
+from harness.run import component_index
 
 ROW_KEYS = ("run", "f", "tau", "a", "source", "phase_lag_rad", "ci_low", "ci_high",
             "phase_lag_continuum_rad", "cpu_min")
@@ -120,7 +121,7 @@ def continuum_for_summary(summary: dict, material, solver: str = "periodic") -> 
                                  r["h"], r["d"], material=mat, solver=solver)
         old = r["continuum"]
         for k, f in enumerate(law.f):
-            out.append({"run": r["run"], "f": float(f), "tau": c["tau"][k],
+            out.append({"run": r["run"], "k": k, "f": float(f), "tau": c["tau"][k],
                         "phase_lag_continuum_rad": c["phase_lag_rad"][k],
                         "amplitude_ratio_continuum": c["amplitude_ratio"][k],
                         "stored_phase_lag_continuum_rad": old["phase_lag_rad"][k],
@@ -133,10 +134,11 @@ def write_law_update(summary_path, material, out_path) -> dict:
     """A committed layer summary against another material file: its top-layer rows with the
     continuum re-evaluated (:func:`continuum_for_summary`) and DEM - continuum, as JSON."""
     s = json.loads(Path(summary_path).read_text())
-    top = {(x["run"], round(x["f"], 6)): x for x in s["rows"] if x["source"] == "top_layer"}
+    tops = [x for x in s["rows"] if x["source"] == "top_layer"]
+    top = {(x["run"], k): x for x, k in zip(tops, component_index(tops))}
     rows = continuum_for_summary(s, material)
     for x in rows:
-        t = top[(x["run"], round(x["f"], 6))]
+        t = top[(x["run"], x["k"])]
         x.update(phase_lag_rad=t["phase_lag_rad"], ci_low=t["ci_low"], ci_high=t["ci_high"],
                  dem_minus_continuum_rad=t["phase_lag_rad"] - x["phase_lag_continuum_rad"])
     doc = {"summary": str(summary_path), "material_file": str(material),

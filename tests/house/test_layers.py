@@ -191,3 +191,17 @@ def test_one_json_writer():
                             and n.func.attr == "dumps" and getattr(n.func.value, "id", "") == "json"):
                         bad.append(f"{module_name(p)}:{node.lineno}")
     assert not bad, f"JSON written around the one writer: {bad}"
+
+
+def test_no_python_one_liners_in_the_docs():
+    """Every roll-up a README or doc shows is a ``drumrheo`` command, not ``python -c`` (the
+    canned test data's provenance notes under tests/data are records, not roll-ups)."""
+    hits = []
+    for p in REPO.rglob("*.md"):
+        rel = p.relative_to(REPO)
+        if rel.parts[0] in (".venv", "runs", ".git") or rel.parts[:2] == ("tests", "data"):
+            continue
+        for i, ln in enumerate(p.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
+            if "python -c" in ln or "python3 -c" in ln:
+                hits.append(f"{rel}:{i}")
+    assert not hits, hits
