@@ -6,7 +6,6 @@ Never imports ``harness``. Solver and sweep commands are registered by ``cli_sol
 """
 from __future__ import annotations
 
-import math
 import sys
 
 from .cli_args import add_layer_args, emit as _emit, layer_from_args, material_from_args
@@ -17,11 +16,7 @@ from .tools.io import save_png
 def _cmd_linear(args) -> int:
     import numpy as np
     from . import linear
-    from .tools.errors import InputError
     taus = args.tau
-    for t in taus:
-        if not (math.isfinite(t) and t >= 0):
-            raise InputError("tau", t, "finite tau >= 0")
     rows = []
     for t in taus:
         rows.append({"tau": t, "phase_lag_rad": float(linear.phase_lag(t)),

@@ -70,7 +70,7 @@ def _cmd_drum(args) -> int:
         freqs = [float(f) for f in np.atleast_1d(base.extra.get("forcing_f", []))]
         if not freqs:
             raise InputError("--freq", "missing", "frequencies [Hz] (the base state names none)")
-    for f in freqs:
+    for f in freqs:                # from the base state (the option's own range: ranges.py)
         if not (np.isfinite(f) and 0 < f <= 1000):
             raise InputError("--freq", f, "0 < f <= 1000 [Hz]")
     fl = fluidity_from(mat, A=args.A, form=args.fluidity) if args.law == "nonlocal" else None

@@ -68,8 +68,6 @@ def run_law_command(args, solver: str) -> int:
     layer = layer_from_args(args, base)
     mat = material_from_args(args)
     nb = args.band_samples
-    if nb is not None and not (2 <= nb <= 10000):
-        raise InputError("band_samples", nb, "2 <= band_samples <= 10000")
     if nb is not None and mat is None:
         raise InputError("band_samples", nb, "used with --material FILE only")
     kw = {"solver": solver, "u_top": u_top, "cells": args.cells}

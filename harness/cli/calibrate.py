@@ -35,17 +35,12 @@ def register(subparsers, bench_subparsers) -> None:
 
 
 def cmd_calibrate(args) -> int:
-    from continuum.tools.errors import InputError, check_range
+    from continuum.tools.errors import InputError
     from continuum.tools.io import atomic_write_text
     from harness.rheology.calibrate import calibrate, calibrated_spec
     from harness.dem.spec import load_spec
     if not args.spec.is_file():
         raise InputError("SPEC", str(args.spec), "an existing spec TOML file")
-    check_range("--target-deg", args.target_deg, 0, 60, unit="deg")
-    check_range("--tol-deg", args.tol_deg, 0, 10, unit="deg")
-    check_range("--step", args.step, 0, 1)
-    if args.max_evals < 2:
-        raise InputError("--max-evals", args.max_evals, ">= 2")
     base = load_spec(args.spec)
     cmd = "drumrheo calibrate " + " ".join(shlex.quote(a) for a in sys.argv[2:]) \
         if len(sys.argv) > 2 and sys.argv[1] == "calibrate" else ""

@@ -264,17 +264,10 @@ def _summary(runs_dir: Path, st: dict) -> dict:
 
 
 def cmd_sweep(args) -> int:
-    from continuum.tools.errors import InputError
     from harness.cli import emit_json
     from harness.dem import executors as exmod
     from harness.dem import sweep as sw
     from harness.dem.runner import check_nprocs
-    for opt in ("jobs", "np"):
-        v = getattr(args, opt)
-        if v is not None and v < 1:
-            raise InputError(f"--{opt}", v, "an integer >= 1")
-    if args.jobs is not None and args.jobs > 64:
-        raise InputError("--jobs", args.jobs, "an integer from 1 to 64")
     if args.np is not None and args.executor in (None, "local"):
         check_nprocs("--np", args.np)     # local runs: no more ranks than this machine's cores
     swp = sw.load_sweep(args.sweep)               # validates every run's spec first
@@ -329,13 +322,9 @@ def cmd_crosscheck(args) -> int:
     from continuum.tools.errors import InputError
     from harness.report import crosscheck as xc
     from harness.dem.store import RunDir
-    if args.blocks < 2:
-        raise InputError("--blocks", args.blocks, "an integer >= 2")
     for p in [*args.liggghts, *args.lammps]:
         if not RunDir(p).is_done():
             raise InputError("RUN_DIR", str(p), "a finished run folder (status done, results.h5)")
-    if not 0 <= args.skip < 1e4:
-        raise InputError("--skip", args.skip, "0 <= skip < 1e4 [s]")
     res = xc.crosscheck(args.liggghts, args.lammps, blocks=args.blocks, skip=args.skip)
     data = xc.write_report(res, args.out, args.name)
     if args.json:

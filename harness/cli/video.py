@@ -81,16 +81,10 @@ def cmd_track(args):
 def cmd_bench(args):
     from continuum.tools.errors import InputError
     from harness.bench.tracker import run, tables, OPTICS_KEYS, OPTICS
-    if args.frames < 20:
-        raise InputError("frames", args.frames, ">= 20")
-    if args.bright_frames < 20:
-        raise InputError("bright_frames", args.bright_frames, ">= 20")
     optics = tuple(o.strip() for o in args.optics.split(",") if o.strip())
     for o in optics or ("",):
         if o not in OPTICS:
             raise InputError("optics", o, "comma-separated names from " + ", ".join(OPTICS))
-    if args.repeats < 1:
-        raise InputError("repeats", args.repeats, ">= 1")
     out, extra, _ = run(n_frames=args.frames, repeats=args.repeats,
                         timing_frames=args.timing_frames, out_dir=args.out_dir,
                         seed=args.seed, progress=True, optics=optics,
