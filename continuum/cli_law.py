@@ -42,7 +42,7 @@ def run_law_command(args, solver: str) -> int:
     """The --spec / --run path of ``continuum response`` (solver "response") and ``periodic``."""
     from .bdf import SolverError
     from .cli_args import layer_from_args, material_from_args
-    from .dem_input import law_from_run, law_from_spec
+    from .dem_input import law_from_doc, law_from_run
     from .tools.errors import InputError, check_range
     from .params import BaseLaw
     from .periodic import ConvergenceError
@@ -50,7 +50,16 @@ def run_law_command(args, solver: str) -> int:
 
     if getattr(args, "freq", None):
         raise InputError("freq", args.freq, "either --freq or --spec/--run, not both")
-    di = law_from_run(args.run) if args.run else law_from_spec(args.spec)
+    # the spec is read by the harness's one spec parser; drumrheo hands its continuum input
+    # over (harness.dem.spec.Spec.continuum_input) as args.continuum_input
+    doc = getattr(args, "continuum_input", None)
+    if args.run:
+        di = law_from_run(args.run, spec_doc=doc)
+    elif doc is None:
+        raise InputError("--spec", str(args.spec), "a spec read through the drumrheo command "
+                         "(the continuum does not parse specs)")
+    else:
+        di = law_from_doc(doc, str(args.spec), {"spec": str(args.spec)})
     law = di.law
     if args.record is not None:
         check_range("record", args.record, 0.0, 1e6, unit="s")

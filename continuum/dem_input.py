@@ -1,40 +1,39 @@
-"""The DEM's forcing and layer from a spec or a run folder, read without importing ``harness``.
+"""The DEM's forcing and layer, read without importing ``harness``: from the one small file the
+harness writes for the continuum, in one schema.
 
-``law_from_spec(path) -> DemInput``: ``[[forcing.components]]`` (frequency [Hz], amplitude [m] or
-peak_acceleration [m/s^2] -> A = a/(2 pi f)^2, phase [rad]; x_k = A cos(2 pi f t + phase), the
-continuum's base law) -> a :class:`continuum.params.BaseLaw` (the spec's ``schedule.record`` is the
-record used when the frequencies are incommensurate); ``[scene]`` of kind "layer": theta [rad],
-depth = h [m]; ``[grains]``: d = the volume-fraction-weighted mean of ``diameters``.
+The schema (``RUN_DIR/flow_state.json``, written by ``drumrheo tracks``/``compare``; the same
+keys without the measured part are what ``harness.dem.spec.Spec.continuum_input()`` gives for a
+spec, which the ``drumrheo`` command hands over for ``continuum response|periodic --spec``)::
 
-``law_from_run(run_dir) -> DemInput``: the run's forcing and its MEASURED flow state (theta, h,
-u_top, d). A run the harness has analysed carries both in one file, ``RUN_DIR/flow_state.json``
-(written by ``drumrheo tracks``/``compare``: ``forcing`` = [[A m, f Hz, phase rad], ...],
-``scene``, ``name``, ``record_s`` beside the flow state): the continuum then reads nothing else.
-Runs analysed before that file held the forcing fall back to the run's ``spec.toml`` as above
-and their status.json (a finished run only). The flow state is read from the first of
+    name, scene ("drum" | "layer"), forcing [[A m, f Hz, phase rad], ...] (x_k = A cos(2 pi f t
+    + phase); zero-amplitude slots skipped), record_s (the record used when the frequencies are
+    incommensurate), d [m]; for a layer theta [rad], h [m]; measured: theta, h, u_top, d
+    (u_top_dem is accepted for u_top, theta_deg for theta: harness FlowState.to_dict()).
 
-1. ``RUN_DIR/flow_state.json``: {"theta": rad, "h": m, "u_top": m/s, "d": m} (``u_top_dem`` is
-   accepted for ``u_top``, ``theta_deg`` for ``theta``: harness FlowState.to_dict() as it is);
+``law_from_doc(doc, where, source) -> DemInput`` builds the continuum's :class:`BaseLaw` from it.
+``law_from_run(run_dir) -> DemInput``: the run's forcing and its MEASURED flow state from
+``RUN_DIR/flow_state.json``; for runs analysed before that file held the forcing, the
+``drumrheo`` command passes the run's spec as ``spec_doc`` (read by the harness's one spec
+parser) and the measured flow state is read from the first of
+
+1. ``RUN_DIR/flow_state.json``: {"theta": rad, "h": m, "u_top": m/s, "d": m};
 2. ``RUN_DIR/results.h5``, root attribute ``flow_state``: the same JSON object;
 3. ``RUN_DIR/tracks.h5``, attribute ``flow`` (what ``drumrheo tracks RUN_DIR --out
    RUN_DIR/tracks.h5`` writes).
 
-These are the contract for the harness: ``drumrheo tracks RUN_DIR`` (and ``compare`` of a drum
-run) writes 1, the flow state of the camera's record it used. With a measured u_top
-the continuum is scaled with it: t_eta = 3 u_top / (2 tan(theta) g cos(theta)), a_k = V_k / u_top.
+With a measured u_top the continuum is scaled with it: t_eta = 3 u_top / (2 tan(theta) g
+cos(theta)), a_k = V_k / u_top.
 """
 from __future__ import annotations
 
 import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from .tools.errors import InputError, check_range
 from .params import MAX_COMPONENTS, BaseLaw, BaseOscillation
 
-from .params import G as G_SPEC  # noqa: E402 (the one g)
 
 
 @dataclass(frozen=True)
@@ -50,81 +49,10 @@ class DemInput:
     source: dict = field(default_factory=dict)
 
 
-def _read_toml(path: Path, what: str) -> dict:
-    if not path.is_file():
-        raise InputError(what, str(path), "an existing TOML file")
-    try:
-        return tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(what, str(path), "a TOML file", str(exc)) from None
-
-
 def _num(v, fieldname, lo=None, hi=None, lo_open=True, unit=""):
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise InputError(fieldname, v, "a number" + (f" [{unit}]" if unit else ""))
     return check_range(fieldname, v, lo, hi, lo_open=lo_open, unit=unit)
-
-
-def _components(doc: dict) -> list[BaseOscillation]:
-    fd = doc.get("forcing", {})
-    comps = fd.get("components") if isinstance(fd, dict) else None
-    if not isinstance(comps, list) or not comps:
-        raise InputError("forcing.components", comps, "an array of tables [[forcing.components]] "
-                         "with frequency and amplitude or peak_acceleration",
-                         "the spec has no base oscillation")
-    if len(comps) > MAX_COMPONENTS:
-        raise InputError("forcing.components", len(comps), f"at most {MAX_COMPONENTS} sinusoids")
-    out = []
-    for i, c in enumerate(comps):
-        p = f"forcing.components[{i}]"
-        if not isinstance(c, dict):
-            raise InputError(p, c, "a table")
-        f = _num(c.get("frequency"), f"{p}.frequency", 0.0, 1000.0, unit="Hz")
-        has_a, has_acc = c.get("amplitude") is not None, c.get("peak_acceleration") is not None
-        if has_a == has_acc:
-            raise InputError(f"{p}.amplitude", c.get("amplitude"),
-                             "exactly one of amplitude [m] or peak_acceleration [m/s^2]")
-        if has_a:
-            A = _num(c["amplitude"], f"{p}.amplitude", 0.0, 0.05, unit="m")
-        else:
-            acc = _num(c["peak_acceleration"], f"{p}.peak_acceleration", 0.0, G_SPEC, unit="m/s^2")
-            A = acc / (2.0 * math.pi * f) ** 2
-        ph = _num(c.get("phase", 0.0), f"{p}.phase", -100.0, 100.0, lo_open=False, unit="rad")
-        out.append(BaseOscillation(f, displacement=A, phase=ph))
-    return out
-
-
-def law_from_spec(path) -> DemInput:
-    """Forcing, layer geometry and grain size of a DEM spec (see module docstring)."""
-    p = Path(path)
-    doc = _read_toml(p, "spec")
-    comps = _components(doc)
-    sched = doc.get("schedule", {}) if isinstance(doc.get("schedule", {}), dict) else {}
-    record = sched.get("record")
-    record = None if record is None else _num(record, "schedule.record", 0.0, 1e6, unit="s")
-    try:
-        law = BaseLaw(tuple(comps))
-    except InputError:
-        if record is None:
-            raise
-        law = BaseLaw(tuple(comps), record=record)     # incommensurate: analysed over the record
-    sc = doc.get("scene", {}) if isinstance(doc.get("scene", {}), dict) else {}
-    kind = sc.get("kind", "drum")
-    theta = h = None
-    if kind == "layer":
-        theta = math.degrees(_num(sc.get("theta", 0.4189), "scene.theta", 0.0, math.radians(45), unit="rad"))
-        h = _num(sc.get("depth", 0.01), "scene.depth", 0.0, 1.0, unit="m")
-    gr = doc.get("grains", {}) if isinstance(doc.get("grains", {}), dict) else {}
-    d = None
-    ds = gr.get("diameters")
-    if isinstance(ds, list) and ds:
-        vf = gr.get("volume_fractions") or [1.0 / len(ds)] * len(ds)
-        if not (isinstance(vf, list) and len(vf) == len(ds)):
-            raise InputError("grains.volume_fractions", vf, "one fraction per diameter")
-        ds = [_num(x, f"grains.diameters[{i}]", 0.0, 0.1, unit="m") for i, x in enumerate(ds)]
-        d = sum(a * b for a, b in zip(ds, vf)) / sum(vf)
-    return DemInput(law, str(doc.get("name", p.stem)), str(kind), theta, h, d, record,
-                    source={"spec": str(p)})
 
 
 def _flow_dict(raw: dict, where: str) -> dict:
@@ -169,8 +97,55 @@ def run_flow_state(run_dir) -> dict:
                      "(theta, h, u_top, d)", "none found")
 
 
-def _law_from_flow_file(rd: Path) -> DemInput | None:
-    """The forcing and flow state of ``RUN_DIR/flow_state.json`` when it holds the forcing."""
+def law_from_doc(doc: dict, where: str, source: dict, measured: dict | None = None) -> DemInput:
+    """A :class:`DemInput` from a document of the module's schema (``where`` names it in
+    errors); ``measured``: the flow state measured elsewhere (else the document's own when it
+    has a u_top, else none)."""
+    if not isinstance(doc, dict):
+        raise InputError(where, doc, "a JSON object (name, scene, forcing, record_s, d, ...)")
+    forcing = doc.get("forcing")
+    if not isinstance(forcing, list):
+        raise InputError(f"{where}: forcing", forcing, "[[amplitude m, frequency Hz, phase rad], ...]")
+    comps = []
+    for i, c in enumerate(forcing):
+        if not (isinstance(c, (list, tuple)) and len(c) == 3):
+            raise InputError(f"{where}: forcing[{i}]", c, "[amplitude m, frequency Hz, phase rad]")
+        A = _num(c[0], f"{where}: forcing[{i}][0] (amplitude)", 0.0, 0.05, lo_open=False, unit="m")
+        if A == 0.0:                     # zero slots of a fixed-size table carry nothing
+            continue
+        f = _num(c[1], f"{where}: forcing[{i}][1] (frequency)", 0.0, 1000.0, unit="Hz")
+        ph = _num(c[2], f"{where}: forcing[{i}][2] (phase)", -100.0, 100.0, lo_open=False, unit="rad")
+        comps.append(BaseOscillation(f, displacement=A, phase=ph))
+    if not comps:
+        raise InputError(f"{where}: forcing", forcing, "at least one sinusoid of amplitude > 0",
+                         "no base oscillation")
+    if len(comps) > MAX_COMPONENTS:
+        raise InputError(f"{where}: forcing", len(comps), f"at most {MAX_COMPONENTS} sinusoids")
+    record = doc.get("record_s")
+    try:
+        law = BaseLaw(tuple(comps))
+    except InputError:
+        if record is None:
+            raise
+        law = BaseLaw(tuple(comps), record=_num(record, f"{where}: record_s", 0.0, 1e6, unit="s"))
+    kind = str(doc.get("scene") or "drum")
+    if measured is None and ("u_top" in doc or "u_top_dem" in doc):
+        measured = _flow_dict(doc, where)
+    # the geometry the document states (a spec's, or the measured one of a flow state file)
+    th, h, d = doc.get("theta"), doc.get("h"), doc.get("d")
+    theta_deg = None if th is None else math.degrees(
+        _num(th, f"{where}: theta", 0.0, math.pi / 2, unit="rad"))
+    h = None if h is None else _num(h, f"{where}: h", 0.0, 10.0, unit="m")
+    d = None if d is None else _num(d, f"{where}: d", 0.0, 0.1, unit="m")
+    if measured is not None and th is None and "theta_deg" in doc:
+        theta_deg = measured["theta_deg"]
+    return DemInput(law, str(doc.get("name", "")), kind,
+                    theta_deg if kind == "layer" else None, h if kind == "layer" else None, d,
+                    None if record is None else float(record), measured=measured, source=source)
+
+
+def _flow_file_doc(rd: Path) -> dict | None:
+    """``RUN_DIR/flow_state.json`` when it holds the forcing (else None)."""
     j = rd / "flow_state.json"
     if not j.is_file():
         return None
@@ -178,55 +153,25 @@ def _law_from_flow_file(rd: Path) -> DemInput | None:
         doc = json.loads(j.read_text())
     except json.JSONDecodeError as exc:
         raise InputError("flow_state", str(j), "a JSON object", str(exc)) from None
-    forcing = doc.get("forcing") if isinstance(doc, dict) else None
-    if not forcing:
-        return None
-    comps = []
-    for i, c in enumerate(forcing):
-        if not (isinstance(c, list) and len(c) == 3):
-            raise InputError(f"{j}: forcing[{i}]", c, "[amplitude m, frequency Hz, phase rad]")
-        A = _num(c[0], f"{j}: forcing[{i}][0] (amplitude)", 0.0, 0.05, lo_open=False, unit="m")
-        if A == 0.0:                     # zero slots of a fixed-size table carry nothing
-            continue
-        f = _num(c[1], f"{j}: forcing[{i}][1] (frequency)", 0.0, 1000.0, unit="Hz")
-        ph = _num(c[2], f"{j}: forcing[{i}][2] (phase)", -100.0, 100.0, lo_open=False, unit="rad")
-        comps.append(BaseOscillation(f, displacement=A, phase=ph))
-    if not comps:
-        raise InputError(f"{j}: forcing", forcing, "at least one sinusoid of amplitude > 0")
-    record = doc.get("record_s")
-    try:
-        law = BaseLaw(tuple(comps))
-    except InputError:
-        if record is None:
-            raise
-        law = BaseLaw(tuple(comps), record=_num(record, f"{j}: record_s", 0.0, 1e6, unit="s"))
-    meas = _flow_dict(doc, str(j))
-    kind = str(doc.get("scene") or "drum")
-    return DemInput(law, str(doc.get("name", rd.name)), kind,
-                    meas["theta_deg"] if kind == "layer" else None,
-                    meas["h"] if kind == "layer" else None, meas["d"],
-                    None if record is None else float(record), measured=meas,
-                    source={"run": str(rd), "flow_state": str(j)})
+    return doc if isinstance(doc, dict) and doc.get("forcing") else None
 
 
-def law_from_run(run_dir) -> DemInput:
+def law_from_run(run_dir, spec_doc: dict | None = None) -> DemInput:
+    """The run's forcing and measured flow state (module docstring); ``spec_doc``: the run's
+    spec in the module's schema, for runs whose flow_state.json does not hold the forcing."""
     rd = Path(run_dir)
     if not rd.is_dir():
         raise InputError("RUN_DIR", str(rd), "an existing run folder")
-    got = _law_from_flow_file(rd)
-    if got is not None:
-        return got
-    st = rd / "status.json"
-    if st.is_file():
-        try:
-            state = json.loads(st.read_text()).get("state")
-        except (json.JSONDecodeError, AttributeError):
-            state = None
-        if state not in (None, "done"):
-            raise InputError("RUN_DIR", str(rd), "a finished run (status.json state done)",
-                             f"state is {state!r}")
-    spec = law_from_spec(rd / "spec.toml")
+    doc = _flow_file_doc(rd)
+    if doc is not None:
+        j = rd / "flow_state.json"
+        return law_from_doc({"name": rd.name, **doc}, str(j),
+                            {"run": str(rd), "flow_state": str(j)})
+    if spec_doc is None:
+        raise InputError("RUN_DIR", str(rd), "a run whose flow_state.json holds its forcing "
+                         "(drumrheo tracks RUN_DIR writes it), or given through drumrheo, "
+                         "which reads the run's spec")
     meas = run_flow_state(rd)
-    return DemInput(spec.law, spec.name, spec.scene, spec.theta_deg, spec.h, spec.d, spec.record,
-                    measured=meas, source={"run": str(rd), "spec": str(rd / "spec.toml"),
-                                           "flow_state": meas["source"]})
+    return law_from_doc(spec_doc, str(rd / "spec.toml"),
+                        {"run": str(rd), "spec": str(rd / "spec.toml"),
+                         "flow_state": meas["source"]}, measured=meas)

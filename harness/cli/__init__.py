@@ -64,6 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         from harness.cli.ranges import check_args
         check_args(args)                 # every option's range, before any work starts
+        _continuum_input(args)
         rc = args.func(args)
     except KeyboardInterrupt:
         print("drumrheo: interrupted", file=sys.stderr)
@@ -82,6 +83,33 @@ def main(argv: list[str] | None = None) -> int:
             os._exit(code)
         return code
     return int(rc or 0)
+
+
+def _continuum_input(args) -> None:
+    """``continuum response|periodic --spec SPEC`` (or ``--run RUN`` whose flow_state.json
+    predates the forcing in it): the spec read by the one spec parser (harness.dem.spec) and
+    handed to the continuum in the schema of the file the harness writes for it
+    (``Spec.continuum_input``; continuum.dem_input), as ``args.continuum_input``."""
+    if getattr(args, "command", None) != "continuum" or \
+            getattr(args, "continuum_command", None) not in ("response", "periodic"):
+        return
+    from harness.dem.spec import load_spec
+    spec = getattr(args, "spec", None)
+    run = getattr(args, "run", None)
+    if spec is not None:
+        args.continuum_input = load_spec(spec).continuum_input()
+    elif run is not None and Path(run).is_dir():
+        from harness.run import Run
+        r = Run(run)
+        try:
+            flow = r.flow
+        except InputError:
+            flow = None                    # the continuum names what is wrong with the file
+        if not (isinstance(flow, dict) and flow.get("forcing")) and r.status:
+            if r.state != "done":
+                raise InputError("RUN_DIR", str(run), "a finished run (status.json state done)",
+                                 f"state is {r.state!r}")
+            args.continuum_input = r.typed_spec.continuum_input()
 
 
 def _new_out_folder(args):

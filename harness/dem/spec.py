@@ -391,6 +391,18 @@ class Spec:
     def __post_init__(self):
         self.validate()
 
+    def continuum_input(self) -> dict:
+        """What the continuum takes from a spec, in ``flow_state.json``'s schema (the one small
+        file the harness writes for it; ``continuum.dem_input.law_from_doc``) without the
+        measured part: name, scene, forcing [[A m, f Hz, phase rad], ...], record_s, d (the
+        volume-weighted mean diameter) and, for a layer, its theta [rad] and h = depth [m]."""
+        doc = {"name": self.name, "scene": self.scene.kind,
+               "forcing": [list(c) for c in self.forcing.table()],
+               "record_s": float(self.schedule.record), "d": float(self.grains.d_mean)}
+        if self.scene.kind == "layer":
+            doc.update(theta=float(self.scene.theta), h=float(self.scene.depth))
+        return doc
+
     # ---- validation
     def validate(self) -> None:
         import unicodedata

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from continuum.dem_input import law_from_run, law_from_spec, run_flow_state
+from continuum.dem_input import law_from_doc, law_from_run, run_flow_state
 from continuum.tools.errors import InputError
 from continuum.material import band, load_material
 
@@ -97,6 +97,13 @@ def test_material_loads_validates_and_samples(tmp_path):
     assert band([1.0]) is None
 
 
+def law_from_spec(path):
+    """A spec as drumrheo hands it to the continuum: the harness's one spec parser, then the
+    continuum's reader of the flow-state schema."""
+    from harness.dem.spec import load_spec
+    return law_from_doc(load_spec(path).continuum_input(), str(path), {"spec": str(path)})
+
+
 def test_spec_reader_takes_the_forcing_and_the_layer():
     di = law_from_spec(LAYER_SPEC)
     f0, ns = di.law.harmonics()
@@ -128,7 +135,11 @@ def test_run_reader_takes_the_measured_flow_state(tmp_path, how):
     rd = _run_dir(tmp_path, how)
     fs = run_flow_state(rd)
     assert fs["theta_deg"] == pytest.approx(27.5) and fs["u_top"] == 0.4 and fs["d"] == 0.0041
-    di = law_from_run(rd)
+    from harness.dem.spec import load_spec
+    # an old run's flow file without the forcing: its spec, read by the harness, gives it
+    with pytest.raises(InputError, match="holds its forcing"):
+        law_from_run(rd)
+    di = law_from_run(rd, spec_doc=load_spec(rd / "spec.toml").continuum_input())
     assert di.measured["h"] == 0.02 and di.law.harmonics()[1] == (1,)
 
 
@@ -138,9 +149,12 @@ def test_run_without_a_flow_state_or_unfinished_is_refused(tmp_path):
     (rd / "spec.toml").write_text(TINY_SPEC.read_text())
     with pytest.raises(InputError, match="flow_state"):
         law_from_run(rd)
+    from harness.dem.spec import load_spec
+    with pytest.raises(InputError, match="flow_state"):
+        law_from_run(rd, spec_doc=load_spec(rd / "spec.toml").continuum_input())
     (rd / "status.json").write_text(json.dumps({"state": "failed"}))
-    with pytest.raises(InputError, match="finished run"):
-        law_from_run(rd)
+    r = _cli("continuum", "response", "--run", rd, "--json")     # the harness reads status.json
+    assert r.returncode == 2 and "finished run" in r.stderr and "'failed'" in r.stderr, r.stderr
 
 
 def test_cli_response_spec_material_json_contract(tmp_path):

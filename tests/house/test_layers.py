@@ -125,10 +125,11 @@ def test_public_api_resolves():
 
 def test_nothing_but_the_run_reader_and_the_store_opens_spec_or_status():
     """harness.run (and the store it sits on, harness.dem) is the one reader of spec.toml and
-    status.json: no other module reads or opens a path built from those names."""
+    status.json: no other module, the continuum's included, reads or opens a path built from
+    those names (the continuum gets the flow-state schema: continuum.dem_input)."""
     names = {"spec.toml", "status.json"}
     bad = []
-    for p in sorted((REPO / "harness").rglob("*.py")):
+    for p in sorted([*(REPO / "harness").rglob("*.py"), *(REPO / "continuum").rglob("*.py")]):
         mod = module_name(p)
         if mod == "harness.run" or mod.startswith("harness.dem"):
             continue

@@ -125,8 +125,10 @@ def test_tracks_write_the_flow_state_that_continuum_run_reads(tiny_run, tmp_path
     assert row["u_top_estimator"] == "camera"
     # the forcing came from the same file, not from a second parse of the spec: it is the
     # spec's (amplitude, frequency, phase) and the continuum names no spec as its source
-    from continuum.dem_input import law_from_spec
-    spec_law = law_from_spec(run_dir / "spec.toml").law
+    from continuum.dem_input import law_from_doc
+    from harness.dem.spec import load_spec
+    spec_law = law_from_doc(load_spec(run_dir / "spec.toml").continuum_input(), "spec",
+                            {}).law
     got = [c for c in fs["forcing"] if c[0] > 0]
     assert [c[1] for c in got] == pytest.approx([c.f for c in spec_law.components], rel=1e-12)
     assert [c[0] for c in got] == pytest.approx([c.displacement for c in spec_law.components],
