@@ -28,3 +28,16 @@ def plain_log(ax, axis: str, ticks) -> None:
     a.set_major_formatter(lambda v, _: f"{v:g}")
     a.set_minor_locator(NullLocator())
     a.set_minor_formatter(NullFormatter())
+
+
+def short_label(name: str) -> str:
+    """A run's name as a legend shows it: a sweep point's index (``003-omega...`` -> ``003``),
+    else the name cut to 24 characters (the full names are in the JSON beside the figure)."""
+    head = name.split("-", 1)[0]
+    return head if head.isdigit() and len(head) == 3 else (name if len(name) <= 24 else name[:23] + "…")
+
+
+def legend_below(ax, ncol: int = 2, fontsize: float = 6.5) -> None:
+    """The legend under the axes (off the data), ``ncol`` columns."""
+    ax.legend(fontsize=fontsize, loc="upper center", bbox_to_anchor=(0.5, -0.17), ncol=ncol,
+              frameon=False)

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from continuum.tools.figures import note, pyplot
+from continuum.tools.figures import legend_below, note, pyplot
+from continuum.tools.figures import short_label as short_run
 from continuum.tools.io import save_png
 
 PHI_NOTE = ("τ = t_η f, t_η = 3 u_top/(2 μ g cosθ), u_top measured (camera tracks): τ does not "
@@ -38,10 +39,11 @@ def fig2(results, out: Path) -> str:
     plt = pyplot()
     ds = sorted({round(r["d"] * 1e3, 3) for r in results})
     oms = sorted({round(r["omega_hz"], 3) for r in results})
-    fig, axs = plt.subplots(1, len(ds), figsize=(6.5 * len(ds), 5.2), squeeze=False)
-    for r in results:
+    fig, axs = plt.subplots(1, len(ds), figsize=(6.5 * len(ds), 7.2), squeeze=False)
+    for i, r in enumerate(results):
         ax = axs[0][ds.index(round(r["d"] * 1e3, 3))]
-        c = f"C{oms.index(round(r['omega_hz'], 3)) % 10}"
+        # one colour per rotation rate; per run when the runs share one
+        c = f"C{(oms.index(round(r['omega_hz'], 3)) if len(oms) > 1 else i) % 10}"
         th = math.radians(r["theta_deg"])
         for src, mk, dx in (("top_layer", "o", 0.0), ("camera", "s", 0.02)):
             xs = [x for x in r["rows"] if x["source"] == src]
@@ -50,24 +52,27 @@ def fig2(results, out: Path) -> str:
             f = np.array([x["f"] for x in xs]) * (1 + dx)
             ax.errorbar(f, [x["phase_lag_rad"] for x in xs], yerr=_err(xs), fmt=mk, color=c,
                         mfc="none" if src == "camera" else None, capsize=3,
-                        label=f"{r['run']} Ω = {r['omega_hz']:.2f} Hz, θ = {r['theta_deg']:.1f}°: {src}")
+                        label=f"{short_run(r['run'])} Ω = {r['omega_hz']:.2f} Hz, "
+                              f"θ = {r['theta_deg']:.1f}°: {src}")
         fmax = max(x["f"] for x in r["rows"])
         fg = np.linspace(0.0, 1.2 * fmax, 200)
         ax.plot(fg, linear.phase_lag(np.atleast_1d(tau_from_u_top(r["u_top"], fg, math.tan(th), th))),
-                "-", color=c, lw=1, label=f"linear μ(I), μ = tanθ = {math.tan(th):.3f}")
+                "-", color=c, lw=1, label=f"{short_run(r['run'])} linear μ(I), μ = tanθ = "
+                                          f"{math.tan(th):.3f}")
         fa = [x for x in r["rows"] if x["source"] == "top_layer" and x["phase_lag_continuum_rad"] is not None]
         if fa:
             ax.plot([x["f"] for x in fa], [x["phase_lag_continuum_rad"] for x in fa], "x", ms=9,
-                    color=c, label="μ(I) at the run's superposed forcing (material file)")
+                    color=c, label=f"{short_run(r['run'])} μ(I) at its superposed forcing "
+                                   "(material file)")
     for d, ax in zip(ds, axs[0]):
         ax.set_title(f"d = {d:g} mm", fontsize=10)
         ax.set_xlabel("f [Hz]")
         ax.set_ylabel("δφ = φ_D − φ_P [rad] (95 %)")
         ax.axhline(0, color="0.6", lw=0.5)
-        ax.legend(fontsize=6, loc="upper left")
+        legend_below(ax)
     fig.suptitle("Fig. 2 in DEM: phase lag of the surface grains against the drum", fontsize=10)
     phi_note(fig)
-    fig.tight_layout(rect=(0, 0.1, 1, 1))
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     return str(save_png(fig, out / "fig2_dphi_vs_f.png"))
 
 
@@ -75,12 +80,13 @@ def fig3(results, out: Path) -> str:
     """Collapse: delta_phi against tau with the run's fitted mu (filled) and tan theta (open)."""
     from continuum import linear
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(7.5, 5.5))
+    fig, ax = plt.subplots(figsize=(7.5, 7.5))
     taus = [x["tau"] for r in results for x in r["rows"]]
     taus += [x["tau_fit"] for r in results for x in r["rows"] if x.get("tau_fit") is not None]
     tg = np.linspace(0, 1.15 * max(taus + [0.3]), 300)
     ax.plot(tg, linear.phase_lag(tg), "k-", label="continuum: linear μ(I) layer, δφ(τ)")
-    ax.plot(tg, 4 * np.pi / 3 * tg, "k:", lw=0.8, label="4πτ/3 (τ ≲ 0.1)")
+    tl = tg[tg <= 0.1]                      # the small-tau guide only over its range
+    ax.plot(tl, 4 * np.pi / 3 * tl, "k:", lw=0.8, label="4πτ/3 (τ ≤ 0.1)")
     for i, r in enumerate(results):
         c = f"C{i % 10}"
         xs = [x for x in r["rows"] if x["source"] == "top_layer"]
@@ -88,21 +94,23 @@ def fig3(results, out: Path) -> str:
         mu = r["mu_fit"].get("mu")
         if mu is not None and math.isfinite(mu):
             ax.errorbar([x["tau_fit"] for x in xs], y, yerr=_err(xs), fmt="o", color=c, capsize=3,
-                        label=f"{r['run']}: fitted μ = {mu:.3f} ± {r['mu_fit'].get('se_mu', float('nan')):.3f}")
+                        label=f"{short_run(r['run'])}: fitted μ = {mu:.3f} ± "
+                              f"{r['mu_fit'].get('se_mu', float('nan')):.3f}")
         ax.errorbar([x["tau"] for x in xs], y, yerr=_err(xs), fmt="o", color=c, mfc="none",
-                    capsize=2, alpha=0.6, label=f"{r['run']}: μ = tanθ = {r['tan_theta']:.3f}")
+                    capsize=2, alpha=0.6,
+                    label=f"{short_run(r['run'])}: μ = tanθ = {r['tan_theta']:.3f}")
     ax.set_xlabel("τ = t_η / t_f")
     ax.set_ylabel("δφ [rad] (95 %, top layer)")
     ax.set_title("Fig. 3 in DEM: collapse against t_η/t_f", fontsize=10)
-    ax.legend(fontsize=6.5, loc="upper left")
+    legend_below(ax)
     phi_note(fig)
-    fig.tight_layout(rect=(0, 0.1, 1, 1))
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     return str(save_png(fig, out / "fig3_collapse.png"))
 
 
 def mu_figure(results, out: Path, paper=(0.45, 0.54)) -> str:
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
     tt = np.array([r["tan_theta"] for r in results])
     mu = np.array([r["mu_fit"].get("mu", np.nan) for r in results], float)
     se = np.array([r["mu_fit"].get("se_mu", np.nan) for r in results], float)
@@ -114,11 +122,12 @@ def mu_figure(results, out: Path, paper=(0.45, 0.54)) -> str:
                 label="DEM: μ fitted to δφ(f), 95 %")
     for r, x, y in zip(results, tt, mu):
         if math.isfinite(y):
-            ax.annotate(r["run"], (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
+            ax.annotate(short_run(r["run"]), (x, y), fontsize=6, xytext=(3, 3),
+                        textcoords="offset points")
     ax.set_xlim(lo, hi)
     ax.set_xlabel("tan θ (DEM surface)")
     ax.set_ylabel("fitted μ")
-    ax.legend(fontsize=7)
+    legend_below(ax, ncol=1, fontsize=7)
     fig.tight_layout()
     return str(save_png(fig, out / "mu_vs_tan_theta.png"))
 
@@ -156,6 +165,16 @@ def cost_figure(cvc, out: Path) -> str:
     ax.legend(fontsize=6)
     fig.tight_layout()
     return str(save_png(fig, out / "cost_vs_ci.png"))
+
+
+def redraw(summary_path, out: Path | None = None) -> dict:
+    """The campaign's figures again from its committed summary.json alone (the runs' rows and
+    entries are all the figures read): {name: path}."""
+    import json
+    p = Path(summary_path)
+    s = json.loads(p.read_text())
+    results = [dict(r, rows=[x for x in s["rows"] if x["run"] == r["run"]]) for r in s["runs"]]
+    return figures(results, s["cost_vs_ci"], Path(out) if out else p.parent)
 
 
 def figures(results, cvc, out: Path) -> dict:

@@ -4,6 +4,7 @@ harness.campaign.drum.
 
     drumrheo drum-campaign RUN_DIR... --out DIR [--material FILE] [--calibration FILE]
                           [--window S ...] [--n-boot N] [--tracks-dir DIR] [--json]
+    drumrheo drum-figures SUMMARY.json [--out DIR]      (its figures again, from the summary)
     drumrheo drum-length SUMMARY.json... --out DIR [--json]   (harness.campaign.length)
     drumrheo axial-modes RUN_DIR... --out DIR [--length-summary FILE] [--stride N] [--json]
                                                               (harness.campaign.axial_modes)
@@ -17,6 +18,7 @@ harness.campaign.drum.
                             [--law-update NAME=FILE ...]          roll-ups: harness.report.
     drumrheo layer-campaign law-update SUMMARY --material FILE --out FILE   layer_compare,
     drumrheo layer-campaign matched-tau SUMMARY --baseline RUN [--campaign NAME]  .campaign.
+    drumrheo layer-campaign figures SUMMARY [--out DIR]
                                                                    layer_verdict)
 """
 from __future__ import annotations
@@ -75,6 +77,13 @@ def register(subparsers, bench_subparsers) -> None:
     x.add_argument("--out", type=Path, required=True, metavar="FILE.json")
     x.add_argument("--json", action="store_true")
     x.set_defaults(func=cmd_layer_campaign)
+    x = lsub.add_parser("figures", help="a compare summary's campaign figures again "
+                        "(dphi_vs_tau, verdict, speed_vs_error, independence), from it alone")
+    x.add_argument("summary", type=Path, metavar="SUMMARY.json")
+    x.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="where the PNGs go (default: beside the summary)")
+    x.add_argument("--json", action="store_true")
+    x.set_defaults(func=cmd_layer_campaign)
     x = lsub.add_parser("matched-tau", help="the independence entries' shifts at one tau")
     x.add_argument("summary", type=Path, metavar="SUMMARY.json")
     x.add_argument("--baseline", required=True, metavar="RUN")
@@ -82,6 +91,14 @@ def register(subparsers, bench_subparsers) -> None:
                    help="in a merged summary: the campaign whose rows hold the baseline")
     x.add_argument("--json", action="store_true")
     x.set_defaults(func=cmd_layer_campaign)
+
+    q = subparsers.add_parser("drum-figures", help="a drum campaign's figures again from its "
+                              "committed summary.json (no runs needed)")
+    q.add_argument("summary", type=Path, metavar="SUMMARY.json", help="a drum-campaign summary")
+    q.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="where the PNGs go (default: beside the summary)")
+    q.add_argument("--json", action="store_true", help="the figures' paths as one JSON object")
+    q.set_defaults(func=cmd_drum_figures)
 
     q = subparsers.add_parser("drum-length", help="drum-campaign summaries -> delta_phi against "
                                                   "the slab length, its limit L -> inf, seeds")
@@ -343,6 +360,8 @@ def cmd_layer_campaign(args) -> int:
                                  law_updates=ups)
         out = {"out": str(args.out), "points": len(v.get("points", [])),
                "tau_reaching_target": v.get("tau_reaching_target")}
+    elif act == "figures":
+        out = lc.redraw(args.summary, args.out)
     elif act == "law-update":
         doc = lc.write_law_update(args.summary, args.material, args.out)
         out = {"out": str(args.out), "rows": len(doc["rows"])}
@@ -353,4 +372,23 @@ def cmd_layer_campaign(args) -> int:
         emit_json(out)
     else:
         print(", ".join(f"{k} {v}" for k, v in out.items()))
+    return 0
+
+
+def cmd_drum_figures(args) -> int:
+    from continuum.tools.errors import InputError
+    from harness.campaign.drum_figures import redraw
+    from harness.cli import emit_json
+    if not args.summary.is_file():
+        raise InputError("SUMMARY.json", str(args.summary), "an existing drum-campaign summary.json")
+    try:
+        paths = redraw(args.summary, args.out)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError("SUMMARY.json", str(args.summary), "a drum-campaign summary.json "
+                         "(runs, rows, cost_vs_ci)", f"{type(exc).__name__}: {exc}") from None
+    if args.json:
+        emit_json(paths)
+    else:
+        for k, v in paths.items():
+            print(f"{k}: {v}")
     return 0

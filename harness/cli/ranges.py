@@ -126,7 +126,8 @@ RULES: dict[str, dict[str, Num | str]] = {
 OUTPUTS: dict[str, dict[str, str]] = {
     "run": {"runs_dir": "dir"}, "sweep": {"runs_dir": "dir"}, "demo": {"runs_dir": "dir"},
     "soak": {"runs_dir": "dir", "reference": "dir", "out": "file"},
-    "layer-campaign verdict": {"out": "dir"}, "layer-campaign law-update": {"out": "file"},
+    "drum-figures": {"out": "dir"}, "layer-campaign verdict": {"out": "dir"}, "layer-campaign law-update": {"out": "file"},
+    "layer-campaign figures": {"out": "dir"},
     "deck": {"out": "dir"}, "tracks": {"out": "file", "csv": "dir"}, "phase": {"plot": "file"},
     "compare": {"out": "dir"}, "track": {"out": "file"},
     "drum-campaign": {"out": "dir", "tracks_dir": "dir"},

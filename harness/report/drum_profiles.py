@@ -220,7 +220,14 @@ def plot_profiles(pr: dict, png, title: str = "") -> Path:
     plt = pyplot()
     d = pr["d"]
     nf = len(pr["law"]["f"])
-    fig, ax = plt.subplots(1, 1 + 2 * nf, figsize=(4.2 * (1 + 2 * nf), 5.2), sharey=True)
+    n = 1 + 2 * nf                          # the velocity, then amplitude and lag per f
+    ncol = min(4, n)                        # a few panels per row
+    nrow = -(-n // ncol)
+    fig, grid = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 4.6 * nrow + 0.6), sharey=True,
+                             squeeze=False)
+    ax = grid.ravel()
+    for a in ax[n:]:
+        a.set_visible(False)
     for j, s in enumerate(pr["stations"]):
         c = f"C{j}"
         zeta = pr["zeta"]

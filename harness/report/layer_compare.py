@@ -534,15 +534,23 @@ def plot_series(series, idx, rows, png):
     return save_png(fig, png)
 
 
+def redraw(summary_path, out=None) -> dict:
+    """A layer compare summary's campaign figures (dphi_vs_tau, verdict, speed_vs_error) again
+    from the summary alone (its runs carry their rows): {name: path}."""
+    p = Path(summary_path)
+    s = json.loads(p.read_text())
+    return figures(s["runs"], Path(out) if out else p.parent, s.get("independence", []))
+
+
 def figures(results: list[dict], out: Path, indep: list[dict]) -> dict:
-    from continuum.tools.figures import pyplot
+    from continuum.tools.figures import legend_below, note, pyplot, short_label
     plt = pyplot()
     from continuum import linear
     paths = {}
     rows = [x for r in results for x in r["rows"]]
     taus = [x["tau"] for x in rows]
     tg = np.linspace(0, 1.15 * max(taus + [0.3]), 300)
-    fig, ax = plt.subplots(1, 2, figsize=(12, 5))
+    fig, ax = plt.subplots(1, 2, figsize=(12, 6.5))
     ax[0].plot(tg, linear.phase_lag(tg), "k-", lw=1, label="continuum, linear (closed form)")
     ax[1].plot(tg, linear.amplitude_ratio(tg), "k-", lw=1, label="continuum, linear")
     for i, r in enumerate(results):
@@ -554,22 +562,26 @@ def figures(results: list[dict], out: Path, indep: list[dict]) -> dict:
             y = np.array([x["phase_lag_rad"] for x in xs])
             e = np.array([[x["phase_lag_rad"] - x["ci_low"], x["ci_high"] - x["phase_lag_rad"]] for x in xs]).T
             ax[0].errorbar(tau, y, yerr=np.maximum(e, 0), fmt=mk, color=f"C{i}", mfc="none" if src == "camera" else None,
-                           capsize=2, label=f"{r['run']} ({r['theta_deg']:.0f}°) {src}")
+                           capsize=2, label=f"{short_label(r['run'])} ({r['theta_deg']:.0f}°) {src}")
             ax[1].plot(tau, [x["amplitude_ratio"] for x in xs], mk, color=f"C{i}",
-                       mfc="none" if src == "camera" else None, label=f"{r['run']} {src}")
+                       mfc="none" if src == "camera" else None,
+                       label=f"{short_label(r['run'])} {src}")
             fa = [x["phase_lag_continuum_rad"] for x in xs]
             if src == "top_layer" and all(v is not None for v in fa):      # once per run
-                ax[0].plot(tau, fa, "x", color=f"C{i}", ms=8, label=f"{r['run']}: continuum at its forcing")
+                ax[0].plot(tau, fa, "x", color=f"C{i}", ms=8,
+                           label=f"{short_label(r['run'])}: continuum at its forcing")
     ax[0].set_xlabel("τ = t_η f (t_η from the top layer's u_top, μ = tanθ)")
     ax[0].set_ylabel("δφ [rad] (95 % CI)")
     ax[1].set_xlabel("τ")
     ax[1].set_ylabel("amplitude ratio (top layer / base)")
-    ax[0].legend(fontsize=7, loc="upper left")
-    ax[1].legend(fontsize=7, loc="upper right")
-    fig.tight_layout()
+    legend_below(ax[0], ncol=2, fontsize=7)
+    legend_below(ax[1], ncol=2, fontsize=7)
+    note(fig, "τ from the measured top-layer u_top (t_η = 3 u_top/(2 μ g cosθ)): no solid "
+              "fraction φ enters. Error bars: 95 % intervals that see the collective noise.")
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
     paths["dphi_vs_tau"] = str(save_png(fig, out / "dphi_vs_tau.png"))
     # the verdict: DEM minus continuum against tau
-    fig, ax = plt.subplots(figsize=(7.5, 5))
+    fig, ax = plt.subplots(figsize=(7.5, 6.5))
     for i, r in enumerate(results):
         for src, mk, dx in (("top_layer", "o", 0.0), ("camera", "s", 0.015)):
             xs = [x for x in r["rows"] if x["source"] == src]
@@ -581,13 +593,13 @@ def figures(results: list[dict], out: Path, indep: list[dict]) -> dict:
             e = np.array([[x["phase_lag_rad"] - x["ci_low"], x["ci_high"] - x["phase_lag_rad"]] for x in xs]).T
             ax.errorbar(np.array([x["tau"] for x in xs]) * (1 + dx), y, yerr=np.maximum(e, 0), fmt=mk,
                         color=f"C{i}", mfc="none" if src == "camera" else None, capsize=3,
-                        label=f"{r['run']} ({r['theta_deg']:.0f}°) {src} − "
+                        label=f"{short_label(r['run'])} ({r['theta_deg']:.0f}°) {src} − "
                               f"{'continuum at its forcing' if fa else 'linear continuum'}")
     ax.axhline(0, color="k", lw=0.8)
     ax.set_xscale("log")
     ax.set_xlabel("τ = t_η f")
     ax.set_ylabel("δφ_DEM − δφ_continuum [rad] (95 % CI of the DEM)")
-    ax.legend(fontsize=6)
+    legend_below(ax, ncol=1, fontsize=6.5)
     fig.tight_layout()
     paths["verdict"] = str(save_png(fig, out / "verdict.png"))
     # record length
@@ -605,17 +617,17 @@ def figures(results: list[dict], out: Path, indep: list[dict]) -> dict:
         fig.tight_layout()
         paths["speed_vs_error"] = str(save_png(fig, out / "speed_vs_error.png"))
     if indep:
-        fig, ax = plt.subplots(figsize=(6.5, 4.5))
+        fig, ax = plt.subplots(figsize=(6.5, 5.8))
         changes = sorted({x["change"] for x in indep})
         for j, c in enumerate(changes):
             xs = [x for x in indep if x["change"] == c]
             ax.errorbar([x["tau"] for x in xs], [x["shift_rad"] for x in xs],
                         yerr=[x["ci_of_difference_half_rad"] for x in xs], fmt="o", capsize=3,
-                        color=f"C{j}", label=c[:60])
+                        color=f"C{j}", label=c)
         ax.axhline(0, color="k", lw=0.8)
         ax.set_xlabel("τ")
         ax.set_ylabel("δφ(changed) − δφ(baseline) [rad], 95 %")
-        ax.legend(fontsize=6)
+        legend_below(ax, ncol=1, fontsize=6.5)
         fig.tight_layout()
         paths["independence"] = str(save_png(fig, out / "independence.png"))
     return paths
