@@ -281,8 +281,10 @@ def plot_profiles(pr: dict, png, title: str = "") -> Path:
                  f"{math.degrees(pr['theta']):.2f}°, boxes |s − s_k| ≤ {pr['half_width'] * 1e3:.1f} mm, "
                  f"{pr['n_dumps']} dumps; intervals: the wider of the noise floor at unforced "
                  f"frequencies and a moving-block bootstrap (see the collective noise)",
-                 fontsize=8)
-    fig.tight_layout()
+                 fontsize=8, wrap=True)
+    for r in range(1, nrow):                # every row's first panel says what the axis is
+        grid[r][0].set_ylabel("(ζ − ζ₀)/d")
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.5 / (4.6 * nrow + 0.6)))
     return save_png(fig, png)
 
 
