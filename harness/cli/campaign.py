@@ -69,6 +69,8 @@ def register(subparsers, bench_subparsers) -> None:
     x.add_argument("--law-update", nargs="*", default=[], metavar="NAME=FILE",
                    help="a campaign's continuum from a law-update JSON")
     x.add_argument("--out", type=Path, required=True, metavar="DIR")
+    x.add_argument("--readme", type=Path, default=None, metavar="README.md",
+                   help="rewrite the verdict's generated block in this README")
     x.add_argument("--json", action="store_true")
     x.set_defaults(func=cmd_layer_campaign)
     x = lsub.add_parser("law-update", help="a summary's continuum under another material file")
@@ -358,6 +360,11 @@ def cmd_layer_campaign(args) -> int:
             ups[name] = f
         v = write_merged_verdict(args.summary, args.campaigns, args.out, law=args.law,
                                  law_updates=ups)
+        if args.readme:
+            from harness.campaign.layer_verdict import BLOCK_END, BLOCK_START, readme_block
+            from harness.campaign.length import replace_block
+            replace_block(args.readme, readme_block(v), BLOCK_START, BLOCK_END,
+                          heading="The verdict")
         out = {"out": str(args.out), "points": len(v.get("points", [])),
                "tau_reaching_target": v.get("tau_reaching_target")}
     elif act == "figures":

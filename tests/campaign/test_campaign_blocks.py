@@ -23,6 +23,7 @@ def _docs(folder: str, pattern: str):
     ("harness.campaign.axial_modes", "drum-length", "axial_modes.json"),
     ("harness.campaign.levers", "drum-dphi", "levers_all.json"),
     ("harness.campaign.drum_closures", "drum-continuum", "summary.json"),
+    ("harness.campaign.layer_verdict", "layer-dphi", "verdict_all.json"),
 ])
 def test_readme_block_is_its_json(module, folder, pattern):
     m = importlib.import_module(module)

@@ -25,7 +25,8 @@ def test_verdict_and_matched_tau_regenerate_the_committed_files(tmp_path):
     assert main(["layer-campaign", "verdict", str(d / "summary.json"), "--campaigns", "precise",
                  "deep", "long", "strong", "strong-46s", "low-tau", "--law", "glass-2mm.toml",
                  "--law-update", f"precise={d / 'precise' / 'law-update.json'}",
-                 "--out", str(out)]) == 0
+                 "--out", str(out), "--readme", str(d / "README.md")]) == 0
+    assert (d / "README.md").read_text() == (CAMP / "README.md").read_text()
     assert json.loads((out / "verdict_all.json").read_text()) == \
         json.loads((CAMP / "verdict_all.json").read_text())
     assert (out / "verdict_all.md").read_text() == (CAMP / "verdict_all.md").read_text()
