@@ -29,6 +29,9 @@ def register(subparsers, bench_subparsers) -> None:
                    help="surface inclination [deg] (video; DEM tracks carry their own)")
     p.add_argument("--mu", type=float, default=None,
                    help="effective friction for t_eta and tau (default: tan theta)")
+    p.add_argument("--size-class", choices=("all", "small", "large"), default="all",
+                   help="a mixture's tracks: one size class only (split at the widest gap "
+                        "of the tracks' sizes; harness/tracks/sizes.py)")
     p.add_argument("--plot", metavar="PNG", default=None,
                    help="write a figure: drum and grain u_x with their fits")
     p.set_defaults(func=cmd_phase)
@@ -94,9 +97,12 @@ def cmd_tracks(args) -> int:
 def cmd_phase(args) -> int:
     from harness.tracks import format as T
     from harness.measure.phase import phase_table, plot_phase
-    tr = T.read_tracks(args.tracks)
+    from harness.tracks.sizes import select_size_class
+    tr = select_size_class(T.read_tracks(args.tracks), args.size_class)
     rows = phase_table(tr, n_boot=args.n_boot, ci=args.ci, seed=args.seed, n_freq=args.n_freq,
                        f_hint=args.freq, theta_deg=args.theta, mu=args.mu)
+    for r in rows:
+        r["size_class"] = args.size_class
     if args.plot:
         plot_phase(tr, rows, args.plot)
     if args.json:
