@@ -24,9 +24,20 @@ def _docs(folder: str, pattern: str):
     ("harness.campaign.levers", "drum-dphi", "levers_all.json"),
     ("harness.campaign.drum_closures", "drum-continuum", "summary.json"),
     ("harness.campaign.layer_verdict", "layer-dphi", "verdict_all.json"),
+    ("harness.dem.soak", "soak", "summary.json"),
 ])
 def test_readme_block_is_its_json(module, folder, pattern):
     m = importlib.import_module(module)
     text = (CAMPAIGNS / folder / "README.md").read_text(encoding="utf-8")
     a, b = text.index(m.BLOCK_START), text.index(m.BLOCK_END) + len(m.BLOCK_END)
     assert text[a:b] == m.readme_block(_docs(folder, pattern))
+
+
+def test_the_main_readme_soak_table_is_the_campaigns_json():
+    from harness.dem.soak import BLOCK_END, BLOCK_START, readme_block
+    text = (CAMPAIGNS.parents[1] / "README.md").read_text(encoding="utf-8")
+    a, b = text.index(BLOCK_START), text.index(BLOCK_END) + len(BLOCK_END)
+    doc = _docs("soak", "summary.json")
+    assert text[a:b] == readme_block(doc)
+    assert all(r["ok"] and r["points"] >= 30 and r["minutes_under_faults"] >= 10
+               for r in doc["soaks"].values())
