@@ -72,6 +72,10 @@ def register(subparsers, bench_subparsers) -> None:
                    help="runs folder of the undisturbed sweep (default RUNS_DIR-ref; run "
                         "there first if not done)")
     p.add_argument("--out", type=Path, default=None, help="write the report (JSON) here")
+    p.add_argument("--summary", type=Path, default=None, metavar="FILE",
+                   help="add the report to a campaign summary.json (soaks[executor])")
+    p.add_argument("--readme", type=Path, nargs="*", default=[], metavar="README",
+                   help="with --summary: rewrite the soak table in these READMEs")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=cmd_soak)
 
@@ -211,6 +215,12 @@ def cmd_soak(args) -> int:
         rep = soak(cfg, progress=not args.json)
     if args.out:
         write_json(args.out, rep, indent=1)
+    if args.summary:
+        from harness.campaign.length import replace_block
+        from harness.dem.soak import BLOCK_END, BLOCK_START, add_to_summary, readme_block
+        doc = add_to_summary(args.summary, rep)
+        for readme in args.readme:
+            replace_block(readme, readme_block(doc), BLOCK_START, BLOCK_END, heading="Soak")
     if args.json:
         emit_json(rep)
     else:

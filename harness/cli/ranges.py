@@ -125,7 +125,7 @@ RULES: dict[str, dict[str, Num | str]] = {
 # outputs: "file" (a file to write; its folder is made if needed) or "dir" (a folder)
 OUTPUTS: dict[str, dict[str, str]] = {
     "run": {"runs_dir": "dir"}, "sweep": {"runs_dir": "dir"}, "demo": {"runs_dir": "dir"},
-    "soak": {"runs_dir": "dir", "reference": "dir", "out": "file"},
+    "soak": {"runs_dir": "dir", "reference": "dir", "out": "file", "summary": "file"},
     "drum-figures": {"out": "dir"}, "layer-campaign verdict": {"out": "dir"}, "layer-campaign law-update": {"out": "file"},
     "layer-campaign figures": {"out": "dir"},
     "deck": {"out": "dir"}, "tracks": {"out": "file", "csv": "dir"}, "phase": {"plot": "file"},
