@@ -24,12 +24,13 @@ CHECKPOINT = 0.02
 LIMIT = 500
 
 
-def short_sweep(d: Path, values=(2.5, 3.0, 3.5), name="exec-scan", executor: str = "") -> Path:
+def short_sweep(d: Path, values=(2.5, 3.0, 3.5), name="exec-scan", executor: str = "",
+                record: float = RECORD) -> Path:
     from harness.dem.spec import load_spec
     s = load_spec(REPO / "dem_inputs" / "examples" / "tiny-drum.toml").replace(**{
         "schedule.settle": 0.02, "schedule.spinup_chunk": 0.02,
         "schedule.spinup_min_chunks": 1, "schedule.spinup_max_chunks": 1,
-        "schedule.record": RECORD, "output.checkpoint_interval": CHECKPOINT})
+        "schedule.record": record, "output.checkpoint_interval": CHECKPOINT})
     d.mkdir(parents=True, exist_ok=True)
     (d / "base.toml").write_text(s.to_toml())
     p = d / "SWEEP.toml"

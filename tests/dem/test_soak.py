@@ -1,7 +1,7 @@
 """The soak (harness.dem.soak, ``drumrheo soak``): a sweep held under random kills of engines,
 workers and the driver, let finish, checked against an undisturbed sweep of the same file.
 
-The short versions (here, in the default suite): 6 tiny points on 2 workers, 3 kills (one of
+The short versions (here, in the default suite): 6 tiny points (2 s records) on 2 workers, 3 kills (one of
 each kind: the kinds take turns), on the local pool and on a real single-node Slurm. The full
 soak (>= 30 points, >= 10 minutes, kills every 10-30 s) is ``pytest -m soak`` and the committed
 campaign ``dem_inputs/campaigns/soak/``."""
@@ -20,7 +20,10 @@ pytestmark = pytest.mark.engine
 
 
 def _short(tmp_path: Path, executor: str, **kw) -> dict:
-    sw = short_sweep(tmp_path, values=(2.5, 2.75, 3.0, 3.25, 3.5, 3.75), name=f"soak-{executor}")
+    # 2 s records (~5 s a point on a quiet core, 6 points on 2 workers ~15 s): on a quiet
+    # machine 0.2 s records finished before the third kill
+    sw = short_sweep(tmp_path, values=(2.5, 2.75, 3.0, 3.25, 3.5, 3.75), name=f"soak-{executor}",
+                     record=2.0)
     cfg = SoakConfig(sweep=sw, runs_dir=tmp_path / "runs", executor=executor, jobs=2,
                      minutes=5.0, every=(1.5, 3.0), max_kills=3, seed=3, requeue=2, **kw)
     return soak(cfg, progress=False)
