@@ -323,6 +323,31 @@ CASES += [C(f"v2-run-name-bytes-{n}", ["run", TINY_ABS, "--runs-dir", "{R}", "--
             "name", "bytes") for n, v in V2_RUN_NAMES.items()]
 CASES += [C("v2-phase-no-features", "phase {D}/no-features.h5", "no features")]
 
+# ---- the commands added after the second pass ("v3-"): soak, layer-campaign, drum-figures
+SOAK_SWEEP = str(REPO / "dem_inputs" / "campaigns" / "soak" / "soak.sweep.toml")
+LAYER_SUMMARY = str(REPO / "dem_inputs" / "campaigns" / "layer-dphi" / "summary.json")
+CASES += [C(f"v3-soak-{sfx}", ["soak", SOAK_SWEEP, "--runs-dir", "{R}/soak", *opts.split()], word)
+          for sfx, opts, word in (
+              ("minutes-zero", "--minutes 0", "minutes"),
+              ("every-reversed", "--every 30 10", "every"),
+              ("every-nan", "--every nan 10", "every"),
+              ("kinds-unknown", "--kinds engine,disk", "kinds"),
+              ("max-kills-zero", "--max-kills 0", "max-kills"),
+              ("jobs-zero", "--jobs 0", "jobs"),
+              ("requeue-negative", "--requeue -1", "requeue"),
+              ("summary-is-dir", "--summary {D}", "summary"))]
+CASES += [C("v3-soak-missing-sweep", "soak {D}/nope-sweep.toml --runs-dir {R}/soak", "nope-sweep"),
+          C("v3-layer-verdict-missing", "layer-campaign verdict {D}/nope.json --campaigns a "
+            "--law x --out {R}/v", "summary"),
+          C("v3-layer-verdict-law-update", ["layer-campaign", "verdict", LAYER_SUMMARY,
+            "--campaigns", "deep", "--law", "x", "--law-update", "precise", "--out", "{R}/v"],
+            "law-update"),
+          C("v3-layer-law-update-material", ["layer-campaign", "law-update", LAYER_SUMMARY,
+            "--material", "{D}/nope.toml", "--out", "{R}/u.json"], "material"),
+          C("v3-drum-figures-missing", "drum-figures {D}/nope.json --out {R}/f", "summary"),
+          C("v3-drum-figures-layer-summary", ["drum-figures", LAYER_SUMMARY, "--out", "{R}/f"],
+            "drum-campaign summary")]
+
 
 def _toml_with(base: dict, **dotted) -> str:
     import copy
