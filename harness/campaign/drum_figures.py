@@ -12,8 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from continuum.tools.figures import legend_below, note, pyplot
-from continuum.tools.figures import short_label as short_run
+from continuum.tools.figures import legend_below, note, pyplot, short_label
 from continuum.tools.io import save_png
 
 PHI_NOTE = ("τ = t_η f, t_η = 3 u_top/(2 μ g cosθ), u_top measured (camera tracks): τ does not "
@@ -52,17 +51,17 @@ def fig2(results, out: Path) -> str:
             f = np.array([x["f"] for x in xs]) * (1 + dx)
             ax.errorbar(f, [x["phase_lag_rad"] for x in xs], yerr=_err(xs), fmt=mk, color=c,
                         mfc="none" if src == "camera" else None, capsize=3,
-                        label=f"{short_run(r['run'])} Ω = {r['omega_hz']:.2f} Hz, "
+                        label=f"{short_label(r['run'])} Ω = {r['omega_hz']:.2f} Hz, "
                               f"θ = {r['theta_deg']:.1f}°: {src}")
         fmax = max(x["f"] for x in r["rows"])
         fg = np.linspace(0.0, 1.2 * fmax, 200)
         ax.plot(fg, linear.phase_lag(np.atleast_1d(tau_from_u_top(r["u_top"], fg, math.tan(th), th))),
-                "-", color=c, lw=1, label=f"{short_run(r['run'])} linear μ(I), μ = tanθ = "
+                "-", color=c, lw=1, label=f"{short_label(r['run'])} linear μ(I), μ = tanθ = "
                                           f"{math.tan(th):.3f}")
         fa = [x for x in r["rows"] if x["source"] == "top_layer" and x["phase_lag_continuum_rad"] is not None]
         if fa:
             ax.plot([x["f"] for x in fa], [x["phase_lag_continuum_rad"] for x in fa], "x", ms=9,
-                    color=c, label=f"{short_run(r['run'])} μ(I) at its superposed forcing "
+                    color=c, label=f"{short_label(r['run'])} μ(I) at its superposed forcing "
                                    "(material file)")
     for d, ax in zip(ds, axs[0]):
         ax.set_title(f"d = {d:g} mm", fontsize=10)
@@ -94,11 +93,11 @@ def fig3(results, out: Path) -> str:
         mu = r["mu_fit"].get("mu")
         if mu is not None and math.isfinite(mu):
             ax.errorbar([x["tau_fit"] for x in xs], y, yerr=_err(xs), fmt="o", color=c, capsize=3,
-                        label=f"{short_run(r['run'])}: fitted μ = {mu:.3f} ± "
+                        label=f"{short_label(r['run'])}: fitted μ = {mu:.3f} ± "
                               f"{r['mu_fit'].get('se_mu', float('nan')):.3f}")
         ax.errorbar([x["tau"] for x in xs], y, yerr=_err(xs), fmt="o", color=c, mfc="none",
                     capsize=2, alpha=0.6,
-                    label=f"{short_run(r['run'])}: μ = tanθ = {r['tan_theta']:.3f}")
+                    label=f"{short_label(r['run'])}: μ = tanθ = {r['tan_theta']:.3f}")
     ax.set_xlabel("τ = t_η / t_f")
     ax.set_ylabel("δφ [rad] (95 %, top layer)")
     ax.set_title("Fig. 3 in DEM: collapse against t_η/t_f", fontsize=10)
@@ -122,7 +121,7 @@ def mu_figure(results, out: Path, paper=(0.45, 0.54)) -> str:
                 label="DEM: μ fitted to δφ(f), 95 %")
     for r, x, y in zip(results, tt, mu):
         if math.isfinite(y):
-            ax.annotate(short_run(r["run"]), (x, y), fontsize=6, xytext=(3, 3),
+            ax.annotate(short_label(r["run"]), (x, y), fontsize=6, xytext=(3, 3),
                         textcoords="offset points")
     ax.set_xlim(lo, hi)
     ax.set_xlabel("tan θ (DEM surface)")

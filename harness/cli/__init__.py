@@ -101,10 +101,7 @@ def _continuum_input(args) -> None:
     elif run is not None and Path(run).is_dir():
         from harness.run import Run
         r = Run(run)
-        try:
-            flow = r.flow
-        except InputError:
-            flow = None                    # the continuum names what is wrong with the file
+        flow = r.flow                      # None when absent or unreadable: the continuum says
         if not (isinstance(flow, dict) and flow.get("forcing")) and r.status:
             if r.state != "done":
                 raise InputError("RUN_DIR", str(run), "a finished run (status.json state done)",

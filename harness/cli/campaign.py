@@ -55,15 +55,21 @@ def register(subparsers, bench_subparsers) -> None:
                                "continuum under another law, the matched-tau shifts")
     lsub = lc.add_subparsers(dest="layer_action", metavar="ACTION")
     lsub.required = True
-    x = lsub.add_parser("add", help="merge a compare summary into the campaign's summary.json")
-    x.add_argument("summary", type=Path, metavar="SUMMARY.json")
+
+    def action(name, help_):
+        """One layer-campaign action with the SUMMARY.json positional and --json that all
+        of them take; the caller adds its own options. Dispatched by cmd_layer_campaign."""
+        x = lsub.add_parser(name, help=help_)
+        x.add_argument("summary", type=Path, metavar="SUMMARY.json")
+        x.add_argument("--json", action="store_true")
+        x.set_defaults(func=cmd_layer_campaign)
+        return x
+
+    x = action("add", "merge a compare summary into the campaign's summary.json")
     x.add_argument("--part", type=Path, required=True, metavar="PART.json",
                    help="the part's compare summary.json")
     x.add_argument("--name", required=True, help="the campaign name its rows are tagged with")
-    x.add_argument("--json", action="store_true")
-    x.set_defaults(func=cmd_layer_campaign)
-    x = lsub.add_parser("verdict", help="verdict_all.{png,md,json} across campaigns, one law")
-    x.add_argument("summary", type=Path, metavar="SUMMARY.json")
+    x = action("verdict", "verdict_all.{png,md,json} across campaigns, one law")
     x.add_argument("--campaigns", nargs="+", required=True, metavar="NAME")
     x.add_argument("--law", required=True, help="the law's name, as the figures state it")
     x.add_argument("--law-update", nargs="*", default=[], metavar="NAME=FILE",
@@ -71,28 +77,17 @@ def register(subparsers, bench_subparsers) -> None:
     x.add_argument("--out", type=Path, required=True, metavar="DIR")
     x.add_argument("--readme", type=Path, default=None, metavar="README.md",
                    help="rewrite the verdict's generated block in this README")
-    x.add_argument("--json", action="store_true")
-    x.set_defaults(func=cmd_layer_campaign)
-    x = lsub.add_parser("law-update", help="a summary's continuum under another material file")
-    x.add_argument("summary", type=Path, metavar="SUMMARY.json")
+    x = action("law-update", "a summary's continuum under another material file")
     x.add_argument("--material", type=Path, required=True, metavar="FILE")
     x.add_argument("--out", type=Path, required=True, metavar="FILE.json")
-    x.add_argument("--json", action="store_true")
-    x.set_defaults(func=cmd_layer_campaign)
-    x = lsub.add_parser("figures", help="a compare summary's campaign figures again "
-                        "(dphi_vs_tau, verdict, speed_vs_error, independence), from it alone")
-    x.add_argument("summary", type=Path, metavar="SUMMARY.json")
+    x = action("figures", "a compare summary's campaign figures again (dphi_vs_tau, verdict, "
+                          "speed_vs_error, independence), from it alone")
     x.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="where the PNGs go (default: beside the summary)")
-    x.add_argument("--json", action="store_true")
-    x.set_defaults(func=cmd_layer_campaign)
-    x = lsub.add_parser("matched-tau", help="the independence entries' shifts at one tau")
-    x.add_argument("summary", type=Path, metavar="SUMMARY.json")
+    x = action("matched-tau", "the independence entries' shifts at one tau")
     x.add_argument("--baseline", required=True, metavar="RUN")
     x.add_argument("--campaign", default=None, metavar="NAME",
                    help="in a merged summary: the campaign whose rows hold the baseline")
-    x.add_argument("--json", action="store_true")
-    x.set_defaults(func=cmd_layer_campaign)
 
     q = subparsers.add_parser("drum-figures", help="a drum campaign's figures again from its "
                               "committed summary.json (no runs needed)")

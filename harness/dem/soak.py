@@ -156,38 +156,25 @@ def _points(root: Path) -> list[str]:
 
 
 def _status(run_dir: Path) -> dict:
+    from harness.dem.store import RunDir
+    return RunDir(run_dir).status()
+
+
+def _slurm_states(root: Path) -> dict[str, str]:
+    """{JOB_IDX: state} that squeue reports for the sweep's array tasks (jobs.json)."""
     try:
-        return json.loads((run_dir / "status.json").read_text())
+        jobs = json.loads((root / "slurm" / "jobs.json").read_text())
     except (OSError, ValueError):
         return {}
-
-
-def _slurm_tasks(root: Path) -> list[str]:
-    """The sweep's array tasks that squeue reports RUNNING (``JOB_IDX``)."""
-    try:
-        jobs = json.loads((root / "slurm" / "jobs.json").read_text())
-    except (OSError, ValueError):
-        return []
     ids = sorted({str(a[0]) for v in jobs.values() for a in v.get("attempts", [])})
     if not ids:
-        return []
+        return {}
     r = subprocess.run(["squeue", "-h", "-r", "-j", ",".join(ids), "-o", "%i|%T"],
                        capture_output=True, text=True, timeout=60)
-    return [ln.split("|")[0] for ln in r.stdout.split() if ln.endswith("|RUNNING")]
+    return dict(ln.split("|", 1) for ln in r.stdout.split() if "|" in ln)
 
 
-def _slurm_active(root: Path) -> list[str]:
-    try:
-        jobs = json.loads((root / "slurm" / "jobs.json").read_text())
-    except (OSError, ValueError):
-        return []
-    ids = sorted({str(a[0]) for v in jobs.values() for a in v.get("attempts", [])})
-    if not ids:
-        return []
-    r = subprocess.run(["squeue", "-h", "-r", "-j", ",".join(ids), "-o", "%i|%T"],
-                       capture_output=True, text=True, timeout=60)
-    return [ln for ln in r.stdout.split() if ln.split("|")[-1] in ("PENDING", "RUNNING",
-                                                                   "CONFIGURING", "COMPLETING")]
+ACTIVE = ("PENDING", "RUNNING", "CONFIGURING", "COMPLETING")
 
 
 class _Soak:
@@ -204,6 +191,7 @@ class _Soak:
         self.redone: list[str] = []
         self.root: Path | None = None
         self._turn = self.rng.randrange(len(cfg.kinds))
+        self._points: list[str] | None = None
 
     def start_driver(self) -> None:
         self.driver = _start(sweep_argv(self.cfg, self.runs), self.driver_log)
@@ -216,7 +204,7 @@ class _Soak:
             self.root = self.runs / load_sweep(self.cfg.sweep).name
         if not (self.root / "sweep.json").is_file():
             return
-        for n in _points(self.root):
+        for n in self.points():
             st = _status(self.root / n)
             if st.get("state") == "done":
                 f = str(st.get("finished_at"))
@@ -249,7 +237,8 @@ class _Soak:
 
     def _kill_worker(self):
         if self.cfg.executor == "slurm":
-            tasks = _slurm_tasks(self.root) if self.root else []
+            tasks = [t for t, st in (_slurm_states(self.root) if self.root else {}).items()
+                     if st == "RUNNING"]
             if not tasks:
                 return None
             task = self.rng.choice(sorted(tasks))
@@ -271,9 +260,15 @@ class _Soak:
         self.start_driver()
         return {"pid": d.pid, "restarted": True}
 
+    def points(self) -> list[str]:
+        """The sweep's point names (sweep.json, written once by the first driver)."""
+        if self._points is None:
+            self._points = _points(self.root)
+        return self._points
+
     def all_done(self) -> bool:
         return self.root is not None and (self.root / "sweep.json").is_file() and \
-            all(_status(self.root / n).get("state") == "done" for n in _points(self.root))
+            all(_status(self.root / n).get("state") == "done" for n in self.points())
 
 
 def soak(cfg: SoakConfig, progress: bool = True) -> dict:
@@ -339,7 +334,6 @@ def soak(cfg: SoakConfig, progress: bool = True) -> dict:
 
 
 def _report(cfg, s: _Soak, name, ref_runs, fault_s, wall, ref_wall, ended_early, diff) -> dict:
-    import fcntl
     root = s.runs / name
     points = _points(root)
     failures = []
@@ -358,23 +352,14 @@ def _report(cfg, s: _Soak, name, ref_runs, fault_s, wall, ref_wall, ended_early,
     if differ:
         failures.append(f"results differ from the undisturbed sweep: {differ}")
     orphans = {"engines": engines_under(root), "runs": sorted(run_processes_under(s.runs)),
-               "slurm": _slurm_active(root) if cfg.executor == "slurm" else []}
+               "slurm": sorted(t for t, st in _slurm_states(root).items() if st in ACTIVE)
+               if cfg.executor == "slurm" else []}
     if any(orphans.values()):
         failures.append(f"left running: {orphans}")
-    locked, partial = [], []
-    for n in points:
-        lock = root / n / ".lock"
-        if lock.exists():
-            fd = os.open(lock, os.O_RDWR)
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                fcntl.flock(fd, fcntl.LOCK_UN)
-            except BlockingIOError:
-                locked.append(n)
-            finally:
-                os.close(fd)
-        if (root / n / "results.partial.h5").exists():
-            partial.append(n)
+    from harness.dem.executors import wait_unlocked
+    from harness.dem.store import PARTIAL
+    locked = [n for n in points if not wait_unlocked(root / n, timeout=0.0)]
+    partial = [n for n in points if (root / n / PARTIAL).exists()]
     if locked:
         failures.append(f"locks held: {locked}")
     if partial:

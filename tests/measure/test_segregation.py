@@ -66,8 +66,9 @@ def test_per_turn_means_and_the_plateau_test():
     rising = 0.3 + 0.5 * (1 - np.exp(-turns / 1.5)) + 0.03 * rng.standard_normal(len(t))
     k, m = per_turn(t, rising, omega)
     assert list(k) == list(range(16))                            # the partial turn left out
-    on_turn0 = turns < 1
-    assert m[0] == pytest.approx(rising[on_turn0].mean(), rel=1e-3)   # (a sample on the edge)
+    on_turn0 = np.floor((t - t[0]) * omega / (2 * math.pi)) == 0     # the definition's turn
+    assert m[0] == pytest.approx(rising[on_turn0].mean(), rel=1e-12)
+    assert on_turn0.sum() == pytest.approx(1 / 0.18 / 0.05, abs=1)    # one turn of samples
     assert plateau(m[:4], n_last=4)["plateau"] is False          # still rising
     assert plateau(m, n_last=5)["plateau"] is True               # flat after ~10 turns
     # an index still creeping up by 0.004 per turn with little noise is not a plateau
