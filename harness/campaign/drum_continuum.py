@@ -175,7 +175,7 @@ def _centre_profile(base, eta):
 
 
 def plot(path: Path, doc: dict) -> Path:
-    from continuum.tools.figures import plain_log, pyplot
+    from continuum.tools.figures import legend_below, plain_log, pyplot
     plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(12, 6.0))
     rows = doc["rows"]
@@ -184,7 +184,7 @@ def plot(path: Path, doc: dict) -> Path:
     a.errorbar(f, [r["phase_lag_dem_rad"] for r in rows],
                yerr=[[r["phase_lag_dem_rad"] - r["ci_low"] for r in rows],
                      [r["ci_high"] - r["phase_lag_dem_rad"] for r in rows]],
-               fmt="o", color="k", capsize=2, label="DEM, top layer (95 %)")
+               fmt="o", color="k", capsize=2, zorder=5, label="DEM, top layer (95 %)")
     a.plot(f, [r["phase_lag_layer_rad"] for r in rows], "s--", color="tab:blue",
            label="1D layer, finite amplitude (the drum campaign's)")
     if all(r["phase_lag_layer_linear_rad"] is not None for r in rows):
@@ -209,8 +209,7 @@ def plot(path: Path, doc: dict) -> Path:
                        fmt=mk + "-", color=col, ms=4, lw=0.8, capsize=2, label=lab)
         top = 1.8 * max(r["ci_high"] for r in rows)
         a.set_ylim(-0.05, top)
-        a.set_xlabel("f [Hz]   (nonlocal's 95 % intervals, from the base-state blocks, run "
-                     "off the axes)")
+        a.set_xlabel("f [Hz]   (closures' 95 %: base-state blocks and law samples)")
     a.set_xscale("log")
     plain_log(a, "x", (0.5, 1, 2, 4))
     if not doc.get("closures"):
@@ -218,8 +217,7 @@ def plot(path: Path, doc: dict) -> Path:
     a.set_ylabel("δφ of the top layer behind the drum [rad]")
     a.set_title(f"{doc['run']}: θ {doc['theta_deg']:.1f}°, law {Path(doc['material']).name}",
                 fontsize=9)
-    # below the axes: the curves and the nonlocal intervals fill the upper left
-    a.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2)
+    legend_below(a, ncol=2, fontsize=7)      # the curves fill the upper left
     b = ax[1]
     pr = doc["eta_centre_profile"]
     z = [1e3 * x for x, y in zip(pr["zeta_m"], pr["eta_pa_s"]) if y is not None]
@@ -230,8 +228,8 @@ def plot(path: Path, doc: dict) -> Path:
     b.set_ylabel("η = μ(I) P / |γ̇| [Pa s] (dotted: the bed's cap)")
     b.set_title("the local closure's viscosity on the DEM's base state", fontsize=9)
     fig.suptitle("the drum's own continuum (axial response on the cross-section) beside the DEM "
-                 "and the 1D layer; |γ̇| of the coarse-grained mean flow; the red curve and the "
-                 "right panel: P lithostatic", fontsize=9)
+                 "and the 1D layer; |γ̇| of the coarse-grained mean flow;\nρ_b = φ ρ_p with φ "
+                 "measured per bin; the red curve and the right panel: P lithostatic", fontsize=9)
     fig.tight_layout()
     return save_png(fig, path)
 
