@@ -11,8 +11,9 @@ array task costs at most one checkpoint interval.
 * ``dask``: :class:`DaskExecutor`: ``--scheduler ADDRESS`` (an existing cluster), else a
   ``distributed.LocalCluster`` of J workers, or (``dask_cluster = "slurm"``) dask-jobqueue's
   ``SLURMCluster``. A point is ``client.submit(run_point, ...)`` with a key made of the
-  point's name and digest (a resubmission in the same client is the same task) and
-  ``retries = requeue``; a killed worker's task is rescheduled by the scheduler.
+  point's name and digest (a resubmission in the same client is the same task); a killed
+  worker's task is rescheduled by the scheduler, and a task that ends erred without its run
+  ``done`` is submitted again (a new key) up to ``requeue`` times.
 * ``slurm``: :class:`SlurmExecutor`: one ``sbatch --array`` job, one array task per point
   (``mpirun`` inside for ranks > 1, or ``srun`` with ``mpi_launcher = "srun"``); states
   from ``squeue`` (``sacct`` when the job has left slurmctld's memory). An array task that
@@ -231,8 +232,8 @@ def run_point(argv: list[str] | tuple[str, ...], run_dir: str | Path, digest: st
     """Run one point's ``drumrheo run`` command line; its output goes to ``driver.txt``.
 
     Returns 0 when the run is ``done`` (with ``digest``), also when another process held
-    the point and finished it meanwhile; raises RuntimeError otherwise so that a Dask
-    scheduler retries it (the next attempt resumes from the checkpoint)."""
+    the point and finished it meanwhile; raises RuntimeError otherwise so that the Dask
+    executor requeues it (the next attempt resumes from the checkpoint)."""
     rd = RunDir(run_dir)
     rd.path.mkdir(parents=True, exist_ok=True)
     rc = 0
@@ -270,29 +271,55 @@ class DaskExecutor:
                                   log_directory=str(log_dir) if log_dir else None)
         self.client = self.handle.client
         self._dask_futures: list = []
+        self._closing = False
+        self.attempts: list[dict] = []               # requeues, in order
 
     @property
     def address(self) -> str:
         return self.handle.address
 
     def submit(self, task) -> Future:
+        """One point as a Dask task; when it ends erred and its run is not ``done`` (a failed
+        engine, a worker lost too often), it is submitted again under a new key, up to
+        ``requeue`` times (each attempt resumes from the checkpoint).
+
+        The requeue is the client's, not Dask's ``retries``: the count is then ours whatever
+        the scheduler does with a task whose worker died while its erred report was in
+        flight (seen once on a loaded CI machine: one point ended erred after one failure)."""
         digest = getattr(task, "digest", None)
-        key = f"drumrheo-run-{task.name}-{(digest or 'nodigest')[:12]}"
-        df = self.client.submit(run_point, list(task.argv), str(task.run_dir), digest,
-                                key=key, pure=False, retries=self.opts.requeue)
-        self._dask_futures.append(df)
+        base = f"drumrheo-run-{task.name}-{(digest or 'nodigest')[:12]}"
         cf: Future = Future()
         cf.set_running_or_notify_cancel()
 
-        def relay(d):
+        def attempt(k: int) -> None:
+            df = self.client.submit(run_point, list(task.argv), str(task.run_dir), digest,
+                                    key=base if k == 0 else f"{base}-requeue{k}",
+                                    pure=False, retries=0)
+            self._dask_futures.append(df)
+            df.add_done_callback(lambda d, k=k: relay(d, k))
+
+        def relay(d, k: int) -> None:
             try:
                 cf.set_result(d.result())
-            except BaseException as exc:  # noqa: BLE001 - relayed to the caller
-                cf.set_exception(exc)
-        df.add_done_callback(relay)
+                return
+            except BaseException as exc:  # noqa: BLE001 - requeued or relayed to the caller
+                err = exc
+            if (k < self.opts.requeue and not self._closing
+                    and not RunDir(task.run_dir).is_done(digest)):
+                self.attempts.append({"point": task.name, "attempt": k + 1,
+                                      "after": f"{type(err).__name__}: {err}"[:300]})
+                try:
+                    attempt(k + 1)
+                    return
+                except BaseException as exc:  # noqa: BLE001 - a closed client: relayed
+                    err = exc
+            cf.set_exception(err)
+
+        attempt(0)
         return cf
 
     def shutdown(self) -> None:
+        self._closing = True
         self.handle.close()
 
 

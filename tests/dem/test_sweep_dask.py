@@ -3,7 +3,7 @@ here, real LIGGGHTS on the tiny drum (short schedule, ~6 s of CPU a point).
 
 Faults: kill -9 of the Dask worker running a point half way (the nanny restarts it, the
 scheduler reschedules the point, it resumes from its checkpoint); kill -9 of a point's
-engine (the run ends ``failed``, Dask's retry = requeue resumes it). The sweep completes,
+engine (the run ends ``failed``, the executor's requeue resumes it). The sweep completes,
 every dump once, nothing redone."""
 from __future__ import annotations
 
@@ -59,7 +59,10 @@ def test_kill_worker_and_engine_mid_sweep_completes_nothing_lost(tmp_path, clust
     os.kill(eng, signal.SIGKILL)
 
     res = join_sweep(t, out)
-    assert res["n_done"] == 3 and res["executor"] == "dask"
+    assert res["n_done"] == 3 and res["executor"] == "dask", \
+        ([(r["name"], r["state"], r.get("error")) for r in res["runs"]], ex.attempts)
+    # the engine's point ended failed and the executor submitted it again
+    assert [x["point"] for x in ex.attempts].count(b) >= 1, ex.attempts
     segs = assert_complete_once(root, names)
     assert segs[a] >= 2 and segs[b] >= 2             # both resumed from a checkpoint
     for n in (a, b):                                 # resumed, not restarted from step 0
