@@ -1,6 +1,7 @@
-"""CLI: ``drumrheo compare`` (DEM runs against the continuum) and ``drumrheo demo`` (the whole
-chain on the embedded default case). Parsing and printing only: the work is in
-harness.report.compare and harness.report.demo."""
+"""CLI: ``drumrheo compare`` (DEM runs against the continuum), ``drumrheo segregation`` (a
+two-size drum's mixing per dump and turn) and ``drumrheo demo`` (the whole chain on the
+embedded default case). Parsing and printing only: the work is in harness.report.compare,
+.segregation and .demo."""
 from __future__ import annotations
 
 import math
@@ -33,6 +34,13 @@ def register(subparsers, bench_subparsers) -> None:
                    help="layer runs: all top-layer grains only (no camera route)")
     add_camera_options(p)
     p.set_defaults(func=cmd_compare)
+
+    p = subparsers.add_parser("segregation", help="two-size drum runs: Lacey's index, the "
+                              "radial core and the surface composition per dump and per turn")
+    p.add_argument("runs", nargs="+", metavar="RUN_DIR")
+    p.add_argument("--out", required=True, help="folder for segregation.json and .png")
+    p.add_argument("--json", action="store_true", help="one JSON object per run")
+    p.set_defaults(func=cmd_segregation)
 
     p = subparsers.add_parser("demo", help="make demo: demo spec -> LIGGGHTS -> tracks -> "
                                            "phase -> continuum -> report")
@@ -87,6 +95,23 @@ def cmd_compare(args) -> int:
                    "tan_theta": {r["run"]: r["tan_theta"] for r in s["runs"]}})
     else:
         print_table(s)
+    return 0
+
+
+def cmd_segregation(args) -> int:
+    from harness.report.segregation import segregation
+    doc = segregation(args.runs, args.out)
+    for r in doc["runs"]:
+        if args.json:
+            from harness.cli import emit_json
+            emit_json({k: r[k] for k in ("run", "start", "turn", "index", "radial_turn",
+                                         "surface_small_turn", "plateau", "cpu_min")})
+        else:
+            turns = " ".join(f"{m:.3f}" for m in r["index"])
+            print(f"{r['run']:>30} {r['start']:>8} start: Lacey per turn {turns}; "
+                  f"plateau {r['plateau']['plateau']}")
+    if not args.json:
+        print(f"segregation: {Path(args.out) / 'segregation.json'}, {doc['figure']}")
     return 0
 
 

@@ -187,7 +187,9 @@ def _scene_variables(spec: Spec) -> dict:
                   "xins_lo": 0.05 * g.d_max, "xins_hi": L - 0.05 * g.d_max}   # all_in: clear
         else:
             xb = {"xbound": "p", "xlo": 0.0, "xhi": L, "xins_lo": 0.0, "xins_hi": L}
-        return {"L": L, "R": sc.radius, "boxr": 1.1 * sc.radius, **xb,
+        # the species poured first (scene.start = "layered": the larger one), 0 = together
+        first = (1 + g.diameters.index(max(g.diameters))) if sc.start == "layered" else 0
+        return {"L": L, "R": sc.radius, "boxr": 1.1 * sc.radius, **xb, "fill_first": first,
                 "rin": sc.radius - 0.1 * g.d_max,
                 "zins": min(zs + max(2 * g.d_max, 0.25 * sc.radius), 0.7 * sc.radius),
                 "omega": sc.omega, "rot_period": 2 * math.pi / sc.omega}
@@ -447,6 +449,8 @@ def scene_attrs(spec: Spec) -> dict:
         d = {"kind": "drum", "radius": sc.radius, "slab_length": spec.slab_length, "axis": "x",
              "omega": sc.omega, "fill": sc.fill, "facets": sc.facets,
              "end_caps": bool(sc.end_caps)}
+        if sc.start is not None:
+            d["start"] = sc.start
     else:
         d = {"kind": "layer", "theta": sc.theta, "h": sc.depth, "lx": spec.slab_length,
              "ly": spec.layer_ly, "base_spacing": sc.base_spacing,

@@ -158,6 +158,9 @@ def check_supported(spec: Spec) -> None:
                          "history (LAMMPS decks: mindlin)")
     if getattr(spec.scene, "end_caps", None):
         raise InputError("scene.end_caps", True, "false (the LAMMPS drum deck is a periodic slab)")
+    if getattr(spec.scene, "start", None) not in (None, "mixed"):
+        raise InputError("scene.start", spec.scene.start, '"mixed" (the LAMMPS drum deck pours '
+                         "both sizes together)")
 
 
 def tangential_damping_ratio(nu: float) -> float:

@@ -30,6 +30,7 @@ MIN_SLAB_DIAMETERS = 2.0        # shorter periodic slabs are refused
 SKIN_RULE = 0.2                 # default neighbour skin, in d_max (bench dem --profile: 0.5 d cost 1.04-1.12x)
 DT_SAFETY = 0.15                # default dt = DT_SAFETY * Rayleigh time (capped by Hertz)
 ROLLING_MODELS = ("off", "cdt", "epsd2")
+DRUM_STARTS = ("mixed", "layered")
 CONTACT_MODELS = ("hertz",)
 TANGENTIAL_MODELS = ("history",)
 
@@ -159,6 +160,10 @@ class DrumSlab:
     # closed drum: two end discs in the mesh, rotating and oscillating with the cylinder; the
     # box is then not periodic along x. None (= false) keeps the periodic slab and its digest.
     end_caps: bool | None = None
+    # how a two-size bed starts: None (= "mixed": both sizes poured together) or "layered"
+    # (the large grains poured first, the small ones on top: a stand-in for the radially
+    # segregated state, small grains near the axis, so a run need not turn 50 times first)
+    start: str | None = None
 
     def validate(self, grains: Grains, p: str = "scene") -> None:
         d = grains.d_max
@@ -175,6 +180,12 @@ class DrumSlab:
             raise InputError(f"{p}.facets", self.facets, "an integer 24 <= facets <= 2000")
         if self.end_caps is not None and not isinstance(self.end_caps, bool):
             raise InputError(f"{p}.end_caps", self.end_caps, "true | false")
+        if self.start is not None:
+            if self.start not in DRUM_STARTS:
+                raise InputError(f"{p}.start", self.start, " | ".join(DRUM_STARTS))
+            if self.start == "layered" and len(grains.diameters) != 2:
+                raise InputError(f"{p}.start", self.start, '"mixed" for one grain size',
+                                 why='"layered" needs two diameters')
 
 
 @dataclass(frozen=True)

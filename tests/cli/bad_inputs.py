@@ -323,7 +323,8 @@ CASES += [C(f"v2-run-name-bytes-{n}", ["run", TINY_ABS, "--runs-dir", "{R}", "--
             "name", "bytes") for n, v in V2_RUN_NAMES.items()]
 CASES += [C("v2-phase-no-features", "phase {D}/no-features.h5", "no features")]
 
-# ---- the commands added after the second pass ("v3-"): soak, layer-campaign, drum-figures
+# ---- the commands added after the second pass ("v3-"): soak, layer-campaign, drum-figures,
+# segregation
 SOAK_SWEEP = str(REPO / "dem_inputs" / "campaigns" / "soak" / "soak.sweep.toml")
 LAYER_SUMMARY = str(REPO / "dem_inputs" / "campaigns" / "layer-dphi" / "summary.json")
 CASES += [C(f"v3-soak-{sfx}", ["soak", SOAK_SWEEP, "--runs-dir", "{R}/soak", *opts.split()], word)
@@ -346,7 +347,11 @@ CASES += [C("v3-soak-missing-sweep", "soak {D}/nope-sweep.toml --runs-dir {R}/so
             "--material", "{D}/nope.toml", "--out", "{R}/u.json"], "material"),
           C("v3-drum-figures-missing", "drum-figures {D}/nope.json --out {R}/f", "summary"),
           C("v3-drum-figures-layer-summary", ["drum-figures", LAYER_SUMMARY, "--out", "{R}/f"],
-            "drum-campaign summary")]
+            "drum-campaign summary"),
+          C("v3-segregation-one-size", "segregation {D}/run-done --out {R}/s", "two grain sizes"),
+          C("v3-segregation-failed-run", "segregation {D}/run-failed --out {R}/s", "run-failed"),
+          C("v3-segregation-no-run", "segregation {D}/nothing --out {R}/s", "nothing"),
+          C("v3-segregation-out-proc", "segregation {D}/run-done --out /proc/drumrheo-s", "/proc")]
 
 
 def _toml_with(base: dict, **dotted) -> str:

@@ -1,0 +1,137 @@
+"""Segregation of a two-size drum run, dump by dump: ``drumrheo segregation RUN... --out DIR``.
+
+Per dump (harness.measure.segregation): Lacey's index over square bins of the cross-section
+(``BIN_D_SMALL`` small diameters a side, the bins of fewer than 4 grains left out), the radial
+separation S = (<r>_large - <r>_small) / R about the bed's centre of mass, and the surface
+composition: the number fraction of small grains in the top layer (within ``SURFACE_D`` large
+diameters of the highest grain of its column, columns ``SURFACE_D`` large diameters wide) in
+the camera's window (the middle half of the surface, |y| < R / 2). Per run: the turn means
+(the last, partial turn left out) and the plateau test of ``segregation.plateau``.
+
+Writes ``segregation.json`` (``runs``: per run its start, times, the three indices per dump,
+``turn``, ``index`` (Lacey's turn means), ``radial`` (turn means), ``plateau``) and
+``segregation.png`` (the indices against turns; the last dump's cross-section coloured by size).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from continuum.tools.errors import InputError
+from continuum.tools.io import save_png, write_json
+from harness.measure import segregation as seg
+from harness.run import Run
+
+BIN_D_SMALL = 4.0          # Lacey bin side in small diameters (~40 grains a bin at phi 0.6)
+SURFACE_D = 2.0            # top layer thickness and column width, in large diameters
+
+
+def surface_small_fraction(pos, small, d_large: float, R: float) -> float:
+    """Number fraction of small grains in the top layer within |y| < R/2 (module doc)."""
+    yz = np.asarray(pos, float)[:, -2:]
+    s = np.asarray(small, bool)
+    w = SURFACE_D * d_large
+    col = np.floor(yz[:, 0] / w).astype(np.int64)
+    top = np.full(col.max() - col.min() + 1, -np.inf)
+    np.maximum.at(top, col - col.min(), yz[:, 1])
+    in_top = yz[:, 1] > top[col - col.min()] - w
+    win = in_top & (np.abs(yz[:, 0]) < 0.5 * R)
+    return float(s[win].mean()) if win.any() else math.nan
+
+
+def run_segregation(run_dir) -> dict:
+    """The three indices per dump of one run, their turn means and the plateau test."""
+    run = Run(run_dir)
+    res = run.results
+    sc = run.scene
+    if sc.get("kind") != "drum":
+        raise InputError("RUN", str(run.path), "a drum run", f"scene kind {sc.get('kind')!r}")
+    R, omega = float(sc["radius"]), float(sc["omega"])
+    t, lac, rad, surf = [], [], [], []
+    d_small = d_large = None
+    for fr in res.dumps(range(len(res)), names=("radius", "pos")):
+        r = np.asarray(fr["radius"], float)
+        small = r < 0.5 * (r.min() + r.max())
+        if not (small.any() and (~small).any()):
+            raise InputError("RUN", str(run.path), "a run of two grain sizes",
+                             f"one size ({2 * r.min():.4g} m)")
+        d_small, d_large = 2 * r.min(), 2 * r.max()
+        t.append(float(fr["time"]))
+        lac.append(seg.lacey(fr["pos"], small, BIN_D_SMALL * d_small))
+        rad.append(seg.radial_separation(fr["pos"], small, R))
+        surf.append(surface_small_fraction(fr["pos"], small, d_large, R))
+    if len(t) < 2:
+        raise InputError("RUN", str(run.path), "a run with at least 2 dumps", f"{len(t)} dumps")
+    t = np.asarray(t)
+    turn, lacey_means = seg.per_turn(t, lac, omega)
+    _, radial_means = seg.per_turn(t, rad, omega)
+    _, surf_means = seg.per_turn(t, surf, omega)
+    small_fraction = float(np.mean(small))
+    return {"run": run.name, "start": sc.get("start", "mixed"), "omega": omega, "radius": R,
+            "slab_length": sc.get("slab_length"), "d_small": d_small, "d_large": d_large,
+            "small_number_fraction": small_fraction, "cpu_min": run.cpu_min,
+            "lacey_bin": BIN_D_SMALL * d_small,
+            "time": (t - t[0]).tolist(), "lacey": lac, "radial": rad, "surface_small": surf,
+            "turn": (turn + 1).tolist(), "index": lacey_means.tolist(),
+            "radial_turn": radial_means.tolist(), "surface_small_turn": surf_means.tolist(),
+            "plateau": seg.plateau(lacey_means), "last_dump": _last_dump(res)}
+
+
+def _last_dump(res) -> dict:
+    fr = res.dump(-1)
+    return {"y": np.asarray(fr["pos"])[:, 1].tolist(), "z": np.asarray(fr["pos"])[:, 2].tolist(),
+            "d": (2 * np.asarray(fr["radius"])).tolist()}
+
+
+def segregation(run_dirs, out_dir) -> dict:
+    """:func:`run_segregation` of every run into ``out_dir/segregation.{json,png}``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = [run_segregation(r) for r in run_dirs]
+    doc = {"what": "segregation of two-size drum runs per dump and per turn "
+                   "(harness.report.segregation)",
+           "lacey": "M = (s0^2 - s^2)/(s0^2 - sr^2): 0 segregated, 1 random (number fractions)",
+           "radial": "(<r>_large - <r>_small)/R about the bed's centre of mass: > 0 small core",
+           "surface_small": f"small number fraction in the top {SURFACE_D:g} d_large, |y| < R/2",
+           "runs": [{k: v for k, v in r.items() if k != "last_dump"} for r in runs]}
+    write_json(out / "segregation.json", doc)
+    doc["figure"] = str(plot(out / "segregation.png", runs))
+    return doc
+
+
+def plot(path, runs) -> Path:
+    from continuum.tools.figures import legend_below, note, pyplot, short_label
+    plt = pyplot()
+    n = len(runs)
+    fig, axes = plt.subplots(1, 3 + min(n, 1), figsize=(13.5, 3.6))
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, r in enumerate(runs):
+        turns = np.asarray(r["time"]) * r["omega"] / (2 * math.pi)
+        lab = f"{r['start']} start ({short_label(r['run'])})"
+        for ax, key in zip(axes[:3], ("lacey", "radial", "surface_small")):
+            ax.plot(turns, r[key], "-", lw=0.8, color=colours[i % 10], label=lab)
+    for ax, yl in zip(axes[:3], ("Lacey index M (1 mixed, 0 segregated)",
+                                 "radial separation S", "small fraction at the surface")):
+        ax.set_xlabel("turns since the record started")
+        ax.set_ylabel(yl)
+        legend_below(ax, ncol=1)
+    r = runs[-1]
+    ld = r["last_dump"]
+    small = np.asarray(ld["d"]) < 0.5 * (min(ld["d"]) + max(ld["d"]))
+    ax = axes[3]
+    ax.scatter(np.asarray(ld["y"])[~small] * 100, np.asarray(ld["z"])[~small] * 100, s=2,
+               c="tab:orange", label=f"{1e3 * r['d_large']:.0f} mm", rasterized=True)
+    ax.scatter(np.asarray(ld["y"])[small] * 100, np.asarray(ld["z"])[small] * 100, s=0.6,
+               c="tab:blue", label=f"{1e3 * r['d_small']:.0f} mm", rasterized=True)
+    ax.set_aspect("equal")
+    ax.set_xlabel("y [cm]")
+    ax.set_ylabel("z [cm]")
+    ax.set_title(f"last dump, {r['start']} start", fontsize=8)
+    legend_below(ax, ncol=2)
+    note(fig, f"drum R = {100 * r['radius']:.0f} cm, slab {1e3 * (r['slab_length'] or 0):.0f} mm, "
+              f"Omega = {r['omega'] / (2 * math.pi):.3g} Hz; Lacey bins "
+              f"{1e3 * r['lacey_bin']:.0f} mm")
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    return save_png(fig, path)
