@@ -25,6 +25,8 @@ def _docs(folder: str, pattern: str):
     ("harness.campaign.drum_closures", "drum-continuum", "summary.json"),
     ("harness.campaign.layer_verdict", "layer-dphi", "verdict_all.json"),
     ("harness.dem.soak", "soak", "summary.json"),
+    ("harness.campaign.drum", "drum-dphi", "summary.json"),
+    ("harness.campaign.drum", "drum-speed", "summary.json"),
 ])
 def test_readme_block_is_its_json(module, folder, pattern):
     m = importlib.import_module(module)
