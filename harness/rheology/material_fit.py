@@ -196,20 +196,23 @@ def readme_block(summary: dict) -> str:
              f"Admissible steady angles of the fitted law: atan μs = "
              f"{math.degrees(math.atan(law['mu_s'])):.1f}° < θ < atan μ₂ = "
              f"{math.degrees(math.atan(law['mu_2'])):.1f}°.", "",
-             "| θ | I_bulk | φ_bulk | u_top [m/s] | ∫φ dz vs grain volume | weight balance | "
-             "σ_yζ/σ_zz vs tanθ | steady | CPU-min |", "|---|---|---|---|---|---|---|---|---|"]
-    cost = {c["run_dir"]: c for c in summary.get("cost", [])}
+             "| θ | h [mm] | I_bulk | φ_bulk | u_top [m/s] | ∫φ dz vs grain volume | "
+             "weight balance | σ_yζ/σ_zz vs tanθ | blocks | steady | CPU-min |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    cost = {c["run_dir"]: c for c in summary.get("cost", []) if c.get("cpu_s") is not None}
     for r in sorted(summary["runs"], key=lambda r: r["theta_deg"]):
         c = cost.get(r["run_dir"], {})
         cpu = f"{c['cpu_s'] / 60:.1f}" if "cpu_s" in c else "–"
-        lines.append(f"| {r['theta_deg']:.1f}° | {r['I_bulk']:.3f} ± {r['I_bulk_err']:.3f} | "
+        lines.append(f"| {r['theta_deg']:.1f}° | {1e3 * r['h']:.2f} | "
+                     f"{r['I_bulk']:.4f} ± {r['I_bulk_err']:.4f} | "
                      f"{r['phi_bulk']:.3f} | {r['u_top']:.3f} | {r['mass_balance_err']:.1e} | "
                      f"{100 * r['weight_balance_err']:.2f} % | "
-                     f"{100 * r['stress_ratio_rel_dev']:+.2f} % | "
+                     f"{100 * r['stress_ratio_rel_dev']:+.2f} % | {r['n_blocks']} | "
                      f"{'yes' if r['steady'] else '**no** (left out)'} | {cpu} |")
-    cpus = [c["cpu_s"] / 60 for c in summary.get("cost", []) if "cpu_s" in c]
+    fitted = {r["run_dir"] for r in summary["runs"]}
+    cpus = [c["cpu_s"] / 60 for k, c in cost.items() if k in fitted]
     if cpus:
-        lines += ["", f"Engine CPU: {min(cpus):.1f}–{max(cpus):.1f} min per run, {sum(cpus):.1f} "
-                      f"in all ({len(cpus)} runs)."]
+        lines += ["", f"Engine CPU of these runs: {min(cpus):.1f}–{max(cpus):.1f} min per run, "
+                      f"{sum(cpus):.1f} in all ({len(cpus)} runs)."]
     lines += ["", BLOCK_END]
     return "\n".join(lines)

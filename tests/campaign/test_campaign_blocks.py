@@ -28,6 +28,7 @@ def _docs(folder: str, pattern: str):
     ("harness.campaign.drum", "drum-dphi", "summary.json"),
     ("harness.campaign.drum", "drum-speed", "summary.json"),
     ("harness.rheology.material_fit", "rheology-cal", "summary.json"),
+    ("harness.rheology.material_fit", "rheology", "summary.json"),
     ("harness.report.crosscheck", "engine-crosscheck", "summary.json"),
 ])
 def test_readme_block_is_its_json(module, folder, pattern):
