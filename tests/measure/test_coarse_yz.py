@@ -57,3 +57,39 @@ def test_grain_fields_integrate_to_mass_volume_and_momentum_per_length():
     assert abs(out["p"][1].sum() * h * h - (m * vel[:, 1]).sum() / L) < 2e-4 * np.abs(m * vel[:, 1]).sum() / L
     kyz = (m * vel[:, 1] * vel[:, 2]).sum() / L
     assert abs(out["K"]["yz"].sum() * h * h - kyz) < 2e-4 * np.abs(m * vel[:, 1] * vel[:, 2]).sum() / L
+
+
+def test_banded_fields_equal_the_dense_reference_also_at_the_grid_edges():
+    from harness.measure.coarse import Lucy
+    from harness.measure.coarse_yz import snapshot_fields_yz_dense
+    rng = np.random.default_rng(4)
+    n = 600
+    # grains also near and beyond the grid's edges (their kernels cut by it)
+    pos = np.column_stack([rng.uniform(0, L, n), rng.uniform(-0.034, 0.034, n),
+                           rng.uniform(-0.034, 0.034, n)])
+    vel = rng.normal(size=(n, 3))
+    rad = rng.choice([0.5 * D, 0.25 * D], n)
+    for kern, h in ((Gaussian(0.5 * D), 0.5 * D), (Gaussian(0.3 * D), 0.37 * D), (Lucy(D), 0.5 * D)):
+        g = np.arange(-0.03, 0.03 + 0.5 * h, h)
+        a = snapshot_fields_yz(kern, g, pos, vel, rad, 2500.0, L)
+        b = snapshot_fields_yz_dense(kern, g, pos, vel, rad, 2500.0, L)
+        for k in ("rho", "phi", "p"):
+            assert np.allclose(a[k], b[k], rtol=1e-11, atol=1e-12 * np.abs(b[k]).max()), k
+        for c in COMPONENTS:
+            assert np.allclose(a["K"][c], b["K"][c], rtol=1e-11,
+                               atol=1e-12 * np.abs(b["K"][c]).max()), c
+    # a non-uniform grid takes the dense path
+    g = np.sort(rng.uniform(-0.03, 0.03, 40))
+    a = snapshot_fields_yz(Gaussian(0.5 * D), g, pos, vel, rad, 2500.0, L)
+    b = snapshot_fields_yz_dense(Gaussian(0.5 * D), g, pos, vel, rad, 2500.0, L)
+    assert np.array_equal(a["rho"], b["rho"])
+
+
+def test_banded_contact_stress_equals_the_dense_reference():
+    pi, pj, f = _contacts(400, seed=5)
+    g = np.arange(-0.03, 0.03 + 0.5e-3, 1e-3)
+    k = Gaussian(0.5 * D)
+    a = contact_stress_yz(k, g, pi, pj, f, L)
+    b = contact_stress_yz(k, g, pi, pj, f, L, dense=True)
+    for c in COMPONENTS:
+        assert np.allclose(a[c], b[c], rtol=1e-11, atol=1e-12 * np.abs(b[c]).max()), c
