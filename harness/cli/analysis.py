@@ -42,6 +42,14 @@ def register(subparsers, bench_subparsers) -> None:
     p.add_argument("--json", action="store_true", help="one JSON object per run")
     p.set_defaults(func=cmd_segregation)
 
+    b = bench_subparsers.add_parser("coarse", help="the cross-section coarse-graining of one "
+                                    "drum dump: banded against the dense reference")
+    b.add_argument("--grains", type=int, nargs="+", default=[2000, 4500, 9000])
+    b.add_argument("--repeats", type=int, default=5, help="timing repeats (5)")
+    b.add_argument("--out", default="runs/bench/coarse")
+    b.add_argument("--json", action="store_true")
+    b.set_defaults(func=cmd_bench_coarse)
+
     p = subparsers.add_parser("demo", help="make demo: demo spec -> LIGGGHTS -> tracks -> "
                                            "phase -> continuum -> report")
     p.add_argument("--spec", default=None, help="demo spec (default dem_inputs/examples/demo-*.toml)")
@@ -95,6 +103,17 @@ def cmd_compare(args) -> int:
                    "tan_theta": {r["run"]: r["tan_theta"] for r in s["runs"]}})
     else:
         print_table(s)
+    return 0
+
+
+def cmd_bench_coarse(args) -> int:
+    from harness.bench.coarse import bench_coarse
+    rep = bench_coarse(args.out, grains=args.grains, repeats=args.repeats)
+    if args.json:
+        from harness.cli import emit_json
+        emit_json(rep)
+    else:
+        print(Path(rep["report"]).read_text(encoding="utf-8"))
     return 0
 
 

@@ -119,6 +119,7 @@ RULES: dict[str, dict[str, Num | str]] = {
                       "timing_frames": Num(1, 10**6, integer=True), "seed": SEED,
                       "bright_frames": Num(20, 10**6, integer=True)},
     "bench continuum": {"workers": WORKERS},
+    "bench coarse": {"grains": Num(10, 10**7, integer=True), "repeats": Num(1, 1000, integer=True)},
 }
 
 
@@ -135,6 +136,7 @@ OUTPUTS: dict[str, dict[str, str]] = {
     "continuum sweep": {"out": "dir"}, "continuum collapse": {"out": "dir", "png": "file"},
     "continuum fit": {"plot": "file"}, "bench dem": {"out": "dir"},
     "bench tracker": {"out_dir": "dir"}, "bench continuum": {"out": "dir"},
+    "bench coarse": {"out": "dir"},
 }
 
 
