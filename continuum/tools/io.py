@@ -112,3 +112,16 @@ def to_json(o, **kw) -> str:
 
 def write_json(path, o, indent: int = 2) -> Path:
     return atomic_write_text(path, to_json(o, indent=indent) + "\n")
+
+
+def replace_block(readme: Path, block: str, start: str, end: str, heading: str = "Generated") -> None:
+    """Put ``block`` between the markers ``start`` and ``end`` of a README (appended under
+    ``heading`` where the markers are not there yet)."""
+    text = Path(readme).read_text(encoding="utf-8")
+    if start in text and end in text:
+        a = text.index(start)
+        b = text.index(end) + len(end)
+        text = text[:a] + block + text[b:]
+    else:
+        text = text.rstrip("\n") + f"\n\n## {heading}\n\n" + block + "\n"
+    atomic_write_text(readme, text)

@@ -196,7 +196,7 @@ def axial_modes(run_dirs, out_dir, length_summary=None, stride: int = 10,
     if any(r["end_caps"] for r in summary["runs"]):
         summary["figure_caps"] = str(plot_cap_distance(out_dir / "cap_distance.png", summary))
     if (out_dir / "README.md").is_file():
-        from harness.campaign.length import replace_block
+        from continuum.tools.io import replace_block
         replace_block(out_dir / "README.md", readme_block(summary), BLOCK_START, BLOCK_END)
     return summary
 

@@ -602,7 +602,7 @@ def drum_campaign(run_dirs, out_dir, material=None, calibration=None, windows=(2
     atomic_write_text(out / "summary.md", markdown(summary))
     readme = out / "README.md"
     if readme.is_file() and BLOCK_START in readme.read_text(encoding="utf-8"):
-        from harness.campaign.length import replace_block
+        from continuum.tools.io import replace_block
         replace_block(readme, readme_block(summary), BLOCK_START, BLOCK_END)
     return summary
 

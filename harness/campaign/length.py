@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from continuum.tools.errors import InputError
-from continuum.tools.io import atomic_write_text, save_png, write_json
+from continuum.tools.io import atomic_write_text, replace_block, save_png, write_json
 from harness.run import component_index, default_seed
 
 MODEL = "phase_lag(L) = phase_lag_inf + b / L (weighted least squares, 1/L finite-size term)"
@@ -385,19 +385,6 @@ def ensemble_lines(s: dict) -> list[str]:
 
 def write_readme_block(readme: Path, s: dict) -> None:
     replace_block(readme, readme_block(s), BLOCK_START, BLOCK_END, heading="Where it stands")
-
-
-def replace_block(readme: Path, block: str, start: str, end: str, heading: str = "Generated") -> None:
-    """Put ``block`` between the markers ``start`` and ``end`` of a README (appended under
-    ``heading`` where the markers are not there yet)."""
-    text = Path(readme).read_text(encoding="utf-8")
-    if start in text and end in text:
-        a = text.index(start)
-        b = text.index(end) + len(end)
-        text = text[:a] + block + text[b:]
-    else:
-        text = text.rstrip("\n") + f"\n\n## {heading}\n\n" + block + "\n"
-    atomic_write_text(readme, text)
 
 
 def plot_verdict(path: Path, s: dict) -> Path:

@@ -256,7 +256,7 @@ def write_levers(summaries: dict, out_dir, *, omega=None, d=None, stem: str = "l
     atomic_write_text(out / f"{stem}.md", markdown_table(pts))
     readme = out / "README.md"
     if readme.is_file() and BLOCK_START in readme.read_text(encoding="utf-8"):
-        from harness.campaign.length import replace_block
+        from continuum.tools.io import replace_block
         replace_block(readme, readme_block(json.loads((out / f"{stem}.json").read_text())),
                       BLOCK_START, BLOCK_END)
     return {"png": str(png), "json": str(out / f"{stem}.json"), "md": str(out / f"{stem}.md"),

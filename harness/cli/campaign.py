@@ -357,7 +357,7 @@ def cmd_layer_campaign(args) -> int:
                                  law_updates=ups)
         if args.readme:
             from harness.campaign.layer_verdict import BLOCK_END, BLOCK_START, readme_block
-            from harness.campaign.length import replace_block
+            from continuum.tools.io import replace_block
             replace_block(args.readme, readme_block(v), BLOCK_START, BLOCK_END,
                           heading="The verdict")
         out = {"out": str(args.out), "points": len(v.get("points", [])),

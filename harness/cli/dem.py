@@ -216,7 +216,7 @@ def cmd_soak(args) -> int:
     if args.out:
         write_json(args.out, rep, indent=1)
     if args.summary:
-        from harness.campaign.length import replace_block
+        from continuum.tools.io import replace_block
         from harness.dem.soak import BLOCK_END, BLOCK_START, add_to_summary, readme_block
         doc = add_to_summary(args.summary, rep)
         for readme in args.readme:

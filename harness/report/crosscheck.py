@@ -484,7 +484,7 @@ def write_report(res: dict, out_dir, name: str) -> dict:
     write_json(summ_path, summ, indent=1)
     readme = out_dir / "README.md"
     if readme.is_file() and BLOCK_START in readme.read_text(encoding="utf-8"):
-        from harness.campaign.length import replace_block
+        from continuum.tools.io import replace_block
         replace_block(readme, readme_block(summ), BLOCK_START, BLOCK_END)
     return data
 

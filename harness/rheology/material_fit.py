@@ -132,7 +132,7 @@ def fit_material(runs, out: Path, *, opts: CoarseOptions, variants=(), include_u
         readme = Path(summary).parent / "README.md"
         if readme.is_file() and BLOCK_START in readme.read_text(encoding="utf-8"):
             import json
-            from harness.campaign.length import replace_block
+            from continuum.tools.io import replace_block
             doc = json.loads(Path(summary).read_text(encoding="utf-8"))
             replace_block(readme, readme_block(doc), BLOCK_START, BLOCK_END)
     return {"out": res, "law": law, "bagnold": bag, "independence": var, "stiffness": stiff}
