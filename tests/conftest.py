@@ -67,5 +67,5 @@ def pytest_collection_modifyitems(config, items):
         return
     skip = pytest.mark.skip(reason="a soak: run with -m soak")
     for item in items:
-        if "soak" in item.keywords:
+        if item.get_closest_marker("soak") is not None:     # the marker, not any keyword
             item.add_marker(skip)
