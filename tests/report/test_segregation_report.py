@@ -79,3 +79,14 @@ def test_surface_fraction_of_constructed_beds():
     assert surface_small_fraction(pos, ~in_top, d_large, R) == 0.0
     assert math.isnan(surface_small_fraction(pos[np.abs(y) > R / 2], small[np.abs(y) > R / 2],
                                              d_large, R))
+
+
+@pytest.mark.engine
+def test_readme_block_is_written_from_the_json(runs, tmp_path):
+    from harness.report.segregation import BLOCK_END, BLOCK_START, readme_block, segregation
+    (tmp_path / "README.md").write_text(f"# x\n\n{BLOCK_START}\n{BLOCK_END}\n")
+    doc = segregation([runs["mixed"], runs["layered"]], tmp_path)
+    text = (tmp_path / "README.md").read_text()
+    blk = readme_block(json.loads((tmp_path / "segregation.json").read_text()))
+    assert blk in text and blk == readme_block(doc)
+    assert "| seg-mixed | mixed | 16 |" in blk and "| seg-layered | layered | 16 |" in blk
