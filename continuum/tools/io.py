@@ -125,3 +125,14 @@ def replace_block(readme: Path, block: str, start: str, end: str, heading: str =
     else:
         text = text.rstrip("\n") + f"\n\n## {heading}\n\n" + block + "\n"
     atomic_write_text(readme, text)
+
+
+def refresh_block(readme, start: str, end: str, make) -> bool:
+    """If ``readme`` exists and carries the marker ``start``, put ``make()`` (a block from
+    ``start`` to ``end``) in place of its block; True when it did. A command that writes a
+    campaign's JSON calls this, so the README's generated numbers follow the JSON."""
+    readme = Path(readme)
+    if not (readme.is_file() and start in readme.read_text(encoding="utf-8")):
+        return False
+    replace_block(readme, make(), start, end)
+    return True

@@ -600,10 +600,8 @@ def drum_campaign(run_dirs, out_dir, material=None, calibration=None, windows=(2
                         for r in results]}
     write_json(out / "summary.json", summary)
     atomic_write_text(out / "summary.md", markdown(summary))
-    readme = out / "README.md"
-    if readme.is_file() and BLOCK_START in readme.read_text(encoding="utf-8"):
-        from continuum.tools.io import replace_block
-        replace_block(readme, readme_block(summary), BLOCK_START, BLOCK_END)
+    from continuum.tools.io import refresh_block
+    refresh_block(out / "README.md", BLOCK_START, BLOCK_END, lambda: readme_block(summary))
     return summary
 
 

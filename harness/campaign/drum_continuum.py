@@ -104,11 +104,9 @@ def drum_continuum(run_dir, material, summary, out_dir, *, stride: int = 20,
     from harness.campaign import drum_closures as dcl
     summ = json.loads(dcl.write_summary(out_dir).read_text(encoding="utf-8"))
     readme = out_dir / "README.md"
-    from continuum.tools.io import replace_block
-    if readme.is_file() and BLOCK_START in readme.read_text(encoding="utf-8"):
-        replace_block(readme, readme_block(collect(out_dir)), BLOCK_START, BLOCK_END)
-    if readme.is_file() and dcl.BLOCK_START in readme.read_text(encoding="utf-8"):
-        replace_block(readme, dcl.readme_block(summ), dcl.BLOCK_START, dcl.BLOCK_END)
+    from continuum.tools.io import refresh_block
+    refresh_block(readme, BLOCK_START, BLOCK_END, lambda: readme_block(collect(out_dir)))
+    refresh_block(readme, dcl.BLOCK_START, dcl.BLOCK_END, lambda: dcl.readme_block(summ))
     return doc
 
 

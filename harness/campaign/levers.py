@@ -254,11 +254,9 @@ def write_levers(summaries: dict, out_dir, *, omega=None, d=None, stem: str = "l
            "n_points": len(pts), "n_full": len(full), "points": pts}
     write_json(out / f"{stem}.json", doc)
     atomic_write_text(out / f"{stem}.md", markdown_table(pts))
-    readme = out / "README.md"
-    if readme.is_file() and BLOCK_START in readme.read_text(encoding="utf-8"):
-        from continuum.tools.io import replace_block
-        replace_block(readme, readme_block(json.loads((out / f"{stem}.json").read_text())),
-                      BLOCK_START, BLOCK_END)
+    from continuum.tools.io import refresh_block
+    refresh_block(out / "README.md", BLOCK_START, BLOCK_END,
+                  lambda: readme_block(json.loads((out / f"{stem}.json").read_text())))
     return {"png": str(png), "json": str(out / f"{stem}.json"), "md": str(out / f"{stem}.md"),
             "doc": doc}
 

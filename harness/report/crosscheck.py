@@ -482,10 +482,8 @@ def write_report(res: dict, out_dir, name: str) -> dict:
                 entry["quantities"][k]["tau"] = v["tau"]
     summ[name] = entry
     write_json(summ_path, summ, indent=1)
-    readme = out_dir / "README.md"
-    if readme.is_file() and BLOCK_START in readme.read_text(encoding="utf-8"):
-        from continuum.tools.io import replace_block
-        replace_block(readme, readme_block(summ), BLOCK_START, BLOCK_END)
+    from continuum.tools.io import refresh_block
+    refresh_block(out_dir / "README.md", BLOCK_START, BLOCK_END, lambda: readme_block(summ))
     return data
 
 

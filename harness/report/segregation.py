@@ -98,10 +98,8 @@ def segregation(run_dirs, out_dir) -> dict:
            "runs": [{k: v for k, v in r.items() if k != "last_dump"} for r in runs]}
     write_json(out / "segregation.json", doc)
     doc["figure"] = str(plot(out / "segregation.png", runs))
-    readme = out / "README.md"
-    if readme.is_file() and BLOCK_START in readme.read_text(encoding="utf-8"):
-        from continuum.tools.io import replace_block
-        replace_block(readme, readme_block(doc), BLOCK_START, BLOCK_END)
+    from continuum.tools.io import refresh_block
+    refresh_block(out / "README.md", BLOCK_START, BLOCK_END, lambda: readme_block(doc))
     return doc
 
 

@@ -129,12 +129,10 @@ def fit_material(runs, out: Path, *, opts: CoarseOptions, variants=(), include_u
             "cost": [rheology.run_cost(r) for r in list(runs) + variants],
             "command": command})
         res["summary"] = str(summary)
-        readme = Path(summary).parent / "README.md"
-        if readme.is_file() and BLOCK_START in readme.read_text(encoding="utf-8"):
-            import json
-            from continuum.tools.io import replace_block
-            doc = json.loads(Path(summary).read_text(encoding="utf-8"))
-            replace_block(readme, readme_block(doc), BLOCK_START, BLOCK_END)
+        import json
+        from continuum.tools.io import refresh_block
+        refresh_block(Path(summary).parent / "README.md", BLOCK_START, BLOCK_END,
+                      lambda: readme_block(json.loads(Path(summary).read_text(encoding="utf-8"))))
     return {"out": res, "law": law, "bagnold": bag, "independence": var, "stiffness": stiff}
 
 
