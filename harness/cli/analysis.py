@@ -39,6 +39,9 @@ def register(subparsers, bench_subparsers) -> None:
                               "radial core and the surface composition per dump and per turn")
     p.add_argument("runs", nargs="+", metavar="RUN_DIR")
     p.add_argument("--out", required=True, help="folder for segregation.json and .png")
+    p.add_argument("--summary", default=None, metavar="SUMMARY.json",
+                   help="also merge the runs into the mixtures campaign's summary.json "
+                        "(its segregation part; its rows kept)")
     p.add_argument("--json", action="store_true", help="one JSON object per run")
     p.set_defaults(func=cmd_segregation)
 
@@ -118,8 +121,10 @@ def cmd_bench_coarse(args) -> int:
 
 
 def cmd_segregation(args) -> int:
-    from harness.report.segregation import segregation
+    from harness.report.segregation import merge_into_summary, segregation
     doc = segregation(args.runs, args.out)
+    if args.summary:
+        merge_into_summary(args.summary, doc)
     for r in doc["runs"]:
         if args.json:
             from harness.cli import emit_json

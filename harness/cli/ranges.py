@@ -130,7 +130,7 @@ OUTPUTS: dict[str, dict[str, str]] = {
     "drum-figures": {"out": "dir"}, "layer-campaign verdict": {"out": "dir"}, "layer-campaign law-update": {"out": "file"},
     "layer-campaign figures": {"out": "dir"},
     "deck": {"out": "dir"}, "tracks": {"out": "file", "csv": "dir"}, "phase": {"plot": "file"},
-    "compare": {"out": "dir"}, "segregation": {"out": "dir"}, "track": {"out": "file"},
+    "compare": {"out": "dir"}, "segregation": {"out": "dir", "summary": "file"}, "track": {"out": "file"},
     "drum-campaign": {"out": "dir", "tracks_dir": "dir"},
     "continuum linear": {"plot": "file"}, "continuum response": {"plot": "file"},
     "continuum sweep": {"out": "dir"}, "continuum collapse": {"out": "dir", "png": "file"},

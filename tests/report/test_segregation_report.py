@@ -90,3 +90,18 @@ def test_readme_block_is_written_from_the_json(runs, tmp_path):
     blk = readme_block(json.loads((tmp_path / "segregation.json").read_text()))
     assert blk in text and blk == readme_block(doc)
     assert "| seg-mixed | mixed | 16 |" in blk and "| seg-layered | layered | 16 |" in blk
+
+
+@pytest.mark.engine
+def test_summary_keeps_rows_and_carries_the_contract_keys(runs, tmp_path):
+    from harness.cli import main
+    summ = tmp_path / "summary.json"
+    summ.write_text(json.dumps({"rows": [{"mix": 0.5, "size_class": "all", "f": 1.0}],
+                                "rows_status": "one row"}))
+    assert main(["segregation", str(runs["layered"]), "--out", str(tmp_path / "s"),
+                 "--summary", str(summ)]) == 0
+    doc = json.loads(summ.read_text())
+    assert doc["rows"] == [{"mix": 0.5, "size_class": "all", "f": 1.0}]
+    (seg,) = doc["segregation"]
+    assert {"turn", "index", "plateau"} <= set(seg) and seg["start"] == "layered"
+    assert seg["mix"] == 0.5 and isinstance(seg["plateau"], bool)
