@@ -381,15 +381,24 @@ def run_case(info: dict, dst: Path, engine, spec_changes=None, edits=(), count_c
     return fig
 
 
+BUILD_VARIANT = "another build of the engine"
+
+
 def profile_scene(scene: str, info: dict, engine, out: Path, repeats: int, chute: dict,
-                  say=print) -> dict:
+                  say=print, other=None) -> dict:
+    """``other``: a second Engine (another build of LIGGGHTS): the unchanged decks on it are
+    one more variant (physics: the same source and inputs, the compiler's round-off)."""
     names = [n for n, v in VARIANTS.items() if scene in v[0]]
+    names += [BUILD_VARIANT] if other is not None else []
     runs = {n: [] for n in ["base"] + names}
     run_case(info, out / "cases" / f"{scene}-warmup", engine)       # caches warm, not counted
+    if other is not None:
+        run_case(info, out / "cases" / f"{scene}-warmup-build", other)
     for rep in range(int(repeats)):
         for n in ["base"] + names:
             _, ch, ed, _ = VARIANTS.get(n, ((), {}, (), ""))
-            f = run_case(info, out / "cases" / f"{scene}-{_slug(n)}", engine, ch, ed,
+            f = run_case(info, out / "cases" / f"{scene}-{_slug(n)}",
+                         other if n == BUILD_VARIANT else engine, ch, ed,
                          count_contacts=(n == "base" and rep == 0))
             if n == "base" and rep == 0:
                 coord = f["coordination"]
@@ -400,7 +409,10 @@ def profile_scene(scene: str, info: dict, engine, out: Path, repeats: int, chute
     base_loops = [f["loop_s"] for f in runs["base"]]
     variants = []
     for n in names:
-        _, ch, ed, phys = VARIANTS[n]
+        _, ch, ed, phys = VARIANTS.get(n, ((), {}, (), ""))
+        if n == BUILD_VARIANT:
+            phys = (f"none (the same decks on {other.executable}, {other_version(other)}: "
+                    "the compiler's round-off)")
         m = _median_figures(runs[n])
         ratios = [b / f["loop_s"] for b, f in zip(base_loops, runs[n])]
         variants.append({"name": n, "physics": phys, "spec_changes": ch,
@@ -438,14 +450,28 @@ def _slug(name: str) -> str:
     return re.sub(r"[^a-z0-9]+", "-", name.lower()).strip("-")
 
 
+def other_version(engine) -> str:
+    """The banner of a LIGGGHTS binary (its first line naming LIGGGHTS)."""
+    import subprocess
+    try:
+        r = subprocess.run([str(engine.executable), "-h"], capture_output=True, text=True,
+                           timeout=20, stdin=subprocess.DEVNULL, check=False)
+    except (OSError, subprocess.TimeoutExpired):
+        return "version unknown"
+    return next((ln.strip() for ln in (r.stdout + r.stderr).splitlines() if "LIGGGHTS" in ln),
+                "version unknown")
+
+
 def run_profile(out, steps: int = 2000, repeats: int = 3, scenes=("drum", "layer"),
-                say=print) -> dict:
+                say=print, binary=None) -> dict:
     """The profile of every scene beside the chute reference; writes
-    ``<out>/profile/bench_dem_profile.{json,md,png}`` and returns the summary."""
+    ``<out>/profile/bench_dem_profile.{json,md,png}`` and returns the summary. ``binary``:
+    another LIGGGHTS build, run on the unchanged decks as one more variant per scene."""
     from harness.dem.engine import Engine
     out = Path(out).absolute() / "profile"
     out.mkdir(parents=True, exist_ok=True)
     engine = Engine.find()
+    other = Engine.find(str(binary)) if binary else None
     chutes = []
     run_chute(engine, out / "cases" / "chute", steps=int(steps))     # warm-up, not counted
     for rep in range(int(repeats)):
@@ -458,7 +484,7 @@ def run_profile(out, steps: int = 2000, repeats: int = 3, scenes=("drum", "layer
     rows = []
     for sc in scenes:
         info = prepare_scene(sc, int(steps), out, say)
-        rows.append(profile_scene(sc, info, engine, out, int(repeats), chute, say))
+        rows.append(profile_scene(sc, info, engine, out, int(repeats), chute, say, other=other))
     summary = {"bench": "dem-profile", "engine": "liggghts", "steps": int(steps),
                "repeats": int(repeats), "reference_chute": chute,
                "load_average": list(os.getloadavg()), "cpus": os.cpu_count(),

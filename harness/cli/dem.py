@@ -144,6 +144,9 @@ def register(subparsers, bench_subparsers) -> None:
                    help="where a step's time goes per scene (drum, layer) beside the engine's "
                         "own granular benchmark (the chute), each deck feature changed alone "
                         "(runs/bench/dem/profile/; --json: one object per scene)")
+    b.add_argument("--binary", default=None, metavar="LIGGGHTS",
+                   help="with --profile: another build of LIGGGHTS, run on the unchanged decks "
+                        "as one more variant per scene (its speed-up beside the others)")
     b.set_defaults(func=cmd_bench)
 
 
@@ -364,8 +367,14 @@ def cmd_bench(args) -> int:
         if args.engine != "liggghts":
             from continuum.tools.errors import InputError
             raise InputError("--engine", args.engine, "liggghts with --profile")
+        if args.binary is not None:
+            import os
+            from continuum.tools.errors import InputError
+            if not (os.path.isfile(args.binary) and os.access(args.binary, os.X_OK)):
+                raise InputError("--binary", args.binary, "an executable LIGGGHTS binary")
         from harness.bench.dem_profile import run_profile
-        s = run_profile(args.out, steps=args.steps, repeats=args.repeats, say=say)
+        s = run_profile(args.out, steps=args.steps, repeats=args.repeats, say=say,
+                        binary=args.binary)
         if args.json:
             from harness.cli import emit_json
             for row in s["scenes"]:
@@ -373,6 +382,9 @@ def cmd_bench(args) -> int:
         else:
             print((Path(args.out) / "profile" / "BENCH_DEM_PROFILE.md").read_text())
         return 0
+    if getattr(args, "binary", None) is not None:
+        from continuum.tools.errors import InputError
+        raise InputError("--binary", args.binary, "only with --profile")
     if getattr(args, "engine", "liggghts") == "both":
         from harness.bench.dem_engines import run_bench_engines
         ranks = [int(x) for x in str(args.ranks).split(",") if x.strip()]

@@ -174,3 +174,18 @@ def test_hooke_springs_match_the_hertz_tangent_stiffness_and_restitution():
     w0 = math.sqrt(kn / m)
     zeta = gn / (2 * w0)
     assert math.exp(-math.pi * zeta / math.sqrt(1 - zeta ** 2)) == pytest.approx(g.restitution, rel=1e-9)
+
+
+@pytest.mark.engine
+def test_another_build_is_named_by_its_banner_and_checked_before_any_run(tmp_path, capsys):
+    import shutil
+    from harness.cli import main
+    from harness.dem.engine import Engine
+    exe = shutil.which("liggghts") or "/usr/bin/liggghts"
+    assert dp.other_version(Engine.find(exe)).startswith("LIGGGHTS")
+    assert main(["bench", "dem", "--profile", "--binary", str(tmp_path / "nope"),
+                 "--out", str(tmp_path / "b")]) == 2
+    assert "--binary" in capsys.readouterr().err
+    assert main(["bench", "dem", "--binary", exe, "--out", str(tmp_path / "b")]) == 2
+    assert "only with --profile" in capsys.readouterr().err
+    assert not (tmp_path / "b" / "profile").exists()
