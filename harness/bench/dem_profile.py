@@ -453,9 +453,11 @@ def _slug(name: str) -> str:
 def other_version(engine) -> str:
     """The banner of a LIGGGHTS binary (its first line naming LIGGGHTS)."""
     import subprocess
+    import tempfile
     try:
-        r = subprocess.run([str(engine.executable), "-h"], capture_output=True, text=True,
-                           timeout=20, stdin=subprocess.DEVNULL, check=False)
+        with tempfile.TemporaryDirectory() as tmp:       # the engine writes log.liggghts here
+            r = subprocess.run([str(engine.executable), "-h"], capture_output=True, text=True,
+                               timeout=20, stdin=subprocess.DEVNULL, check=False, cwd=tmp)
     except (OSError, subprocess.TimeoutExpired):
         return "version unknown"
     return next((ln.strip() for ln in (r.stdout + r.stderr).splitlines() if "LIGGGHTS" in ln),

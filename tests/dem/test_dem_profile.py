@@ -177,8 +177,10 @@ def test_hooke_springs_match_the_hertz_tangent_stiffness_and_restitution():
 
 
 @pytest.mark.engine
-def test_another_build_is_named_by_its_banner_and_checked_before_any_run(tmp_path, capsys):
+def test_another_build_is_named_by_its_banner_and_checked_before_any_run(tmp_path, capsys,
+                                                                         monkeypatch):
     import shutil
+    monkeypatch.chdir(tmp_path)
     from harness.cli import main
     from harness.dem.engine import Engine
     exe = shutil.which("liggghts") or "/usr/bin/liggghts"
@@ -189,3 +191,4 @@ def test_another_build_is_named_by_its_banner_and_checked_before_any_run(tmp_pat
     assert main(["bench", "dem", "--binary", exe, "--out", str(tmp_path / "b")]) == 2
     assert "only with --profile" in capsys.readouterr().err
     assert not (tmp_path / "b" / "profile").exists()
+    assert not (tmp_path / "log.liggghts").exists()           # the banner is read elsewhere
