@@ -81,13 +81,10 @@ def run_segregation(run_dir) -> dict:
             "time": (t - t[0]).tolist(), "lacey": lac, "radial": rad, "surface_small": surf,
             "turn": (turn + 1).tolist(), "index": lacey_means.tolist(),
             "radial_turn": radial_means.tolist(), "surface_small_turn": surf_means.tolist(),
-            "plateau": seg.plateau(lacey_means), "last_dump": _last_dump(res)}
-
-
-def _last_dump(res) -> dict:
-    fr = res.dump(-1)
-    return {"y": np.asarray(fr["pos"])[:, 1].tolist(), "z": np.asarray(fr["pos"])[:, 2].tolist(),
-            "d": (2 * np.asarray(fr["radius"])).tolist()}
+            "plateau": seg.plateau(lacey_means),
+            "last_dump": {"y": np.asarray(fr["pos"])[:, 1].tolist(),     # the loop's last dump
+                          "z": np.asarray(fr["pos"])[:, 2].tolist(),
+                          "d": (2 * np.asarray(fr["radius"])).tolist()}}
 
 
 def segregation(run_dirs, out_dir) -> dict:

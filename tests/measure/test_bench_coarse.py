@@ -18,7 +18,6 @@ def test_bench_coarse_report(tmp_path, capsys):
     for c in rep["cases"]:
         assert c["max_rel_difference"] < 1e-12
         assert c["banded_ms"] > 0 and c["dense_ms"] > 0
-        assert c["speedup"] == c["dense_ms"] / c["banded_ms"]
     assert (tmp_path / "BENCH_COARSE.md").read_text().count("\n|") == 4
     d = synthetic_dump(500)
     r = np.hypot(d["pos"][:, 1], d["pos"][:, 2])

@@ -42,12 +42,16 @@ def test_four_point_branch_quadrature_agrees_with_sixteen():
         assert np.max(np.abs(a[c] - b[c])) < 5e-4 * np.max(np.abs(b[c]))
 
 
+def _grains(n, seed, y=(-0.02, 0.02), z=(-0.02, 0.0)):
+    """n grains uniform in the slab x [0, L], y, z; normal velocities."""
+    rng = np.random.default_rng(seed)
+    pos = np.column_stack([rng.uniform(0, L, n), rng.uniform(*y, n), rng.uniform(*z, n)])
+    return rng, pos, rng.normal(size=(n, 3))
+
+
 def test_grain_fields_integrate_to_mass_volume_and_momentum_per_length():
-    rng = np.random.default_rng(3)
     n = 400
-    pos = np.column_stack([rng.uniform(0, L, n), rng.uniform(-0.02, 0.02, n),
-                           rng.uniform(-0.02, 0.0, n)])
-    vel = rng.normal(size=(n, 3))
+    _, pos, vel = _grains(n, 3)
     rad = np.full(n, 0.5 * D)
     h = 0.5 * D
     g = np.arange(-0.03, 0.03 + 0.5 * h, h)
@@ -62,12 +66,9 @@ def test_grain_fields_integrate_to_mass_volume_and_momentum_per_length():
 def test_banded_fields_equal_the_dense_reference_also_at_the_grid_edges():
     from harness.measure.coarse import Lucy
     from harness.measure.coarse_yz import snapshot_fields_yz_dense
-    rng = np.random.default_rng(4)
     n = 600
     # grains also near and beyond the grid's edges (their kernels cut by it)
-    pos = np.column_stack([rng.uniform(0, L, n), rng.uniform(-0.034, 0.034, n),
-                           rng.uniform(-0.034, 0.034, n)])
-    vel = rng.normal(size=(n, 3))
+    rng, pos, vel = _grains(n, 4, y=(-0.034, 0.034), z=(-0.034, 0.034))
     rad = rng.choice([0.5 * D, 0.25 * D], n)
     for kern, h in ((Gaussian(0.5 * D), 0.5 * D), (Gaussian(0.3 * D), 0.37 * D), (Lucy(D), 0.5 * D)):
         g = np.arange(-0.03, 0.03 + 0.5 * h, h)
