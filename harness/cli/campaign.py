@@ -13,6 +13,9 @@ harness.campaign.drum.
                                                  (harness.campaign.drum_continuum)
     drumrheo drum-levers LABEL=SUMMARY.json... --out DIR [--pair ANTITHETIC.json ...]
                          [--omega W] [--d D] [--stem NAME]      (harness.campaign.levers)
+    drumrheo mixtures RUN_DIR... --out DIR --material FILE [--summary FILE] [--reference FILE]
+                      [--skip S] [--n-boot N] [--top-depth D] [--json]
+                                                 (harness.campaign.mixtures)
     drumrheo layer-campaign add SUMMARY --part PART --name NAME        (the layer campaigns'
     drumrheo layer-campaign verdict SUMMARY --campaigns NAME... --law LAW --out DIR
                             [--law-update NAME=FILE ...]          roll-ups: harness.report.
@@ -147,6 +150,28 @@ def register(subparsers, bench_subparsers) -> None:
     c.add_argument("--json", action="store_true", help="one JSON object per frequency")
     c.set_defaults(func=cmd_drum_continuum)
 
+    m = subparsers.add_parser("mixtures", help="two-size (and one-size) drum runs -> delta_phi "
+                                               "per size class against the continuum")
+    m.add_argument("runs", nargs="+", metavar="RUN_DIR", help="finished drum runs")
+    m.add_argument("--out", required=True, type=Path, metavar="DIR",
+                   help="campaign folder (summary.json, mixtures_dphi.png, README block)")
+    m.add_argument("--material", required=True, type=Path, metavar="FILE",
+                   help="the DEM material's law (e.g. dem_inputs/materials/glass-2mm-cal.toml), "
+                        "taken at the top layer's volume-mean diameter")
+    m.add_argument("--summary", type=Path, default=None, metavar="SUMMARY.json",
+                   help="the summary to merge the rows into (default OUT/summary.json; its "
+                        "segregation part is kept)")
+    m.add_argument("--reference", type=Path, default=None, metavar="SUMMARY.json",
+                   help="a drum-campaign summary whose top-layer rows are drawn beside")
+    m.add_argument("--skip", type=float, default=0.2,
+                   help="seconds of each record not analysed (the switch-on), default 0.2")
+    m.add_argument("--n-boot", type=int, default=400)
+    m.add_argument("--top-depth", type=float, default=1.0,
+                   help="top layer: grains whose top is within this many number-mean d of the "
+                        "surface (1)")
+    m.add_argument("--json", action="store_true", help="one JSON object per row")
+    m.set_defaults(func=cmd_mixtures)
+
     v = subparsers.add_parser("drum-levers", help="drum-campaign summaries -> every precision "
                                                   "lever: CPU-minutes against half-width")
     v.add_argument("summaries", nargs="+", metavar="LABEL=SUMMARY.json",
@@ -160,6 +185,34 @@ def register(subparsers, bench_subparsers) -> None:
     v.add_argument("--ensemble", type=Path, default=None, metavar="SUMMARY.json",
                    help="a drum-length summary: half-widths times its ensemble factors")
     v.set_defaults(func=cmd_drum_levers)
+
+
+def cmd_mixtures(args) -> int:
+    from continuum.tools.errors import InputError, check_range
+    from harness.campaign.mixtures import mixtures
+    for opt, f in (("--material", args.material), ("--reference", args.reference)):
+        if f is not None and not Path(f).is_file():
+            raise InputError(opt, str(f), "an existing file")
+    check_range("--skip", args.skip, 0, 1e4, lo_open=False, unit="s")
+    check_range("--top-depth", args.top_depth, 0, 20, unit="d")
+    check_range("--n-boot", args.n_boot, 10, 100000, lo_open=False)
+    from continuum.material import load_material      # validates (InputError) first
+    load_material(args.material)
+    doc = mixtures([Path(r) for r in args.runs], args.out, str(args.material),
+                   summary=args.summary, reference=args.reference, skip=args.skip,
+                   n_boot=args.n_boot, top_depth=args.top_depth, progress=not args.json)
+    if args.json:
+        from harness.cli import emit_json
+        for x in doc["rows"]:
+            emit_json(x)
+        return 0
+    for x in doc["rows"]:
+        c = x["phase_lag_continuum_rad"]
+        print(f"{x['run']:>24} mix {x['mix']:.2f} {x['size_class']:>5} f={x['f']:.4g} Hz "
+              f"tau={x['tau']:.3f} dphi={x['phase_lag_rad']:.3f} [{x['ci_low']:.3f}, "
+              f"{x['ci_high']:.3f}] continuum {'-' if c is None else f'{c:.3f}'}")
+    print(f"mixtures: {args.summary or Path(args.out) / 'summary.json'}, {doc['figure']}")
+    return 0
 
 
 def cmd_drum_campaign(args) -> int:

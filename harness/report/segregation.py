@@ -109,8 +109,8 @@ def merge_into_summary(path, doc: dict) -> dict:
     """The mixtures campaign's ``summary.json`` (issue 28's contract) with its ``segregation``
     part from ``doc`` (per run: ``run``, ``start``, ``mix`` (volume fraction of small grains),
     ``turn``, ``index`` (Lacey's turn means), ``plateau``); its ``rows`` (the response per run
-    and frequency) are kept as they are, ``[]`` where there are none yet, and ``rows_status``
-    says so."""
+    and frequency, ``drumrheo mixtures``) and every other key are kept as they are, ``rows``
+    ``[]`` where there are none yet, and ``rows_status`` says so."""
     import json
     path = Path(path)
     old = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
@@ -120,10 +120,11 @@ def merge_into_summary(path, doc: dict) -> dict:
             "plateau_test": r["plateau"], "slab_length": r["slab_length"],
             "cpu_min": r["cpu_min"]} for r in doc["runs"]]
     rows = old.get("rows", [])
-    out = {"rows": rows, "segregation": seg,
-           "rows_status": old.get("rows_status") if rows else
-           "none yet: no mixture response run (the paper-scale set is planned, not run)",
-           "segregation_source": "harness.report.segregation (drumrheo segregation)"}
+    out = dict(old)              # the response part (drumrheo mixtures) stays as it is
+    out.update({"rows": rows, "segregation": seg,
+                "rows_status": old.get("rows_status") if rows else
+                "none yet: no mixture response run (the paper-scale set is planned, not run)",
+                "segregation_source": "harness.report.segregation (drumrheo segregation)"})
     write_json(path, out)
     return out
 

@@ -324,7 +324,7 @@ CASES += [C(f"v2-run-name-bytes-{n}", ["run", TINY_ABS, "--runs-dir", "{R}", "--
 CASES += [C("v2-phase-no-features", "phase {D}/no-features.h5", "no features")]
 
 # ---- the commands added after the second pass ("v3-"): soak, layer-campaign, drum-figures,
-# segregation
+# segregation, mixtures
 SOAK_SWEEP = str(REPO / "dem_inputs" / "campaigns" / "soak" / "soak.sweep.toml")
 LAYER_SUMMARY = str(REPO / "dem_inputs" / "campaigns" / "layer-dphi" / "summary.json")
 CASES += [C(f"v3-soak-{sfx}", ["soak", SOAK_SWEEP, "--runs-dir", "{R}/soak", *opts.split()], word)
@@ -352,6 +352,18 @@ CASES += [C("v3-soak-missing-sweep", "soak {D}/nope-sweep.toml --runs-dir {R}/so
           C("v3-segregation-failed-run", "segregation {D}/run-failed --out {R}/s", "run-failed"),
           C("v3-segregation-no-run", "segregation {D}/nothing --out {R}/s", "nothing"),
           C("v3-segregation-out-proc", "segregation {D}/run-done --out /proc/drumrheo-s", "/proc")]
+# mixtures (issue 28's response)
+CAL_MATERIAL = str(REPO / "dem_inputs" / "materials" / "glass-2mm-cal.toml")
+CASES += [C("v3-mixtures-material-missing", "mixtures {D}/run-done --out {R}/m --material "
+            "{D}/nope.toml", "material"),
+          C("v3-mixtures-failed-run", ["mixtures", "{D}/run-failed", "--out", "{R}/m",
+            "--material", CAL_MATERIAL], "run-failed"),
+          C("v3-mixtures-no-run", ["mixtures", "{D}/nothing", "--out", "{R}/m", "--material",
+            CAL_MATERIAL], "nothing"),
+          C("v3-mixtures-skip-negative", ["mixtures", "{D}/run-done", "--out", "{R}/m",
+            "--material", CAL_MATERIAL, "--skip", "-1"], "skip"),
+          C("v3-mixtures-reference-missing", ["mixtures", "{D}/run-done", "--out", "{R}/m",
+            "--material", CAL_MATERIAL, "--reference", "{D}/nope.json"], "reference")]
 
 
 def _toml_with(base: dict, **dotted) -> str:

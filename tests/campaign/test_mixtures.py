@@ -1,0 +1,171 @@
+"""``drumrheo mixtures``: the response of a two-size drum per size class.
+
+Engine-free: the per-dump class means and the volume-mean diameter against closed forms; a
+constructed bed whose small and large surface grains move with known, different lags is
+recovered through the drum campaign's top-layer rule and the fit. With LIGGGHTS: two tiny
+two-size drum runs end to end (CLI), the per-dump means conserve the top layer's momentum
+over the classes, the summary keeps the segregation part and carries no NaN."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harness.campaign import mixtures as M
+
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO / "tests" / "dem"))
+
+
+def test_class_means_and_volume_mean_diameter_closed_form():
+    # 3 small (d 1) and 2 large (d 2) in the top layer, 1 large below it
+    r = np.array([0.5, 0.5, 0.5, 1.0, 1.0, 1.0])
+    vel = np.zeros((6, 3))
+    vel[:, 0] = [1.0, 2.0, 3.0, 10.0, 20.0, 99.0]
+    top = np.array([1, 1, 1, 1, 1, 0], bool)
+    got = M.class_means(vel, r, top, M.split_diameter(r))
+    assert got["small"][:2] == (2.0, 3)
+    assert math.isnan(got["large"][0]) and got["large"][1] == 2      # < MIN_CLASS_COUNT: a gap
+    assert got["all"][0] == pytest.approx(36.0 / 5) and got["all"][1] == 5
+    # d_v = sum d^4 / sum d^3 = (3 + 2 * 16) / (3 + 2 * 8)
+    assert got["all"][2] == pytest.approx(35.0 / 19.0, rel=1e-14)
+    assert got["small_fraction"] == pytest.approx(0.6)
+    assert M.volume_mean_diameter([1, 1, 1, 2, 2]) == pytest.approx(35.0 / 19.0, rel=1e-14)
+    # by volume fractions: 3 * 1 : 2 * 8 -> f = (3/19, 16/19), d_v = sum f_i d_i
+    assert M.volume_mean_diameter([1, 1, 1, 2, 2]) == pytest.approx(3 / 19 + 2 * 16 / 19)
+    assert M.split_diameter([0.0005] * 4) is None
+    assert M.split_diameter([0.0005, 0.001]) == pytest.approx(2 * math.sqrt(0.0005 * 0.001))
+
+
+def test_mix_of_the_contract_specs():
+    def spec(name):
+        return tomllib.loads((REPO / "dem_inputs" / "examples" / name).read_text())
+    assert M.mix_of(spec("mixture-50.toml")) == pytest.approx(0.5)
+    assert M.mix_of(spec("mixture-75.toml")) == pytest.approx(0.75)
+    assert M.mix_of({"grains": {"diameters": [0.002], "volume_fractions": [1.0]}}) == 0.0
+    assert M.mix_of({"grains": {"diameters": [0.001], "volume_fractions": [1.0]}}) == 1.0
+
+
+def _bed(rng, n_small=3000, n_large=400, R=0.05):
+    """A flat bed y in [-R, R], z in [-2 cm, 0] of 1 and 2 mm grains, sorted so that every
+    column's top has both sizes."""
+    y = rng.uniform(-R, R, n_small + n_large)
+    z = rng.uniform(-0.02, 0.0, n_small + n_large)
+    r = np.r_[np.full(n_small, 0.0005), np.full(n_large, 0.001)]
+    z -= r                                           # tops below z = 0
+    pos = np.column_stack([np.zeros_like(y), y, z])
+    return pos, r
+
+
+def test_constructed_bed_recovers_each_class_lag():
+    """Small and large surface grains moving as the drum delayed by lag_c + noise: the top-layer
+    rule, the class split and fit_response give each class's lag back inside its interval."""
+    from harness.campaign.drum import drum_regions
+    from harness.measure.top_layer import BaseLaw, fit_response
+    rng = np.random.default_rng(3)
+    pos, r = _bed(rng)
+    split = M.split_diameter(r)
+    d_mean = 2 * float(np.mean(r))
+    _, top, _, _ = drum_regions(pos, r, d_mean, 1.0)
+    assert top.sum() > 50
+    f, V = 2.0, 0.02
+    law = BaseLaw((V / (2 * math.pi * f),), (f,), (0.0,))
+    lags = {"small": 0.3, "large": 0.9}
+    t = np.arange(400) * 0.01
+    ux = {c: np.empty(t.size) for c in M.SIZE_CLASSES}
+    for k, tk in enumerate(t):
+        vel = np.zeros_like(pos)
+        small = 2 * r < split
+        for c, m in (("small", small), ("large", ~small)):
+            # the drum's own velocity delayed by lag / (2 pi f): a lag of ``lag`` rad
+            u = float(law.velocity(np.array([tk - lags[c] / (2 * math.pi * f)]))[0])
+            vel[m, 0] = u + rng.normal(0, 0.01, m.sum())
+        got = M.class_means(vel, r, top, split)
+        for c in M.SIZE_CLASSES:
+            ux[c][k] = got[c][0]
+    for c, lag in lags.items():
+        row = fit_response(t, ux[c], law, n_boot=200)[0]
+        assert row["ci_low"] < lag < row["ci_high"], (c, row["phase_lag_rad"])
+        assert abs(row["phase_lag_rad"] - lag) < 0.05
+    # all = the count-weighted mean: its lag lies between the two classes'
+    row = fit_response(t, ux["all"], law, n_boot=200)[0]
+    assert lags["small"] < row["phase_lag_rad"] < lags["large"]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    from harness.dem.runner import run_spec
+    from test_drum_start_engine import _spec
+    os.environ.setdefault("OMPI_ALLOW_RUN_AS_ROOT", "1")
+    os.environ.setdefault("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+    root = tmp_path_factory.mktemp("mixtures") / "runs"
+    out = {}
+    for start in (None, "layered"):
+        # tiny-drum's own 3 rad/s: the surface flows within the short spin-up
+        s = _spec(start).replace(**{"schedule.record": 0.4, "output.dump_rate": 100.0,
+                                    "scene.omega": 3.0})
+        st = run_spec(s, root, name=f"mix-{start or 'mixed'}", progress=False)
+        assert st["state"] == "done", st.get("error")
+        out[start or "mixed"] = root / f"mix-{start or 'mixed'}"
+    return out
+
+
+@pytest.mark.engine
+def test_class_means_conserve_the_top_layer(runs):
+    """Per dump, count-weighted class means add up to the whole top layer's mean (where all
+    three are present), and the classes' counts add up to the top layer's."""
+    from harness.run import Run
+    s = M.mixture_series(Run(runs["mixed"]), progress=False)
+    n, ux = s["n"], s["ux"]
+    assert np.array_equal(n["small"] + n["large"], n["all"])
+    ok = np.isfinite(ux["small"]) & np.isfinite(ux["large"])
+    assert ok.sum() >= 10
+    mom = (n["small"] * ux["small"] + n["large"] * ux["large"])[ok]
+    np.testing.assert_allclose(mom, (n["all"] * ux["all"])[ok], rtol=1e-12, atol=1e-15)
+    assert s["split"] == pytest.approx(2 * math.sqrt(0.0015 * 0.0025))
+
+
+@pytest.mark.engine
+def test_mixtures_command_end_to_end_keeps_segregation(runs, tmp_path, capsys):
+    from harness.cli import main
+    from harness.report import segregation as S
+    out = tmp_path / "mixtures"
+    out.mkdir()
+    summ = out / "summary.json"
+    (out / "README.md").write_text(f"# x\n\n{S.BLOCK_START}\n{S.BLOCK_END}\n\n"
+                                   f"{M.BLOCK_START}\n{M.BLOCK_END}\n")
+    assert main(["segregation", str(runs["mixed"]), str(runs["layered"]), "--out", str(out),
+                 "--summary", str(summ)]) == 0
+    mat = REPO / "dem_inputs" / "materials" / "glass-2mm-cal.toml"
+    assert main(["mixtures", str(runs["mixed"]), str(runs["layered"]), "--out", str(out),
+                 "--material", str(mat), "--n-boot", "50", "--json"]) == 0
+    text = summ.read_text()
+    assert "NaN" not in text and "Infinity" not in text
+    doc = json.loads(text)
+    assert [r["run"] for r in doc["segregation"]] == ["mix-mixed", "mix-layered"]
+    rows = doc["rows"]
+    assert rows and all(set(M.ROW_KEYS) <= set(x) for x in rows)
+    assert {x["size_class"] for x in rows} <= set(M.SIZE_CLASSES)
+    assert {x["run"] for x in rows if x["size_class"] == "all"} == {"mix-mixed", "mix-layered"}
+    for x in rows:
+        assert x["mix"] == 0.0                    # 3 and 5 mm grains: no 1 mm ones
+        assert x["f"] == 5.0 and x["ci_low"] <= x["phase_lag_rad"] <= x["ci_high"]
+    # tau = t_eta f with the run's own u_top and theta (continuum.params)
+    from continuum.params import t_eta_from_u_top
+    r0 = doc["runs"][0]
+    th = math.radians(r0["theta_deg"])
+    assert rows[0]["tau"] == pytest.approx(t_eta_from_u_top(r0["u_top"], math.tan(th), th) * 5.0)
+    assert doc["u_top_estimator"].startswith("dem_surface")
+    # the segregation command again keeps the rows
+    assert main(["segregation", str(runs["mixed"]), "--out", str(out), "--summary", str(summ)]) == 0
+    assert json.loads(summ.read_text())["rows"] == rows
+    readme = (out / "README.md").read_text()
+    assert "| run | class | f [Hz] |" in readme and "| mix-mixed | all | 5 |" in readme
+    assert "| run | start | slab | turn |" in readme
+    assert (out / "mixtures_dphi.png").stat().st_size > 10_000
