@@ -21,9 +21,11 @@ Per drum run (two sizes, or one size: the monodisperse curves beside them):
   DEM material's law measured on the calibrated monodisperse grains (the material file), taken
   at d = the top layer's d_v. Rognon et al. 2007 (J. Fluid Mech. 596, bidisperse disks down an
   incline) and Tripathi & Khakhar 2011 (Phys. Fluids 23, 113302, binary spheres) found a binary
-  dense flow's mu(I) on the one-size law with a mean diameter in I. The same finite-amplitude
-  layer is also solved at d_small and d_large: that band is how much the choice of d moves the
-  curve.
+  dense flow's mu(I) on the one-size law with a mean diameter in I. With the run's measured
+  u_top as the scale (``continuum_at_forcing``), d and I0 only set u_top, so the prediction
+  depends on the law through mu_s and mu_2 alone. The approximation is therefore "the mixture
+  has the one-size grains' mu_s and mu_2". The same layer is also solved at d_small and
+  d_large, as the check of that (``continuum_d_spread_rad``).
 
 ``mixtures`` merges ``rows`` (issue 28's contract: ``mix``, ``size_class``, ``f``, ``tau``,
 ``phase_lag_rad``, ``ci_low``, ``ci_high``, ``phase_lag_continuum_rad``, ``cpu_min``, and more
@@ -235,6 +237,9 @@ def reference_rows(path) -> list[dict]:
         raise InputError("--reference", str(path), "a drum-campaign summary.json", str(exc)) from None
     runs = {r["run"]: r for r in doc.get("runs", []) if isinstance(r, dict)}
     rows = [r for r in doc.get("rows", []) if isinstance(r, dict) and r.get("source") == "top_layer"]
+    # the summary's main run (drum-campaign: the first run given)
+    main = next(iter(runs), rows[0]["run"] if rows else None)
+    rows = [r for r in rows if r.get("run") == main]
     if not rows:
         raise InputError("--reference", str(path), "a drum-campaign summary.json with top_layer rows")
     return [{"run": r["run"], "f": r["f"], "tau": r["tau"], "d": r.get("d"),
@@ -267,8 +272,10 @@ def mixtures(run_dirs, out_dir, material, *, summary=None, reference=None, skip:
         "law": {"material_file": str(material), "name": mat.name, "mu_s": mat.mu_s,
                 "mu_2": mat.mu_2, "I0": mat.I0, "phi": mat.phi, "d_measured": mat.d,
                 "approximation": "the monodisperse law of the same grains at d = d_v of the "
-                                 "top layer (Rognon et al. 2007; Tripathi & Khakhar 2011); "
+                                 "top layer (Rognon et al. 2007; Tripathi & Khakhar 2011); at "
+                                 "the measured u_top only its mu_s and mu_2 enter; "
                                  "continuum_d_low/high_rad: the same at d_small and d_large"},
+        "continuum_d_spread_rad": _d_spread(runs),
         "u_top_estimator": U_TOP_ESTIMATOR,
         "top_layer": "harness.campaign.drum.drum_regions, split at the geometric mean diameter",
         "reference": ref,
@@ -277,6 +284,14 @@ def mixtures(run_dirs, out_dir, material, *, summary=None, reference=None, skip:
     doc["figure"] = str(plot(out / "mixtures_dphi.png", runs, ref, doc["law"]))
     refresh_block(out / "README.md", BLOCK_START, BLOCK_END, lambda: readme_block(doc))
     return doc
+
+
+def _d_spread(runs: list[dict]):
+    """The largest difference of the continuum's delta_phi between d_small and d_large over
+    every two-size row (None without one): how much the choice of d in the law moves it."""
+    sp = [abs(x["continuum_d_high_rad"] - x["continuum_d_low_rad"]) for r in runs
+          for x in r["rows"] if x.get("continuum_d_low_rad") is not None]
+    return max(sp) if sp else None
 
 
 def caveats(runs: list[dict], ref: list[dict]) -> list[str]:
@@ -332,35 +347,34 @@ def readme_block(doc: dict) -> str:
 def plot(path, runs: list[dict], ref: list[dict], law: dict) -> Path:
     """One panel per run: delta_phi(f) per size class, the continuum at d_v and its d band,
     the reference curve in grey."""
-    from continuum.tools.figures import legend_below, note, pyplot, short_label
+    from continuum.tools.figures import note, plain_log, pyplot, short_label
     plt = pyplot()
     n = max(len(runs), 1)
     ncol = min(n, 3)
     nrow = math.ceil(n / ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 4.0 * nrow), squeeze=False)
-    style = {"all": ("o", "k", 0.0), "small": ("v", "tab:blue", -0.04),
-             "large": ("^", "tab:orange", 0.04)}
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 4.6 * nrow), squeeze=False)
+    style = {"all": ("o", "k", 0.0), "small": ("v", "tab:blue", -0.05),
+             "large": ("^", "tab:orange", 0.05)}
+    # the same slab's 2 mm run, if one is among the runs, is drawn beside every mixture
+    mono2 = next((r for r in runs if r["mix"] == 0.0 and r["split_d"] is None), None)
+    beside = []
+    if mono2 is not None:
+        beside.append(([x for x in mono2["rows"] if x["size_class"] == "all"], "s", "0.45",
+                       f"2 mm alone, same slab ({short_label(mono2['run'])})"))
+    if ref:
+        beside.append((ref, "D", "0.7", f"2 mm alone ({short_label(ref[0]['run'])}, "
+                                        f"{1e3 * float(ref[0]['slab_length'] or 0):.0f} mm slab)"))
     for ax, r in zip(axes.flat, runs):
         f = np.array(sorted({x["f"] for x in r["rows"]}))
-        if ref:
-            ax.errorbar([x["f"] * 1.08 for x in ref], [x["phase_lag_rad"] for x in ref],
-                        yerr=[[x["phase_lag_rad"] - x["ci_low"] for x in ref],
-                              [x["ci_high"] - x["phase_lag_rad"] for x in ref]],
-                        fmt="s", ms=3, color="0.6", lw=0.8, capsize=2,
-                        label=f"2 mm alone ({short_label(ref[0]['run'])}, "
-                              f"{1e3 * float(ref[0]['slab_length'] or 0):.0f} mm slab)")
+        for j, (xs, mk, col, lab) in enumerate(beside if r is not mono2 else beside[1:]):
+            ax.errorbar([x["f"] * (1.1 + 0.05 * j) for x in xs], [x["phase_lag_rad"] for x in xs],
+                        yerr=[[x["phase_lag_rad"] - x["ci_low"] for x in xs],
+                              [x["ci_high"] - x["phase_lag_rad"] for x in xs]],
+                        fmt=mk, ms=3, color=col, lw=0.8, capsize=2, label=lab)
         c = r["continuum"]["d_v"]["phase_lag_rad"]
         if c and all(v is not None for v in c):
             ax.plot(f, c, "-", color="tab:red", lw=1.2,
-                    label=f"continuum, d_v = {1e3 * r['d_v_top']:.2f} mm")
-            if "d_small" in r["continuum"] and all(v is not None for v in
-                                                   r["continuum"]["d_small"]["phase_lag_rad"]):
-                lo = np.minimum(r["continuum"]["d_small"]["phase_lag_rad"],
-                                r["continuum"]["d_large"]["phase_lag_rad"])
-                hi = np.maximum(r["continuum"]["d_small"]["phase_lag_rad"],
-                                r["continuum"]["d_large"]["phase_lag_rad"])
-                ax.fill_between(f, lo, hi, color="tab:red", alpha=0.15, lw=0,
-                                label="continuum, d from d_small to d_large")
+                    label=f"continuum at the run's state, d_v = {1e3 * r['d_v_top']:.2f} mm")
         for cls, (mk, col, dx) in style.items():
             xs = [x for x in r["rows"] if x["size_class"] == cls]
             if xs:
@@ -369,16 +383,20 @@ def plot(path, runs: list[dict], ref: list[dict], law: dict) -> Path:
                                   [x["ci_high"] - x["phase_lag_rad"] for x in xs]],
                             fmt=mk, ms=4, color=col, lw=0.9, capsize=2, label=f"DEM top layer, {cls}")
         ax.set_xscale("log")
+        plain_log(ax, "x", (0.5, 1, 2, 4))
         ax.set_xlabel("f [Hz]")
         ax.set_ylabel("δφ [rad]")
         ax.set_title(f"{short_label(r['run'])}: {100 * r['mix']:.0f} % 1 mm, {r['start']} start,\n"
                      f"slab {1e3 * float(r['slab_length'] or 0):.0f} mm, {r['record_s']:.1f} s",
                      fontsize=8)
-        legend_below(ax, ncol=1)
+        ax.legend(fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=1,
+                  frameon=False)
     for ax in list(axes.flat)[len(runs):]:
         ax.axis("off")
+    spread = _d_spread(runs)
     note(fig, f"continuum: {law['name']} (phi = {law['phi']:.2f}, the law's own) at the run's "
-              f"theta, h, u_top (u_top: the camera-visible surface grains' dumped velocity); "
-              "DEM bars: 95 % (noise floor, band, block bootstrap)")
+              f"theta, h, u_top (u_top: the camera-visible surface grains' dumped velocity)"
+              + (f"; at d_small and d_large it differs by at most {spread:.1e} rad"
+                 if spread is not None else "") + "; DEM bars: 95 % (noise floor, band, block bootstrap)")
     fig.tight_layout(rect=(0, 0.04, 1, 1))
     return save_png(fig, path)

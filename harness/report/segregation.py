@@ -170,10 +170,10 @@ def plot(path, runs) -> Path:
         lab = f"{r['start']} start ({short_label(r['run'])})"
         for ax, key in zip(axes[:3], ("lacey", "radial", "surface_small")):
             ax.plot(turns, r[key], "-", lw=0.8, color=colours[i % 10], label=lab)
-    for ax, yl in zip(axes[:3], ("Lacey index M (1 mixed, 0 segregated)",
+    for ax, yl in zip(axes[:3], ("Lacey M (1 mixed, 0 segregated)",
                                  "radial separation S", "small fraction at the surface")):
         ax.set_xlabel("turns since the record started")
-        ax.set_ylabel(yl)
+        ax.set_ylabel(yl, fontsize=8)
         legend_below(ax, ncol=1)
     r = runs[-1]
     ld = r["last_dump"]
@@ -187,7 +187,8 @@ def plot(path, runs) -> Path:
     ax.set_xlabel("y [cm]")
     ax.set_ylabel("z [cm]")
     ax.set_title(f"last dump, {r['start']} start", fontsize=8)
-    legend_below(ax, ncol=2)
+    # the bed fills the lower half: the upper left corner is free of grains
+    ax.legend(loc="upper left", fontsize=6.5, markerscale=3, frameon=False)
     note(fig, f"drum R = {100 * r['radius']:.0f} cm, slab {1e3 * (r['slab_length'] or 0):.0f} mm, "
               f"Omega = {r['omega'] / (2 * math.pi):.3g} Hz; Lacey bins "
               f"{1e3 * r['lacey_bin']:.0f} mm")

@@ -169,3 +169,21 @@ def test_mixtures_command_end_to_end_keeps_segregation(runs, tmp_path, capsys):
     assert "| run | class | f [Hz] |" in readme and "| mix-mixed | all | 5 |" in readme
     assert "| run | start | slab | turn |" in readme
     assert (out / "mixtures_dphi.png").stat().st_size > 10_000
+
+
+def test_continuum_at_the_measured_u_top_does_not_see_d():
+    """The stated approximation's reach: with u_top measured, d (and I0) only set u_top, so the
+    finite-amplitude layer at d = 1 mm and 2 mm is the same; u_top itself does move it."""
+    from continuum.material import load_material
+    from harness.measure.top_layer import BaseLaw
+    from harness.report.layer_compare import continuum_at_forcing
+    mat = load_material(REPO / "dem_inputs" / "materials" / "glass-2mm-cal.toml")
+    law = BaseLaw((0.002,), (2.0,), (0.0,))
+    th, h = math.radians(22.3), 0.0146
+
+    def lag(u_top, d):
+        return continuum_at_forcing(None, law, u_top, th, h, d, material=mat,
+                                    solver="response")["phase_lag_rad"][0]
+    a, b = lag(0.18, 0.001), lag(0.18, 0.002)
+    assert a == pytest.approx(b, abs=1e-9)
+    assert abs(lag(0.12, 0.002) - b) > 0.05       # t_eta = 3 u_top / (2 mu g cos theta)
