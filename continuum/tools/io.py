@@ -118,9 +118,10 @@ def replace_block(readme: Path, block: str, start: str, end: str, heading: str =
     """Put ``block`` between the markers ``start`` and ``end`` of a README (appended under
     ``heading`` where the markers are not there yet)."""
     text = Path(readme).read_text(encoding="utf-8")
-    if start in text and end in text:
-        a = text.index(start)
-        b = text.index(end) + len(end)
+    a = text.find(start)
+    if a >= 0 and end in text[a:]:
+        # the end marker after this block's start: blocks of one README may share it
+        b = text.index(end, a) + len(end)
         text = text[:a] + block + text[b:]
     else:
         text = text.rstrip("\n") + f"\n\n## {heading}\n\n" + block + "\n"

@@ -30,11 +30,14 @@ def _docs(folder: str, pattern: str):
     ("harness.rheology.material_fit", "rheology-cal", "summary.json"),
     ("harness.rheology.material_fit", "rheology", "summary.json"),
     ("harness.report.crosscheck", "engine-crosscheck", "summary.json"),
+    ("harness.report.segregation", "mixtures", "segregation.json"),
+    ("harness.campaign.mixtures", "mixtures", "summary.json"),
 ])
 def test_readme_block_is_its_json(module, folder, pattern):
     m = importlib.import_module(module)
     text = (CAMPAIGNS / folder / "README.md").read_text(encoding="utf-8")
-    a, b = text.index(m.BLOCK_START), text.index(m.BLOCK_END) + len(m.BLOCK_END)
+    a = text.index(m.BLOCK_START)
+    b = text.index(m.BLOCK_END, a) + len(m.BLOCK_END)
     assert text[a:b] == m.readme_block(_docs(folder, pattern))
 
 
@@ -46,3 +49,14 @@ def test_the_main_readme_soak_table_is_the_campaigns_json():
     assert text[a:b] == readme_block(doc)
     assert all(r["ok"] and r["points"] >= 30 and r["minutes_under_faults"] >= 10
                for r in doc["soaks"].values())
+
+
+def test_two_blocks_sharing_an_end_marker_are_replaced_apart(tmp_path):
+    from continuum.tools.io import replace_block
+    end = "<!-- end -->"
+    p = tmp_path / "README.md"
+    p.write_text(f"a\n<!-- one -->\nold 1\n{end}\nmiddle\n<!-- two -->\nold 2\n{end}\nz\n")
+    replace_block(p, f"<!-- two -->\nnew 2\n{end}", "<!-- two -->", end)
+    replace_block(p, f"<!-- one -->\nnew 1\n{end}", "<!-- one -->", end)
+    assert p.read_text() == (f"a\n<!-- one -->\nnew 1\n{end}\nmiddle\n<!-- two -->\nnew 2\n"
+                             f"{end}\nz\n")

@@ -23,7 +23,11 @@ NUM = re.compile(r"(?<![\w.])[-+−]?\d+\.\d+(?![\w.])")
 # files outside the campaign folder a README quotes from
 SOURCES = {"rheology-cal": ["campaigns/drum-dphi/calibration.toml",
                             "campaigns/drum-dphi/summary.json"],
-           "layer-dphi": ["campaigns/rheology/summary.json", "materials/glass-2mm.toml"]}
+           "layer-dphi": ["campaigns/rheology/summary.json", "materials/glass-2mm.toml"],
+           "mixtures": ["examples/mixture-50.toml", "examples/mixtures.sweep.toml",
+                        "examples/mixture-segregation-pilot.sweep.toml",
+                        "examples/mixture-response-pilot.sweep.toml",
+                        "materials/glass-2mm-cal.toml", "campaigns/drum-dphi/levers/summary.json"]}
 # numbers no committed file holds, each with why
 EXEMPT = {
     "engine-crosscheck": {"1.40": "402/286 steps/s, the two engines' step rates in the prose"},
