@@ -43,8 +43,8 @@ import numpy as np
 
 from continuum.tools.errors import InputError
 from continuum.tools.io import save_png, write_json
+from harness.tracks.sizes import SIZE_CLASSES, size_split
 
-SIZE_CLASSES = ("all", "small", "large")
 MIN_CLASS_COUNT = 3          # grains of a class in a dump's top layer for a sample of its mean
 FLOW_FRAMES = 60             # dumps pooled for the flow state (spread over the window)
 SMALL_D = 0.001              # the paper's small grains: ``mix`` is their volume fraction
@@ -56,11 +56,10 @@ ROW_KEYS = ("mix", "size_class", "f", "tau", "phase_lag_rad", "ci_low", "ci_high
 
 # --- per dump ------------------------------------------------------------------------------------
 def split_diameter(radius) -> float | None:
-    """The diameter that splits two sizes (the geometric mean of the smallest and the largest),
-    None for one size (a spread below 10 %)."""
-    r = np.asarray(radius, float)
-    lo, hi = float(r.min()), float(r.max())
-    return None if hi < 1.1 * lo else 2.0 * math.sqrt(lo * hi)
+    """The diameter between the two sizes of a dump's grains: the tracks' own rule
+    (``harness.tracks.sizes.size_split``, the geometric midpoint of the widest gap), None for
+    one size."""
+    return size_split(2.0 * np.asarray(radius, float))
 
 
 def class_means(vel, radius, top, split) -> dict:
@@ -76,7 +75,7 @@ def class_means(vel, radius, top, split) -> dict:
         n = int(m.sum())
         ok = n >= MIN_CLASS_COUNT
         out[cls] = (float(np.mean(vel[m, 0])) if ok else math.nan, n,
-                    float(np.sum(d[m] ** 4) / np.sum(d[m] ** 3)) if n else math.nan)
+                    volume_mean_diameter(d[m]) if n else math.nan)
     n_top = int(top.sum())
     out["small_fraction"] = (float(masks["small"].sum()) / n_top
                              if split is not None and n_top else math.nan)
@@ -154,7 +153,7 @@ def mixture_run(run_dir, material, *, skip: float = 0.2, n_boot: int = 400,
                           period_x=float(sc.get("slab_length") or 0) or None)
     theta, h, u_top = float(flow.theta), float(flow.h), float(flow.u_top_dem)
     d_v = float(np.nanmean(s["dv"]["all"][i0:]))
-    sizes = [x for x in s["d_sizes"]] if s["split"] is not None else [d_v]
+    sizes = s["d_sizes"] if s["split"] is not None else [d_v]
     conts = {}
     for key, d in (("d_v", d_v), ("d_small", min(sizes)), ("d_large", max(sizes))):
         if key != "d_v" and s["split"] is None:

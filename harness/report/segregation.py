@@ -23,6 +23,7 @@ from continuum.tools.errors import InputError
 from continuum.tools.io import save_png, write_json
 from harness.measure import segregation as seg
 from harness.run import Run
+from harness.tracks.sizes import size_split
 
 BIN_D_SMALL = 4.0          # Lacey bin side in small diameters (~40 grains a bin at phi 0.6)
 SURFACE_D = 2.0            # top layer thickness and column width, in large diameters
@@ -53,7 +54,8 @@ def run_segregation(run_dir) -> dict:
     d_small = d_large = None
     for fr in res.dumps(range(len(res)), names=("radius", "pos")):
         r = np.asarray(fr["radius"], float)
-        small = r < 0.5 * (r.min() + r.max())
+        split = size_split(2.0 * r)          # the tracks' rule: the widest gap in log size
+        small = 2.0 * r < split if split is not None else np.zeros(r.size, bool)
         if not (small.any() and (~small).any()):
             raise InputError("RUN", str(run.path), "a run of two grain sizes",
                              f"one size ({2 * r.min():.4g} m)")
@@ -177,7 +179,7 @@ def plot(path, runs) -> Path:
         legend_below(ax, ncol=1)
     r = runs[-1]
     ld = r["last_dump"]
-    small = np.asarray(ld["d"]) < 0.5 * (min(ld["d"]) + max(ld["d"]))
+    small = np.asarray(ld["d"]) < size_split(ld["d"])
     ax = axes[3]
     ax.scatter(np.asarray(ld["y"])[~small] * 100, np.asarray(ld["z"])[~small] * 100, s=2,
                c="tab:orange", label=f"{1e3 * r['d_large']:.0f} mm", rasterized=True)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
 import tomllib
 from pathlib import Path
@@ -100,20 +99,11 @@ def test_constructed_bed_recovers_each_class_lag():
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    from harness.dem.runner import run_spec
-    from test_drum_start_engine import _spec
-    os.environ.setdefault("OMPI_ALLOW_RUN_AS_ROOT", "1")
-    os.environ.setdefault("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
-    root = tmp_path_factory.mktemp("mixtures") / "runs"
-    out = {}
-    for start in (None, "layered"):
-        # tiny-drum's own 3 rad/s: the surface flows within the short spin-up
-        s = _spec(start).replace(**{"schedule.record": 0.4, "output.dump_rate": 100.0,
-                                    "scene.omega": 3.0})
-        st = run_spec(s, root, name=f"mix-{start or 'mixed'}", progress=False)
-        assert st["state"] == "done", st.get("error")
-        out[start or "mixed"] = root / f"mix-{start or 'mixed'}"
-    return out
+    from test_drum_start_engine import two_start_runs
+    # tiny-drum's own 3 rad/s: the surface flows within the short spin-up
+    return two_start_runs(tmp_path_factory.mktemp("mixtures") / "runs", "mix",
+                          **{"schedule.record": 0.4, "output.dump_rate": 100.0,
+                             "scene.omega": 3.0})
 
 
 @pytest.mark.engine

@@ -38,6 +38,21 @@ def _spec(start: str | None) -> Spec:
     return Spec.from_dict(d)
 
 
+def two_start_runs(root: Path, prefix: str, **overrides) -> dict:
+    """The tiny two-size drum run to done from the mixed and the layered start (other tests'
+    fixtures): {"mixed": folder, "layered": folder}."""
+    from harness.dem.runner import run_spec
+    os.environ.setdefault("OMPI_ALLOW_RUN_AS_ROOT", "1")
+    os.environ.setdefault("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+    out = {}
+    for start in (None, "layered"):
+        name = f"{prefix}-{start or 'mixed'}"
+        st = run_spec(_spec(start).replace(**overrides), root, name=name, progress=False)
+        assert st["state"] == "done", st.get("error")
+        out[start or "mixed"] = root / name
+    return out
+
+
 def _first_dump(spec: Spec, root: Path) -> tuple[np.ndarray, np.ndarray]:
     run = root / spec.name
     rd = deckmod.render_deck(spec, run / "deck")

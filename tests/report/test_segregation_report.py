@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
 from pathlib import Path
 
@@ -13,24 +12,15 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "dem"))
-from test_drum_start_engine import _spec  # noqa: E402  (the two-size tiny drum)
+from test_drum_start_engine import two_start_runs  # noqa: E402  (the two-size tiny drum)
 
 from harness.report.segregation import SURFACE_D, surface_small_fraction  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    from harness.dem.runner import run_spec
-    os.environ.setdefault("OMPI_ALLOW_RUN_AS_ROOT", "1")
-    os.environ.setdefault("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
-    root = tmp_path_factory.mktemp("segregation") / "runs"
-    out = {}
-    for start in (None, "layered"):
-        s = _spec(start).replace(**{"schedule.record": 0.3, "output.dump_rate": 50.0})
-        st = run_spec(s, root, name=f"seg-{start or 'mixed'}", progress=False)
-        assert st["state"] == "done", st.get("error")
-        out[start or "mixed"] = root / f"seg-{start or 'mixed'}"
-    return out
+    return two_start_runs(tmp_path_factory.mktemp("segregation") / "runs", "seg",
+                          **{"schedule.record": 0.3, "output.dump_rate": 50.0})
 
 
 @pytest.mark.engine
