@@ -190,8 +190,11 @@ def plot(path: Path, doc: dict) -> Path:
                label="1D layer, linear")
     a.plot(f, [r["phase_lag_drum_local_rad"] for r in rows], "D-", color="tab:red",
            label="drum cross-section, local μ(I), linear")
-    a.plot(f, [r["phase_lag_drum_local_no_advection_rad"] for r in rows], ":", color="tab:red",
-           label="  the same without the in-plane advection")
+    # it lies within a few mrad of the red curve: drawn on top, open, with the gap in its label
+    na = [r["phase_lag_drum_local_no_advection_rad"] for r in rows]
+    gap = max(abs(x - r["phase_lag_drum_local_rad"]) for x, r in zip(na, rows))
+    a.plot(f, na, "o:", color="tab:red", mfc="white", ms=3.5, lw=1.0, zorder=6,
+           label=f"  the same without the in-plane advection (≤ {gap:.3f} rad from it)")
     if doc.get("closures"):
         from harness.campaign.drum_closures import split_rows
         crow, _ = split_rows(doc)
