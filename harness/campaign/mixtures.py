@@ -221,6 +221,7 @@ def mixture_run(run_dir, material, *, skip: float = 0.2, n_boot: int = 400,
             "record_s": float(t[-1] - t[i0]), "skip_s": skip, "n_dumps": int(t.size),
             "flow": {k: v for k, v in flow.to_dict().items() if k != "surface"},
             "cpu_min": run.cpu_min,
+            "precision": precision(rows, run.cpu_min, run.markers),
             "continuum": {k: {"phase_lag_rad": v["phase_lag_rad"],
                               "finite_amplitude": (v["finite_amplitude"]
                                                    if isinstance(v["finite_amplitude"], str)
@@ -229,6 +230,34 @@ def mixture_run(run_dir, material, *, skip: float = 0.2, n_boot: int = 400,
                                                          if kk != "components"})}
                           for k, v in conts.items()},
             "rows": rows, "halves": halves}
+
+
+HW_TARGET = 0.03   # rad: the layer campaign's reach, the yardstick of "the best precision"
+
+
+def precision(rows: list[dict], cpu_min: float, markers: dict) -> dict | None:
+    """CPU against half-width for one run's ``all`` rows: the median 95 % half-width over the
+    forced frequencies, the record's share of the engine steps (the grains are the same in
+    every phase, so CPU goes with steps) and what +-HW_TARGET would take if the half-width falls
+    as record^-1/2 (a stationary record's block-bootstrap interval): a projection, said so."""
+    hw = [0.5 * (x["ci_high"] - x["ci_low"]) for x in rows if x["size_class"] == "all"]
+    if not hw:
+        return None
+    hw_med = float(np.median(hw))
+    try:
+        a, b = int(markers["record_start.step"]), int(markers["end_step"])
+        share = (b - a) / b if b > 0 else None
+    except (KeyError, TypeError, ValueError):
+        share = None
+    rec = [x["record_s"] for x in rows if x["size_class"] == "all"]
+    factor = (hw_med / HW_TARGET) ** 2
+    out = {"hw_median_rad": hw_med, "hw_max_rad": float(max(hw)), "cpu_min": cpu_min,
+           "record_s": float(rec[0]), "record_step_share": share,
+           "hw_target_rad": HW_TARGET, "record_s_for_target": float(rec[0]) * factor,
+           "cpu_min_for_target": None, "projection": "half-width ~ record^-1/2"}
+    if share is not None and cpu_min:
+        out["cpu_min_for_target"] = cpu_min * ((1 - share) + share * factor)
+    return out
 
 
 # --- the campaign --------------------------------------------------------------------------------
@@ -336,6 +365,21 @@ def readme_block(doc: dict) -> str:
                      f"{r['theta_deg']:.2f}° | {1e3 * r['h']:.1f} mm | {r['u_top']:.3f} m/s | "
                      f"{1e3 * r['d_v_top']:.2f} mm | {'—' if sm is None else f'{sm:.2f}'} | "
                      f"{r['cpu_min']:.1f} |")
+    pr = [(r, r.get("precision")) for r in doc["runs"] if r.get("precision")]
+    if pr:
+        tgt = pr[0][1]["hw_target_rad"]
+        lines += ["", f"CPU against half-width (class `all`; the last two columns project "
+                      f"±{tgt:g} rad with the half-width ∝ record^-1/2):", "",
+                  "| run | CPU-min | record | record's share of the steps | median (max) 95 % "
+                  f"half-width | record for ±{tgt:g} | CPU-min for ±{tgt:g} |",
+                  "|---|---|---|---|---|---|---|"]
+        for r, p in pr:
+            sh = p["record_step_share"]
+            cm = p["cpu_min_for_target"]
+            lines.append(f"| {label(r)} | {p['cpu_min']:.1f} | {p['record_s']:.1f} s | "
+                         f"{'—' if sh is None else f'{sh:.2f}'} | {p['hw_median_rad']:.3f} "
+                         f"({p['hw_max_rad']:.3f}) | {p['record_s_for_target']:.0f} s | "
+                         f"{'—' if cm is None else f'{cm:.0f}'} |")
     sp = doc.get("continuum_d_spread_rad")
     lines += ["", f"Continuum: {law['name']} (mu_s {law['mu_s']:.3f}, mu_2 {law['mu_2']:.3f}, "
               f"I0 {law['I0']:.3f}, phi {law['phi']:.2f}) at d = d_v and the run's θ, h, u_top"

@@ -97,6 +97,38 @@ def test_constructed_bed_recovers_each_class_lag():
     assert lags["small"] < row["phase_lag_rad"] < lags["large"]
 
 
+def test_precision_closed_form_and_its_half_width_projection():
+    """The CPU-against-half-width figures by hand, and their premise: fit_response's interval
+    on a record 4x as long is about half as wide (AR(1) noise, the medians of 5 seeds)."""
+    from harness.measure.top_layer import BaseLaw, fit_response
+    rows = [{"size_class": "all", "ci_low": 0.0, "ci_high": 0.12, "record_s": 10.0},
+            {"size_class": "all", "ci_low": 0.0, "ci_high": 0.20, "record_s": 10.0},
+            {"size_class": "all", "ci_low": 0.0, "ci_high": 0.08, "record_s": 10.0},
+            {"size_class": "small", "ci_low": 0.0, "ci_high": 2.0, "record_s": 10.0}]
+    p = M.precision(rows, 100.0, {"record_start.step": 500, "end_step": 1000})
+    assert p["hw_median_rad"] == pytest.approx(0.06) and p["hw_max_rad"] == pytest.approx(0.10)
+    assert p["record_step_share"] == pytest.approx(0.5)
+    # (0.06 / 0.03)^2 = 4: the record 4x, the other half of the CPU unchanged
+    assert p["record_s_for_target"] == pytest.approx(40.0)
+    assert p["cpu_min_for_target"] == pytest.approx(100.0 * (0.5 + 0.5 * 4))
+    assert M.precision(rows, 100.0, {})["cpu_min_for_target"] is None
+    assert M.precision(rows[3:], 100.0, {}) is None
+    f, V, dt = 2.0, 0.02, 0.1
+    law = BaseLaw((V / (2 * math.pi * f),), (f,), (0.0,))
+    ratio = []
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        t = np.arange(1600) * dt
+        e = np.zeros(t.size)
+        for k in range(1, t.size):               # correlated over ~3 samples, as a slab's mean
+            e[k] = 0.7 * e[k - 1] + rng.normal(0, 0.01)
+        u = law.velocity(t - 0.5 / (2 * math.pi * f)) + e
+        hw = [0.5 * (r["ci_high"] - r["ci_low"]) for r in
+              (fit_response(t[:n], u[:n], law, n_boot=200)[0] for n in (400, 1600))]
+        ratio.append(hw[0] / hw[1])
+    assert 1.5 < float(np.median(ratio)) < 2.7, ratio
+
+
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     from test_drum_start_engine import two_start_runs
