@@ -257,6 +257,13 @@ def precision(rows: list[dict], cpu_min: float, markers: dict) -> dict | None:
            "cpu_min_for_target": None, "projection": "half-width ~ record^-1/2"}
     if share is not None and cpu_min:
         out["cpu_min_for_target"] = cpu_min * ((1 - share) + share * factor)
+    # the engine's throughput, every step counted at the full count (the fill's few % have fewer)
+    try:
+        n = int(markers["fill_result.atoms"])
+        out["grains"] = n
+        out["grain_steps_per_cpu_s"] = n * int(markers["end_step"]) / (60.0 * cpu_min)
+    except (KeyError, TypeError, ValueError, ZeroDivisionError):
+        out["grains"], out["grain_steps_per_cpu_s"] = None, None
     return out
 
 
@@ -370,13 +377,16 @@ def readme_block(doc: dict) -> str:
         tgt = pr[0][1]["hw_target_rad"]
         lines += ["", f"CPU against half-width (class `all`; the last two columns project "
                       f"±{tgt:g} rad with the half-width ∝ record^-1/2):", "",
-                  "| run | CPU-min | record | record's share of the steps | median (max) 95 % "
-                  f"half-width | record for ±{tgt:g} | CPU-min for ±{tgt:g} |",
-                  "|---|---|---|---|---|---|---|"]
+                  "| run | grains | M grain-steps per CPU-s | CPU-min | record | record's share "
+                  f"of the steps | median (max) 95 % half-width | record for ±{tgt:g} | "
+                  f"CPU-min for ±{tgt:g} |", "|---|---|---|---|---|---|---|---|---|"]
         for r, p in pr:
             sh = p["record_step_share"]
             cm = p["cpu_min_for_target"]
-            lines.append(f"| {label(r)} | {p['cpu_min']:.1f} | {p['record_s']:.1f} s | "
+            rate = p.get("grain_steps_per_cpu_s")
+            lines.append(f"| {label(r)} | {p.get('grains') or '—'} | "
+                         f"{'—' if rate is None else f'{rate / 1e6:.2f}'} | "
+                         f"{p['cpu_min']:.1f} | {p['record_s']:.1f} s | "
                          f"{'—' if sh is None else f'{sh:.2f}'} | {p['hw_median_rad']:.3f} "
                          f"({p['hw_max_rad']:.3f}) | {p['record_s_for_target']:.0f} s | "
                          f"{'—' if cm is None else f'{cm:.0f}'} |")

@@ -111,7 +111,11 @@ def test_precision_closed_form_and_its_half_width_projection():
     # (0.06 / 0.03)^2 = 4: the record 4x, the other half of the CPU unchanged
     assert p["record_s_for_target"] == pytest.approx(40.0)
     assert p["cpu_min_for_target"] == pytest.approx(100.0 * (0.5 + 0.5 * 4))
+    p = M.precision(rows, 100.0, {"record_start.step": 500, "end_step": 1000,
+                                  "fill_result.atoms": 600})
+    assert p["grains"] == 600 and p["grain_steps_per_cpu_s"] == pytest.approx(600 * 1000 / 6000)
     assert M.precision(rows, 100.0, {})["cpu_min_for_target"] is None
+    assert M.precision(rows, 100.0, {})["grain_steps_per_cpu_s"] is None
     assert M.precision(rows[3:], 100.0, {}) is None
     f, V, dt = 2.0, 0.02, 0.1
     law = BaseLaw((V / (2 * math.pi * f),), (f,), (0.0,))
