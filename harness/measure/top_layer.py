@@ -228,10 +228,17 @@ def fit_response(t, u, law: BaseLaw, *, n_boot: int = 400, block: int | None = N
     probes = [p for p in probes if all(abs(p - q) > 0.75 / T for q in nuis)]
     local = [float("nan")] * len(forced)
     if probes:
-        Xp = design_matrix(t, forced + nuis + probes)
-        bp = np.linalg.lstsq(Xp, u, rcond=None)[0]
         k0 = 2 * (len(forced) + len(nuis))
-        cp = bp[k0:k0 + 2 * len(probes)]
+        if ok.all():
+            Xp = design_matrix(t, forced + nuis + probes)
+            bp = np.linalg.lstsq(Xp, u, rcond=None)[0]
+            cp = bp[k0:k0 + 2 * len(probes)]
+        else:
+            # a series with gaps (a size class absent from some dumps): the probes jointly
+            # become nearly collinear and their amplitudes blow up (measured: a floor of 0.9
+            # m/s on a series of std 0.04 m/s, 105 of 166 dumps); one probe per fit instead
+            cp = np.concatenate([np.linalg.lstsq(design_matrix(t, forced + nuis + [q]), u,
+                                                 rcond=None)[0][k0:k0 + 2] for q in probes])
         amp = np.hypot(cp[0::2], cp[1::2])
         pf = np.asarray(probes)
         local = [float(np.sqrt(np.mean(amp[np.argsort(np.abs(pf - f))[:n_local]] ** 2)))

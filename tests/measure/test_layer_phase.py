@@ -182,3 +182,40 @@ def test_band_floor_covers_short_windows_of_white_noise():
     assert np.mean(se_b, axis=0) == pytest.approx(sd, rel=0.25)
     assert np.all(np.mean(se_p, axis=0)[:2] < 0.65 * sd[:2])      # the probes' defect
 
+
+
+def test_noise_floor_of_a_series_with_gaps():
+    """A size class absent from a third of the dumps in bursts (the 75 % mixture's 2 mm grains:
+    105 of 166 dumps at 10 Hz): the unforced probes' floor stays that of the noise (within 2x
+    of the same series without gaps; jointly fitted probes gave 700x) and the intervals cover
+    the true lag."""
+    f = (0.5, 0.75, 1.125, 2.0, 3.0, 4.375)
+    law = BaseLaw(tuple(0.025 / (2 * np.pi * x) for x in f), f, (0.0, 5.24, 3.14, 0.0, 2.09, 3.14))
+    lag = np.array([0.15, 0.26, 0.4, 0.65, 0.9, 1.2])
+    t = np.arange(166) * 0.1
+    hit_ci = hit_noise = n = 0
+    ratios = []
+    for rec in range(30):
+        rng = np.random.default_rng(100 + rec)
+        u = sum(law.V[k] * 2 * np.pi * f[k] * 0.9 * np.cos(2 * np.pi * f[k] * t + law.phi[k]
+                                                           + np.pi / 2 - lag[k]) for k in range(6))
+        e = np.zeros(t.size)
+        for k in range(1, t.size):
+            e[k] = 0.5 * e[k - 1] + rng.normal(0, 0.01)
+        u = u + e
+        ug = u.copy()
+        for _ in range(6):                          # bursts of 5-15 dumps
+            a = int(rng.integers(0, t.size - 15))
+            ug[a:a + int(rng.integers(5, 16))] = np.nan
+        full = fit_response(t, u, law, n_boot=100, seed=rec)
+        gap = fit_response(t, ug, law, n_boot=100, seed=rec)
+        for k, r in enumerate(gap):
+            ratios.append(r["noise_floor_m_s"] / full[k]["noise_floor_m_s"])
+            hit_ci += r["ci_low"] <= lag[k] <= r["ci_high"]
+            hit_noise += r["ci_noise_low"] <= lag[k] <= r["ci_noise_high"]
+            n += 1
+    print("floor ratio median, max", np.median(ratios), np.max(ratios), hit_ci / n, hit_noise / n)
+    assert 0.5 < np.median(ratios) < 2.0 and np.max(ratios) < 4.0
+    # the reported interval (the widest of three) covers; the floor's own, 0.87 measured here
+    # (180 intervals, binomial sd 0.016), is not meant to stand alone
+    assert hit_ci / n >= 0.92 and hit_noise / n >= 0.84
