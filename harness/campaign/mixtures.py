@@ -240,20 +240,21 @@ def precision(rows: list[dict], cpu_min: float, markers: dict) -> dict | None:
     forced frequencies, the record's share of the engine steps (the grains are the same in
     every phase, so CPU goes with steps) and what +-HW_TARGET would take if the half-width falls
     as record^-1/2 (a stationary record's block-bootstrap interval): a projection, said so."""
-    hw = [0.5 * (x["ci_high"] - x["ci_low"]) for x in rows if x["size_class"] == "all"]
-    if not hw:
+    alls = [x for x in rows if x["size_class"] == "all"]
+    if not alls:
         return None
+    hw = [0.5 * (x["ci_high"] - x["ci_low"]) for x in alls]
     hw_med = float(np.median(hw))
     try:
         a, b = int(markers["record_start.step"]), int(markers["end_step"])
         share = (b - a) / b if b > 0 else None
     except (KeyError, TypeError, ValueError):
         share = None
-    rec = [x["record_s"] for x in rows if x["size_class"] == "all"]
+    rec = float(alls[0]["record_s"])
     factor = (hw_med / HW_TARGET) ** 2
     out = {"hw_median_rad": hw_med, "hw_max_rad": float(max(hw)), "cpu_min": cpu_min,
-           "record_s": float(rec[0]), "record_step_share": share,
-           "hw_target_rad": HW_TARGET, "record_s_for_target": float(rec[0]) * factor,
+           "record_s": rec, "record_step_share": share,
+           "hw_target_rad": HW_TARGET, "record_s_for_target": rec * factor,
            "cpu_min_for_target": None, "projection": "half-width ~ record^-1/2"}
     if share is not None and cpu_min:
         out["cpu_min_for_target"] = cpu_min * ((1 - share) + share * factor)
@@ -339,7 +340,8 @@ def caveats(runs: list[dict], ref: list[dict]) -> list[str]:
     for r in runs:
         L = 1e3 * float(r["slab_length"] or 0)
         out.append(f"{r['run']}: one seed ({r['seed']}), slab {L:.0f} mm, "
-                   f"{r['record_s']:.1f} s analysed, {r['start']}" + (" start" if r['start'] != 'one size' else ""))
+                   f"{r['record_s']:.1f} s analysed, "
+                   + (r["start"] if r["start"] == "one size" else f"{r['start']} start"))
     Ls = {round(1e3 * float(r["slab_length"] or 0)) for r in runs}
     Lr = {round(1e3 * float(x["slab_length"] or 0)) for x in ref}
     if ref and Ls != Lr:
