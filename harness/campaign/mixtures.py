@@ -327,6 +327,13 @@ def mixtures(run_dirs, out_dir, material, *, summary=None, reference=None, skip:
     return doc
 
 
+def _spread_text(sp: float) -> str:
+    """The d check in words: the table prints 3 decimals, so a spread below half of the last
+    one reads as 'the same'."""
+    return ("it gives the same δφ to 0.001 rad" if sp < 5e-4
+            else f"it differs by at most {sp:.3f} rad")
+
+
 def _d_spread(runs: list[dict]):
     """The largest difference of the continuum's delta_phi between d_small and d_large over
     every two-size row (None without one): how much the choice of d in the law moves it."""
@@ -378,7 +385,9 @@ def readme_block(doc: dict) -> str:
     if pr:
         tgt = pr[0][1]["hw_target_rad"]
         lines += ["", f"CPU against half-width (class `all`; the last two columns project "
-                      f"±{tgt:g} rad with the half-width ∝ record^-1/2):", "",
+                      f"±{tgt:g} rad with the half-width ∝ record^-1/2; record = dumps × dump "
+                      f"interval, one interval more than 'analysed' above, first to last dump):",
+                  "",
                   "| run | grains | M grain-steps per CPU-s | CPU-min | record | record's share "
                   f"of the steps | median (max) 95 % half-width | record for ±{tgt:g} | "
                   f"CPU-min for ±{tgt:g} |", "|---|---|---|---|---|---|---|---|---|"]
@@ -395,8 +404,8 @@ def readme_block(doc: dict) -> str:
     sp = doc.get("continuum_d_spread_rad")
     lines += ["", f"Continuum: {law['name']} (mu_s {law['mu_s']:.3f}, mu_2 {law['mu_2']:.3f}, "
               f"I0 {law['I0']:.3f}, phi {law['phi']:.2f}) at d = d_v and the run's θ, h, u_top"
-              + ("" if sp is None else f"; at d_small and d_large it differs by at most "
-                                       f"{sp:.1g} rad") + ".", "",
+              + ("" if sp is None else f"; at d_small and d_large {_spread_text(sp)}")
+              + ".", "",
               "| run | class | f [Hz] | τ | δφ_DEM [95 %] | δφ_continuum | excess |",
               "|---|---|---|---|---|---|---|"]
     for x in doc["rows"]:
@@ -466,7 +475,7 @@ def plot(path, runs: list[dict], ref: list[dict], law: dict) -> Path:
     spread = _d_spread(runs)
     note(fig, f"continuum: {law['name']} (phi = {law['phi']:.2f}, the law's own) at the run's "
               f"theta, h, u_top (u_top: the camera-visible surface grains' dumped velocity)"
-              + (f"; at d_small and d_large it differs by at most {spread:.1g} rad"
+              + (f"; at d_small and d_large {_spread_text(spread)}"
                  if spread is not None else "") + "; DEM bars: 95 % (noise floor, band, block bootstrap)")
     fig.tight_layout(rect=(0, 0.04, 1, 1))
     return save_png(fig, path)
