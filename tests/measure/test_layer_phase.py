@@ -186,9 +186,9 @@ def test_band_floor_covers_short_windows_of_white_noise():
 
 def test_noise_floor_of_a_series_with_gaps():
     """A size class absent from a third of the dumps in bursts (the 75 % mixture's 2 mm grains:
-    105 of 166 dumps at 10 Hz): the unforced probes' floor stays that of the noise (within 2x
-    of the same series without gaps; jointly fitted probes gave 700x) and the intervals cover
-    the true lag."""
+    present in 105 of 166 dumps at 10 Hz): the unforced probes' floor stays that of the noise
+    (median 1.5x, at most 3.5x that of the same series without gaps; jointly fitted probes gave
+    a median of 118x, at most ~1e6x) and the intervals cover the true lag."""
     f = (0.5, 0.75, 1.125, 2.0, 3.0, 4.375)
     law = BaseLaw(tuple(0.025 / (2 * np.pi * x) for x in f), f, (0.0, 5.24, 3.14, 0.0, 2.09, 3.14))
     lag = np.array([0.15, 0.26, 0.4, 0.65, 0.9, 1.2])
