@@ -247,6 +247,16 @@ def segment_screens(rd: RunDir) -> list[Path]:
     return sorted(rd.segments.glob("screen.*.txt"), key=lambda p: int(p.name.split(".")[1]))
 
 
+def resumable_checkpoints(rd: RunDir) -> list:
+    """The (step, file) checkpoints a run may resume from: non-empty, and reached by the
+    stored thermo (the screen of a killed engine loses its last lines; a checkpoint past them
+    would leave thermo rows missing). A resume takes the last."""
+    seen = dumpmod.read_thermo("\n".join(p.read_text(errors="replace")
+                                         for p in segment_screens(rd)))["step"]
+    return [c for c in rd.checkpoints()
+            if c[1].stat().st_size > 0 and len(seen) and c[0] <= int(seen.max())]
+
+
 def _timestep_lines(text: str) -> list[str]:
     """LIGGGHTS' check/timestep/gran report lines (kept in status.json too)."""
     keys = ("rayleigh", "hertz time", "timestep/gran")
@@ -509,12 +519,7 @@ def _run_locked(spec, rd: RunDir, digest: str, nprocs: int, renderer: Renderer,
                         created_at=now_iso())
     plan = renderer.render(spec, rd.deck)
 
-    checkpoints = [c for c in rd.checkpoints() if c[1].stat().st_size > 0]
-    # the screen of a killed engine loses its last lines: resume from a checkpoint the
-    # stored thermo reaches, so that no thermo row is missing
-    seen = dumpmod.read_thermo("\n".join(p.read_text(errors="replace")
-                                         for p in segment_screens(rd)))["step"]
-    checkpoints = [c for c in checkpoints if len(seen) and c[0] <= int(seen.max())]
+    checkpoints = resumable_checkpoints(rd)
     resuming = bool(checkpoints) and st.get("state") in ("running", "failed")
     if not resuming:       # fresh start: nothing before the first checkpoint is kept
         for d in (rd.restart, rd.segments):

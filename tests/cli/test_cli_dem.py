@@ -18,7 +18,7 @@ import pytest
 
 from harness.cli import main
 from harness.dem.store import RunDir, load_results
-from killwait import kill_past_checkpoint
+from killwait import kill_mid_record
 
 REPO = Path(__file__).resolve().parents[2]
 DRUMRHEO = [sys.executable, "-m", "harness.cli"]
@@ -146,10 +146,9 @@ def test_kill9_drumrheo_run_then_run_again(reference_run, tmp_path):
     # relative --runs-dir, started elsewhere than the repository
     argv = DRUMRHEO + ["run", str(spec_path), "--runs-dir", "runs", "--name", "k",
                        "--no-progress"]
-    p = subprocess.Popen(argv, cwd=tmp_path, start_new_session=True,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     # kill once the screen (what the runner resumes from) is past a mid-record checkpoint
-    assert kill_past_checkpoint(p, rd, 60), "the run ended before it could be killed"
+    # that leaves 5 of the reference's dumps after it
+    kill_mid_record(argv, rd, 60, latest=int(load_results(ref_dir).step[-6]), cwd=tmp_path)
     assert rd.status()["state"] == "running" and not rd.results.exists()
     out = subprocess.run(argv + ["--json"], cwd=tmp_path, capture_output=True, text=True,
                          timeout=120)
@@ -204,9 +203,8 @@ def test_kill9_resume_on_two_ranks_bitwise(tmp_path):
                          timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     rd = RunDir(tmp_path / "runs" / "k")
-    p = subprocess.Popen(base + ["--name", "k"], cwd=REPO, start_new_session=True,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    assert kill_past_checkpoint(p, rd, 60), "the run ended before it could be killed"
+    kill_mid_record(base + ["--name", "k"], rd, 60, cwd=REPO,
+                    latest=int(load_results(tmp_path / "runs" / "ref").step[-6]))
     out = subprocess.run(base + ["--name", "k"], capture_output=True, text=True, cwd=REPO,
                          timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]

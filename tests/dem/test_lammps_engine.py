@@ -170,7 +170,7 @@ def test_kill9_then_run_again_is_bitwise(tmp_path, case):
     re-issues the pair style after read_restart, the wall fix restores its region's
     motion, fix move the base's origin)."""
     from harness.dem.store import RunDir
-    from killwait import kill_past_checkpoint
+    from killwait import kill_mid_record
     spec = tmp_path / "s.toml"
     spec.write_text(Spec.from_toml(EX / f"{case}.toml").replace(**SHORT).to_toml())
     env = dict(os.environ, PYTHONPATH=str(REPO))
@@ -180,9 +180,8 @@ def test_kill9_then_run_again_is_bitwise(tmp_path, case):
                          timeout=300)
     assert ref.returncode == 0, ref.stderr[-2000:]
     rd = RunDir(tmp_path / "runs" / "k")
-    p = subprocess.Popen(base + ["--name", "k"], start_new_session=True, env=env,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    assert kill_past_checkpoint(p, rd, 120), "the run ended before it could be killed"
+    kill_mid_record(base + ["--name", "k"], rd, 120, env=env,
+                    latest=int(load_results(tmp_path / "runs" / "ref").step[-6]))
     assert rd.status()["state"] == "running" and not rd.results.exists()
     again = subprocess.run(base + ["--name", "k", "--json"], capture_output=True, text=True,
                            env=env, timeout=300)
