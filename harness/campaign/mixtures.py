@@ -317,6 +317,7 @@ def mixtures(run_dirs, out_dir, material, *, summary=None, reference=None, skip:
                                  "the measured u_top only its mu_s and mu_2 enter; "
                                  "continuum_d_low/high_rad: the same at d_small and d_large"},
         "continuum_d_spread_rad": _d_spread(runs),
+        "seed_pooled": seed_pooled(runs),
         "u_top_estimator": U_TOP_ESTIMATOR,
         "top_layer": "harness.campaign.drum.drum_regions, split at the geometric mean diameter",
         "reference": ref,
@@ -340,6 +341,38 @@ def _d_spread(runs: list[dict]):
     sp = [abs(x["continuum_d_high_rad"] - x["continuum_d_low_rad"]) for r in runs
           for x in r["rows"] if x.get("continuum_d_low_rad") is not None]
     return max(sp) if sp else None
+
+
+def seed_pooled(runs: list[dict]) -> list[dict]:
+    """Runs that differ only in their seed (same mix, start, sizes, slab, Ω), pooled per class
+    and f: the inverse-variance mean of the excess over the continuum, with the pooled 95 %
+    half-width 1/sqrt(sum hw_i^-2) (each run's half-width already carries its own noise floor,
+    band and block bootstrap; seeds are independent). Groups of one seed are left out."""
+    groups: dict = {}
+    for r in runs:
+        key = (r["mix"], r["start"], tuple(r.get("d_sizes") or ()), r.get("slab_length"),
+               r.get("omega"))
+        groups.setdefault(key, []).append(r)
+    out = []
+    for grp in groups.values():
+        if len({r.get("seed") for r in grp}) < 2:
+            continue
+        by: dict = {}
+        for r in grp:
+            for x in r["rows"]:
+                c, hw = x["phase_lag_continuum_rad"], 0.5 * (x["ci_high"] - x["ci_low"])
+                if c is not None and hw > 0:
+                    by.setdefault((x["size_class"], x["f"]), []).append(
+                        (x["phase_lag_rad"] - c, hw))
+        for (cls, f), v in sorted(by.items()):
+            if len(v) < len(grp):
+                continue
+            w = np.array([1.0 / hw ** 2 for _, hw in v])
+            out.append({"runs": [label(r) for r in grp], "seeds": [r.get("seed") for r in grp],
+                        "mix": grp[0]["mix"], "size_class": cls, "f": f,
+                        "excess_rad": float(np.sum(w * [e for e, _ in v]) / w.sum()),
+                        "half_width_rad": float(1.0 / np.sqrt(w.sum()))})
+    return out
 
 
 def caveats(runs: list[dict], ref: list[dict]) -> list[str]:
@@ -416,6 +449,15 @@ def readme_block(doc: dict) -> str:
         lines.append(f"| {label(x)} | {x['size_class']} | {x['f']:g} | {tau} | "
                      f"{x['phase_lag_rad']:.3f} [{x['ci_low']:.3f}, {x['ci_high']:.3f}] | "
                      f"{'—' if c is None else f'{c:.3f}'} | {ex} |")
+    pool = doc.get("seed_pooled") or []
+    if pool:
+        lines += ["", "Seeds pooled (runs that differ only in their seed; inverse-variance mean "
+                      "of the excess, pooled 95 % half-width):", "",
+                  "| runs | seeds | class | f [Hz] | excess |", "|---|---|---|---|---|"]
+        for x in pool:
+            lines.append(f"| {', '.join(x['runs'])} | {', '.join(str(s) for s in x['seeds'])} | "
+                         f"{x['size_class']} | {x['f']:g} | {x['excess_rad']:+.3f} ± "
+                         f"{x['half_width_rad']:.3f} |")
     lines += ["", BLOCK_END]
     return "\n".join(lines)
 

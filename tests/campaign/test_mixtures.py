@@ -133,6 +133,36 @@ def test_precision_closed_form_and_its_half_width_projection():
     assert 1.5 < float(np.median(ratio)) < 2.7, ratio
 
 
+def test_seed_pooled_closed_form():
+    """Two seeds of one state: the inverse-variance mean of the excess and 1/sqrt(sum hw^-2) by
+    hand; a third run with another slab pools with nothing; a row without a continuum is left
+    out."""
+    def run(name, seed, L, rows):
+        return {"run": name, "mix": 1.0, "start": "one size", "d_sizes": [0.001],
+                "slab_length": L, "omega": 1.13, "seed": seed,
+                "rows": [{"size_class": "all", "f": f, "phase_lag_rad": c + e,
+                          "ci_low": c + e - hw, "ci_high": c + e + hw,
+                          "phase_lag_continuum_rad": c} for f, c, e, hw in rows]}
+    runs = [run("a", 1, 0.004, [(3.0, 1.0, 0.06, 0.03), (4.0, 1.2, 0.0, 0.05)]),
+            run("b", 2, 0.004, [(3.0, 0.9, 0.00, 0.06), (4.0, 1.2, 0.0, 0.05)]),
+            run("c", 3, 0.008, [(3.0, 1.0, 0.50, 0.01)])]
+    runs[1]["rows"][1]["phase_lag_continuum_rad"] = None
+    pool = M.seed_pooled(runs)
+    assert len(pool) == 1 and pool[0]["runs"] == ["a", "b"] and pool[0]["seeds"] == [1, 2]
+    w1, w2 = 1 / 0.03 ** 2, 1 / 0.06 ** 2
+    assert pool[0]["excess_rad"] == pytest.approx((0.06 * w1 + 0.0 * w2) / (w1 + w2))
+    assert pool[0]["half_width_rad"] == pytest.approx((w1 + w2) ** -0.5)
+    assert M.seed_pooled(runs[:1] + runs[2:]) == []
+
+
+def test_committed_seed_pool_is_that_of_its_rows():
+    """The committed summary's seed_pooled is seed_pooled of its own runs and rows."""
+    doc = json.loads((REPO / "dem_inputs" / "campaigns" / "mixtures" / "summary.json")
+                     .read_text(encoding="utf-8"))
+    runs = [dict(r, rows=[x for x in doc["rows"] if x["run"] == r["run"]]) for r in doc["runs"]]
+    assert doc["seed_pooled"] and doc["seed_pooled"] == M.seed_pooled(runs)
+
+
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     from test_drum_start_engine import two_start_runs
