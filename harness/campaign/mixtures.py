@@ -508,7 +508,8 @@ def plot(path, runs: list[dict], ref: list[dict], law: dict) -> Path:
         what = (f"{100 * r['mix']:.0f} % 1 mm, {r['start']} start" if r["split_d"] is not None
                 else f"d = {1e3 * r['d_sizes'][0]:g} mm alone")
         ax.set_title(f"{label(r)}: {what},\n"
-                     f"slab {1e3 * float(r['slab_length'] or 0):.0f} mm, {r['record_s']:.1f} s",
+                     f"slab {1e3 * float(r['slab_length'] or 0):.0f} mm, {r['record_s']:.1f} s, "
+                     f"seed {r.get('seed')}",
                      fontsize=8)
         ax.legend(fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=1,
                   frameon=False)
