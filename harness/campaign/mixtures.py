@@ -328,6 +328,27 @@ def mixtures(run_dirs, out_dir, material, *, summary=None, reference=None, skip:
     return doc
 
 
+def runs_of_summary(doc: dict) -> list[dict]:
+    """The per-run dicts of :func:`mixture_run` back from a summary (its ``runs`` with their
+    ``rows``): what the figure, the seed pool and the README block are made of."""
+    return [dict(r, rows=[x for x in doc["rows"] if x["run"] == r["run"]]) for r in doc["runs"]]
+
+
+def redraw(out_dir, *, summary=None) -> dict:
+    """The seed pool, the figure and the README block made anew from OUT/summary.json alone
+    (no run is read: for a figure or text change once the raw runs are gone)."""
+    from continuum.tools.io import refresh_block
+    out = Path(out_dir)
+    path = Path(summary) if summary else out / "summary.json"
+    doc = json.loads(path.read_text(encoding="utf-8"))
+    runs = runs_of_summary(doc)
+    doc["seed_pooled"] = seed_pooled(runs)
+    write_json(path, doc)
+    doc["figure"] = str(plot(out / "mixtures_dphi.png", runs, doc["reference"], doc["law"]))
+    refresh_block(out / "README.md", BLOCK_START, BLOCK_END, lambda: readme_block(doc))
+    return doc
+
+
 def _spread_text(sp: float) -> str:
     """The d check in words: the table prints 3 decimals, so a spread below half of the last
     one reads as 'the same'."""
@@ -360,10 +381,9 @@ def seed_pooled(runs: list[dict]) -> list[dict]:
         by: dict = {}
         for r in grp:
             for x in r["rows"]:
-                c, hw = x["phase_lag_continuum_rad"], 0.5 * (x["ci_high"] - x["ci_low"])
-                if c is not None and hw > 0:
-                    by.setdefault((x["size_class"], x["f"]), []).append(
-                        (x["phase_lag_rad"] - c, hw))
+                hw = 0.5 * (x["ci_high"] - x["ci_low"])
+                if x["excess_rad"] is not None and hw > 0:
+                    by.setdefault((x["size_class"], x["f"]), []).append((x["excess_rad"], hw))
         for (cls, f), v in sorted(by.items()):
             if len(v) < len(grp):
                 continue
@@ -442,9 +462,8 @@ def readme_block(doc: dict) -> str:
               "| run | class | f [Hz] | τ | δφ_DEM [95 %] | δφ_continuum | excess |",
               "|---|---|---|---|---|---|---|"]
     for x in doc["rows"]:
-        c = x["phase_lag_continuum_rad"]
-        ex = "—" if c is None else (f"{x['phase_lag_rad'] - c:+.3f} ± "
-                                    f"{0.5 * (x['ci_high'] - x['ci_low']):.3f}")
+        c, e = x["phase_lag_continuum_rad"], x["excess_rad"]
+        ex = "—" if e is None else f"{e:+.3f} ± {0.5 * (x['ci_high'] - x['ci_low']):.3f}"
         tau = "—" if x["tau"] is None else f"{x['tau']:.3f}"
         lines.append(f"| {label(x)} | {x['size_class']} | {x['f']:g} | {tau} | "
                      f"{x['phase_lag_rad']:.3f} [{x['ci_low']:.3f}, {x['ci_high']:.3f}] | "

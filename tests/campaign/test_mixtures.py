@@ -142,11 +142,12 @@ def test_seed_pooled_closed_form():
                 "slab_length": L, "omega": 1.13, "seed": seed,
                 "rows": [{"size_class": "all", "f": f, "phase_lag_rad": c + e,
                           "ci_low": c + e - hw, "ci_high": c + e + hw,
-                          "phase_lag_continuum_rad": c} for f, c, e, hw in rows]}
+                          "phase_lag_continuum_rad": c, "excess_rad": e}
+                         for f, c, e, hw in rows]}
     runs = [run("a", 1, 0.004, [(3.0, 1.0, 0.06, 0.03), (4.0, 1.2, 0.0, 0.05)]),
             run("b", 2, 0.004, [(3.0, 0.9, 0.00, 0.06), (4.0, 1.2, 0.0, 0.05)]),
             run("c", 3, 0.008, [(3.0, 1.0, 0.50, 0.01)])]
-    runs[1]["rows"][1]["phase_lag_continuum_rad"] = None
+    runs[1]["rows"][1].update(phase_lag_continuum_rad=None, excess_rad=None)
     pool = M.seed_pooled(runs)
     assert len(pool) == 1 and pool[0]["runs"] == ["a", "b"] and pool[0]["seeds"] == [1, 2]
     w1, w2 = 1 / 0.03 ** 2, 1 / 0.06 ** 2
@@ -155,12 +156,25 @@ def test_seed_pooled_closed_form():
     assert M.seed_pooled(runs[:1] + runs[2:]) == []
 
 
+def test_redraw_from_the_summary_alone_keeps_its_numbers(tmp_path):
+    """redraw on a copy of the committed campaign: summary.json unchanged as data, the README
+    block the committed one, a figure written."""
+    import shutil
+    src = REPO / "dem_inputs" / "campaigns" / "mixtures"
+    for name in ("summary.json", "README.md"):
+        shutil.copy(src / name, tmp_path / name)
+    M.redraw(tmp_path)
+    assert (json.loads((tmp_path / "summary.json").read_text(encoding="utf-8"))
+            == json.loads((src / "summary.json").read_text(encoding="utf-8")))
+    assert (tmp_path / "README.md").read_text() == (src / "README.md").read_text()
+    assert (tmp_path / "mixtures_dphi.png").stat().st_size > 10_000
+
+
 def test_committed_seed_pool_is_that_of_its_rows():
     """The committed summary's seed_pooled is seed_pooled of its own runs and rows."""
     doc = json.loads((REPO / "dem_inputs" / "campaigns" / "mixtures" / "summary.json")
                      .read_text(encoding="utf-8"))
-    runs = [dict(r, rows=[x for x in doc["rows"] if x["run"] == r["run"]]) for r in doc["runs"]]
-    assert doc["seed_pooled"] and doc["seed_pooled"] == M.seed_pooled(runs)
+    assert doc["seed_pooled"] and doc["seed_pooled"] == M.seed_pooled(M.runs_of_summary(doc))
 
 
 @pytest.fixture(scope="module")
