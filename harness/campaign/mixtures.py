@@ -334,17 +334,19 @@ def runs_of_summary(doc: dict) -> list[dict]:
     return [dict(r, rows=[x for x in doc["rows"] if x["run"] == r["run"]]) for r in doc["runs"]]
 
 
-def redraw(out_dir, *, summary=None) -> dict:
-    """The seed pool, the figure and the README block made anew from OUT/summary.json alone
-    (no run is read: for a figure or text change once the raw runs are gone)."""
+def redraw(summary, out_dir=None) -> dict:
+    """The seed pool, the figure and the README block made anew from a summary.json alone (no
+    run is read: for a figure or text change once the raw runs are gone); into ``out_dir``,
+    default the summary's folder."""
     from continuum.tools.io import refresh_block
-    out = Path(out_dir)
-    path = Path(summary) if summary else out / "summary.json"
+    path = Path(summary)
+    out = Path(out_dir) if out_dir else path.parent
     doc = json.loads(path.read_text(encoding="utf-8"))
     runs = runs_of_summary(doc)
     doc["seed_pooled"] = seed_pooled(runs)
-    write_json(path, doc)
-    doc["figure"] = str(plot(out / "mixtures_dphi.png", runs, doc["reference"], doc["law"]))
+    fig = str(plot(out / "mixtures_dphi.png", runs, doc["reference"], doc["law"]))
+    write_json(path, doc)           # only once all of it was made from the summary
+    doc["figure"] = fig
     refresh_block(out / "README.md", BLOCK_START, BLOCK_END, lambda: readme_block(doc))
     return doc
 

@@ -16,6 +16,8 @@ harness.campaign.drum.
     drumrheo mixtures RUN_DIR... --out DIR --material FILE [--summary FILE] [--reference FILE]
                       [--skip S] [--n-boot N] [--top-depth D] [--json]
                                                  (harness.campaign.mixtures)
+    drumrheo mixtures-figures SUMMARY.json [--out DIR]   (its seed pool, figure and README
+                                                          block again, from the summary)
     drumrheo layer-campaign add SUMMARY --part PART --name NAME        (the layer campaigns'
     drumrheo layer-campaign verdict SUMMARY --campaigns NAME... --law LAW --out DIR
                             [--law-update NAME=FILE ...]          roll-ups: harness.report.
@@ -171,6 +173,13 @@ def register(subparsers, bench_subparsers) -> None:
                         "surface (1)")
     m.add_argument("--json", action="store_true", help="one JSON object per row")
     m.set_defaults(func=cmd_mixtures)
+
+    m = subparsers.add_parser("mixtures-figures", help="a mixtures campaign's seed pool, figure "
+                              "and README block again from its summary.json (no runs needed)")
+    m.add_argument("summary", type=Path, metavar="SUMMARY.json", help="a mixtures summary")
+    m.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="where the PNG and README.md go (default: beside the summary)")
+    m.set_defaults(func=cmd_mixtures_figures)
 
     v = subparsers.add_parser("drum-levers", help="drum-campaign summaries -> every precision "
                                                   "lever: CPU-minutes against half-width")
@@ -427,6 +436,20 @@ def cmd_layer_campaign(args) -> int:
         emit_json(out)
     else:
         print(", ".join(f"{k} {v}" for k, v in out.items()))
+    return 0
+
+
+def cmd_mixtures_figures(args) -> int:
+    from continuum.tools.errors import InputError
+    from harness.campaign.mixtures import redraw
+    if not args.summary.is_file():
+        raise InputError("SUMMARY.json", str(args.summary), "an existing mixtures summary.json")
+    try:
+        doc = redraw(args.summary, args.out)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError("SUMMARY.json", str(args.summary), "a mixtures summary.json (runs, "
+                         "rows, law, reference)", f"{type(exc).__name__}: {exc}") from None
+    print(f"mixtures-figures: {args.summary}, {doc['figure']}")
     return 0
 
 

@@ -157,13 +157,14 @@ def test_seed_pooled_closed_form():
 
 
 def test_redraw_from_the_summary_alone_keeps_its_numbers(tmp_path):
-    """redraw on a copy of the committed campaign: summary.json unchanged as data, the README
-    block the committed one, a figure written."""
+    """``drumrheo mixtures-figures`` (redraw) on a copy of the committed campaign: summary.json
+    unchanged as data, the README block the committed one, a figure written."""
     import shutil
     src = REPO / "dem_inputs" / "campaigns" / "mixtures"
     for name in ("summary.json", "README.md"):
         shutil.copy(src / name, tmp_path / name)
-    M.redraw(tmp_path)
+    from harness.cli import main
+    assert main(["mixtures-figures", str(tmp_path / "summary.json")]) == 0
     assert (json.loads((tmp_path / "summary.json").read_text(encoding="utf-8"))
             == json.loads((src / "summary.json").read_text(encoding="utf-8")))
     assert (tmp_path / "README.md").read_text() == (src / "README.md").read_text()

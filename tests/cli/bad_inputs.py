@@ -363,7 +363,11 @@ CASES += [C("v3-mixtures-material-missing", "mixtures {D}/run-done --out {R}/m -
           C("v3-mixtures-skip-negative", ["mixtures", "{D}/run-done", "--out", "{R}/m",
             "--material", CAL_MATERIAL, "--skip", "-1"], "skip"),
           C("v3-mixtures-reference-missing", ["mixtures", "{D}/run-done", "--out", "{R}/m",
-            "--material", CAL_MATERIAL, "--reference", "{D}/nope.json"], "reference")]
+            "--material", CAL_MATERIAL, "--reference", "{D}/nope.json"], "reference"),
+          C("v3-mixtures-figures-missing", "mixtures-figures {D}/nope.json --out {R}/m",
+            "summary"),
+          C("v3-mixtures-figures-layer-summary", ["mixtures-figures", LAYER_SUMMARY, "--out",
+            "{R}/m"], "mixtures summary")]
 
 
 def _toml_with(base: dict, **dotted) -> str:
